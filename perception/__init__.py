@@ -1,0 +1,1 @@
+"""Perception: RGB -> objects and affordance masks (AffordanceNet), dataset, metrics, geometry."""

@@ -1,0 +1,99 @@
+"""Checkpoints: ``{"format", "config", "state_dict", "metadata"}`` (+ optional training state), all plain data.
+
+They load with ``torch.load(path, weights_only=True)``; any problem (missing file, not a checkpoint, a config
+that does not build, weights that do not fit the config) raises one :class:`CheckpointError` naming the file
+and what to do.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from .config import AffordanceNetConfig
+from .model import AffordanceNet
+
+FORMAT = "affordancenet-v1"
+FIX = "retrain with `python -m perception.train --config lite --data DIR --out runs/NAME` or pass the checkpoint that matches --config"
+
+
+class CheckpointError(RuntimeError):
+    """A checkpoint cannot be used; the message names the file, the reason and the fix."""
+
+    def __init__(self, path: str | Path, reason: str, fix: str = FIX) -> None:
+        self.path = Path(path)
+        self.reason = reason
+        super().__init__(f"AffordanceNet checkpoint {self.path}: {reason}; {fix}")
+
+
+def save_checkpoint(
+    path: str | Path,
+    model: AffordanceNet,
+    metadata: dict[str, Any] | None = None,
+    training_state: dict[str, Any] | None = None,
+) -> Path:
+    """Write the model's config and weights (atomically: temp file then rename). Returns the path.
+
+    ``metadata`` and ``training_state`` (optimizer/scheduler state dicts, iteration) must be plain
+    Python/tensor data so that ``weights_only=True`` can read them back.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    payload: dict[str, Any] = {
+        "format": FORMAT,
+        "config": model.cfg.to_dict(),
+        "state_dict": model.state_dict(),
+        "metadata": dict(metadata or {}),
+    }
+    if training_state is not None:
+        payload["training_state"] = training_state
+    tmp = path.with_name(path.name + ".tmp")
+    torch.save(payload, tmp)
+    tmp.replace(path)
+    return path
+
+
+def read_checkpoint(path: str | Path, device: str | torch.device = "cpu") -> dict[str, Any]:
+    """The raw checkpoint dict (validated), loaded with ``weights_only=True``."""
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(path, "file not found")
+    try:
+        payload = torch.load(path, map_location=device, weights_only=True)
+    except Exception as e:  # corrupt file, pickle with arbitrary objects, ...
+        raise CheckpointError(path, f"cannot be read safely ({type(e).__name__}: {str(e).splitlines()[0][:200]})") from e
+    if not isinstance(payload, dict) or payload.get("format") != FORMAT or "state_dict" not in payload:
+        raise CheckpointError(path, f"not an AffordanceNet checkpoint (expected format {FORMAT!r})")
+    return payload
+
+
+def load_checkpoint(
+    path: str | Path,
+    device: str | torch.device = "cpu",
+    config: AffordanceNetConfig | None = None,
+) -> tuple[AffordanceNet, dict[str, Any]]:
+    """Build the model from the stored config (or ``config`` if given) and load its weights strictly.
+
+    Returns ``(model in eval mode on device, metadata)``.
+    """
+    payload = read_checkpoint(path, device)
+    if config is None:
+        try:
+            config = AffordanceNetConfig.from_dict(payload["config"])
+        except Exception as e:
+            raise CheckpointError(path, f"stored config is invalid ({e})") from e
+    try:
+        model = AffordanceNet(config)
+    except Exception as e:
+        raise CheckpointError(path, f"config does not build a model ({e})") from e
+    try:
+        model.load_state_dict(payload["state_dict"], strict=True)
+    except RuntimeError as e:
+        first = [ln.strip() for ln in str(e).splitlines() if ln.strip()][1:3]
+        raise CheckpointError(
+            path, f"weights do not match config {config.name!r} ({' '.join(first)[:300]})"
+        ) from e
+    model.to(device).eval()
+    return model, dict(payload.get("metadata", {}))

@@ -1,0 +1,153 @@
+"""Configuration of AffordanceNet: one dataclass, two named configurations (``paper`` and ``lite``).
+
+Both configurations build the same structure (backbone at stride 16 -> RPN with 15 anchors -> RoIAlign 7x7 ->
+two-FC detection branch and conv-deconv affordance branch to 244x244); they differ only in widths, backbone and
+input size. Everything is plain data so a checkpoint can store it as a dict.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Any
+
+from scenes.iit_aff import NUM_AFFORDANCES, NUM_OBJECT_CLASSES
+
+
+@dataclass(frozen=True)
+class AffordanceNetConfig:
+    """All hyper-parameters of the network, its targets, its loss and its inference.
+
+    Sizes are pixels of the network input (after resizing the shorter image side to ``min_size``) unless said
+    otherwise; ``box_*``/``rpn_*`` follow the original py-faster-rcnn ``config.py`` of AffordanceNet.
+    """
+
+    name: str = "lite"
+    # --- classes (IIT-AFF): 10 objects + background, 9 affordances + background
+    num_object_classes: int = NUM_OBJECT_CLASSES
+    num_affordances: int = NUM_AFFORDANCES
+    # --- input: shorter side resized to min_size, longer side capped at max_size (original: 600 / 1000)
+    min_size: int = 480
+    max_size: int = 640
+    image_mean: tuple[float, float, float] = (0.485, 0.456, 0.406)
+    image_std: tuple[float, float, float] = (0.229, 0.224, 0.225)
+    # --- backbone: "vgg16" (conv1_1..conv5_3, no pool5) or "resnet18_c4" (conv1..layer3); both stride 16
+    backbone: str = "resnet18_c4"
+    backbone_width: int = 64  # resnet18_c4 only: channels of the stem (64 = standard ResNet-18; C4 = 4x this)
+    backbone_norm: str = "group"  # resnet18_c4 only: "group" (GroupNorm, batch-size independent) or "batch"
+    # --- RPN: 5 scales x 3 ratios = 15 anchors per location (original: base 16, scales 2..32, ratios .5/1/2)
+    anchor_sizes: tuple[int, ...] = (32, 64, 128, 256, 512)
+    anchor_ratios: tuple[float, ...] = (0.5, 1.0, 2.0)
+    rpn_fg_iou: float = 0.7
+    rpn_bg_iou: float = 0.3
+    rpn_batch_size: int = 256
+    rpn_positive_fraction: float = 0.5
+    rpn_pre_nms_train: int = 12000
+    rpn_post_nms_train: int = 2000
+    rpn_pre_nms_test: int = 6000
+    rpn_post_nms_test: int = 1000
+    rpn_nms: float = 0.7
+    # --- RoI sampling (original TRAIN.BATCH_SIZE 32, FG_FRACTION .25, FG_THRESH .5, BBOX stds .1 .1 .2 .2)
+    roi_size: int = 7
+    roi_sampling_ratio: int = 2
+    roi_batch_size: int = 32
+    roi_positive_fraction: float = 0.25
+    roi_fg_iou: float = 0.5
+    roi_bg_iou: float = 0.5
+    box_coder_weights: tuple[float, float, float, float] = (10.0, 10.0, 5.0, 5.0)
+    # --- detection branch: fc6, fc7 (original 4096), then 11-way classifier and 11x4 box regression
+    fc_dim: int = 512
+    # --- affordance branch (original prototxt): per stage `mask_convs_per_stage` convs + ReLU (the very first
+    #     one 1x1 when there are two, as in the prototxt), then a deconvolution; 7 -> 30 -> 122 -> 244
+    mask_conv_channels: int = 64  # original 512
+    mask_deconv_channels: int = 64  # original 256
+    mask_convs_per_stage: int = 1  # original 2
+    mask_size: int = 244
+    max_mask_rois_per_image: int = 0  # cap on positive RoIs fed to the mask branch in training (0 = all)
+    # --- robust resize
+    robust_alpha: float = 0.005
+    ignore_index: int = 255
+    mask_outside_gt_ignored: bool = True  # RoI pixels outside the matched gt box: ignore (original) or bg
+    # --- loss weights (original train.prototxt: rpn 1, rpn box 1, cls 3, bbox 2, mask 3)
+    w_rpn_cls: float = 1.0
+    w_rpn_box: float = 1.0
+    w_cls: float = 3.0
+    w_box: float = 2.0
+    w_aff: float = 3.0
+    # --- inference (original: class thresh .05, NMS .3, 100 per image; demo keeps score >= .9 else top-1)
+    score_thresh: float = 0.05
+    nms_thresh: float = 0.3
+    detections_per_img: int = 100
+    keep_score: float = 0.9
+    fallback_min_score: float = 0.001
+    paste_uncertain: str = "nearest"  # pasting: ambiguous pixels take the likeliest label, or "background"
+
+    @property
+    def feature_stride(self) -> int:
+        return 16
+
+    @property
+    def num_anchors(self) -> int:
+        return len(self.anchor_sizes) * len(self.anchor_ratios)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain dict (lists for tuples) suitable for ``torch.save(..., weights_only=True)``."""
+        return {k: (list(v) if isinstance(v, tuple) else v) for k, v in dataclasses.asdict(self).items()}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> "AffordanceNetConfig":
+        """Inverse of :meth:`to_dict`; unknown keys raise ``TypeError`` naming them."""
+        names = {f.name: f for f in dataclasses.fields(cls)}
+        unknown = sorted(set(d) - set(names))
+        if unknown:
+            raise TypeError(f"unknown AffordanceNetConfig fields: {unknown}")
+        kw = {}
+        for k, v in d.items():
+            kw[k] = tuple(v) if isinstance(v, list) else v
+        return cls(**kw)
+
+    def replace(self, **changes: Any) -> "AffordanceNetConfig":
+        return dataclasses.replace(self, **changes)
+
+
+def paper_config(**changes: Any) -> AffordanceNetConfig:
+    """The published network: VGG16 to conv5_3 (512 ch, also the RPN width), 512-wide affordance convs, 256-wide deconvs, fc 4096."""
+    cfg = AffordanceNetConfig(
+        name="paper",
+        min_size=600,
+        max_size=1000,
+        backbone="vgg16",
+        fc_dim=4096,
+        mask_conv_channels=512,
+        mask_deconv_channels=256,
+        mask_convs_per_stage=2,
+    )
+    return cfg.replace(**changes)
+
+
+def lite_config(**changes: Any) -> AffordanceNetConfig:
+    """CPU default: ResNet-18 to C4 (stride 16, 256 ch, also the RPN width), 64-wide affordance branch, fc 512."""
+    cfg = AffordanceNetConfig(
+        name="lite",
+        min_size=480,
+        max_size=640,
+        backbone="resnet18_c4",
+        backbone_width=64,
+        fc_dim=512,
+        mask_conv_channels=64,
+        mask_deconv_channels=64,
+        mask_convs_per_stage=1,
+        max_mask_rois_per_image=8,
+    )
+    return cfg.replace(**changes)
+
+
+CONFIGS = {"paper": paper_config, "lite": lite_config}
+
+
+def get_config(name: str, **changes: Any) -> AffordanceNetConfig:
+    """Named configuration (``"paper"`` or ``"lite"``) with optional field overrides."""
+    try:
+        return CONFIGS[name](**changes)
+    except KeyError:
+        raise ValueError(f"unknown AffordanceNet configuration {name!r}; choose one of {sorted(CONFIGS)}") from None

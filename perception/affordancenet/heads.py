@@ -1,0 +1,83 @@
+"""Affordance branch of AffordanceNet: RoIAlign 7x7 features -> 244x244 per-pixel affordance logits.
+
+Layout from the original ``train.prototxt`` (``pool5_2_conv*`` / ``mask_deconv*``)::
+
+    7x7  -> [conv + ReLU] x k -> deconv(k=8, s=4, p=1) -> 30x30
+    30   -> [conv + ReLU] x k -> deconv(k=8, s=4, p=1) -> 122x122
+    122  -> [conv + ReLU] x k -> deconv(k=4, s=2, p=1) -> 244x244 -> conv 1x1 -> num_affordances logits
+
+Convolutions are 3x3 (padding 1) except the very first one when k = 2, which is 1x1 as in the prototxt.
+Deconvolutions have no ReLU after them and start as bilinear upsamplers (Caffe's ``bilinear`` filler).
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+# (kernel, stride, padding) of the three deconvolutions; out = (in - 1) * stride - 2 * padding + kernel
+DECONV_SPECS: tuple[tuple[int, int, int], ...] = ((8, 4, 1), (8, 4, 1), (4, 2, 1))
+
+
+def deconv_output_size(size: int) -> list[int]:
+    """Spatial sizes after each deconvolution, e.g. 7 -> [30, 122, 244]."""
+    sizes = []
+    for k, s, p in DECONV_SPECS:
+        size = (size - 1) * s - 2 * p + k
+        sizes.append(size)
+    return sizes
+
+
+def _bilinear_kernel(k: int) -> torch.Tensor:
+    factor = (k + 1) // 2
+    center = factor - 1 if k % 2 == 1 else factor - 0.5
+    og = torch.arange(k, dtype=torch.float32)
+    filt = 1 - (og - center).abs() / factor
+    return filt[:, None] * filt[None, :]
+
+
+class AffordanceHead(nn.Module):
+    """Conv-deconv affordance branch.
+
+    Input (R, C_in, 7, 7) RoI features; output (R, num_affordances, 244, 244) logits (before softmax).
+    """
+
+    def __init__(
+        self,
+        in_channels: int,
+        conv_channels: int,
+        deconv_channels: int,
+        convs_per_stage: int,
+        num_affordances: int,
+    ) -> None:
+        super().__init__()
+        if convs_per_stage < 1:
+            raise ValueError("convs_per_stage must be >= 1")
+        layers: list[nn.Module] = []
+        c = in_channels
+        for stage, (k, s, p) in enumerate(DECONV_SPECS):
+            for j in range(convs_per_stage):
+                ksize = 1 if (stage == 0 and j == 0 and convs_per_stage > 1) else 3
+                layers += [nn.Conv2d(c, conv_channels, ksize, padding=ksize // 2), nn.ReLU(inplace=True)]
+                c = conv_channels
+            layers.append(nn.ConvTranspose2d(c, deconv_channels, k, stride=s, padding=p))
+            c = deconv_channels
+        self.body = nn.Sequential(*layers)
+        self.score = nn.Conv2d(c, num_affordances, 1)
+        self._init_weights()
+
+    def _init_weights(self) -> None:
+        for m in self.body.modules():
+            if isinstance(m, nn.Conv2d):
+                nn.init.kaiming_normal_(m.weight, mode="fan_out", nonlinearity="relu")
+                nn.init.zeros_(m.bias)
+            elif isinstance(m, nn.ConvTranspose2d):
+                c_in, c_out, k, _ = m.weight.shape
+                with torch.no_grad():
+                    m.weight.copy_(_bilinear_kernel(k).expand(c_in, c_out, k, k) / c_in)
+                nn.init.zeros_(m.bias)
+        nn.init.normal_(self.score.weight, std=0.01)
+        nn.init.zeros_(self.score.bias)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.score(self.body(x))

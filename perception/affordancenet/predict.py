@@ -1,0 +1,84 @@
+"""Predict API: RGB image in, objects with full-resolution affordance masks and a merged map out.
+
+    predictor = AffordancePredictor.from_checkpoint("runs/lite/model.pt")
+    pred = predictor(rgb)              # rgb: (H, W, 3) uint8
+    pred.detections[0].affordance_mask # (H, W) uint8 affordance ids, 0 outside the object
+    pred.affordance_map                # (H, W) uint8, overlapping objects merged by affordance priority
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from scenes.iit_aff import OBJECT_CLASSES
+
+from .checkpoint import load_checkpoint
+from .config import AffordanceNetConfig
+from .inference import merge_by_priority, paste_affordance_masks
+from .model import AffordanceNet
+
+
+@dataclass
+class Detection:
+    """One detected object; pixel coordinates of the input image."""
+
+    object_class: int  # IIT-AFF object id 1..10
+    class_name: str
+    score: float
+    box_xyxy: np.ndarray  # float32 (4,) x1, y1, x2, y2 pixels
+    affordance_mask: np.ndarray  # uint8 (H, W) affordance ids, 0 outside the object
+
+
+@dataclass
+class Prediction:
+    """All detections of one image (score-descending) and the image-level affordance map (H, W) uint8."""
+
+    detections: list[Detection]
+    affordance_map: np.ndarray
+
+
+class AffordancePredictor:
+    """Wraps an :class:`AffordanceNet` in eval mode; ``__call__(rgb_uint8_HxWx3) -> Prediction``."""
+
+    def __init__(self, model: AffordanceNet, device: str | torch.device = "cpu") -> None:
+        self.device = torch.device(device)
+        self.model = model.to(self.device).eval()
+        self.cfg: AffordanceNetConfig = model.cfg
+
+    @classmethod
+    def from_checkpoint(cls, path: str | Path, device: str | torch.device = "cpu") -> "AffordancePredictor":
+        """Load a checkpoint written by ``perception.train``; raises ``CheckpointError`` if unusable."""
+        model, _ = load_checkpoint(path, device=device)
+        return cls(model, device)
+
+    @torch.inference_mode()
+    def __call__(self, rgb: np.ndarray) -> Prediction:
+        rgb = np.asarray(rgb)
+        if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
+            raise ValueError(f"AffordancePredictor expects an (H, W, 3) uint8 RGB image, got {rgb.shape} {rgb.dtype}")
+        H, W = rgb.shape[:2]
+        image = torch.from_numpy(np.ascontiguousarray(rgb)).to(self.device).permute(2, 0, 1).float() / 255.0
+        out = self.model([image])[0]
+        boxes = out["boxes"].cpu().numpy().astype(np.float32)
+        masks = paste_affordance_masks(
+            out["affordance_labels"].cpu().numpy(),
+            boxes,
+            (H, W),
+            alpha=self.cfg.robust_alpha,
+            uncertain=self.cfg.paste_uncertain,
+        )
+        dets = [
+            Detection(
+                object_class=int(c),
+                class_name=OBJECT_CLASSES[int(c)],
+                score=float(s),
+                box_xyxy=b,
+                affordance_mask=m,
+            )
+            for c, s, b, m in zip(out["labels"].tolist(), out["scores"].tolist(), boxes, masks)
+        ]
+        return Prediction(detections=dets, affordance_map=merge_by_priority(masks, (H, W)))

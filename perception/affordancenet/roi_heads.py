@@ -1,0 +1,180 @@
+"""Detection and affordance branches on RoIAlign 7x7 features (torchvision ``RoIHeads`` + what the paper adds).
+
+Reused from torchvision: proposal matching (IoU >= 0.5 positive), balanced RoI sampling, box coding, the
+Fast R-CNN loss, ``MultiScaleRoIAlign``, ``batched_nms``. Added: the affordance branch and its per-pixel
+softmax loss on positive RoIs, robust-resized mask targets, and the paper's detection selection
+(score >= 0.9, else the single best detection).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+from torchvision.models.detection.faster_rcnn import FastRCNNPredictor, TwoMLPHead
+from torchvision.models.detection.roi_heads import RoIHeads, fastrcnn_loss
+from torchvision.ops import MultiScaleRoIAlign, boxes as box_ops
+
+from .config import AffordanceNetConfig
+from .heads import AffordanceHead
+from .mask_targets import build_mask_targets
+
+
+class AffordanceRoIHeads(RoIHeads):
+    """Two-FC detection branch (11 classes, per-class boxes) and conv-deconv affordance branch.
+
+    ``forward(features, proposals, image_shapes, targets, original_image_sizes)``:
+      * features: {"0": (B, C, H/16, W/16)}; proposals: B x (P_i, 4) in network-input pixels;
+      * image_shapes: B network-input (h, w); original_image_sizes: B (H, W) of the images before resizing;
+      * targets (training): dicts with ``boxes`` (G, 4) network-input px, ``labels`` (G,), and
+        ``affordance_map`` (H, W) uint8 / optional ``instance_masks`` (H, W) uint8 at original resolution.
+    Returns (detections, losses). In eval each detection dict has ``boxes`` (N, 4) network-input px,
+    ``labels`` (N,), ``scores`` (N,), ``affordance_logits`` (N, A, 244, 244).
+    """
+
+    def __init__(self, cfg: AffordanceNetConfig, in_channels: int) -> None:
+        pool = MultiScaleRoIAlign(featmap_names=["0"], output_size=cfg.roi_size, sampling_ratio=cfg.roi_sampling_ratio)
+        box_head = TwoMLPHead(in_channels * cfg.roi_size**2, cfg.fc_dim)
+        box_predictor = FastRCNNPredictor(cfg.fc_dim, cfg.num_object_classes)
+        super().__init__(
+            box_roi_pool=pool,
+            box_head=box_head,
+            box_predictor=box_predictor,
+            fg_iou_thresh=cfg.roi_fg_iou,
+            bg_iou_thresh=cfg.roi_bg_iou,
+            batch_size_per_image=cfg.roi_batch_size,
+            positive_fraction=cfg.roi_positive_fraction,
+            bbox_reg_weights=cfg.box_coder_weights,
+            score_thresh=cfg.score_thresh,
+            nms_thresh=cfg.nms_thresh,
+            detections_per_img=cfg.detections_per_img,
+        )
+        self.cfg = cfg
+        # the original uses a second, identical RoIAlign ("roi_pool5_2") on the positive RoIs only
+        self.mask_roi_pool = MultiScaleRoIAlign(
+            featmap_names=["0"], output_size=cfg.roi_size, sampling_ratio=cfg.roi_sampling_ratio
+        )
+        self.affordance_head = AffordanceHead(
+            in_channels,
+            cfg.mask_conv_channels,
+            cfg.mask_deconv_channels,
+            cfg.mask_convs_per_stage,
+            cfg.num_affordances,
+        )
+
+    # ------------------------------------------------------------------ training
+    def affordance_loss(
+        self,
+        features: dict[str, Tensor],
+        proposals: list[Tensor],
+        matched_idxs: list[Tensor],
+        labels: list[Tensor],
+        image_shapes: list[tuple[int, int]],
+        original_image_sizes: list[tuple[int, int]],
+        targets: list[dict[str, Tensor]],
+    ) -> Tensor:
+        """Per-pixel softmax cross-entropy over positive RoIs; pixels marked ignore (255) do not count."""
+        cfg = self.cfg
+        pos_props, mask_targets = [], []
+        for props, idx, lab, shape, orig, tgt in zip(
+            proposals, matched_idxs, labels, image_shapes, original_image_sizes, targets
+        ):
+            pos = torch.where(lab > 0)[0]
+            if cfg.max_mask_rois_per_image > 0 and pos.numel() > cfg.max_mask_rois_per_image:
+                pos = pos[torch.randperm(pos.numel(), device=pos.device)[: cfg.max_mask_rois_per_image]]
+            pos_props.append(props[pos])
+            if pos.numel() == 0:
+                mask_targets.append(np.empty((0, cfg.mask_size, cfg.mask_size), np.uint8))
+                continue
+            # RoIs and gt boxes back to the original image frame, where the label maps live
+            scale = torch.tensor(
+                [orig[1] / shape[1], orig[0] / shape[0]] * 2, dtype=props.dtype, device=props.device
+            )
+            inst = tgt.get("instance_masks")
+            mask_targets.append(
+                build_mask_targets(
+                    (props[pos].detach() * scale).cpu().numpy(),
+                    (tgt["boxes"] * scale).cpu().numpy(),
+                    idx[pos].cpu().numpy(),
+                    tgt["affordance_map"].cpu().numpy(),
+                    None if inst is None else inst.cpu().numpy(),
+                    size=cfg.mask_size,
+                    alpha=cfg.robust_alpha,
+                    ignore_index=cfg.ignore_index,
+                    outside_gt_ignored=cfg.mask_outside_gt_ignored,
+                )
+            )
+        roi_feats = self.mask_roi_pool(features, pos_props, image_shapes)
+        logits = self.affordance_head(roi_feats)
+        target = torch.from_numpy(np.concatenate(mask_targets)).to(logits.device).long()
+        if target.numel() == 0 or bool((target == cfg.ignore_index).all()):
+            return logits.sum() * 0.0  # no positive RoI / nothing to learn: zero loss, graph kept
+        return F.cross_entropy(logits, target, ignore_index=cfg.ignore_index)
+
+    # ------------------------------------------------------------------ inference
+    def select_detections(
+        self,
+        class_logits: Tensor,
+        box_regression: Tensor,
+        proposals: list[Tensor],
+        image_shapes: list[tuple[int, int]],
+    ) -> tuple[list[Tensor], list[Tensor], list[Tensor]]:
+        """Per-class decode and NMS (torchvision), then keep score >= keep_score or else the top-1.
+
+        The fallback takes the best (class, box) over all proposals, so an image with proposals always yields
+        one detection unless even that scores below ``fallback_min_score`` (original demo: 0.001).
+        """
+        cfg = self.cfg
+        boxes, scores, labels = self.postprocess_detections(class_logits, box_regression, proposals, image_shapes)
+        raw_boxes = self.box_coder.decode(box_regression, proposals)
+        raw_scores = F.softmax(class_logits, -1).split([len(p) for p in proposals])
+        raw_boxes = raw_boxes.split([len(p) for p in proposals])
+        out_b, out_s, out_l = [], [], []
+        for b, s, l, rb, rs, shape in zip(boxes, scores, labels, raw_boxes, raw_scores, image_shapes):
+            keep = s >= cfg.keep_score
+            if bool(keep.any()):
+                b, s, l = b[keep], s[keep], l[keep]
+            elif s.numel() > 0:
+                b, s, l = b[:1], s[:1], l[:1]  # postprocess_detections sorts by score
+            elif rs.numel() > 0:
+                fg = rs[:, 1:]
+                flat = int(fg.argmax())
+                i, c = divmod(flat, fg.shape[1])
+                b = box_ops.clip_boxes_to_image(rb[i, c + 1][None], shape)
+                s, l = fg[i, c][None], torch.tensor([c + 1], device=fg.device)
+            keep = s >= cfg.fallback_min_score
+            out_b.append(b[keep]), out_s.append(s[keep]), out_l.append(l[keep])
+        return out_b, out_s, out_l
+
+    # ------------------------------------------------------------------ forward
+    def forward(  # type: ignore[override]
+        self,
+        features: dict[str, Tensor],
+        proposals: list[Tensor],
+        image_shapes: list[tuple[int, int]],
+        targets: list[dict[str, Tensor]] | None = None,
+        original_image_sizes: list[tuple[int, int]] | None = None,
+    ) -> tuple[list[dict[str, Tensor]], dict[str, Tensor]]:
+        if self.training:
+            if targets is None or original_image_sizes is None:
+                raise ValueError("training needs targets and original_image_sizes")
+            proposals, matched_idxs, labels, regression_targets = self.select_training_samples(proposals, targets)
+        box_feats = self.box_head(self.box_roi_pool(features, proposals, image_shapes))
+        class_logits, box_regression = self.box_predictor(box_feats)
+
+        if self.training:
+            loss_cls, loss_box = fastrcnn_loss(class_logits, box_regression, labels, regression_targets)
+            loss_aff = self.affordance_loss(
+                features, proposals, matched_idxs, labels, image_shapes, original_image_sizes, targets
+            )
+            return [], {"loss_cls": loss_cls, "loss_box": loss_box, "loss_aff": loss_aff}
+
+        boxes, scores, labels = self.select_detections(class_logits, box_regression, proposals, image_shapes)
+        logits = self.affordance_head(self.mask_roi_pool(features, boxes, image_shapes))
+        per_image = logits.split([len(b) for b in boxes])
+        result = [
+            {"boxes": b, "labels": l, "scores": s, "affordance_logits": m}
+            for b, l, s, m in zip(boxes, labels, scores, per_image)
+        ]
+        return result, {}

@@ -1,0 +1,267 @@
+"""Train AffordanceNet from scratch on an IIT-AFF-layout dataset.
+
+    python -m perception.train --data data/synth --config lite --iters 20000 --out runs/lite
+    python -m perception.train --data data/synth --config lite --iters 40000 --out runs/lite --resume
+
+Writes into --out: ``checkpoint.pt`` (latest, with optimizer state; --resume continues from it), ``model.pt``
+(final weights for ``AffordancePredictor.from_checkpoint``), ``losses.jsonl`` (one JSON object per logged
+iteration) and ``losses.png``. SGD momentum 0.9, weight decay 5e-4 (original solver), linear warm-up then
+step decay (x0.1 at each --lr-steps fraction of --iters), horizontal flip and colour jitter.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from perception.affordancenet.checkpoint import CheckpointError, read_checkpoint, save_checkpoint
+from perception.affordancenet.config import AffordanceNetConfig, get_config
+from perception.affordancenet.model import LOSS_KEYS, AffordanceNet
+
+
+# ---------------------------------------------------------------------------------------------- augmentation
+def hflip(sample: Any) -> Any:
+    """Mirror a ``perception.dataset.Sample`` left-right: image, label maps and boxes (x -> W - x)."""
+    W = sample.image.shape[1]
+    boxes = np.asarray(sample.boxes, dtype=np.float32).copy()
+    if len(boxes):
+        boxes[:, [0, 2]] = W - boxes[:, [2, 0]]
+    inst = None if sample.instance_masks is None else np.ascontiguousarray(sample.instance_masks[:, ::-1])
+    return type(sample)(
+        sample_id=sample.sample_id,
+        image=np.ascontiguousarray(sample.image[:, ::-1]),
+        boxes=boxes,
+        labels=np.asarray(sample.labels, dtype=np.int64),
+        affordance_map=np.ascontiguousarray(sample.affordance_map[:, ::-1]),
+        instance_masks=inst,
+    )
+
+
+def color_jitter(image: torch.Tensor, rng: np.random.Generator, strength: float = 0.2) -> torch.Tensor:
+    """Random brightness, contrast and saturation (factors in [1 - strength, 1 + strength]) on (3, H, W) [0, 1]."""
+    b, c, s = rng.uniform(1 - strength, 1 + strength, size=3)
+    image = image * b
+    mean = image.mean()
+    image = (image - mean) * c + mean
+    gray = (0.299 * image[0] + 0.587 * image[1] + 0.114 * image[2])[None]
+    image = (image - gray) * s + gray
+    return image.clamp(0.0, 1.0)
+
+
+def to_model_inputs(
+    sample: Any, rng: np.random.Generator | None = None, augment: bool = False
+) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+    """Sample -> ((3, H, W) float image in [0, 1], target dict for :class:`AffordanceNet`)."""
+    if augment and rng is not None and rng.random() < 0.5:
+        sample = hflip(sample)
+    image = torch.from_numpy(np.ascontiguousarray(sample.image)).permute(2, 0, 1).float() / 255.0
+    if augment and rng is not None:
+        image = color_jitter(image, rng)
+    target = {
+        "boxes": torch.as_tensor(np.asarray(sample.boxes, dtype=np.float32).reshape(-1, 4)),
+        "labels": torch.as_tensor(np.asarray(sample.labels, dtype=np.int64).reshape(-1)),
+        "affordance_map": torch.from_numpy(np.ascontiguousarray(sample.affordance_map, dtype=np.uint8)),
+    }
+    if sample.instance_masks is not None:
+        target["instance_masks"] = torch.from_numpy(np.ascontiguousarray(sample.instance_masks, dtype=np.uint8))
+    return image, target
+
+
+# ---------------------------------------------------------------------------------------------- schedule
+def lr_factor(it: int, iters: int, warmup: int, steps: Sequence[float], gamma: float = 0.1) -> float:
+    """Linear warm-up over ``warmup`` iterations, then x``gamma`` at each fraction in ``steps`` of ``iters``."""
+    warm = min(1.0, (it + 1) / warmup) if warmup > 0 else 1.0
+    return warm * gamma ** sum(it >= int(f * iters) for f in steps)
+
+
+def plot_losses(log_path: Path, out_png: Path) -> None:
+    """Plot every loss term of ``losses.jsonl`` (log scale) into ``out_png`` with the Agg backend."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = [json.loads(line) for line in log_path.read_text().splitlines() if line.strip()]
+    if not rows:
+        return
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    its = [r["iter"] for r in rows]
+    for k in ("loss",) + LOSS_KEYS:
+        ax.plot(its, [max(r[k], 1e-6) for r in rows], label=k, lw=1.5 if k == "loss" else 1.0)
+    ax.set_yscale("log")
+    ax.set_xlabel("iteration")
+    ax.set_ylabel("loss")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(out_png, dpi=100)
+    plt.close(fig)
+
+
+# ---------------------------------------------------------------------------------------------- loop
+def train(
+    model: AffordanceNet,
+    dataset: Sequence[Any],
+    iters: int,
+    out_dir: Path | None = None,
+    *,
+    lr: float = 0.01,
+    momentum: float = 0.9,
+    weight_decay: float = 5e-4,
+    warmup: int = 200,
+    lr_steps: Sequence[float] = (0.75,),
+    batch_size: int = 2,
+    augment: bool = True,
+    clip_grad: float = 10.0,
+    seed: int = 0,
+    log_every: int = 10,
+    ckpt_every: int = 500,
+    resume: bool = False,
+    progress: bool = True,
+) -> list[dict[str, float]]:
+    """Run SGD for ``iters`` iterations over ``dataset`` (any sequence of ``Sample``); returns per-iteration losses.
+
+    With ``out_dir`` it writes the log, plot and checkpoints described in the module docstring; ``resume``
+    continues from ``out_dir/checkpoint.pt`` (same config required) up to ``iters`` in total.
+    """
+    if len(dataset) == 0:
+        raise ValueError("training dataset is empty; generate data first (python -m perception.generate)")
+    torch.manual_seed(seed)
+    params = [p for p in model.parameters() if p.requires_grad]
+    opt = torch.optim.SGD(params, lr=lr, momentum=momentum, weight_decay=weight_decay)
+    sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda it: lr_factor(it, iters, warmup, lr_steps))
+    start = 0
+    log_path = ckpt_path = None
+    if out_dir is not None:
+        out_dir = Path(out_dir)
+        out_dir.mkdir(parents=True, exist_ok=True)
+        log_path, ckpt_path = out_dir / "losses.jsonl", out_dir / "checkpoint.pt"
+        if resume:
+            payload = read_checkpoint(ckpt_path)
+            if payload["config"] != model.cfg.to_dict():
+                raise CheckpointError(ckpt_path, "was trained with another config", "resume with the same --config")
+            model.load_state_dict(payload["state_dict"])
+            state = payload.get("training_state") or {}
+            if "optimizer" in state:
+                opt.load_state_dict(state["optimizer"])
+                sched.load_state_dict(state["scheduler"])
+            start = int(state.get("iteration", 0))
+        elif log_path.exists():
+            log_path.unlink()
+
+    def save(it: int, path: Path) -> None:
+        save_checkpoint(
+            path,
+            model,
+            metadata={"iteration": it, "dataset_size": len(dataset), "seed": seed, "lr": lr},
+            training_state={"optimizer": opt.state_dict(), "scheduler": sched.state_dict(), "iteration": it},
+        )
+
+    rng = np.random.default_rng([seed, start])
+    order: list[int] = []
+    history: list[dict[str, float]] = []
+    model.train()
+    bar = range(start, iters)
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(bar, initial=start, total=iters, desc="train", dynamic_ncols=True)
+    t0 = time.time()
+    for it in bar:
+        images, targets = [], []
+        for _ in range(batch_size):
+            if not order:
+                order = rng.permutation(len(dataset)).tolist()
+            img, tgt = to_model_inputs(dataset[order.pop()], rng, augment)
+            images.append(img)
+            targets.append(tgt)
+        losses = model(images, targets)
+        loss = losses["loss"]
+        if not math.isfinite(float(loss.detach())):
+            raise FloatingPointError(f"loss became {float(loss.detach())} at iteration {it}; lower --lr")
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        if clip_grad > 0:
+            torch.nn.utils.clip_grad_norm_(params, clip_grad)
+        opt.step()
+        sched.step()
+        rec = {k: float(v.detach()) for k, v in losses.items()}
+        rec.update(iter=it + 1, lr=opt.param_groups[0]["lr"], seconds=round(time.time() - t0, 2))
+        history.append(rec)
+        if progress:
+            bar.set_postfix(loss=f"{rec['loss']:.3f}", aff=f"{rec['loss_aff']:.3f}")
+        if log_path is not None and ((it + 1) % log_every == 0 or it + 1 == iters):
+            with log_path.open("a") as f:
+                f.write(json.dumps(rec) + "\n")
+        if ckpt_path is not None and ((it + 1) % ckpt_every == 0 or it + 1 == iters):
+            save(it + 1, ckpt_path)
+            plot_losses(log_path, out_dir / "losses.png")
+    if out_dir is not None:
+        save(max(iters, start), out_dir / "model.pt")
+        if log_path.exists():
+            plot_losses(log_path, out_dir / "losses.png")
+    model.eval()
+    return history
+
+
+def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(prog="python -m perception.train", description=__doc__.split("\n")[0])
+    p.add_argument("--data", type=Path, required=True, help="dataset root (IIT-AFF layout)")
+    p.add_argument("--split", default="train")
+    p.add_argument("--config", default="lite", choices=["lite", "paper"])
+    p.add_argument("--min-size", type=int, default=None, help="shorter input side in pixels (config default)")
+    p.add_argument("--max-size", type=int, default=None, help="longer side cap in pixels (config default)")
+    p.add_argument("--iters", type=int, default=20000)
+    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--lr", type=float, default=0.01)
+    p.add_argument("--warmup", type=int, default=200)
+    p.add_argument("--lr-steps", type=float, nargs="*", default=[0.75], help="fractions of --iters")
+    p.add_argument("--batch-size", type=int, default=2)
+    p.add_argument("--no-augment", action="store_true")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--log-every", type=int, default=10)
+    p.add_argument("--ckpt-every", type=int, default=500)
+    p.add_argument("--threads", type=int, default=0, help="torch threads (0 = torch default)")
+    p.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.pt")
+    return p.parse_args(argv)
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    args = parse_args(argv)
+    from perception.dataset import AffordanceDataset
+
+    if args.threads > 0:
+        torch.set_num_threads(args.threads)
+    changes = {k: v for k, v in (("min_size", args.min_size), ("max_size", args.max_size)) if v is not None}
+    cfg: AffordanceNetConfig = get_config(args.config, **changes)
+    dataset = AffordanceDataset(args.data, args.split)
+    model = AffordanceNet(cfg)
+    hist = train(
+        model,
+        dataset,
+        args.iters,
+        args.out,
+        lr=args.lr,
+        warmup=args.warmup,
+        lr_steps=args.lr_steps,
+        batch_size=args.batch_size,
+        augment=not args.no_augment,
+        seed=args.seed,
+        log_every=args.log_every,
+        ckpt_every=args.ckpt_every,
+        resume=args.resume,
+    )
+    if hist:
+        print(f"done: {len(hist)} iterations, last loss {hist[-1]['loss']:.4f}; weights in {args.out / 'model.pt'}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,173 @@
+# The pick-and-pour task in the Franka Kitchen: every physical constant and randomisation range lives here.
+# Units: metres, kilograms, seconds, radians. Colours are RGB in [0, 1]. Ranges are [low, high] (uniform).
+
+kitchen:
+  # Located inside the installed gymnasium-robotics wheel (never copied into this repository).
+  package: gymnasium_robotics
+  model: envs/assets/kitchen_franka/kitchen_assets/kitchen_env_model.xml
+  remove_bodies: [kettle]          # the stock kettle would sit in the workspace
+  # The stock <quality shadowsize="4096" offsamples="8"/> costs ~0.6 s per RGB frame on llvmpipe.
+  shadowsize: 1024
+  offsamples: 0
+  offscreen_size: [1280, 960]
+
+robot:
+  base_position: [0.0, 0.0, 1.8]   # panda0_link0 in the world frame (from the kitchen MJCF)
+  # Arm joints 1-7 then the two finger joints (finger 0.04 = open, 0.0 = closed).
+  home_qpos: [1.0, -1.0, 0.0, -2.6, 0.0, 1.9, 0.785, 0.04, 0.04]   # arm swung out of the camera's view
+  # Real Franka controllers compensate gravity; MuJoCo's body gravcomp does it for the arm links.
+  gravity_compensation: true
+  tool_site: end_effector
+  finger_open_width: 0.08
+
+workspace:
+  # The flat stove top in front of the robot (oven collision box top at z = 1.618).
+  surface_height: 1.618
+  x_range: [-0.36, 0.36]
+  y_range: [0.36, 0.68]
+  # Placements must also lie inside this annulus around the robot base (xy distance), to stay reachable.
+  reach_radius: [0.38, 0.70]
+  min_clearance: 0.03              # gap between object footprints (m)
+  max_placement_tries: 400
+
+camera:
+  name: scene_camera
+  width: 640
+  height: 480
+  fovy_deg: 45.0
+  position: [0.45, 0.0, 2.4]       # a head camera above and to the right of the robot base
+  look_at: [-0.02, 0.52, 1.62]
+  position_jitter: 0.03            # uniform per axis (m)
+  look_at_jitter: 0.03
+  wrist_camera: true               # also mount a camera on the hand
+
+lighting:
+  directional_diffuse: [0.22, 0.42]   # each of the kitchen's directional lights
+  headlight_ambient: [0.05, 0.2]
+
+liquid:
+  particle_count: 40
+  particle_radius: 0.005
+  particle_mass: 0.0005           # water-filled sphere of 5 mm radius
+  particle_friction: [0.05, 0.005, 0.0001]
+  particle_rgba: [0.25, 0.55, 0.95, 1.0]
+  spawn_gap: 0.0006                # clearance between spawned spheres and walls
+  # Stiff contacts (time constant 2 x timestep) on the particles and on every task object: with MuJoCo's default
+  # 0.02 s a 5 mm sphere falling at 1.5 m/s sinks through a 5 mm floor before the contact pushes it back.
+  solref: [0.004, 1.0]
+  settle_time: 0.3                 # s of physics run by reset() so that the scene starts at rest
+
+# Liquid is "inside" a container when it lies within its inner radius (scaled by this factor) and between its
+# floor and its rim.
+metrics:
+  inside_radius_margin: 1.0
+  bottle_upright_max_tilt: 0.35    # rad; above this the bottle is not upright
+  unstable_velocity: 50.0          # m/s or rad/s on any dof means the simulation blew up
+
+objects:
+  bottle:
+    class: bottle
+    sides: 16
+    radius: [0.029, 0.033]        # outer radius of the body (the gripper opens to 8 cm)
+    body_height: [0.12, 0.14]
+    shoulder_height: 0.03
+    neck_height: 0.035
+    opening_radius: 0.014         # inner radius of the neck
+    wall_thickness: 0.004
+    mass: 0.15
+    friction: [1.2, 0.01, 0.0001]
+    color_hue: [0.25, 0.45]       # greens and teal glass
+    color_saturation: [0.4, 0.8]
+    color_value: [0.45, 0.8]
+    affordances: {body: w-grasp, shoulder: w-grasp, neck: contain, bottom: w-grasp}
+
+  bowl:
+    class: bowl
+    sides: 20
+    radius: [0.075, 0.09]         # inner radius at the rim
+    floor_radius_ratio: 0.7
+    height: [0.05, 0.065]
+    wall_thickness: 0.005
+    mass: 0.3
+    friction: [0.8, 0.01, 0.0001]
+    color_hue: [0.0, 1.0]
+    color_saturation: [0.2, 0.7]
+    color_value: [0.55, 0.95]
+    affordances: {inner: contain, outer: w-grasp, floor: contain}
+
+  cup:
+    class: cup
+    sides: 16
+    radius: [0.042, 0.05]
+    floor_radius_ratio: 0.9
+    height: [0.085, 0.1]
+    wall_thickness: 0.004
+    mass: 0.25
+    friction: [0.8, 0.01, 0.0001]
+    color_hue: [0.0, 1.0]
+    color_saturation: [0.3, 0.8]
+    color_value: [0.5, 0.95]
+    affordances: {inner: contain, outer: w-grasp, floor: contain}
+
+  pan:
+    class: pan
+    sides: 24
+    radius: [0.1, 0.115]
+    floor_radius_ratio: 0.92
+    height: [0.04, 0.05]
+    wall_thickness: 0.005
+    handle_length: [0.13, 0.16]
+    handle_width: 0.025
+    handle_thickness: 0.012
+    mass: 0.8
+    friction: [0.8, 0.01, 0.0001]
+    color_hue: [0.0, 0.12]
+    color_saturation: [0.0, 0.25]
+    color_value: [0.15, 0.4]
+    handle_color_value: [0.05, 0.2]
+    affordances: {inner: contain, outer: contain, floor: contain, handle: grasp}
+
+  knife:
+    class: knife
+    blade_length: [0.11, 0.14]
+    blade_width: 0.022
+    handle_length: [0.09, 0.11]
+    handle_width: 0.02
+    thickness: 0.012
+    mass: 0.08
+    friction: [0.8, 0.01, 0.0001]
+    color_value: [0.05, 0.5]
+    affordances: {blade: cut, handle: grasp}
+
+  spatula:
+    class: spatula
+    head_length: [0.07, 0.09]
+    head_width: [0.055, 0.07]
+    handle_length: [0.15, 0.18]
+    handle_width: 0.02
+    thickness: 0.01
+    mass: 0.06
+    friction: [0.8, 0.01, 0.0001]
+    color_value: [0.1, 0.9]
+    affordances: {head: support, handle: grasp}
+
+  hammer:
+    class: hammer
+    head_length: [0.08, 0.1]
+    head_width: 0.028
+    handle_length: [0.2, 0.24]
+    handle_width: 0.022
+    thickness: 0.022
+    mass: 0.35
+    friction: [0.8, 0.01, 0.0001]
+    color_value: [0.15, 0.6]
+    affordances: {head: pound, handle: grasp}
+
+task:
+  source: bottle
+  targets: [bowl, cup, pan]        # each episode names one of these
+  distractors: [knife, spatula, hammer]
+  distractor_count: [0, 2]         # inclusive
+  object_yaw: [-3.14159, 3.14159]
+  # The bottle and the target stand side by side; these bound their centre distance.
+  bottle_target_distance: [0.2, 0.4]

@@ -1,0 +1,176 @@
+"""Typed view of the task configuration in `scenes/kitchen_pour.yaml`.
+
+The YAML is the single place where physical constants and randomisation ranges live; this module only reads and
+validates it, so that a typo in a name fails once, at load time, with a message that says what to fix.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from scenes import DEFAULT_TASK_CONFIG
+
+
+class SceneConfigError(ValueError):
+    """The task configuration (or a name asked of it) is invalid; the message names the key and the fix."""
+
+
+Range = tuple[float, float]
+
+
+def _range(value: Any, key: str) -> Range:
+    if isinstance(value, (int, float)):
+        return float(value), float(value)
+    if isinstance(value, (list, tuple)) and len(value) == 2 and float(value[0]) <= float(value[1]):
+        return float(value[0]), float(value[1])
+    raise SceneConfigError(f"'{key}' must be a number or a [low, high] range with low <= high, got {value!r}")
+
+
+@dataclass(frozen=True)
+class KitchenConfig:
+    package: str
+    model: str
+    remove_bodies: tuple[str, ...]
+    shadowsize: int
+    offsamples: int
+    offscreen_size: tuple[int, int]
+
+
+@dataclass(frozen=True)
+class RobotConfig:
+    base_position: tuple[float, float, float]
+    home_qpos: tuple[float, ...]
+    gravity_compensation: bool
+    tool_site: str
+    finger_open_width: float
+
+
+@dataclass(frozen=True)
+class WorkspaceConfig:
+    surface_height: float
+    x_range: Range
+    y_range: Range
+    reach_radius: Range
+    min_clearance: float
+    max_placement_tries: int
+
+
+@dataclass(frozen=True)
+class CameraConfig:
+    name: str
+    width: int
+    height: int
+    fovy_deg: float
+    position: tuple[float, float, float]
+    look_at: tuple[float, float, float]
+    position_jitter: float
+    look_at_jitter: float
+    wrist_camera: bool
+
+
+@dataclass(frozen=True)
+class LightingConfig:
+    directional_diffuse: Range
+    headlight_ambient: Range
+
+
+@dataclass(frozen=True)
+class LiquidConfig:
+    particle_count: int
+    particle_radius: float
+    particle_mass: float
+    particle_friction: tuple[float, float, float]
+    particle_rgba: tuple[float, float, float, float]
+    spawn_gap: float
+    solref: tuple[float, float]
+    settle_time: float
+
+
+@dataclass(frozen=True)
+class MetricsConfig:
+    inside_radius_margin: float
+    bottle_upright_max_tilt: float
+    unstable_velocity: float
+
+
+@dataclass(frozen=True)
+class TaskSpec:
+    source: str
+    targets: tuple[str, ...]
+    distractors: tuple[str, ...]
+    distractor_count: tuple[int, int]
+    object_yaw: Range
+    bottle_target_distance: Range
+
+
+@dataclass(frozen=True)
+class TaskConfig:
+    kitchen: KitchenConfig
+    robot: RobotConfig
+    workspace: WorkspaceConfig
+    camera: CameraConfig
+    lighting: LightingConfig
+    liquid: LiquidConfig
+    metrics: MetricsConfig
+    task: TaskSpec
+    objects: dict[str, dict[str, Any]] = field(default_factory=dict)
+    source_path: Path | None = None
+
+    @staticmethod
+    def load(path: Path | str | None = None) -> "TaskConfig":
+        """Read and validate a task YAML (default: `scenes/kitchen_pour.yaml`)."""
+        path = Path(path) if path is not None else DEFAULT_TASK_CONFIG
+        if not path.is_file():
+            raise SceneConfigError(f"task configuration {path} does not exist; pass the path of a YAML like "
+                                   f"{DEFAULT_TASK_CONFIG}")
+        raw = yaml.safe_load(path.read_text())
+        try:
+            return TaskConfig._from_dict(raw, path)
+        except KeyError as err:
+            raise SceneConfigError(f"{path}: missing key {err}; compare with {DEFAULT_TASK_CONFIG}") from None
+
+    @staticmethod
+    def _from_dict(raw: dict[str, Any], path: Path) -> "TaskConfig":
+        k, r, w, c = raw["kitchen"], raw["robot"], raw["workspace"], raw["camera"]
+        lq, m, t = raw["liquid"], raw["metrics"], raw["task"]
+        cfg = TaskConfig(
+            kitchen=KitchenConfig(k["package"], k["model"], tuple(k.get("remove_bodies", [])), int(k["shadowsize"]),
+                                  int(k["offsamples"]), tuple(k["offscreen_size"])),
+            robot=RobotConfig(tuple(r["base_position"]), tuple(float(q) for q in r["home_qpos"]),
+                              bool(r["gravity_compensation"]), r["tool_site"], float(r["finger_open_width"])),
+            workspace=WorkspaceConfig(float(w["surface_height"]), _range(w["x_range"], "workspace.x_range"),
+                                      _range(w["y_range"], "workspace.y_range"),
+                                      _range(w["reach_radius"], "workspace.reach_radius"),
+                                      float(w["min_clearance"]), int(w["max_placement_tries"])),
+            camera=CameraConfig(c["name"], int(c["width"]), int(c["height"]), float(c["fovy_deg"]),
+                                tuple(c["position"]), tuple(c["look_at"]), float(c["position_jitter"]),
+                                float(c["look_at_jitter"]), bool(c["wrist_camera"])),
+            lighting=LightingConfig(_range(raw["lighting"]["directional_diffuse"], "lighting.directional_diffuse"),
+                                    _range(raw["lighting"]["headlight_ambient"], "lighting.headlight_ambient")),
+            liquid=LiquidConfig(int(lq["particle_count"]), float(lq["particle_radius"]), float(lq["particle_mass"]),
+                                tuple(lq["particle_friction"]), tuple(lq["particle_rgba"]), float(lq["spawn_gap"]),
+                                tuple(lq["solref"]), float(lq["settle_time"])),
+            metrics=MetricsConfig(float(m["inside_radius_margin"]), float(m["bottle_upright_max_tilt"]),
+                                  float(m["unstable_velocity"])),
+            task=TaskSpec(t["source"], tuple(t["targets"]), tuple(t["distractors"]),
+                          tuple(int(v) for v in t["distractor_count"]), _range(t["object_yaw"], "task.object_yaw"),
+                          _range(t["bottle_target_distance"], "task.bottle_target_distance")),
+            objects=dict(raw["objects"]),
+            source_path=path,
+        )
+        for name in (cfg.task.source, *cfg.task.targets, *cfg.task.distractors):
+            if name not in cfg.objects:
+                raise SceneConfigError(f"{path}: task names object '{name}' but 'objects' defines only "
+                                       f"{sorted(cfg.objects)}; add its parameter block")
+        if len(cfg.robot.home_qpos) != 9:
+            raise SceneConfigError(f"{path}: robot.home_qpos needs 9 values (7 arm joints, 2 fingers)")
+        return cfg
+
+    def check_target(self, target: str) -> str:
+        if target not in self.task.targets:
+            raise SceneConfigError(f"unknown target container '{target}'; choose one of {list(self.task.targets)}")
+        return target

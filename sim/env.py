@@ -1,0 +1,378 @@
+"""`KitchenSim`: reset a seeded task scene, step it, render what a camera sees with pixel-perfect labels, and
+measure where the liquid went.
+
+Frames: world z is up. Cameras follow MuJoCo's convention: x right, y up, looking along -z (Rerun's RUB); depth is
+metric distance along the optical axis. Pixel (u, v) = (column, row), pixel centres at integer coordinates.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from sim.config import SceneConfigError, TaskConfig
+from sim.kitchen import (
+    ARM_ACTUATORS,
+    ARM_JOINTS,
+    BOTTLE_MOCAP,
+    BOTTLE_WELD,
+    FINGER_ACTUATORS,
+    FINGER_JOINTS,
+    BuiltScene,
+    ObjectInstance,
+    build_scene,
+)
+
+MIN_BOX_PIXELS = 30  # an instance with fewer visible pixels gets no box
+
+
+class RenderingUnavailable(RuntimeError):
+    """No OpenGL context could be created for offscreen rendering."""
+
+
+@dataclass(frozen=True)
+class CameraIntrinsics:
+    """Pinhole intrinsics in pixels for a width x height image (square pixels, principal point at the centre)."""
+
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    width: int
+    height: int
+
+    @staticmethod
+    def from_fovy(fovy_deg: float, width: int, height: int) -> "CameraIntrinsics":
+        fy = 0.5 * height / math.tan(math.radians(fovy_deg) / 2)
+        return CameraIntrinsics(fy, fy, (width - 1) / 2, (height - 1) / 2, width, height)
+
+    def matrix(self) -> np.ndarray:
+        return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
+
+
+@dataclass
+class GroundTruthLabels:
+    """Labels from MuJoCo's segmentation rendering.
+
+    instance_map: int32 HxW, 0 = background (kitchen, robot, liquid), i = task object with instance_id i.
+    affordance_map: uint8 HxW IIT-AFF affordance ids. instance_classes: IIT-AFF object class per instance id
+    (index 0 is background). boxes: float32 (M, 4) x1, y1, x2, y2 (inclusive pixel bounds) of the M visible
+    instances, whose ids and classes are box_instance_ids and box_classes.
+    """
+
+    instance_map: np.ndarray
+    affordance_map: np.ndarray
+    instance_classes: np.ndarray
+    instance_names: list[str]
+    boxes: np.ndarray
+    box_instance_ids: np.ndarray
+    box_classes: np.ndarray
+
+
+@dataclass
+class Frame:
+    """What one camera saw at one instant; `world_from_camera` is a 4x4 pose in MuJoCo camera axes."""
+
+    camera: str
+    time: float
+    intrinsics: CameraIntrinsics
+    world_from_camera: np.ndarray
+    rgb: np.ndarray | None = None  # uint8 HxWx3
+    depth: np.ndarray | None = None  # float32 HxW, metres along the optical axis
+    labels: GroundTruthLabels | None = None
+
+
+@dataclass(frozen=True)
+class LiquidMetrics:
+    """Where the liquid is now. Fractions of all particles; they add up to 1."""
+
+    poured_fraction: float  # inside the target container's inner volume
+    spilled_fraction: float  # neither in the container nor in the bottle
+    in_bottle_fraction: float
+    bottle_upright: bool
+    bottle_tilt: float  # rad between the bottle's axis and world up
+    unstable: str | None  # why the simulation is unstable, or None
+
+
+class KitchenSim:
+    """The pick-and-pour kitchen. Call `reset(seed)` before anything else; every reset rebuilds the scene."""
+
+    def __init__(self, config: TaskConfig | Path | str | None = None, target: str | None = None,
+                 distractor_count: int | None = None):
+        self.config = config if isinstance(config, TaskConfig) else TaskConfig.load(config)
+        if target is not None:
+            self.config.check_target(target)
+        self._default_target = target
+        self._default_distractors = distractor_count
+        self.scene: BuiltScene | None = None
+        self.model: mujoco.MjModel | None = None
+        self.data: mujoco.MjData | None = None
+        self.seed: int | None = None
+        self._renderers: dict[tuple[int, int], mujoco.Renderer] = {}
+
+    # ------------------------------------------------------------------ building
+    def reset(self, seed: int, target: str | None = None, distractor_count: int | None = None) -> BuiltScene:
+        """Build the scene for `seed`, put the robot at home with the gripper open, and let the liquid settle."""
+        self.close()
+        rng = np.random.default_rng(seed)
+        target = target if target is not None else self._default_target
+        n = distractor_count if distractor_count is not None else self._default_distractors
+        self.scene = build_scene(self.config, rng, target=target, distractor_count=n)
+        self.seed = seed
+        self.model = self.scene.model
+        self.data = mujoco.MjData(self.model)
+        m = self.model
+        self._arm_qpos = np.array([m.jnt_qposadr[m.joint(j).id] for j in ARM_JOINTS])
+        self._arm_dof = np.array([m.jnt_dofadr[m.joint(j).id] for j in ARM_JOINTS])
+        self._finger_qpos = np.array([m.jnt_qposadr[m.joint(j).id] for j in FINGER_JOINTS])
+        self._arm_act = np.array([m.actuator(a).id for a in ARM_ACTUATORS])
+        self._finger_act = np.array([m.actuator(a).id for a in FINGER_ACTUATORS])
+        self._particle_ids = np.array([m.body(b).id for b in self.scene.particle_bodies])
+        free = np.nonzero(m.jnt_type == mujoco.mjtJoint.mjJNT_FREE)[0]
+        self._free_linear_dofs = (m.jnt_dofadr[free][:, None] + np.arange(3)).ravel()
+        self._build_label_tables()
+        home = np.asarray(self.config.robot.home_qpos)
+        self.data.qpos[self._arm_qpos] = home[:7]
+        self.data.qpos[self._finger_qpos] = home[7:]
+        self.set_control(home[:7], self.config.robot.finger_open_width)
+        mujoco.mj_forward(m, self.data)
+        settle_steps = int(round(self.config.liquid.settle_time / m.opt.timestep))
+        self.step(settle_steps)
+        return self.scene
+
+    def _build_label_tables(self) -> None:
+        m = self.model
+        self._geom_instance = np.zeros(m.ngeom + 1, dtype=np.int32)
+        self._geom_affordance = np.zeros(m.ngeom + 1, dtype=np.uint8)
+        for obj in self.scene.objects:
+            for gname, aff in obj.geometry.geom_affordance.items():
+                gid = m.geom(gname).id
+                self._geom_instance[gid] = obj.instance_id
+                self._geom_affordance[gid] = aff
+        self._instance_classes = np.zeros(len(self.scene.objects) + 1, dtype=np.int64)
+        for obj in self.scene.objects:
+            self._instance_classes[obj.instance_id] = obj.geometry.class_id
+
+    def close(self) -> None:
+        for renderer in self._renderers.values():
+            renderer.close()
+        self._renderers.clear()
+
+    def __del__(self):
+        try:
+            self.close()
+        except Exception:
+            pass
+
+    # ------------------------------------------------------------------ state and control
+    def _require_reset(self) -> None:
+        if self.data is None:
+            raise RuntimeError("KitchenSim.reset(seed) must be called before using the simulator")
+
+    @property
+    def time(self) -> float:
+        self._require_reset()
+        return float(self.data.time)
+
+    @property
+    def objects(self) -> list[ObjectInstance]:
+        self._require_reset()
+        return self.scene.objects
+
+    def object(self, name: str) -> ObjectInstance:
+        self._require_reset()
+        for obj in self.scene.objects:
+            if obj.name == name or (obj.role in ("source", "target") and obj.role == name):
+                return obj
+        raise SceneConfigError(f"no object named '{name}' in this scene; it has "
+                               f"{[o.name for o in self.scene.objects]} (or use 'source' / 'target')")
+
+    def object_pose(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        """Ground-truth world pose (position m, quaternion w,x,y,z) of an object's base frame."""
+        body = self.model.body(self.object(name).name)
+        return self.data.xpos[body.id].copy(), self.data.xquat[body.id].copy()
+
+    def arm_qpos(self) -> np.ndarray:
+        self._require_reset()
+        return self.data.qpos[self._arm_qpos].copy()
+
+    def gripper_width(self) -> float:
+        """Distance between the fingers (m)."""
+        self._require_reset()
+        return float(self.data.qpos[self._finger_qpos].sum())
+
+    def set_control(self, arm_targets: np.ndarray, gripper_width: float) -> None:
+        """Joint position targets for the 7 arm actuators (rad) and the finger gap target (m)."""
+        self._require_reset()
+        arm_targets = np.asarray(arm_targets, dtype=float)
+        if arm_targets.shape != (7,) or not np.all(np.isfinite(arm_targets)):
+            raise ValueError(f"arm_targets must be 7 finite joint angles (rad), got {arm_targets!r}")
+        self.data.ctrl[self._arm_act] = arm_targets
+        self.data.ctrl[self._finger_act] = np.clip(gripper_width / 2, 0.0, self.config.robot.finger_open_width / 2)
+
+    def step(self, n_steps: int = 1) -> None:
+        """Advance physics by n_steps timesteps (model.opt.timestep each)."""
+        self._require_reset()
+        for _ in range(int(n_steps)):
+            mujoco.mj_step(self.model, self.data)
+
+    def instability(self) -> str | None:
+        """Why the simulation is unstable (NaN, exploding velocities, MuJoCo warnings), or None when it is fine."""
+        d = self.data
+        if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
+            return "non-finite state (NaN or inf in qpos/qvel)"
+        # Linear speeds of free bodies (m/s); small spheres may legitimately spin fast, so angular dofs only count
+        # when they are far beyond anything physical.
+        linear = np.abs(d.qvel[self._free_linear_dofs]) if self._free_linear_dofs.size else np.zeros(1)
+        limit = self.config.metrics.unstable_velocity
+        if float(linear.max()) > limit:
+            return f"linear velocity {float(linear.max()):.1f} m/s exceeds metrics.unstable_velocity ({limit})"
+        if float(np.max(np.abs(d.qvel))) > 20 * limit:
+            return f"joint velocity {float(np.max(np.abs(d.qvel))):.1f} exceeds 20 x metrics.unstable_velocity"
+        for warning in (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS,
+                        mujoco.mjtWarning.mjWARN_BADQVEL):
+            if d.warning[warning].number > 0:
+                return f"MuJoCo warning {warning.name}"
+        return None
+
+    def hold_bottle_kinematically(self, active: bool) -> None:
+        """Weld the bottle to the `bottle_mocap` body (for scripted checks); move it with `set_bottle_mocap`."""
+        self._require_reset()
+        bottle = self.model.body(self.scene.objects[0].name).id
+        mocap_body = self.model.body(BOTTLE_MOCAP)
+        mid = self.model.body_mocapid[mocap_body.id]
+        self.data.mocap_pos[mid] = self.data.xpos[bottle]
+        self.data.mocap_quat[mid] = self.data.xquat[bottle]
+        self.data.eq_active[self.model.equality(BOTTLE_WELD).id] = int(active)
+
+    def set_bottle_mocap(self, position: np.ndarray, quat_wxyz: np.ndarray) -> None:
+        mid = self.model.body_mocapid[self.model.body(BOTTLE_MOCAP).id]
+        self.data.mocap_pos[mid] = position
+        self.data.mocap_quat[mid] = quat_wxyz
+
+    # ------------------------------------------------------------------ rendering
+    def camera_names(self) -> list[str]:
+        self._require_reset()
+        return list(self.scene.cameras)
+
+    def _renderer(self, width: int, height: int) -> mujoco.Renderer:
+        key = (width, height)
+        if key not in self._renderers:
+            try:
+                self._renderers[key] = mujoco.Renderer(self.model, height=height, width=width)
+            except Exception as err:  # the GL backends raise several types
+                import os
+
+                raise RenderingUnavailable(
+                    f"offscreen rendering with MUJOCO_GL={os.environ.get('MUJOCO_GL')} failed ({err}). On a machine "
+                    "without a GPU install Mesa's EGL: apt-get install libegl1 libgl1-mesa-dri; or set MUJOCO_GL to "
+                    "a backend you have (egl, glfw)") from err
+        return self._renderers[key]
+
+    def camera_intrinsics(self, camera: str) -> CameraIntrinsics:
+        cam = self._camera(camera)
+        w, h = self.config.camera.width, self.config.camera.height
+        return CameraIntrinsics.from_fovy(float(self.model.cam_fovy[cam]), w, h)
+
+    def camera_pose(self, camera: str) -> np.ndarray:
+        """4x4 world_from_camera (MuJoCo camera axes: x right, y up, looking along -z)."""
+        cam = self._camera(camera)
+        pose = np.eye(4)
+        pose[:3, :3] = self.data.cam_xmat[cam].reshape(3, 3)
+        pose[:3, 3] = self.data.cam_xpos[cam]
+        return pose
+
+    def _camera(self, camera: str) -> int:
+        self._require_reset()
+        if camera not in self.scene.cameras:
+            raise SceneConfigError(f"unknown camera '{camera}'; this scene has {self.scene.cameras}")
+        return self.model.camera(camera).id
+
+    def render(self, camera: str | None = None, rgb: bool = True, depth: bool = True,
+               labels: bool = True) -> Frame:
+        """Render the requested images from `camera` (default: the scene camera). Only what is asked is drawn."""
+        camera = camera or self.config.camera.name
+        cam = self._camera(camera)
+        intr = self.camera_intrinsics(camera)
+        frame = Frame(camera, self.time, intr, self.camera_pose(camera))
+        r = self._renderer(intr.width, intr.height)
+        r.update_scene(self.data, camera=cam)
+        if rgb:
+            frame.rgb = r.render().copy()
+        if depth:
+            r.enable_depth_rendering()
+            frame.depth = r.render().astype(np.float32)
+            r.disable_depth_rendering()
+        if labels:
+            r.enable_segmentation_rendering()
+            seg = r.render()
+            r.disable_segmentation_rendering()
+            frame.labels = self._labels_from_segmentation(seg)
+        return frame
+
+    def _labels_from_segmentation(self, seg: np.ndarray) -> GroundTruthLabels:
+        objid, objtype = seg[..., 0], seg[..., 1]
+        is_geom = (objtype == int(mujoco.mjtObj.mjOBJ_GEOM)) & (objid >= 0)
+        idx = np.where(is_geom, objid, self.model.ngeom)  # the extra last table entry is background
+        instance_map = self._geom_instance[idx]
+        affordance_map = self._geom_affordance[idx]
+        boxes, ids = [], []
+        for obj in self.scene.objects:
+            rows, cols = np.nonzero(instance_map == obj.instance_id)
+            if rows.size >= MIN_BOX_PIXELS:
+                boxes.append([cols.min(), rows.min(), cols.max(), rows.max()])
+                ids.append(obj.instance_id)
+        ids_arr = np.asarray(ids, dtype=np.int64)
+        return GroundTruthLabels(
+            instance_map=instance_map.astype(np.int32),
+            affordance_map=affordance_map.astype(np.uint8),
+            instance_classes=self._instance_classes.copy(),
+            instance_names=[o.name for o in self.scene.objects],
+            boxes=np.asarray(boxes, dtype=np.float32).reshape(-1, 4),
+            box_instance_ids=ids_arr,
+            box_classes=self._instance_classes[ids_arr] if ids else np.zeros(0, dtype=np.int64),
+        )
+
+    # ------------------------------------------------------------------ task metrics
+    def particle_positions(self) -> np.ndarray:
+        """World positions (m) of the liquid particles, (N, 3)."""
+        self._require_reset()
+        return self.data.xpos[self._particle_ids].copy()
+
+    def _inside(self, obj: ObjectInstance, points: np.ndarray, radius_scale: float = 1.0) -> np.ndarray:
+        body = self.model.body(obj.name).id
+        rot = self.data.xmat[body].reshape(3, 3)
+        local = (points - self.data.xpos[body]) @ rot
+        g = obj.geometry
+        z = local[:, 2]
+        frac = np.clip((z - g.floor_height) / max(g.rim_height - g.floor_height, 1e-6), 0.0, 1.0)
+        r_allowed = (g.inner_floor_radius + frac * (g.inner_rim_radius - g.inner_floor_radius)) * radius_scale
+        r_p = self.config.liquid.particle_radius
+        return ((np.hypot(local[:, 0], local[:, 1]) <= r_allowed) & (z >= g.floor_height - r_p)
+                & (z <= g.rim_height))
+
+    def liquid_metrics(self) -> LiquidMetrics:
+        """Poured, spilled and remaining fractions of the liquid, the bottle's tilt and the stability check."""
+        self._require_reset()
+        points = self.particle_positions()
+        n = max(len(points), 1)
+        target = next(o for o in self.scene.objects if o.role == "target")
+        bottle = self.scene.objects[0]
+        # A particle still in the bottle is not poured, even while the bottle is above (or in) the container.
+        in_bottle = self._inside(bottle, points)
+        in_target = self._inside(target, points, self.config.metrics.inside_radius_margin) & ~in_bottle
+        bottle_z = self.data.xmat[self.model.body(bottle.name).id].reshape(3, 3)[:, 2]
+        tilt = float(np.arccos(np.clip(bottle_z[2], -1.0, 1.0)))
+        n_poured, n_bottle = int(in_target.sum()), int(in_bottle.sum())
+        return LiquidMetrics(
+            poured_fraction=n_poured / n,
+            spilled_fraction=(len(points) - n_poured - n_bottle) / n,
+            in_bottle_fraction=n_bottle / n,
+            bottle_upright=tilt <= self.config.metrics.bottle_upright_max_tilt,
+            bottle_tilt=tilt,
+            unstable=self.instability(),
+        )

@@ -1,0 +1,274 @@
+"""Assemble the pick-and-pour kitchen with `mujoco.MjSpec`: the Franka Kitchen from gymnasium-robotics, the task
+objects, the liquid particles, the cameras and the lighting, all randomised from one seed.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from sim.config import SceneConfigError, TaskConfig
+from sim.objects import BUILDERS, ObjectGeometry, set_body_inertia
+
+ARM_JOINTS = tuple(f"robot:panda0_joint{i}" for i in range(1, 8))
+FINGER_JOINTS = ("robot:panda0_finger_joint1", "robot:panda0_finger_joint2")
+ARM_ACTUATORS = tuple(f"panda0_joint{i}" for i in range(1, 8))
+FINGER_ACTUATORS = ("r_gripper_finger_joint", "l_gripper_finger_joint")
+ROBOT_BODY_PREFIX = "panda0_"
+WRIST_CAMERA = "wrist_camera"
+BOTTLE_MOCAP = "bottle_mocap"
+BOTTLE_WELD = "bottle_mocap_weld"
+
+
+class KitchenAssetsNotFound(RuntimeError):
+    """gymnasium-robotics (which ships the Franka Kitchen MJCF) is not installed."""
+
+
+@dataclass(frozen=True)
+class Placement:
+    """Where an object stands on the counter: base centre (world x, y in m) and yaw about world z (rad)."""
+
+    kind: str
+    x: float
+    y: float
+    yaw: float
+
+
+@dataclass
+class ObjectInstance:
+    """One task object in the built scene. `instance_id` starts at 1 (0 is background in label maps)."""
+
+    instance_id: int
+    name: str
+    kind: str
+    geometry: ObjectGeometry
+    placement: Placement
+    role: str  # "source", "target" or "distractor"
+
+
+@dataclass
+class BuiltScene:
+    spec: mujoco.MjSpec
+    model: mujoco.MjModel
+    objects: list[ObjectInstance]
+    particle_bodies: list[str]
+    target: str
+    cameras: list[str] = field(default_factory=list)
+
+
+def kitchen_model_path(cfg: TaskConfig) -> Path:
+    """The kitchen MJCF inside the installed package, found without importing it (importing prints warnings)."""
+    spec = importlib.util.find_spec(cfg.kitchen.package)
+    if spec is None or spec.origin is None:
+        raise KitchenAssetsNotFound(
+            f"the Franka Kitchen assets come from the '{cfg.kitchen.package}' package, which is not installed; "
+            "run: pip install -e '.[test]' (see README)")
+    path = Path(spec.origin).parent / cfg.kitchen.model
+    if not path.is_file():
+        raise KitchenAssetsNotFound(f"{path} not found inside {cfg.kitchen.package}; install the version pinned in "
+                                    "pyproject.toml")
+    return path
+
+
+def _footprint_world(geometry: ObjectGeometry, p: Placement) -> list[tuple[float, float, float]]:
+    c, s = math.cos(p.yaw), math.sin(p.yaw)
+    return [(p.x + c * dx - s * dy, p.y + s * dx + c * dy, r) for dx, dy, r in geometry.footprint.circles]
+
+
+def _fits(cfg: TaskConfig, circles: list[tuple[float, float, float]], placed: list[list[tuple[float, float, float]]],
+          centre: tuple[float, float], must_reach: bool) -> bool:
+    ws = cfg.workspace
+    for x, y, r in circles:
+        if not (ws.x_range[0] + r <= x <= ws.x_range[1] - r and ws.y_range[0] + r <= y <= ws.y_range[1] - r):
+            return False
+    if must_reach:
+        bx, by = cfg.robot.base_position[:2]
+        dist = math.hypot(centre[0] - bx, centre[1] - by)
+        if not ws.reach_radius[0] <= dist <= ws.reach_radius[1]:
+            return False
+    for other in placed:
+        for x, y, r in circles:
+            for ox, oy, orad in other:
+                if math.hypot(x - ox, y - oy) < r + orad + ws.min_clearance:
+                    return False
+    return True
+
+
+def sample_layout(cfg: TaskConfig, rng: np.random.Generator, geometries: list[ObjectGeometry],
+                  roles: list[str]) -> list[Placement]:
+    """Non-overlapping placements inside the workspace; the source and the target also within reach.
+
+    The target stands at a distance from the source inside `task.bottle_target_distance`. Raises
+    `SceneConfigError` when the objects cannot be fitted after `workspace.max_placement_tries` attempts.
+    """
+    ws, task = cfg.workspace, cfg.task
+    placed: list[list[tuple[float, float, float]]] = []
+    placements: list[Placement] = []
+    for geometry, role in zip(geometries, roles):
+        for _ in range(ws.max_placement_tries):
+            yaw = float(rng.uniform(*task.object_yaw))
+            if role == "target" and placements:
+                src = placements[0]
+                dist = float(rng.uniform(*task.bottle_target_distance))
+                ang = float(rng.uniform(-math.pi, math.pi))
+                x, y = src.x + dist * math.cos(ang), src.y + dist * math.sin(ang)
+            else:
+                x, y = float(rng.uniform(*ws.x_range)), float(rng.uniform(*ws.y_range))
+            p = Placement(geometry.kind, x, y, yaw)
+            circles = _footprint_world(geometry, p)
+            if _fits(cfg, circles, placed, (x, y), must_reach=role != "distractor"):
+                placed.append(circles)
+                placements.append(p)
+                break
+        else:
+            raise SceneConfigError(
+                f"could not place '{geometry.kind}' ({role}) without overlap after {ws.max_placement_tries} tries; "
+                "enlarge workspace.x_range / y_range, lower task.distractor_count or the object sizes in the task "
+                "YAML")
+    return placements
+
+
+def _look_at_xyaxes(position: np.ndarray, target: np.ndarray) -> list[float]:
+    """MuJoCo camera axes (x right, y up; the camera looks along -z) pointing from position at target."""
+    forward = target - position
+    forward /= np.linalg.norm(forward)
+    right = np.cross(forward, [0.0, 0.0, 1.0])
+    right /= np.linalg.norm(right)
+    up = np.cross(right, forward)
+    return [*right, *up]
+
+
+def _particle_offsets(geometry: ObjectGeometry, radius: float, gap: float, count: int) -> np.ndarray:
+    """Non-overlapping sphere centres (bottle frame) on a square grid inside the bottle's body, bottom up."""
+    pitch = 2 * radius + gap
+    max_r = geometry.inner_floor_radius - radius - gap
+    n = int(max_r // pitch)
+    layer = [(i * pitch, j * pitch) for i in range(-n, n + 1) for j in range(-n, n + 1)
+             if math.hypot(i * pitch, j * pitch) <= max_r]
+    offsets = []
+    z = geometry.floor_height + radius + gap
+    while len(offsets) < count:
+        if z > geometry.rim_height * 0.7:  # keep the liquid below the shoulder
+            raise SceneConfigError(f"{count} particles of radius {radius} m do not fit in the bottle; lower "
+                                   "liquid.particle_count or raise objects.bottle.body_height")
+        offsets += [(x, y, z) for x, y in layer]
+        z += pitch
+    return np.asarray(offsets[:count])
+
+
+def build_scene(cfg: TaskConfig, rng: np.random.Generator, target: str | None = None,
+                distractor_count: int | None = None) -> BuiltScene:
+    """Build and compile one randomised task scene. All random choices come from `rng`."""
+    spec = mujoco.MjSpec.from_file(str(kitchen_model_path(cfg)))
+    for name in cfg.kitchen.remove_bodies:
+        body = spec.body(name)
+        if body is None:
+            raise SceneConfigError(f"kitchen.remove_bodies names '{name}', which the kitchen MJCF does not have")
+        spec.delete(body)
+    for key in list(spec.keys):  # the stock keyframe refers to the removed kettle's joints
+        spec.delete(key)
+    spec.visual.quality.shadowsize = cfg.kitchen.shadowsize
+    spec.visual.quality.offsamples = cfg.kitchen.offsamples
+    spec.visual.global_.offwidth, spec.visual.global_.offheight = cfg.kitchen.offscreen_size
+    # Liquid needs more contacts than the kitchen's stock njmax/nconmax; let MuJoCo size its arena itself.
+    spec.njmax, spec.nconmax = -1, -1
+    if cfg.robot.gravity_compensation:
+        for body in spec.bodies:
+            if body.name.startswith(ROBOT_BODY_PREFIX):
+                body.gravcomp = 1.0
+
+    # Which objects this episode has.
+    tgt = cfg.check_target(target) if target is not None else str(rng.choice(cfg.task.targets))
+    lo, hi = cfg.task.distractor_count
+    n_distractors = int(rng.integers(lo, hi + 1)) if distractor_count is None else int(distractor_count)
+    if n_distractors < 0:
+        raise SceneConfigError(f"distractor_count must be >= 0, got {n_distractors}")
+    distractors = [str(k) for k in rng.choice(cfg.task.distractors, size=n_distractors, replace=True)]
+    kinds = [cfg.task.source, tgt, *distractors]
+    roles = ["source", "target"] + ["distractor"] * n_distractors
+
+    objects: list[ObjectInstance] = []
+    geometries: list[ObjectGeometry] = []
+    bodies: list[mujoco.MjsBody] = []
+    for i, kind in enumerate(kinds):
+        name = f"{kind}_{i}" if roles[i] == "distractor" else kind
+        body = spec.worldbody.add_body()
+        body.name = name
+        body.add_freejoint().name = f"{name}/free"
+        geometries.append(BUILDERS[kind](body, name, {**cfg.objects[kind], "solref": cfg.liquid.solref}, rng))
+        bodies.append(body)
+    placements = sample_layout(cfg, rng, geometries, roles)
+    z0 = cfg.workspace.surface_height + 0.0005
+    for i, (body, geometry, placement) in enumerate(zip(bodies, geometries, placements)):
+        body.pos = [placement.x, placement.y, z0]
+        body.quat = [math.cos(placement.yaw / 2), 0.0, 0.0, math.sin(placement.yaw / 2)]
+        objects.append(ObjectInstance(i + 1, body.name, geometry.kind, geometry, placement, roles[i]))
+
+    # Liquid: free spheres spawned without overlap inside the bottle's body.
+    lq = cfg.liquid
+    bottle = objects[0]
+    c, s = math.cos(bottle.placement.yaw), math.sin(bottle.placement.yaw)
+    particle_bodies = []
+    for k, (dx, dy, dz) in enumerate(_particle_offsets(bottle.geometry, lq.particle_radius, lq.spawn_gap,
+                                                       lq.particle_count)):
+        body = spec.worldbody.add_body()
+        body.name = f"liquid/{k}"
+        body.pos = [bottle.placement.x + c * dx - s * dy, bottle.placement.y + s * dx + c * dy, z0 + dz]
+        body.add_freejoint()
+        geom = body.add_geom()
+        geom.type = mujoco.mjtGeom.mjGEOM_SPHERE
+        geom.size = [lq.particle_radius, 0, 0]
+        geom.rgba = list(lq.particle_rgba)
+        geom.friction = list(lq.particle_friction)
+        geom.condim = 3
+        geom.solref = list(lq.solref)
+        geom.group = 2
+        set_body_inertia(body, lq.particle_mass, (0, 0, 0), (1.26 * lq.particle_radius,) * 3)
+        particle_bodies.append(body.name)
+
+    # A mocap body and an (inactive) weld let tests and scripted checks move the bottle kinematically.
+    mocap = spec.worldbody.add_body()
+    mocap.name, mocap.mocap = BOTTLE_MOCAP, True
+    mocap.pos, mocap.quat = bodies[0].pos, bodies[0].quat
+    weld = spec.add_equality()
+    weld.name, weld.type, weld.active = BOTTLE_WELD, mujoco.mjtEq.mjEQ_WELD, False
+    weld.objtype, weld.name1, weld.name2 = mujoco.mjtObj.mjOBJ_BODY, BOTTLE_MOCAP, bottle.name
+    # anchor (3), relative pose (pos 3, quat 4), torque scale: the bottle's frame coincides with the mocap's.
+    weld.data = [0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 1] + [0] * (len(weld.data) - 11)
+
+    # Cameras: the fixed head camera, jittered, and optionally one on the hand.
+    cam_cfg = cfg.camera
+    pos = np.asarray(cam_cfg.position) + rng.uniform(-1, 1, 3) * cam_cfg.position_jitter
+    look = np.asarray(cam_cfg.look_at) + rng.uniform(-1, 1, 3) * cam_cfg.look_at_jitter
+    cam = spec.worldbody.add_camera()
+    cam.name, cam.pos, cam.fovy = cam_cfg.name, list(pos), cam_cfg.fovy_deg
+    cam.alt.type = mujoco.mjtOrientation.mjORIENTATION_XYAXES
+    cam.alt.xyaxes = _look_at_xyaxes(pos, look)
+    cameras = [cam_cfg.name]
+    if cam_cfg.wrist_camera:
+        hand = spec.body("panda0_link7")
+        wrist = hand.add_camera()
+        # Behind the fingers, looking along the tool's approach axis (+z of link7).
+        wrist.name, wrist.pos, wrist.fovy = WRIST_CAMERA, [0.0, -0.06, 0.13], 70.0
+        wrist.alt.type = mujoco.mjtOrientation.mjORIENTATION_XYAXES
+        wrist.alt.xyaxes = [1.0, 0.0, 0.0, 0.0, -1.0, 0.0]
+        cameras.append(WRIST_CAMERA)
+
+    # Lighting.
+    for light in spec.lights:
+        if light.type == mujoco.mjtLightType.mjLIGHT_DIRECTIONAL:
+            d = float(rng.uniform(*cfg.lighting.directional_diffuse))
+            light.diffuse = [d, d, d]
+    amb = float(rng.uniform(*cfg.lighting.headlight_ambient))
+    spec.visual.headlight.ambient = [amb, amb, amb]
+
+    try:
+        model = spec.compile()
+    except ValueError as err:
+        raise SceneConfigError(f"the task scene does not compile: {err}") from err
+    return BuiltScene(spec, model, objects, particle_bodies, tgt, cameras)

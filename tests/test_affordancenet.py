@@ -1,0 +1,338 @@
+"""AffordanceNet: shapes, robust resize, targets, training, inference, checkpoints (CPU, well under 2 min)."""
+
+from __future__ import annotations
+
+import json
+
+import cv2
+import numpy as np
+import pytest
+import torch
+from torch import nn
+
+from perception.affordancenet import (
+    AffordanceNet,
+    AffordancePredictor,
+    CheckpointError,
+    get_config,
+    robust_resize,
+    save_checkpoint,
+)
+from perception.affordancenet.backbone import build_backbone
+from perception.affordancenet.config import AffordanceNetConfig
+from perception.affordancenet.heads import AffordanceHead, deconv_output_size
+from perception.affordancenet.inference import merge_by_priority
+from perception.affordancenet.mask_targets import build_mask_targets
+from perception.affordancenet.robust_resize import paste_label_mask
+from perception.dataset import Sample
+from perception.train import hflip, train
+from scenes.iit_aff import AFFORDANCE_ID, NUM_AFFORDANCES, OBJECT_ID
+
+torch.set_num_threads(2)
+IGNORE = 255
+
+
+def tiny_config(**changes) -> AffordanceNetConfig:
+    """``lite`` structure at 128x160 input with a narrow head, for fast tests."""
+    base = dict(
+        min_size=128, max_size=160, fc_dim=128, mask_conv_channels=16, mask_deconv_channels=16,
+        max_mask_rois_per_image=2, rpn_pre_nms_train=600, rpn_post_nms_train=100,
+        rpn_pre_nms_test=300, rpn_post_nms_test=50,
+    )
+    base.update(changes)
+    return get_config("lite", **base)
+
+
+def synthetic_samples(n: int, hw: tuple[int, int] = (128, 160), seed: int = 0) -> list[Sample]:
+    """Bottles (blue rectangle: contain top third, grasp below) and bowls (red ellipse: contain) on grey noise."""
+    rng = np.random.default_rng(seed)
+    H, W = hw
+    out = []
+    for i in range(n):
+        img = rng.integers(90, 140, size=(H, W, 3), dtype=np.uint8)
+        aff = np.zeros((H, W), np.uint8)
+        inst = np.zeros((H, W), np.uint8)
+        w, h = int(rng.integers(22, 34)), int(rng.integers(55, 80))
+        x0, y0 = int(rng.integers(4, W // 2 - w)), int(rng.integers(4, H - h - 4))
+        img[y0 : y0 + h, x0 : x0 + w] = (30, 60, 220)
+        aff[y0 : y0 + h // 3, x0 : x0 + w] = AFFORDANCE_ID["contain"]
+        aff[y0 + h // 3 : y0 + h, x0 : x0 + w] = AFFORDANCE_ID["grasp"]
+        inst[y0 : y0 + h, x0 : x0 + w] = 1
+        a, b = int(rng.integers(18, 28)), int(rng.integers(12, 20))
+        cx, cy = int(rng.integers(W // 2 + a + 2, W - a - 2)), int(rng.integers(b + 4, H - b - 4))
+        m = np.zeros((H, W), np.uint8)
+        cv2.ellipse(m, (cx, cy), (a, b), 0, 0, 360, 1, -1)
+        img[m > 0] = (220, 40, 40)
+        aff[m > 0] = AFFORDANCE_ID["contain"]
+        inst[m > 0] = 2
+        ys, xs = np.nonzero(m)
+        boxes = [[x0, y0, x0 + w, y0 + h], [xs.min(), ys.min(), xs.max() + 1, ys.max() + 1]]
+        out.append(
+            Sample(sample_id=f"s{i}", image=img, boxes=np.array(boxes, np.float32),
+                   labels=np.array([OBJECT_ID["bottle"], OBJECT_ID["bowl"]], np.int64),
+                   affordance_map=aff, instance_masks=inst)
+        )
+    return out
+
+
+def deconv_sizes(head: nn.Module, x: torch.Tensor) -> tuple[list[int], torch.Tensor]:
+    sizes: list[int] = []
+    hooks = [m.register_forward_hook(lambda _m, _i, o: sizes.append(o.shape[-1]))
+             for m in head.modules() if isinstance(m, nn.ConvTranspose2d)]
+    with torch.no_grad():
+        y = head(x)
+    for h in hooks:
+        h.remove()
+    return sizes, y
+
+
+# ------------------------------------------------------------------------------------------ structure
+def test_lite_affordance_branch_7_30_122_244():
+    torch.manual_seed(0)
+    model = AffordanceNet(get_config("lite"))
+    head = model.roi_heads.affordance_head
+    deconvs = [m for m in head.modules() if isinstance(m, nn.ConvTranspose2d)]
+    assert [(m.kernel_size[0], m.stride[0], m.padding[0]) for m in deconvs] == [(8, 4, 1), (8, 4, 1), (4, 2, 1)]
+    sizes, y = deconv_sizes(head, torch.randn(2, model.backbone.out_channels, 7, 7))
+    assert sizes == [30, 122, 244] == deconv_output_size(7)
+    assert y.shape == (2, NUM_AFFORDANCES, 244, 244)
+    # RPN: 15 anchors per location on one map; detection branch: 11 classes, per-class boxes
+    assert model.rpn.anchor_generator.num_anchors_per_location() == [15]
+    assert model.rpn.head.cls_logits.out_channels == 15 and model.rpn.head.bbox_pred.out_channels == 60
+    assert model.roi_heads.box_predictor.cls_score.out_features == 11
+    assert model.roi_heads.box_predictor.bbox_pred.out_features == 44
+    assert model.roi_heads.box_roi_pool.output_size == (7, 7)
+
+
+def test_paper_head_and_backbone():
+    cfg = get_config("paper")
+    assert (cfg.backbone, cfg.fc_dim, cfg.mask_conv_channels, cfg.mask_convs_per_stage) == ("vgg16", 4096, 512, 2)
+    head = AffordanceHead(512, cfg.mask_conv_channels, cfg.mask_deconv_channels, cfg.mask_convs_per_stage, 10)
+    convs = [m for m in head.body if isinstance(m, nn.Conv2d) and not isinstance(m, nn.ConvTranspose2d)]
+    assert [c.kernel_size[0] for c in convs] == [1, 3, 3, 3, 3, 3]  # as pool5_2_conv .. pool5_2_conv6
+    assert all(c.out_channels == 512 for c in convs)
+    assert [m.out_channels for m in head.body if isinstance(m, nn.ConvTranspose2d)] == [256, 256, 256]
+    sizes, y = deconv_sizes(head, torch.randn(1, 512, 7, 7))
+    assert sizes == [30, 122, 244] and y.shape == (1, 10, 244, 244)
+    backbone = build_backbone(cfg)
+    with torch.no_grad():
+        f = backbone(torch.randn(1, 3, 64, 96))
+    assert f.shape == (1, 512, 4, 6)  # conv5_3, stride 16
+    assert sum(isinstance(m, nn.Conv2d) for m in backbone.modules()) == 13
+
+
+def test_config_round_trip_and_names():
+    cfg = get_config("lite", min_size=384)
+    assert AffordanceNetConfig.from_dict(cfg.to_dict()) == cfg
+    assert cfg.min_size == 384 and cfg.num_anchors == 15
+    assert (cfg.w_rpn_cls, cfg.w_rpn_box, cfg.w_cls, cfg.w_box, cfg.w_aff) == (1, 1, 3, 2, 3)
+    with pytest.raises(ValueError, match="unknown AffordanceNet configuration"):
+        get_config("huge")
+
+
+# ------------------------------------------------------------------------------------------ robust resize
+def _stripes() -> np.ndarray:
+    m = np.zeros((37, 53), np.uint8)
+    m[:, 10:25] = 1
+    m[:, 25:40] = 5  # 1 next to 5: bilinear on ids would pass through 2, 3, 4
+    m[30:, :] = 9
+    return m
+
+
+@pytest.mark.parametrize("size", [(244, 244), (16, 20), (101, 7)])
+def test_robust_resize_never_invents_labels(size):
+    m = _stripes()
+    out = robust_resize(m, size)
+    assert out.shape == size and out.dtype == np.uint8
+    assert set(np.unique(out)) <= {0, 1, 5, 9}
+    naive = np.rint(cv2.resize(m.astype(np.float32), size[::-1], interpolation=cv2.INTER_LINEAR))
+    if size == (244, 244):
+        assert set(np.unique(out)) == {0, 1, 5, 9}  # upscaling keeps every label
+        assert {2, 3, 4} & set(np.unique(naive).astype(int))  # what the robust resize protects against
+
+
+@pytest.mark.parametrize("alpha", [0.005, 0.2])
+def test_robust_resize_alpha_respected(alpha):
+    m = _stripes()
+    out = robust_resize(m, (244, 244), alpha=alpha, uncertain=IGNORE)
+    weights = {l: cv2.resize((m == l).astype(np.float32), (244, 244), interpolation=cv2.INTER_LINEAR)
+               for l in (0, 1, 5, 9)}
+    best = np.max(np.stack(list(weights.values())), axis=0)
+    certain = best >= 1 - alpha
+    assert np.array_equal(out == IGNORE, ~certain)
+    for l, w in weights.items():
+        assert np.all(w[out == l] >= 1 - alpha)
+    # uncertain pixels form thin seams only: a larger alpha marks fewer of them
+    assert 0 < (~certain).mean() < 0.2
+
+
+def test_robust_resize_alpha_monotone_and_nearest_fallback():
+    m = _stripes()
+    n_small = (robust_resize(m, (244, 244), alpha=0.005, uncertain=IGNORE) == IGNORE).sum()
+    n_large = (robust_resize(m, (244, 244), alpha=0.3, uncertain=IGNORE) == IGNORE).sum()
+    assert n_large < n_small
+    nearest = robust_resize(m, (244, 244))
+    assert IGNORE not in nearest
+    assert np.array_equal(nearest[0, :], robust_resize(m[:1], (1, 244))[0])  # row structure kept
+
+
+def test_robust_resize_last_row_and_column_and_edges():
+    m = np.full((20, 30), 3, np.uint8)
+    out = robust_resize(m, (244, 244), uncertain=IGNORE)
+    assert np.all(out == 3)  # the original demo left the last row and column at 0
+    m2 = np.zeros((20, 30), np.uint8)
+    m2[:, 20:] = 2
+    m2[15:, :] = 7
+    out2 = robust_resize(m2, (61, 83))
+    assert np.all(out2[-1, :] == 7) and np.all(out2[:40, -1] == 2) and out2[0, 0] == 0
+    assert np.array_equal(robust_resize(m2, m2.shape, uncertain=IGNORE), m2)  # identity size is exact
+    assert np.all(robust_resize(np.array([[4]]), (5, 9)) == 4)
+    checker = np.array([[1, 2], [3, 4]], np.uint8)
+    big = robust_resize(checker, (8, 8))
+    assert (big[0, 0], big[0, -1], big[-1, 0], big[-1, -1]) == (1, 2, 3, 4)
+    with pytest.raises(ValueError):
+        robust_resize(m, (0, 10))
+
+
+def test_paste_label_mask_fills_whole_box():
+    mask = np.full((244, 244), 5, np.uint8)
+    mask[:122] = 1
+    out = paste_label_mask(mask, np.array([10.2, 20.7, 50.5, 60.1]), (80, 100))
+    ys, xs = np.nonzero(out)
+    assert (xs.min(), xs.max(), ys.min(), ys.max()) == (10, 50, 20, 60)  # last row and column filled
+    assert set(np.unique(out[20:61, 10:51])) == {1, 5} and out[20, 10] == 1 and out[60, 50] == 5
+    clipped = paste_label_mask(mask, np.array([-15.0, 70.0, 130.0, 95.0]), (80, 100))
+    assert clipped[79, 99] == 5 and clipped[69, 0] == 0 and clipped[70, 0] == 1
+
+
+# ------------------------------------------------------------------------------------------ targets, merge
+def test_mask_targets_instance_restriction_and_ignore_outside_gt():
+    H, W = 60, 80
+    aff = np.zeros((H, W), np.uint8)
+    inst = np.zeros((H, W), np.uint8)
+    aff[10:50, 10:40] = 5
+    inst[10:50, 10:40] = 1  # object 0: grasp
+    aff[20:40, 30:60] = 1
+    inst[20:40, 30:60] = 2  # object 1 (contain) in front of object 0's right part
+    gt = np.array([[10, 10, 40, 50], [30, 20, 60, 40]], np.float32)
+    roi = np.array([[0, 10, 40, 50]], np.float32)  # 10 px wider than gt 0 on the left
+    t_inst = build_mask_targets(roi, gt, np.array([0]), aff, inst)[0]
+    t_full = build_mask_targets(roi, gt, np.array([0]), aff, None)[0]
+    assert t_inst.shape == (244, 244)
+    assert np.all(t_inst[:, :55] == IGNORE)  # left quarter of the RoI lies outside gt box 0
+    assert t_inst[122, 150] == 5
+    # gt 0 window x 10..40, object 1 covers x 30..40, y 20..40 of it (RoI columns 183..244, rows 61..183)
+    assert t_inst[122, 230] == 0 and t_full[122, 230] == 1
+    assert set(np.unique(t_inst)) <= {0, 5, IGNORE} and set(np.unique(t_full)) <= {0, 1, 5, IGNORE}
+
+
+def test_merge_by_priority_contain_loses_overlaps():
+    H, W = 10, 10
+    bowl = np.zeros((H, W), np.uint8)
+    bowl[2:8, 2:8] = AFFORDANCE_ID["contain"]
+    bottle = np.zeros((H, W), np.uint8)
+    bottle[0:5, 4:6] = AFFORDANCE_ID["grasp"]
+    for order in ([bowl, bottle], [bottle, bowl]):
+        merged = merge_by_priority(np.stack(order), (H, W))
+        assert merged[3, 4] == AFFORDANCE_ID["grasp"]  # overlap: grasp beats contain
+        assert merged[6, 6] == AFFORDANCE_ID["contain"] and merged[0, 4] == AFFORDANCE_ID["grasp"]
+        assert merged[9, 9] == 0
+    assert merge_by_priority(np.zeros((0, H, W), np.uint8), (H, W)).shape == (H, W)
+
+
+def test_hflip_keeps_boxes_on_their_pixels():
+    s = synthetic_samples(1)[0]
+    f = hflip(s)
+    W = s.image.shape[1]
+    assert np.array_equal(f.affordance_map[:, ::-1], s.affordance_map)
+    for i, box in enumerate(f.boxes):
+        ys, xs = np.nonzero(f.instance_masks == i + 1)
+        assert np.allclose(box, [xs.min(), ys.min(), xs.max() + 1, ys.max() + 1])
+    assert np.allclose(f.boxes[:, [0, 2]], W - s.boxes[:, [2, 0]])
+
+
+# ------------------------------------------------------------------------------------------ training
+def test_loss_falls_and_training_artifacts(tmp_path):
+    torch.manual_seed(0)
+    model = AffordanceNet(tiny_config())
+    data = synthetic_samples(8)
+    hist = train(model, data, 24, tmp_path / "run", lr=0.01, warmup=5, batch_size=2, seed=0,
+                 log_every=4, ckpt_every=12, progress=False)
+    loss = np.array([h["loss"] for h in hist])
+    assert len(loss) == 24 and np.all(np.isfinite(loss))
+    first, last = loss[:4].mean(), loss[-4:].mean()
+    assert last < 0.7 * first, (first, last)
+    aff = np.array([h["loss_aff"] for h in hist])
+    assert aff[-4:].mean() < 0.7 * aff[:4].mean()  # the affordance branch learns, not only the detector
+    run = tmp_path / "run"
+    rows = [json.loads(l) for l in (run / "losses.jsonl").read_text().splitlines()]
+    assert [r["iter"] for r in rows] == [4, 8, 12, 16, 20, 24]
+    assert rows[-1]["loss"] == pytest.approx(hist[-1]["loss"])
+    assert (run / "losses.png").stat().st_size > 1000
+    payload = torch.load(run / "checkpoint.pt", weights_only=True)
+    assert payload["training_state"]["iteration"] == 24
+    # resume continues from iteration 24 and appends to the log
+    hist2 = train(model, data, 26, run, lr=0.01, warmup=5, seed=0, log_every=1, progress=False, resume=True)
+    assert len(hist2) == 2 and hist2[-1]["iter"] == 26
+    assert json.loads((run / "losses.jsonl").read_text().splitlines()[-1])["iter"] == 26
+
+
+# ------------------------------------------------------------------------------------------ inference
+def test_inference_top1_fallback_and_full_resolution_masks():
+    torch.manual_seed(0)
+    model = AffordanceNet(tiny_config()).eval()
+    rgb = synthetic_samples(1, hw=(120, 170))[0].image
+    pred = AffordancePredictor(model)(rgb)
+    # random weights: every score ~ 1/11 < 0.9, so exactly the single best detection survives
+    assert len(pred.detections) == 1
+    d = pred.detections[0]
+    assert 0.0 < d.score < 0.9 and 1 <= d.object_class <= 10
+    assert d.box_xyxy.dtype == np.float32 and d.box_xyxy.shape == (4,)
+    assert d.affordance_mask.shape == (120, 170) and d.affordance_mask.dtype == np.uint8
+    x0, y0 = int(np.floor(d.box_xyxy[0])), int(np.floor(d.box_xyxy[1]))
+    x1, y1 = int(np.ceil(d.box_xyxy[2])), int(np.ceil(d.box_xyxy[3]))
+    outside = d.affordance_mask.copy()
+    outside[y0:y1, x0:x1] = 0
+    assert not outside.any()
+    assert pred.affordance_map.shape == (120, 170)
+    assert np.array_equal(pred.affordance_map, d.affordance_mask)  # one object: the merge is its mask
+    many = AffordancePredictor(AffordanceNet(tiny_config(keep_score=0.0)).eval())
+    many.model.load_state_dict(model.state_dict())
+    assert len(many(rgb).detections) > 1  # without the 0.9 threshold every NMS survivor is kept
+    with pytest.raises(ValueError, match="uint8 RGB"):
+        AffordancePredictor(model)(rgb.astype(np.float32))
+
+
+# ------------------------------------------------------------------------------------------ checkpoints
+def test_checkpoint_round_trip_identical_outputs(tmp_path):
+    torch.manual_seed(1)
+    model = AffordanceNet(tiny_config()).eval()
+    path = save_checkpoint(tmp_path / "m.pt", model, metadata={"note": "test"})
+    payload = torch.load(path, weights_only=True)
+    assert payload["config"]["fc_dim"] == 128 and payload["metadata"] == {"note": "test"}
+    rgb = synthetic_samples(1)[0].image
+    a = AffordancePredictor(model)(rgb)
+    b = AffordancePredictor.from_checkpoint(path)(rgb)
+    assert len(a.detections) == len(b.detections) >= 1
+    for da, db in zip(a.detections, b.detections):
+        assert da.object_class == db.object_class and da.score == db.score
+        assert np.array_equal(da.box_xyxy, db.box_xyxy)
+        assert np.array_equal(da.affordance_mask, db.affordance_mask)
+    assert np.array_equal(a.affordance_map, b.affordance_map)
+
+
+def test_checkpoint_errors_name_file_and_fix(tmp_path):
+    missing = tmp_path / "nope.pt"
+    with pytest.raises(CheckpointError, match="nope.pt.*file not found.*perception.train"):
+        AffordancePredictor.from_checkpoint(missing)
+    model = AffordanceNet(tiny_config())
+    path = save_checkpoint(tmp_path / "tiny.pt", model)
+    payload = torch.load(path, weights_only=True)
+    payload["config"]["fc_dim"] = 256  # config no longer matches the weights
+    torch.save(payload, tmp_path / "bad.pt")
+    with pytest.raises(CheckpointError, match=r"bad\.pt: weights do not match config 'lite'.*perception\.train") as e:
+        AffordancePredictor.from_checkpoint(tmp_path / "bad.pt")
+    assert e.value.path == tmp_path / "bad.pt"
+    (tmp_path / "junk.pt").write_bytes(b"not a checkpoint")
+    with pytest.raises(CheckpointError, match="junk.pt: cannot be read safely"):
+        AffordancePredictor.from_checkpoint(tmp_path / "junk.pt")
