@@ -1,0 +1,31 @@
+"""Control: mink differential IK on the Franka's tool frame, smooth SE(3) motions, skills and the pick-and-pour
+sequencer. Works on a `mujoco.MjModel` / `MjData` through the small `RobotInterface` protocol; it imports neither
+`sim` nor `perception`.
+"""
+
+from control.franka import FrankaSpec
+from control.ik import DifferentialIK, IKReport, build_ik_model
+from control.motion import LinearMotion, PourMotion, min_jerk
+from control.outcome import FAILURE_REASONS, EpisodeOutcome
+from control.robot import RobotInterface
+from control.sequencer import PickAndPour, SequencerParams
+from control.servo import JointServo
+from control.skills import SkillResult, Skills
+
+__all__ = [
+    "DifferentialIK",
+    "EpisodeOutcome",
+    "FAILURE_REASONS",
+    "FrankaSpec",
+    "IKReport",
+    "JointServo",
+    "LinearMotion",
+    "PickAndPour",
+    "PourMotion",
+    "RobotInterface",
+    "SequencerParams",
+    "SkillResult",
+    "Skills",
+    "build_ik_model",
+    "min_jerk",
+]

@@ -146,8 +146,13 @@ def train(
         log_path, ckpt_path = out_dir / "losses.jsonl", out_dir / "checkpoint.pt"
         if resume:
             payload = read_checkpoint(ckpt_path)
-            if payload["config"] != model.cfg.to_dict():
-                raise CheckpointError(ckpt_path, "was trained with another config", "resume with the same --config")
+            stored, current = payload["config"], model.cfg.to_dict()
+            if stored != current:
+                diff = sorted(k for k in set(stored) | set(current) if stored.get(k) != current.get(k))
+                shown = ", ".join(f"{k}={stored.get(k)!r} (now {current.get(k)!r})" for k in diff[:4])
+                raise CheckpointError(
+                    ckpt_path, f"was trained with another config: {shown}", "resume with the same --config/--min-size"
+                )
             model.load_state_dict(payload["state_dict"])
             state = payload.get("training_state") or {}
             if "optimizer" in state:
@@ -236,15 +241,24 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
 
 def main(argv: Sequence[str] | None = None) -> None:
     args = parse_args(argv)
-    from perception.dataset import AffordanceDataset
+    from perception.dataset import AffordanceDataset, DatasetError
 
     if args.threads > 0:
         torch.set_num_threads(args.threads)
     changes = {k: v for k, v in (("min_size", args.min_size), ("max_size", args.max_size)) if v is not None}
     cfg: AffordanceNetConfig = get_config(args.config, **changes)
-    dataset = AffordanceDataset(args.data, args.split)
     model = AffordanceNet(cfg)
-    hist = train(
+    try:
+        dataset = AffordanceDataset(args.data, args.split)
+        hist = _run(args, model, dataset)
+    except (CheckpointError, DatasetError) as e:
+        raise SystemExit(f"error: {e}") from None
+    if hist:
+        print(f"done: {len(hist)} iterations, last loss {hist[-1]['loss']:.4f}; weights in {args.out / 'model.pt'}")
+
+
+def _run(args: argparse.Namespace, model: AffordanceNet, dataset: Any) -> list[dict[str, float]]:
+    return train(
         model,
         dataset,
         args.iters,
@@ -259,8 +273,6 @@ def main(argv: Sequence[str] | None = None) -> None:
         ckpt_every=args.ckpt_every,
         resume=args.resume,
     )
-    if hist:
-        print(f"done: {len(hist)} iterations, last loss {hist[-1]['loss']:.4f}; weights in {args.out / 'model.pt'}")
 
 
 if __name__ == "__main__":

@@ -23,12 +23,13 @@ robot:
 workspace:
   # The flat stove top in front of the robot (oven collision box top at z = 1.618).
   surface_height: 1.618
-  x_range: [-0.36, 0.36]
-  y_range: [0.36, 0.68]
-  # Placements must also lie inside this annulus around the robot base (xy distance), to stay reachable.
-  reach_radius: [0.38, 0.70]
+  x_range: [-0.42, 0.42]
+  y_range: [0.32, 0.74]
+  # The source's and the target's centres must also lie inside this annulus around the robot base (xy distance).
+  reach_radius: [0.36, 0.70]
   min_clearance: 0.03              # gap between object footprints (m)
-  max_placement_tries: 400
+  max_placement_tries: 200         # per object
+  layout_restarts: 30              # fresh source + target pairs before giving up
 
 camera:
   name: scene_camera
@@ -49,6 +50,9 @@ liquid:
   particle_count: 40
   particle_radius: 0.005
   particle_mass: 0.0005           # water-filled sphere of 5 mm radius
+  # Frictionless contacts (condim 1, taking precedence over the other geom's through priority): liquid-like,
+  # and ~3.5x faster physics than condim 3 with ~130 resting contacts.
+  particle_condim: 1
   particle_friction: [0.05, 0.005, 0.0001]
   particle_rgba: [0.25, 0.55, 0.95, 1.0]
   spawn_gap: 0.0006                # clearance between spawned spheres and walls

@@ -57,6 +57,7 @@ class WorkspaceConfig:
     reach_radius: Range
     min_clearance: float
     max_placement_tries: int
+    layout_restarts: int
 
 
 @dataclass(frozen=True)
@@ -83,6 +84,7 @@ class LiquidConfig:
     particle_count: int
     particle_radius: float
     particle_mass: float
+    particle_condim: int
     particle_friction: tuple[float, float, float]
     particle_rgba: tuple[float, float, float, float]
     spawn_gap: float
@@ -145,13 +147,15 @@ class TaskConfig:
             workspace=WorkspaceConfig(float(w["surface_height"]), _range(w["x_range"], "workspace.x_range"),
                                       _range(w["y_range"], "workspace.y_range"),
                                       _range(w["reach_radius"], "workspace.reach_radius"),
-                                      float(w["min_clearance"]), int(w["max_placement_tries"])),
+                                      float(w["min_clearance"]), int(w["max_placement_tries"]),
+                                      int(w["layout_restarts"])),
             camera=CameraConfig(c["name"], int(c["width"]), int(c["height"]), float(c["fovy_deg"]),
                                 tuple(c["position"]), tuple(c["look_at"]), float(c["position_jitter"]),
                                 float(c["look_at_jitter"]), bool(c["wrist_camera"])),
             lighting=LightingConfig(_range(raw["lighting"]["directional_diffuse"], "lighting.directional_diffuse"),
                                     _range(raw["lighting"]["headlight_ambient"], "lighting.headlight_ambient")),
             liquid=LiquidConfig(int(lq["particle_count"]), float(lq["particle_radius"]), float(lq["particle_mass"]),
+                                int(lq["particle_condim"]),
                                 tuple(lq["particle_friction"]), tuple(lq["particle_rgba"]), float(lq["spawn_gap"]),
                                 tuple(lq["solref"]), float(lq["settle_time"])),
             metrics=MetricsConfig(float(m["inside_radius_margin"]), float(m["bottle_upright_max_tilt"]),

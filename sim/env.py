@@ -60,7 +60,7 @@ class GroundTruthLabels:
 
     instance_map: int32 HxW, 0 = background (kitchen, robot, liquid), i = task object with instance_id i.
     affordance_map: uint8 HxW IIT-AFF affordance ids. instance_classes: IIT-AFF object class per instance id
-    (index 0 is background). boxes: float32 (M, 4) x1, y1, x2, y2 (inclusive pixel bounds) of the M visible
+    (index 0 is background). geom_id_map: the raw MuJoCo geom per pixel, for checks against the model. boxes: float32 (M, 4) x1, y1, x2, y2 (inclusive pixel bounds) of the M visible
     instances, whose ids and classes are box_instance_ids and box_classes.
     """
 
@@ -71,6 +71,7 @@ class GroundTruthLabels:
     boxes: np.ndarray
     box_instance_ids: np.ndarray
     box_classes: np.ndarray
+    geom_id_map: np.ndarray  # int32 HxW MuJoCo geom id per pixel, -1 where no geom (sky)
 
 
 @dataclass
@@ -335,6 +336,7 @@ class KitchenSim:
             boxes=np.asarray(boxes, dtype=np.float32).reshape(-1, 4),
             box_instance_ids=ids_arr,
             box_classes=self._instance_classes[ids_arr] if ids else np.zeros(0, dtype=np.int64),
+            geom_id_map=np.where(is_geom, objid, -1).astype(np.int32),
         )
 
     # ------------------------------------------------------------------ task metrics

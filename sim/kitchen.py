@@ -100,15 +100,29 @@ def _fits(cfg: TaskConfig, circles: list[tuple[float, float, float]], placed: li
 
 
 def sample_layout(cfg: TaskConfig, rng: np.random.Generator, geometries: list[ObjectGeometry],
-                  roles: list[str]) -> list[Placement]:
+                  roles: list[str]) -> list[Placement | None]:
     """Non-overlapping placements inside the workspace; the source and the target also within reach.
 
     The target stands at a distance from the source inside `task.bottle_target_distance`. Raises
-    `SceneConfigError` when the objects cannot be fitted after `workspace.max_placement_tries` attempts.
+    `SceneConfigError` when the source or the target cannot be fitted after `workspace.max_placement_tries`
+    attempts; a distractor that does not fit is left out (None), since a crowded counter simply has fewer.
     """
+    # The target's feasible positions depend on where the source stands: retry the pair from scratch.
+    for _ in range(cfg.workspace.layout_restarts):
+        layout = _try_layout(cfg, rng, geometries, roles)
+        if layout is not None:
+            return layout
+    raise SceneConfigError(
+        f"could not place the source and the target ({geometries[1].kind}) without overlap after "
+        f"{cfg.workspace.layout_restarts} layouts of {cfg.workspace.max_placement_tries} tries; enlarge "
+        "workspace.x_range / y_range or reach_radius, or lower the object sizes in the task YAML")
+
+
+def _try_layout(cfg: TaskConfig, rng: np.random.Generator, geometries: list[ObjectGeometry],
+                roles: list[str]) -> list[Placement | None] | None:
     ws, task = cfg.workspace, cfg.task
     placed: list[list[tuple[float, float, float]]] = []
-    placements: list[Placement] = []
+    placements: list[Placement | None] = []
     for geometry, role in zip(geometries, roles):
         for _ in range(ws.max_placement_tries):
             yaw = float(rng.uniform(*task.object_yaw))
@@ -126,10 +140,10 @@ def sample_layout(cfg: TaskConfig, rng: np.random.Generator, geometries: list[Ob
                 placements.append(p)
                 break
         else:
-            raise SceneConfigError(
-                f"could not place '{geometry.kind}' ({role}) without overlap after {ws.max_placement_tries} tries; "
-                "enlarge workspace.x_range / y_range, lower task.distractor_count or the object sizes in the task "
-                "YAML")
+            if role == "distractor":
+                placements.append(None)
+                continue
+            return None
     return placements
 
 
@@ -204,10 +218,13 @@ def build_scene(cfg: TaskConfig, rng: np.random.Generator, target: str | None = 
         bodies.append(body)
     placements = sample_layout(cfg, rng, geometries, roles)
     z0 = cfg.workspace.surface_height + 0.0005
-    for i, (body, geometry, placement) in enumerate(zip(bodies, geometries, placements)):
+    for body, geometry, placement, role in zip(bodies, geometries, placements, roles):
+        if placement is None:
+            spec.delete(body)
+            continue
         body.pos = [placement.x, placement.y, z0]
         body.quat = [math.cos(placement.yaw / 2), 0.0, 0.0, math.sin(placement.yaw / 2)]
-        objects.append(ObjectInstance(i + 1, body.name, geometry.kind, geometry, placement, roles[i]))
+        objects.append(ObjectInstance(len(objects) + 1, body.name, geometry.kind, geometry, placement, role))
 
     # Liquid: free spheres spawned without overlap inside the bottle's body.
     lq = cfg.liquid
@@ -225,7 +242,7 @@ def build_scene(cfg: TaskConfig, rng: np.random.Generator, target: str | None = 
         geom.size = [lq.particle_radius, 0, 0]
         geom.rgba = list(lq.particle_rgba)
         geom.friction = list(lq.particle_friction)
-        geom.condim = 3
+        geom.condim, geom.priority = lq.particle_condim, 1
         geom.solref = list(lq.solref)
         geom.group = 2
         set_body_inertia(body, lq.particle_mass, (0, 0, 0), (1.26 * lq.particle_radius,) * 3)

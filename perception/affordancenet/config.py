@@ -33,7 +33,6 @@ class AffordanceNetConfig:
     image_std: tuple[float, float, float] = (0.229, 0.224, 0.225)
     # --- backbone: "vgg16" (conv1_1..conv5_3, no pool5) or "resnet18_c4" (conv1..layer3); both stride 16
     backbone: str = "resnet18_c4"
-    backbone_width: int = 64  # resnet18_c4 only: channels of the stem (64 = standard ResNet-18; C4 = 4x this)
     backbone_norm: str = "group"  # resnet18_c4 only: "group" (GroupNorm, batch-size independent) or "batch"
     # --- RPN: 5 scales x 3 ratios = 15 anchors per location (original: base 16, scales 2..32, ratios .5/1/2)
     anchor_sizes: tuple[int, ...] = (32, 64, 128, 256, 512)
@@ -126,18 +125,25 @@ def paper_config(**changes: Any) -> AffordanceNetConfig:
 
 
 def lite_config(**changes: Any) -> AffordanceNetConfig:
-    """CPU default: ResNet-18 to C4 (stride 16, 256 ch, also the RPN width), 64-wide affordance branch, fc 512."""
+    """CPU default: ResNet-18 to C4 (stride 16, 256 ch, also the RPN width), 64-wide affordance branch, fc 512.
+
+    Fewer RPN proposals (test 1000 -> 300, as torchvision's mobile detectors) and at most 4 positive RoIs per
+    image through the affordance branch in training keep CPU inference ~0.3 s and training ~1 it/s-ish.
+    """
     cfg = AffordanceNetConfig(
         name="lite",
         min_size=480,
         max_size=640,
         backbone="resnet18_c4",
-        backbone_width=64,
         fc_dim=512,
         mask_conv_channels=64,
         mask_deconv_channels=64,
         mask_convs_per_stage=1,
-        max_mask_rois_per_image=8,
+        max_mask_rois_per_image=4,
+        rpn_pre_nms_train=2000,
+        rpn_post_nms_train=600,
+        rpn_pre_nms_test=1000,
+        rpn_post_nms_test=300,
     )
     return cfg.replace(**changes)
 

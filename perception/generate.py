@@ -1,0 +1,106 @@
+"""Render a labelled synthetic dataset from randomised kitchen scenes, in the public IIT-AFF layout.
+
+    python -m perception.generate --out data/kitchen_aff --train 1200 --val 100 --test 200 --workers 2
+
+Each sample is one seeded scene seen from the scene camera: RGB, per-pixel affordance labels, object boxes and
+instance masks, all from the simulator's ground-truth segmentation. Splits come from disjoint seed ranges
+(`SPLIT_SEED_BASE`), far from the seeds that episodes use (0 .. 99 999), so no test scene is a training scene.
+The network trained on this data only ever sees the RGB image.
+"""
+
+from __future__ import annotations
+
+import argparse
+import multiprocessing as mp
+import time
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from perception.dataset import Sample, write_meta, write_sample
+
+SPLIT_SEED_BASE = {"train": 1_000_000, "val": 2_000_000, "test": 3_000_000}
+
+_worker_sim = None
+
+
+def sample_from_sim(sim, sample_id: str) -> Sample:
+    """Render the scene camera of a reset `KitchenSim` into a dataset `Sample` (instance i + 1 = box i)."""
+    frame = sim.render()
+    labels = frame.labels
+    instance_masks = np.zeros(labels.instance_map.shape, dtype=np.uint8)
+    for i, instance_id in enumerate(labels.box_instance_ids):
+        instance_masks[labels.instance_map == instance_id] = i + 1
+    # Pixels of objects too small to get a box carry no affordance either (they are not annotated objects).
+    affordance_map = np.where(np.isin(labels.instance_map, labels.box_instance_ids), labels.affordance_map, 0)
+    return Sample(
+        sample_id=sample_id,
+        image=frame.rgb,
+        boxes=labels.boxes.astype(np.float32),
+        labels=labels.box_classes.astype(np.int64),
+        affordance_map=affordance_map.astype(np.uint8),
+        instance_masks=instance_masks,
+    )
+
+
+def _render_one(job: tuple[str, int, str]) -> tuple[str, int]:
+    split, seed, root = job
+    global _worker_sim
+    if _worker_sim is None:
+        from sim import KitchenSim
+
+        _worker_sim = KitchenSim()
+    _worker_sim.reset(seed)
+    sample = sample_from_sim(_worker_sim, f"{seed:08d}")
+    write_sample(Path(root), split, sample)
+    return split, len(sample.labels)
+
+
+def generate(out: Path, counts: dict[str, int], workers: int = 1) -> dict[str, float]:
+    """Write `counts[split]` samples per split under `out`; returns images per second. Existing samples are kept
+    (a rerun continues where an interrupted one stopped)."""
+    jobs = []
+    for split, n in counts.items():
+        for k in range(n):
+            seed = SPLIT_SEED_BASE[split] + k
+            if not (out / split / "rgb" / f"{seed:08d}.png").exists():
+                jobs.append((split, seed, str(out)))
+    start = time.perf_counter()
+    done = 0
+    if jobs:
+        ctx = mp.get_context("spawn")  # a fresh EGL context per worker process
+        pool = ctx.Pool(workers) if workers > 1 else None
+        results = pool.imap_unordered(_render_one, jobs) if pool else map(_render_one, jobs)
+        with tqdm(total=len(jobs), desc="rendering", unit="img") as bar:
+            for _ in results:
+                done += 1
+                bar.update(1)
+        if pool:
+            pool.close()
+            pool.join()
+    elapsed = time.perf_counter() - start
+    rate = done / elapsed if elapsed > 0 else 0.0
+    for split, n in counts.items():
+        write_meta(out, split, {"generator": "perception.generate", "seed_base": SPLIT_SEED_BASE[split],
+                                "count": n, "camera": "scene_camera"})
+    print(f"wrote {done} new images in {elapsed:.1f} s ({rate:.2f} images/s with {workers} worker(s)) to {out}")
+    return {"images": done, "seconds": elapsed, "images_per_second": rate}
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--out", type=Path, default=Path("data/kitchen_aff"), help="dataset root")
+    parser.add_argument("--train", type=int, default=1200, help="number of training images")
+    parser.add_argument("--val", type=int, default=100, help="number of validation images")
+    parser.add_argument("--test", type=int, default=200, help="number of test images")
+    parser.add_argument("--workers", type=int, default=1, help="rendering processes")
+    args = parser.parse_args(argv)
+    for name in ("train", "val", "test", "workers"):
+        if getattr(args, name) < (1 if name == "workers" else 0):
+            parser.error(f"--{name} must be {'>= 1' if name == 'workers' else '>= 0'}")
+    generate(args.out, {"train": args.train, "val": args.val, "test": args.test}, workers=args.workers)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,310 @@
+"""From per-object masks and metric depth to the 3D task targets of a pick-and-pour.
+
+Shared by the oracle path (masks from the simulator's ground-truth segmentation) and the learned path (masks from
+AffordanceNet): only where the masks come from differs. Depends on numpy only.
+
+Frames and units: world frame z up, metres, radians. Cameras follow MuJoCo's convention (x right, y up, looking
+along -z); depth is the metric distance along the optical axis, so pixel (u, v) = (column, row) with depth d lies
+at camera-frame ((u - cx) / fx * d, -(v - cy) / fy * d, -d).
+
+A single view sees only the near side of each object, so centres are fitted robustly: the bottle axis by a circle
+fit to the horizontal projection of its body points, a container's opening by a circle fit to its top band.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Protocol, Sequence
+
+import numpy as np
+
+# IIT-AFF ids (scenes/iit_aff.py); repeated here so that this module depends on numpy only.
+AFF_CONTAIN = 1
+AFF_GRASP = 5
+AFF_WRAP_GRASP = 9
+CLASS_BOWL, CLASS_PAN, CLASS_CUP, CLASS_BOTTLE = 1, 3, 6, 10
+CONTAINER_CLASSES = (CLASS_BOWL, CLASS_PAN, CLASS_CUP)
+
+MIN_POINTS = 30  # fewer valid points than this on a region means "not seen"
+
+
+class GeometryError(ValueError):
+    """The masks do not support a target (too few valid points, degenerate fit); the message says which."""
+
+
+class Intrinsics(Protocol):
+    """Pinhole intrinsics in pixels (sim.CameraIntrinsics satisfies this)."""
+
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+
+
+@dataclass
+class PerceivedObject:
+    """One detected object: IIT-AFF class, HxW boolean instance mask and HxW uint8 affordance-id map.
+
+    The affordance map holds affordance ids on the object's own pixels (0 elsewhere). The oracle builds these from
+    ground truth; a learned detector returns the same structure, so everything downstream is shared.
+    """
+
+    class_id: int
+    mask: np.ndarray
+    affordance: np.ndarray
+    score: float = 1.0
+    name: str = ""
+
+    def region(self, affordance_id: int) -> np.ndarray:
+        """Boolean mask of this object's pixels labelled `affordance_id`."""
+        return self.mask & (self.affordance == affordance_id)
+
+
+# ---------------------------------------------------------------------------------------------------- point clouds
+def backproject(mask: np.ndarray, depth: np.ndarray, intrinsics: Intrinsics, world_from_camera: np.ndarray,
+                max_depth: float = 10.0) -> np.ndarray:
+    """World points (N, 3) in m of the mask's pixels with valid depth (finite, in (0, max_depth) m)."""
+    if mask.shape != depth.shape:
+        raise GeometryError(f"mask shape {mask.shape} differs from depth shape {depth.shape}")
+    rows, cols = np.nonzero(mask)
+    d = depth[rows, cols].astype(np.float64)
+    ok = np.isfinite(d) & (d > 0.0) & (d < max_depth)
+    rows, cols, d = rows[ok], cols[ok], d[ok]
+    cam = np.stack([(cols - intrinsics.cx) / intrinsics.fx * d, -(rows - intrinsics.cy) / intrinsics.fy * d, -d],
+                   axis=1)
+    T = np.asarray(world_from_camera, dtype=np.float64)
+    return cam @ T[:3, :3].T + T[:3, 3]
+
+
+def reject_outliers(points: np.ndarray, k: float = 4.0, min_scale: float = 0.005) -> np.ndarray:
+    """Drop points whose distance to the median point exceeds median + k * MAD of those distances (m).
+
+    `min_scale` (m) floors the MAD so that a compact, clean cloud is not trimmed at its edges.
+    """
+    if len(points) < 3:
+        return points
+    dist = np.linalg.norm(points - np.median(points, axis=0), axis=1)
+    med = float(np.median(dist))
+    mad = max(float(np.median(np.abs(dist - med))) * 1.4826, min_scale)
+    return points[dist <= med + k * mad]
+
+
+def fit_circle_xy(points: np.ndarray, iterations: int = 10, trim: float = 3.0) -> tuple[np.ndarray, float]:
+    """Robust circle fit to the xy projection of `points`: centre (2,) and radius, both in m.
+
+    An algebraic (Kasa) fit starts a Gauss-Newton geometric fit; points whose residual exceeds `trim` robust sigmas
+    are dropped between iterations. Works on partial arcs (a single view sees about half of a cylinder).
+    """
+    xy = np.asarray(points, dtype=np.float64)[:, :2]
+    if len(xy) < 3:
+        raise GeometryError(f"a circle fit needs at least 3 points, got {len(xy)}")
+    A = np.column_stack([2 * xy, np.ones(len(xy))])
+    b = (xy**2).sum(axis=1)
+    sol, *_ = np.linalg.lstsq(A, b, rcond=None)
+    centre = sol[:2]
+    radius = float(np.sqrt(max(sol[2] + centre @ centre, 1e-12)))
+    keep = np.ones(len(xy), dtype=bool)
+    for _ in range(iterations):
+        diff = xy[keep] - centre
+        dist = np.maximum(np.linalg.norm(diff, axis=1), 1e-9)
+        J = np.column_stack([-diff / dist[:, None], -np.ones(len(dist))])
+        r = dist - radius
+        step, *_ = np.linalg.lstsq(J, -r, rcond=None)
+        centre = centre + step[:2]
+        radius = float(radius + step[2])
+        res = np.abs(np.linalg.norm(xy - centre, axis=1) - radius)
+        sigma = max(1.4826 * float(np.median(res[keep])), 5e-4)
+        keep = res <= trim * sigma
+        if keep.sum() < 3:
+            raise GeometryError("circle fit degenerated (fewer than 3 inliers)")
+        if np.linalg.norm(step) < 1e-7:
+            break
+    return centre, abs(radius)
+
+
+# ---------------------------------------------------------------------------------------------------- targets
+@dataclass(frozen=True)
+class BottleEstimate:
+    """The bottle as seen: a vertical cylinder standing on the counter. World frame, m."""
+
+    axis_xy: np.ndarray  # (2,) body axis in the horizontal plane
+    bottom_z: float  # base of the bottle (the supporting surface)
+    top_z: float  # mouth height (top of the neck)
+    radius: float  # outer body radius
+    shoulder_z: float  # top of the wrap-grasp region (body + shoulder)
+
+    @property
+    def height(self) -> float:
+        return self.top_z - self.bottom_z
+
+    @property
+    def mouth(self) -> np.ndarray:
+        """Centre of the opening (3,)."""
+        return np.array([self.axis_xy[0], self.axis_xy[1], self.top_z])
+
+
+@dataclass(frozen=True)
+class GraspTarget:
+    """A side grasp of the bottle body. World frame, m.
+
+    position: point on the body axis the fingers close around; approach: horizontal unit vector from the robot's
+    side into the bottle (the gripper's approach axis); closing: horizontal unit vector across the body (the finger
+    motion axis), closing = z x approach; height: position height above the bottle's base; width: body diameter.
+    """
+
+    position: np.ndarray
+    approach: np.ndarray
+    closing: np.ndarray
+    height: float
+    width: float
+
+
+@dataclass(frozen=True)
+class PourTarget:
+    """The container opening and where the bottle mouth goes while pouring. World frame, m."""
+
+    centre: np.ndarray  # (3,) centre of the opening at rim height
+    radius: float  # inner radius of the opening
+    rim_z: float
+    mouth_point: np.ndarray  # (3,) where the bottle mouth sits while pouring (above the centre)
+    class_id: int
+
+
+@dataclass(frozen=True)
+class Obstacle:
+    """A vertical cylinder bounding a perceived object the gripper must not hit. World frame, m."""
+
+    centre_xy: np.ndarray
+    radius: float
+    bottom_z: float
+    top_z: float
+    class_id: int
+
+
+@dataclass(frozen=True)
+class TaskTargets:
+    """Everything the controller needs about the scene, from perception only (no simulator ground truth)."""
+
+    bottle: BottleEstimate
+    grasp: GraspTarget
+    pour: PourTarget
+    obstacles: tuple[Obstacle, ...] = field(default_factory=tuple)
+    surface_z: float = 0.0
+
+
+@dataclass(frozen=True)
+class GeometryParams:
+    """Tunable constants of target estimation (m unless said)."""
+
+    grasp_height_fraction: float = 0.5  # of the body (bottom to shoulder top)
+    min_grasp_height: float = 0.05  # finger clearance above the counter
+    neck_height_prior: float = 0.035  # mouth above the wrap-grasp top when the neck is not seen
+    pour_mouth_clearance: float = 0.05  # mouth above the rim while pouring
+    wall_thickness_prior: float = 0.005  # container wall: fitted mid-wall radius minus half of it
+    rim_band: float = 0.012  # top band of a container used for the opening fit
+
+
+def estimate_bottle(grasp_points: np.ndarray, neck_points: np.ndarray | None,
+                    params: GeometryParams = GeometryParams()) -> BottleEstimate:
+    """Bottle axis, base, mouth and radius from its wrap-grasp points and (optionally) its neck (contain) points."""
+    pts = reject_outliers(grasp_points)
+    if len(pts) < MIN_POINTS:
+        raise GeometryError(f"bottle wrap-grasp region has {len(pts)} valid points (< {MIN_POINTS})")
+    z = pts[:, 2]
+    bottom = float(np.percentile(z, 0.5))
+    shoulder = float(np.percentile(z, 99.5))
+    # Body band: above the base rim, below the shoulder (which narrows towards the neck).
+    band = pts[(z > bottom + 0.01) & (z < shoulder - 0.035)]
+    if len(band) < MIN_POINTS:
+        band = pts
+    centre, radius = fit_circle_xy(band)
+    top = shoulder + params.neck_height_prior
+    if neck_points is not None and len(neck_points) >= 10:
+        neck = reject_outliers(neck_points)
+        near = np.linalg.norm(neck[:, :2] - centre, axis=1) < radius
+        if near.sum() >= 10:
+            top = float(np.percentile(neck[near, 2], 99.0))
+    return BottleEstimate(centre, bottom, top, radius, shoulder)
+
+
+def grasp_from_bottle(bottle: BottleEstimate, robot_base_xy: Sequence[float],
+                      params: GeometryParams = GeometryParams()) -> GraspTarget:
+    """Side grasp at a height on the body, approached horizontally from the robot base towards the bottle."""
+    d = bottle.axis_xy - np.asarray(robot_base_xy, dtype=np.float64)[:2]
+    n = float(np.linalg.norm(d))
+    if n < 1e-6:
+        raise GeometryError("the bottle axis coincides with the robot base; no approach direction")
+    approach = np.array([d[0] / n, d[1] / n, 0.0])
+    closing = np.cross([0.0, 0.0, 1.0], approach)
+    body = bottle.shoulder_z - bottle.bottom_z
+    h = max(params.grasp_height_fraction * body, params.min_grasp_height)
+    position = np.array([bottle.axis_xy[0], bottle.axis_xy[1], bottle.bottom_z + h])
+    return GraspTarget(position, approach, closing, h, 2 * bottle.radius)
+
+
+def estimate_pour(contain_points: np.ndarray, object_points: np.ndarray | None, class_id: int,
+                  params: GeometryParams = GeometryParams()) -> PourTarget:
+    """Opening centre, radius and rim height of a container from its contain region (+ its other points)."""
+    pts = reject_outliers(contain_points, k=5.0)
+    if len(pts) < MIN_POINTS:
+        raise GeometryError(f"container contain region has {len(pts)} valid points (< {MIN_POINTS})")
+    rim = float(np.percentile(pts[:, 2], 99.5))
+    band_pts = pts
+    if object_points is not None and len(object_points):
+        band_pts = np.vstack([pts, reject_outliers(object_points, k=5.0)])
+    band = band_pts[band_pts[:, 2] > rim - params.rim_band]
+    if len(band) < MIN_POINTS:
+        raise GeometryError(f"container rim band has {len(band)} points (< {MIN_POINTS})")
+    centre_xy, r_mid = fit_circle_xy(band)
+    radius = r_mid - params.wall_thickness_prior / 2
+    centre = np.array([centre_xy[0], centre_xy[1], rim])
+    mouth = centre + np.array([0.0, 0.0, params.pour_mouth_clearance])
+    return PourTarget(centre, radius, rim, mouth, class_id)
+
+
+def obstacle_from_points(points: np.ndarray, class_id: int, surface_z: float) -> Obstacle | None:
+    """A bounding vertical cylinder (centroid-centred) around an object's points, or None when too few."""
+    pts = reject_outliers(points, k=5.0)
+    if len(pts) < MIN_POINTS:
+        return None
+    c = np.median(pts[:, :2], axis=0)
+    r = float(np.percentile(np.linalg.norm(pts[:, :2] - c, axis=1), 99.0))
+    return Obstacle(c, r, surface_z, float(np.percentile(pts[:, 2], 99.5)), class_id)
+
+
+def compute_task_targets(objects: Sequence[PerceivedObject], depth: np.ndarray, intrinsics: Intrinsics,
+                         world_from_camera: np.ndarray, target_class: int, robot_base_xy: Sequence[float],
+                         params: GeometryParams = GeometryParams()) -> TaskTargets:
+    """TaskTargets from perceived objects: the best-scoring bottle and container of `target_class`.
+
+    Raises GeometryError naming what is missing (no bottle, no target, too few points) so that the episode can
+    report `no_grasp_target` / `no_pour_target`.
+    """
+    def cloud(mask: np.ndarray) -> np.ndarray:
+        return backproject(mask, depth, intrinsics, world_from_camera)
+
+    bottles = sorted((o for o in objects if o.class_id == CLASS_BOTTLE), key=lambda o: -o.score)
+    containers = sorted((o for o in objects if o.class_id == target_class), key=lambda o: -o.score)
+    if not bottles:
+        raise GeometryError("no bottle among the perceived objects")
+    if not containers:
+        raise GeometryError(f"no container of class {target_class} among the perceived objects")
+    b, c = bottles[0], containers[0]
+    grasp_pts = cloud(b.region(AFF_WRAP_GRASP))
+    if len(grasp_pts) < MIN_POINTS:
+        raise GeometryError(f"bottle wrap-grasp region has {len(grasp_pts)} valid points (< {MIN_POINTS})")
+    bottle = estimate_bottle(grasp_pts, cloud(b.region(AFF_CONTAIN)), params)
+    grasp = grasp_from_bottle(bottle, robot_base_xy, params)
+    contain_pts = cloud(c.region(AFF_CONTAIN))
+    if len(contain_pts) < MIN_POINTS:
+        raise GeometryError(f"container contain region has {len(contain_pts)} valid points (< {MIN_POINTS})")
+    pour = estimate_pour(contain_pts, cloud(c.mask & (c.affordance != AFF_GRASP)), c.class_id, params)
+    obstacles = [Obstacle(pour.centre[:2].copy(), pour.radius + params.wall_thickness_prior, bottle.bottom_z,
+                          pour.rim_z, c.class_id)]
+    for o in objects:
+        if o is b or o is c:
+            continue
+        obs = obstacle_from_points(cloud(o.mask), o.class_id, bottle.bottom_z)
+        if obs is not None:
+            obstacles.append(obs)
+    return TaskTargets(bottle, grasp, pour, tuple(obstacles), bottle.bottom_z)

@@ -1,0 +1,194 @@
+"""Foundation: scene building, determinism, depth geometry, labels, liquid, clear errors."""
+
+from __future__ import annotations
+
+import math
+import mujoco
+import numpy as np
+import pytest
+
+from scenes.iit_aff import AFFORDANCE_ID, OBJECT_ID
+from sim import KitchenSim, SceneConfigError, TaskConfig
+
+
+@pytest.fixture(scope="module")
+def sim0() -> KitchenSim:
+    sim = KitchenSim(target="bowl", distractor_count=2)
+    sim.reset(5)
+    return sim
+
+
+def backproject(frame, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+    """World points of pixels (rows, cols) from metric depth, intrinsics and camera pose (MuJoCo camera axes)."""
+    k = frame.intrinsics
+    d = frame.depth[rows, cols].astype(np.float64)
+    cam = np.stack([(cols - k.cx) / k.fx * d, -(rows - k.cy) / k.fy * d, -d], axis=1)
+    pose = frame.world_from_camera
+    return cam @ pose[:3, :3].T + pose[:3, 3]
+
+
+def test_same_seed_same_scene_different_seed_different_scene():
+    a, b, c = KitchenSim(), KitchenSim(), KitchenSim()
+    a.reset(11)
+    b.reset(11)
+    c.reset(12)
+    fa, fb, fc = a.render(), b.render(), c.render()
+    assert np.array_equal(fa.rgb, fb.rgb)
+    assert np.array_equal(fa.depth, fb.depth)
+    assert np.array_equal(fa.labels.affordance_map, fb.labels.affordance_map)
+    assert np.array_equal(fa.labels.instance_map, fb.labels.instance_map)
+    assert np.array_equal(a.data.qpos, b.data.qpos)
+    placements_a = [(o.kind, o.placement.x, o.placement.y) for o in a.objects]
+    placements_c = [(o.kind, o.placement.x, o.placement.y) for o in c.objects]
+    assert placements_a != placements_c
+    assert np.mean(fa.rgb != fc.rgb) > 0.01
+
+
+def _box_surface_distance(points_local: np.ndarray, half: np.ndarray) -> np.ndarray:
+    """Unsigned distance of points (geom frame) to the surface of a box of half sizes `half`."""
+    q = np.abs(points_local) - half
+    outside = np.linalg.norm(np.maximum(q, 0.0), axis=1)
+    inside = np.minimum(q.max(axis=1), 0.0)
+    return np.abs(outside + inside)
+
+
+def test_depth_backprojects_onto_true_box_surfaces_within_2mm(sim0):
+    frame = sim0.render()
+    m, d = sim0.model, sim0.data
+    checked = 0
+    for gid in np.unique(frame.labels.geom_id_map):
+        if gid < 0 or m.geom_type[gid] != mujoco.mjtGeom.mjGEOM_BOX:
+            continue
+        rows, cols = np.nonzero(frame.labels.geom_id_map == gid)
+        # Pixels on the geom's silhouette mix two surfaces; keep those whose 3x3 neighbourhood is the same geom.
+        keep = [(r, c) for r, c in zip(rows, cols)
+                if 0 < r < frame.depth.shape[0] - 1 and 0 < c < frame.depth.shape[1] - 1
+                and np.all(frame.labels.geom_id_map[r - 1:r + 2, c - 1:c + 2] == gid)]
+        if len(keep) < 20:
+            continue
+        rr, cc = np.array(keep).T
+        world = backproject(frame, rr, cc)
+        local = (world - d.geom_xpos[gid]) @ d.geom_xmat[gid].reshape(3, 3)
+        dist = _box_surface_distance(local, m.geom_size[gid])
+        assert np.percentile(dist, 99) < 0.002, (m.geom(gid).name, float(np.percentile(dist, 99)))
+        checked += 1
+    assert checked >= 5  # walls, handles and kitchen boxes were actually tested
+
+
+def test_labels_carry_class_and_part_affordances_and_boxes_enclose_masks(sim0):
+    labels = sim0.render().labels
+    expected_parts = {
+        "bottle": {AFFORDANCE_ID["w-grasp"], AFFORDANCE_ID["contain"]},
+        "bowl": {AFFORDANCE_ID["contain"], AFFORDANCE_ID["w-grasp"]},
+        "cup": {AFFORDANCE_ID["contain"], AFFORDANCE_ID["w-grasp"]},
+        "pan": {AFFORDANCE_ID["contain"], AFFORDANCE_ID["grasp"]},
+        "knife": {AFFORDANCE_ID["cut"], AFFORDANCE_ID["grasp"]},
+        "spatula": {AFFORDANCE_ID["support"], AFFORDANCE_ID["grasp"]},
+        "hammer": {AFFORDANCE_ID["pound"], AFFORDANCE_ID["grasp"]},
+    }
+    visible = set(labels.box_instance_ids.tolist())
+    assert {1, 2} <= visible  # bottle and target are in view
+    for obj in sim0.objects:
+        mask = labels.instance_map == obj.instance_id
+        if obj.instance_id not in visible:
+            continue
+        assert labels.instance_classes[obj.instance_id] == OBJECT_ID[obj.kind]
+        present = set(np.unique(labels.affordance_map[mask]).tolist())
+        assert present <= expected_parts[obj.kind] | {0}, (obj.kind, present)
+        assert len(present - {0}) == 2, (obj.kind, present)  # both parts of every object are seen from above
+        i = int(np.nonzero(labels.box_instance_ids == obj.instance_id)[0][0])
+        x1, y1, x2, y2 = labels.boxes[i].astype(int)
+        rows, cols = np.nonzero(mask)
+        assert (x1, y1, x2, y2) == (cols.min(), rows.min(), cols.max(), rows.max())
+        assert labels.box_classes[i] == OBJECT_ID[obj.kind]
+    # Everything that is not a task object is background.
+    assert np.all(labels.affordance_map[labels.instance_map == 0] == 0)
+
+
+def test_intrinsics_follow_fovy(sim0):
+    frame = sim0.render(rgb=False, labels=False)
+    fovy = math.radians(sim0.config.camera.fovy_deg)
+    assert frame.intrinsics.fy == pytest.approx(240 / math.tan(fovy / 2))
+    assert frame.depth.dtype == np.float32 and frame.depth.shape == (480, 640)
+
+
+def test_upright_bottle_keeps_every_particle_for_10_s():
+    sim = KitchenSim(target="cup", distractor_count=0)
+    sim.reset(2)
+    sim.step(5000)  # 10 s at 2 ms
+    metrics = sim.liquid_metrics()
+    assert metrics.in_bottle_fraction == 1.0
+    assert metrics.bottle_upright and metrics.unstable is None
+
+
+def _smoothstep(a: float) -> float:
+    return a * a * (3 - 2 * a)
+
+
+def test_scripted_tilt_pours_most_of_the_liquid_into_the_bowl():
+    sim = KitchenSim(target="bowl", distractor_count=0)
+    sim.reset(3)
+    sim.hold_bottle_kinematically(True)
+    bottle_pos, bottle_quat = sim.object_pose("bottle")
+    bowl_pos, _ = sim.object_pose("target")
+    bottle, bowl = sim.object("bottle").geometry, sim.object("target").geometry
+    towards = (bowl_pos - bottle_pos) * np.array([1.0, 1.0, 0.0])
+    axis = np.cross([0.0, 0.0, 1.0], towards / np.linalg.norm(towards))
+    lift = bottle_pos + np.array([0.0, 0.0, 0.25])
+    steps = 1500
+
+    def pose_at(tilt: float, lower: float) -> tuple[np.ndarray, np.ndarray]:
+        q = np.zeros(4)
+        mujoco.mju_axisAngle2Quat(q, axis, tilt)
+        rot = np.zeros(9)
+        mujoco.mju_quat2Mat(rot, q)
+        mouth = bowl_pos + [0.0, 0.0, bowl.rim_height + 0.05 + (bottle.height + 0.03) * (1 - lower)]
+        out = np.zeros(4)
+        mujoco.mju_mulQuat(out, q, bottle_quat)
+        return mouth - rot.reshape(3, 3) @ [0.0, 0.0, bottle.height], out
+
+    for i in range(steps):  # lift
+        sim.set_bottle_mocap(bottle_pos + (lift - bottle_pos) * _smoothstep((i + 1) / steps), bottle_quat)
+        sim.step(1)
+    above, _ = pose_at(0.0, 0.0)
+    for i in range(steps):  # carry over the bowl
+        sim.set_bottle_mocap(lift + (above - lift) * _smoothstep((i + 1) / steps), bottle_quat)
+        sim.step(1)
+    for i in range(steps):  # tilt to 130 degrees about the mouth while lowering it
+        a = _smoothstep((i + 1) / steps)
+        sim.set_bottle_mocap(*pose_at(math.radians(130) * a, a))
+        sim.step(1)
+    sim.step(1500)
+    metrics = sim.liquid_metrics()
+    assert metrics.in_bottle_fraction <= 0.2
+    assert metrics.poured_fraction >= 0.8
+    assert not metrics.bottle_upright and metrics.unstable is None
+
+
+def test_unknown_names_fail_with_one_clear_error(sim0):
+    with pytest.raises(SceneConfigError, match="unknown target container 'teapot'.*bowl"):
+        KitchenSim(target="teapot")
+    with pytest.raises(SceneConfigError, match="unknown camera 'ceiling'"):
+        sim0.render("ceiling")
+    with pytest.raises(SceneConfigError, match="no object named 'teapot'"):
+        sim0.object("teapot")
+
+
+def test_unknown_object_in_yaml_and_impossible_placement_fail_clearly(tmp_path):
+    import yaml
+
+    from scenes import DEFAULT_TASK_CONFIG
+
+    raw = yaml.safe_load(DEFAULT_TASK_CONFIG.read_text())
+    raw["task"]["distractors"] = ["teapot"]
+    path = tmp_path / "bad.yaml"
+    path.write_text(yaml.safe_dump(raw))
+    with pytest.raises(SceneConfigError, match="'teapot'.*add its parameter block"):
+        TaskConfig.load(path)
+    raw = yaml.safe_load(DEFAULT_TASK_CONFIG.read_text())
+    raw["workspace"]["x_range"] = [-0.05, 0.05]
+    path.write_text(yaml.safe_dump(raw))
+    with pytest.raises(SceneConfigError, match="could not place .* without overlap"):
+        KitchenSim(path).reset(0)
+    with pytest.raises(SceneConfigError, match="does not exist"):
+        TaskConfig.load(tmp_path / "missing.yaml")
