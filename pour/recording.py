@@ -1,0 +1,223 @@
+"""Rerun recordings of pick-and-pour episodes: one `.rrd` per episode with a default blueprint.
+
+Entity layout (Rerun's world is z-up, metres; quaternions converted from MuJoCo's w,x,y,z to Rerun's x,y,z,w here,
+at the edge):
+
+    world/scene/<body>/<geom>     the kitchen, robot and objects (static shapes, moving body transforms)
+    world/liquid                  the liquid particles
+    world/camera                  the scene camera (pose + pinhole, MuJoCo camera axes = RUB)
+    world/affordance_points       back-projected affordance pixels, coloured in the paper's palette
+    world/targets/...             grasp pose, pour point, container opening
+    world/tool_trajectory         the tool frame's path
+    camera/rgb, camera/rgb/detections, camera/affordance_pred, camera/affordance_gt, camera/depth
+    metrics/*, robot/*, control/* time series;  log/phases text log
+Timeline: `sim_time` (seconds of simulated time).
+"""
+
+from __future__ import annotations
+
+import importlib.metadata
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+from scenes.iit_aff import AFFORDANCE_COLORS, AFFORDANCES, OBJECT_CLASSES
+
+TIMELINE = "sim_time"
+VISIBLE_GROUPS = (0, 1, 2)
+AFFORDANCE_PALETTE = np.asarray(AFFORDANCE_COLORS, dtype=np.uint8)
+
+
+def _xyzw(quat_wxyz: np.ndarray) -> np.ndarray:
+    return np.array([quat_wxyz[1], quat_wxyz[2], quat_wxyz[3], quat_wxyz[0]])
+
+
+def package_versions() -> dict[str, str]:
+    out = {}
+    for name in ("mujoco", "mink", "torch", "torchvision", "rerun-sdk", "numpy"):
+        try:
+            out[name] = importlib.metadata.version(name)
+        except importlib.metadata.PackageNotFoundError:
+            out[name] = "absent"
+    return out
+
+
+def default_blueprint() -> rrb.Blueprint:
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Vertical(
+                rrb.Spatial3DView(name="Scene", origin="world"),
+                rrb.TimeSeriesView(name="Liquid", origin="metrics"),
+                row_shares=[3, 1],
+            ),
+            rrb.Vertical(
+                rrb.Horizontal(
+                    rrb.Spatial2DView(name="Camera + detections", origin="camera/rgb"),
+                    rrb.Spatial2DView(name="Predicted affordances", origin="camera/affordance_pred"),
+                ),
+                rrb.Horizontal(
+                    rrb.Spatial2DView(name="Ground-truth affordances", origin="camera/affordance_gt"),
+                    rrb.Spatial2DView(name="Depth", origin="camera/depth"),
+                ),
+                rrb.Horizontal(
+                    rrb.TimeSeriesView(name="Robot", origin="robot"),
+                    rrb.TimeSeriesView(name="Control", origin="control"),
+                ),
+                rrb.TextLogView(name="Phases", origin="log"),
+            ),
+            column_shares=[3, 2],
+        ),
+        collapse_panels=True,
+    )
+
+
+class EpisodeRecorder:
+    """Streams one episode to `path` as it runs (nothing is lost if the episode dies half way)."""
+
+    def __init__(self, path: Path, seed: int, properties: dict[str, object] | None = None):
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.rec = rr.RecordingStream("affordance_pour", recording_id=f"episode-seed-{seed}")
+        self.rec.save(str(self.path))
+        self.rec.send_blueprint(default_blueprint())
+        props = {"seed": seed, **{f"version_{k}": v for k, v in package_versions().items()}}
+        props.update(properties or {})
+        self.rec.send_property("episode", rr.AnyValues(**{k: str(v) for k, v in props.items()}))
+        self.rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        self.rec.log("camera", rr.AnnotationContext(
+            [(i, AFFORDANCES[i], tuple(AFFORDANCE_COLORS[i])) for i in range(len(AFFORDANCES))]), static=True)
+        self._moving_bodies: list[int] = []
+        self._body_paths: dict[int, str] = {}
+        self._particle_bodies: np.ndarray = np.zeros(0, dtype=int)
+        self._tool_path: list[np.ndarray] = []
+
+    def set_time(self, seconds: float) -> None:
+        self.rec.set_time(TIMELINE, duration=float(seconds))
+
+    # ------------------------------------------------------------------ 3D scene
+    def log_model(self, model: mujoco.MjModel, data: mujoco.MjData, particle_bodies: list[int]) -> None:
+        """Log every visible geom once (static, in its body's frame) and the static bodies' poses."""
+        self._particle_bodies = np.asarray(particle_bodies, dtype=int)
+        skip = set(self._particle_bodies.tolist())
+        for body in range(1, model.nbody):
+            if body in skip:
+                continue
+            name = model.body(body).name or f"body_{body}"
+            path = f"world/scene/{name.replace('/', '_')}"
+            self._body_paths[body] = path
+            geoms = [g for g in range(model.body_geomadr[body], model.body_geomadr[body] + model.body_geomnum[body])
+                     if model.geom_group[g] in VISIBLE_GROUPS and model.geom_rgba[g, 3] > 0]
+            for g in geoms:
+                self._log_geom(model, g, f"{path}/g{g}")
+            if model.body_weldid[body] == 0:  # welded to the world: its pose never changes
+                self._log_body_pose(data, body, static=True)
+            else:
+                self._moving_bodies.append(body)
+
+    def _log_geom(self, model: mujoco.MjModel, g: int, path: str) -> None:
+        rgba = (np.clip(model.geom_rgba[g], 0, 1) * 255).astype(np.uint8)
+        if model.geom_matid[g] >= 0:
+            rgba = (np.clip(model.mat_rgba[model.geom_matid[g]], 0, 1) * 255).astype(np.uint8)
+        size, gtype = model.geom_size[g], model.geom_type[g]
+        self.rec.log(path, rr.Transform3D(translation=model.geom_pos[g], quaternion=_xyzw(model.geom_quat[g])),
+                     static=True)
+        if gtype == mujoco.mjtGeom.mjGEOM_BOX:
+            shape = rr.Boxes3D(half_sizes=[size], colors=[rgba])
+        elif gtype == mujoco.mjtGeom.mjGEOM_SPHERE:
+            shape = rr.Ellipsoids3D(half_sizes=[[size[0]] * 3], colors=[rgba], fill_mode="solid")
+        elif gtype == mujoco.mjtGeom.mjGEOM_CYLINDER:
+            shape = rr.Cylinders3D(lengths=[2 * size[1]], radii=[size[0]], colors=[rgba], fill_mode="solid")
+        elif gtype == mujoco.mjtGeom.mjGEOM_CAPSULE:
+            shape = rr.Capsules3D(lengths=[2 * size[1]], radii=[size[0]], translations=[[0, 0, -size[1]]],
+                                  colors=[rgba])
+        elif gtype == mujoco.mjtGeom.mjGEOM_MESH:
+            mesh = model.geom_dataid[g]
+            v0, nv = model.mesh_vertadr[mesh], model.mesh_vertnum[mesh]
+            f0, nf = model.mesh_faceadr[mesh], model.mesh_facenum[mesh]
+            shape = rr.Mesh3D(vertex_positions=model.mesh_vert[v0:v0 + nv],
+                              triangle_indices=model.mesh_face[f0:f0 + nf], albedo_factor=rgba)
+        else:  # planes and height fields are not drawn
+            return
+        self.rec.log(path, shape, static=True)
+
+    def _log_body_pose(self, data: mujoco.MjData, body: int, static: bool = False) -> None:
+        self.rec.log(self._body_paths[body],
+                     rr.Transform3D(translation=data.xpos[body], quaternion=_xyzw(data.xquat[body])), static=static)
+
+    def log_state(self, data: mujoco.MjData, tool_position: np.ndarray | None = None) -> None:
+        """Moving bodies' poses, the liquid and the tool path at the current time."""
+        for body in self._moving_bodies:
+            self._log_body_pose(data, body)
+        if self._particle_bodies.size:
+            self.rec.log("world/liquid", rr.Points3D(data.xpos[self._particle_bodies], radii=0.005,
+                                                     colors=[(64, 140, 242)]))
+        if tool_position is not None:
+            self._tool_path.append(np.asarray(tool_position, dtype=float).copy())
+            if len(self._tool_path) >= 2:
+                self.rec.log("world/tool_trajectory", rr.LineStrips3D([np.asarray(self._tool_path)], radii=0.002,
+                                                                      colors=[(255, 200, 0)]))
+
+    # ------------------------------------------------------------------ camera and perception
+    def log_camera(self, frame, affordance_gt: np.ndarray | None = None) -> None:
+        """The scene camera in 3D (pose + pinhole) and its images in 2D."""
+        k = frame.intrinsics
+        pose = frame.world_from_camera
+        self.rec.log("world/camera", rr.Transform3D(translation=pose[:3, 3], mat3x3=pose[:3, :3]))
+        self.rec.log("world/camera", rr.Pinhole(focal_length=[k.fx, k.fy], principal_point=[k.cx, k.cy],
+                                                width=k.width, height=k.height, camera_xyz=rr.ViewCoordinates.RUB,
+                                                image_plane_distance=0.15))
+        if frame.rgb is not None:
+            self.rec.log("camera/rgb", rr.Image(frame.rgb))
+            self.rec.log("world/camera", rr.Image(frame.rgb))
+        if frame.depth is not None:
+            self.rec.log("camera/depth", rr.DepthImage(frame.depth, meter=1.0))
+        if affordance_gt is not None:
+            self.rec.log("camera/affordance_gt", rr.SegmentationImage(affordance_gt))
+
+    def log_detections(self, boxes_xyxy: np.ndarray, classes: np.ndarray, scores: np.ndarray,
+                       affordance_map: np.ndarray | None) -> None:
+        labels = [f"{OBJECT_CLASSES[int(c)]} {s:.2f}" for c, s in zip(classes, scores)]
+        self.rec.log("camera/rgb/detections", rr.Boxes2D(array=np.asarray(boxes_xyxy, dtype=np.float32).reshape(-1, 4),
+                                                         array_format=rr.Box2DFormat.XYXY, labels=labels))
+        if affordance_map is not None:
+            self.rec.log("camera/affordance_pred", rr.SegmentationImage(affordance_map))
+
+    def log_affordance_points(self, points_world: np.ndarray, affordance_ids: np.ndarray) -> None:
+        self.rec.log("world/affordance_points", rr.Points3D(points_world, radii=0.003,
+                                                            colors=AFFORDANCE_PALETTE[affordance_ids]))
+
+    def log_pose(self, name: str, position: np.ndarray, rotation: np.ndarray, axis_length: float = 0.08) -> None:
+        """A target frame (position m, rotation 3x3 world_from_frame) drawn as RGB axes."""
+        self.rec.log(f"world/targets/{name}", rr.Arrows3D(
+            origins=[position] * 3, vectors=(rotation * axis_length).T,
+            colors=[(255, 0, 0), (0, 255, 0), (0, 0, 255)], labels=[name, "", ""]))
+
+    def log_point(self, name: str, position: np.ndarray, radius: float = 0.01) -> None:
+        self.rec.log(f"world/targets/{name}", rr.Points3D([position], radii=radius, colors=[(255, 0, 255)],
+                                                          labels=[name]))
+
+    def log_circle(self, name: str, centre: np.ndarray, radius: float, n: int = 48) -> None:
+        a = np.linspace(0, 2 * np.pi, n + 1)
+        ring = np.stack([centre[0] + radius * np.cos(a), centre[1] + radius * np.sin(a), np.full_like(a, centre[2])], 1)
+        self.rec.log(f"world/targets/{name}", rr.LineStrips3D([ring], radii=0.002, colors=[(205, 0, 0)]))
+
+    # ------------------------------------------------------------------ time series and text
+    def log_scalar(self, path: str, value: float) -> None:
+        self.rec.log(path, rr.Scalars([float(value)]))
+
+    def log_text(self, text: str, level: str = "INFO") -> None:
+        self.rec.log("log/phases", rr.TextLog(text, level=level))
+
+    def log_outcome(self, outcome: dict[str, object]) -> None:
+        """The episode's outcome, as a recording property and a final text line."""
+        self.rec.send_property("outcome", rr.AnyValues(**{k: str(v) for k, v in outcome.items()}))
+        success = bool(outcome.get("success"))
+        self.log_text(f"outcome: {'success' if success else outcome.get('failure_reason')}",
+                      level="INFO" if success else "WARN")
+
+    def close(self) -> None:
+        self.rec.flush()
+        self.rec.disconnect()
