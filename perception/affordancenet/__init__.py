@@ -3,7 +3,7 @@
 from .checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from .config import AffordanceNetConfig, get_config, lite_config, paper_config
 from .model import AffordanceNet
-from .predict import AffordancePredictor, Detection, Prediction
+from .predict import AffordancePredictor, Detection, Prediction, RankedDetections
 from .robust_resize import robust_resize
 
 __all__ = [
@@ -13,6 +13,7 @@ __all__ = [
     "CheckpointError",
     "Detection",
     "Prediction",
+    "RankedDetections",
     "get_config",
     "lite_config",
     "load_checkpoint",

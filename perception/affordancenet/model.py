@@ -35,7 +35,9 @@ class AffordanceNet(nn.Module):
         uint8 (i + 1 on the pixels of box i).
     Training returns ``{loss_rpn_cls, loss_rpn_box, loss_cls, loss_box, loss_aff, loss}`` where ``loss`` is the
     weighted sum; eval returns per image ``boxes`` (N, 4) original pixels, ``labels`` (N,), ``scores`` (N,),
-    ``affordance_labels`` (N, 244, 244) uint8 (argmax of the per-pixel softmax).
+    ``affordance_labels`` (N, 244, 244) uint8 (argmax of the per-pixel softmax). With
+    ``return_all_detections=True`` (eval only) each dict also has ``all_boxes`` (M, 4), ``all_labels`` (M,) and
+    ``all_scores`` (M,): every post-NMS detection before the score >= 0.9 / top-1 selection (for box AP).
     """
 
     def __init__(self, cfg: AffordanceNetConfig) -> None:
@@ -55,7 +57,10 @@ class AffordanceNet(nn.Module):
         return sum(weights[k] * losses[k] for k in LOSS_KEYS)
 
     def forward(
-        self, images: list[Tensor], targets: list[dict[str, Tensor]] | None = None
+        self,
+        images: list[Tensor],
+        targets: list[dict[str, Tensor]] | None = None,
+        return_all_detections: bool = False,
     ) -> dict[str, Tensor] | list[dict[str, Tensor]]:
         if self.training and targets is None:
             raise ValueError("AffordanceNet in training mode needs targets")
@@ -63,7 +68,9 @@ class AffordanceNet(nn.Module):
         image_list, targets = self.transform(images, targets)
         features = OrderedDict([("0", self.backbone(image_list.tensors))])
         proposals, rpn_losses = self.rpn(image_list, features, targets)
-        detections, roi_losses = self.roi_heads(features, proposals, image_list.image_sizes, targets, original_sizes)
+        detections, roi_losses = self.roi_heads(
+            features, proposals, image_list.image_sizes, targets, original_sizes, return_all_detections
+        )
         if self.training:
             losses = {
                 "loss_rpn_cls": rpn_losses["loss_objectness"],
@@ -75,12 +82,17 @@ class AffordanceNet(nn.Module):
         out = []
         for det, net_size, orig in zip(detections, image_list.image_sizes, original_sizes):
             logits = det["affordance_logits"]
-            out.append(
-                {
-                    "boxes": resize_boxes(det["boxes"], net_size, orig),
-                    "labels": det["labels"],
-                    "scores": det["scores"],
-                    "affordance_labels": logits.argmax(1).to(torch.uint8),
-                }
-            )
+            o = {
+                "boxes": resize_boxes(det["boxes"], net_size, orig),
+                "labels": det["labels"],
+                "scores": det["scores"],
+                "affordance_labels": logits.argmax(1).to(torch.uint8),
+            }
+            if "all_boxes" in det:
+                o.update(
+                    all_boxes=resize_boxes(det["all_boxes"], net_size, orig),
+                    all_labels=det["all_labels"],
+                    all_scores=det["all_scores"],
+                )
+            out.append(o)
         return out

@@ -4,6 +4,7 @@
     pred = predictor(rgb)              # rgb: (H, W, 3) uint8
     pred.detections[0].affordance_mask # (H, W) uint8 affordance ids, 0 outside the object
     pred.affordance_map                # (H, W) uint8, overlapping objects merged by affordance priority
+    predictor(rgb, return_all_detections=True).ranked  # every post-NMS detection (for box AP), no masks
 """
 
 from __future__ import annotations
@@ -34,11 +35,28 @@ class Detection:
 
 
 @dataclass
+class RankedDetections:
+    """Every post-NMS detection of one image (score >= cfg.score_thresh, score-descending), without masks.
+
+    A superset of ``Prediction.detections`` (which keeps only score >= 0.9, else the top-1): the ranked list
+    that box AP needs.
+    """
+
+    boxes_xyxy: np.ndarray  # float32 (M, 4) pixels of the input image
+    scores: np.ndarray  # float32 (M,)
+    labels: np.ndarray  # int64 (M,) IIT-AFF object ids 1..10
+
+
+@dataclass
 class Prediction:
-    """All detections of one image (score-descending) and the image-level affordance map (H, W) uint8."""
+    """All detections of one image (score-descending) and the image-level affordance map (H, W) uint8.
+
+    ``ranked`` is filled only when the predictor is called with ``return_all_detections=True``.
+    """
 
     detections: list[Detection]
     affordance_map: np.ndarray
+    ranked: RankedDetections | None = None
 
 
 class AffordancePredictor:
@@ -56,13 +74,18 @@ class AffordancePredictor:
         return cls(model, device)
 
     @torch.inference_mode()
-    def __call__(self, rgb: np.ndarray) -> Prediction:
+    def __call__(self, rgb: np.ndarray, return_all_detections: bool = False) -> Prediction:
+        """Detect objects and their affordances in one RGB image.
+
+        ``return_all_detections=True`` also fills ``Prediction.ranked`` with every post-NMS detection; the
+        selected detections, their masks and the affordance map are the same either way.
+        """
         rgb = np.asarray(rgb)
         if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
             raise ValueError(f"AffordancePredictor expects an (H, W, 3) uint8 RGB image, got {rgb.shape} {rgb.dtype}")
         H, W = rgb.shape[:2]
         image = torch.from_numpy(np.ascontiguousarray(rgb)).to(self.device).permute(2, 0, 1).float() / 255.0
-        out = self.model([image])[0]
+        out = self.model([image], return_all_detections=return_all_detections)[0]
         boxes = out["boxes"].cpu().numpy().astype(np.float32)
         masks = paste_affordance_masks(
             out["affordance_labels"].cpu().numpy(),
@@ -81,4 +104,11 @@ class AffordancePredictor:
             )
             for c, s, b, m in zip(out["labels"].tolist(), out["scores"].tolist(), boxes, masks)
         ]
-        return Prediction(detections=dets, affordance_map=merge_by_priority(masks, (H, W)))
+        ranked = None
+        if return_all_detections:
+            ranked = RankedDetections(
+                boxes_xyxy=out["all_boxes"].cpu().numpy().astype(np.float32).reshape(-1, 4),
+                scores=out["all_scores"].cpu().numpy().astype(np.float32).reshape(-1),
+                labels=out["all_labels"].cpu().numpy().astype(np.int64).reshape(-1),
+            )
+        return Prediction(detections=dets, affordance_map=merge_by_priority(masks, (H, W)), ranked=ranked)

@@ -30,7 +30,8 @@ class AffordanceRoIHeads(RoIHeads):
       * targets (training): dicts with ``boxes`` (G, 4) network-input px, ``labels`` (G,), and
         ``affordance_map`` (H, W) uint8 / optional ``instance_masks`` (H, W) uint8 at original resolution.
     Returns (detections, losses). In eval each detection dict has ``boxes`` (N, 4) network-input px,
-    ``labels`` (N,), ``scores`` (N,), ``affordance_logits`` (N, A, 244, 244).
+    ``labels`` (N,), ``scores`` (N,), ``affordance_logits`` (N, A, 244, 244); with ``return_all_detections``
+    also ``all_boxes`` (M, 4), ``all_scores`` (M,), ``all_labels`` (M,): every post-NMS detection, for AP.
     """
 
     def __init__(self, cfg: AffordanceNetConfig, in_channels: int) -> None:
@@ -119,14 +120,21 @@ class AffordanceRoIHeads(RoIHeads):
         box_regression: Tensor,
         proposals: list[Tensor],
         image_shapes: list[tuple[int, int]],
+        ranked: list[tuple[Tensor, Tensor, Tensor]] | None = None,
     ) -> tuple[list[Tensor], list[Tensor], list[Tensor]]:
         """Per-class decode and NMS (torchvision), then keep score >= keep_score or else the top-1.
 
         The fallback takes the best (class, box) over all proposals, so an image with proposals always yields
         one detection unless even that scores below ``fallback_min_score`` (original demo: 0.001).
+
+        If ``ranked`` is a list, it receives per image ``(boxes, scores, labels)`` of every post-NMS detection
+        (score >= ``score_thresh``, at most ``detections_per_img``, score-descending) before the 0.9 / top-1
+        selection: the ranked list that box AP needs. When that list is empty but the fallback produced a
+        detection, the fallback detection is the list, so it always contains the selected detections.
         """
         cfg = self.cfg
         boxes, scores, labels = self.postprocess_detections(class_logits, box_regression, proposals, image_shapes)
+        all_dets = list(zip(boxes, scores, labels))
         raw_boxes = self.box_coder.decode(box_regression, proposals)
         raw_scores = F.softmax(class_logits, -1).split([len(p) for p in proposals])
         raw_boxes = raw_boxes.split([len(p) for p in proposals])
@@ -145,6 +153,9 @@ class AffordanceRoIHeads(RoIHeads):
                 s, l = fg[i, c][None], torch.tensor([c + 1], device=fg.device)
             keep = s >= cfg.fallback_min_score
             out_b.append(b[keep]), out_s.append(s[keep]), out_l.append(l[keep])
+        if ranked is not None:
+            for (ab, as_, al), b, s, l in zip(all_dets, out_b, out_s, out_l):
+                ranked.append((ab, as_, al) if as_.numel() > 0 else (b, s, l))
         return out_b, out_s, out_l
 
     # ------------------------------------------------------------------ forward
@@ -155,6 +166,7 @@ class AffordanceRoIHeads(RoIHeads):
         image_shapes: list[tuple[int, int]],
         targets: list[dict[str, Tensor]] | None = None,
         original_image_sizes: list[tuple[int, int]] | None = None,
+        return_all_detections: bool = False,
     ) -> tuple[list[dict[str, Tensor]], dict[str, Tensor]]:
         if self.training:
             if targets is None or original_image_sizes is None:
@@ -170,11 +182,15 @@ class AffordanceRoIHeads(RoIHeads):
             )
             return [], {"loss_cls": loss_cls, "loss_box": loss_box, "loss_aff": loss_aff}
 
-        boxes, scores, labels = self.select_detections(class_logits, box_regression, proposals, image_shapes)
+        ranked: list[tuple[Tensor, Tensor, Tensor]] | None = [] if return_all_detections else None
+        boxes, scores, labels = self.select_detections(class_logits, box_regression, proposals, image_shapes, ranked)
         logits = self.affordance_head(self.mask_roi_pool(features, boxes, image_shapes))
         per_image = logits.split([len(b) for b in boxes])
         result = [
             {"boxes": b, "labels": l, "scores": s, "affordance_logits": m}
             for b, l, s, m in zip(boxes, labels, scores, per_image)
         ]
+        if ranked is not None:  # boxes/scores/labels only: the affordance branch still runs on the selected ones
+            for r, (ab, as_, al) in zip(result, ranked):
+                r.update(all_boxes=ab, all_scores=as_, all_labels=al)
         return result, {}

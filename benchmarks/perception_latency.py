@@ -1,0 +1,188 @@
+"""CPU inference latency at 640x480 of AffordanceNet (`lite`, `paper`) and torchvision's Mask R-CNN, plus `lite`
+training iterations per second. Random weights everywhere (a benchmark, not a test).
+
+    python benchmarks/perception_latency.py [--runs 5] [--threads 2] [--detections 4] [--train-iters 5]
+                                            [--skip-paper] [--skip-maskrcnn] [--out FILE]
+
+All models see the same 640x480 RGB image in the same process with ``torch.set_num_threads(threads)``, and none
+rescales it (AffordanceNet min_size 480 / max_size 640; Mask R-CNN the same instead of its default 800 / 1333).
+With random weights the number of detections would be arbitrary (AffordanceNet's top-1 fallback keeps 1, Mask
+R-CNN's 0.05 score threshold keeps ~0), so every model is made to return exactly ``--detections`` objects (a
+kitchen scene has 2-4: bottle, container, distractors) and runs its mask/affordance branch on those. Timing is
+the whole predict call (normalise, backbone, RPN, heads, pasting masks to full resolution), one warm-up call
+first, then ``--runs`` timed calls: median, min, max and IQR. Training: ``perception.train.train`` on batch 2 of
+synthetic 640x480 images with two boxes each, after two warm-up iterations.
+
+Prints a table and writes JSON to benchmarks/results/perception_latency.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from perception.affordancenet.config import get_config
+from perception.affordancenet.model import AffordanceNet
+from perception.affordancenet.predict import AffordancePredictor
+from perception.dataset import Sample
+from perception.train import train
+
+H, W = 480, 640
+DEFAULT_OUT = Path(__file__).resolve().parent / "results" / "perception_latency.json"
+
+
+def spread(times: list[float]) -> dict[str, float]:
+    q1, _, q3 = np.percentile(times, [25, 50, 75])
+    return {
+        "median_s": round(statistics.median(times), 4),
+        "min_s": round(min(times), 4),
+        "max_s": round(max(times), 4),
+        "iqr_s": round(float(q3 - q1), 4),
+        "runs": len(times),
+    }
+
+
+def time_calls(fn, runs: int) -> tuple[dict[str, float], object]:
+    out = fn()  # warm-up: allocator, oneDNN kernels, lazy inits
+    times = []
+    for _ in range(runs):
+        t0 = time.perf_counter()
+        out = fn()
+        times.append(time.perf_counter() - t0)
+    return spread(times), out
+
+
+def affordancenet_latency(name: str, rgb: np.ndarray, runs: int, detections: int) -> dict:
+    torch.manual_seed(0)
+    # score_thresh 0 + keep_score 0 + detections_per_img k: exactly k post-NMS detections reach the affordance
+    # branch, whatever the random weights score them
+    cfg = get_config(name, min_size=H, max_size=W, score_thresh=0.0, keep_score=0.0, detections_per_img=detections)
+    pred = AffordancePredictor(AffordanceNet(cfg))
+    stats, out = time_calls(lambda: pred(rgb), runs)
+    stats["detections"] = len(out.detections)
+    stats["params_M"] = round(sum(p.numel() for p in pred.model.parameters()) / 1e6, 2)
+    return stats
+
+
+def maskrcnn_latency(rgb: np.ndarray, runs: int, detections: int) -> dict:
+    from torchvision.models.detection import maskrcnn_resnet50_fpn
+
+    torch.manual_seed(0)
+    model = maskrcnn_resnet50_fpn(weights=None, weights_backbone=None, min_size=H, max_size=W,
+                                  box_score_thresh=0.0, box_detections_per_img=detections).eval()
+    image = torch.from_numpy(rgb).permute(2, 0, 1).float() / 255.0
+
+    @torch.inference_mode()
+    def run():
+        out = model([image])[0]
+        (out["masks"][:, 0] > 0.5).numpy()  # binary full-resolution masks, as the affordance maps are
+        return out
+
+    stats, out = time_calls(run, runs)
+    stats["detections"] = int(len(out["boxes"]))
+    stats["params_M"] = round(sum(p.numel() for p in model.parameters()) / 1e6, 2)
+    return stats
+
+
+def _fake_sample(rng: np.random.Generator, i: int) -> Sample:
+    img = rng.integers(0, 255, size=(H, W, 3), dtype=np.uint8)
+    aff = np.zeros((H, W), np.uint8)
+    inst = np.zeros((H, W), np.uint8)
+    boxes = np.array([[100, 120, 220, 400], [350, 200, 560, 330]], np.float32)
+    for k, (x0, y0, x1, y1) in enumerate(boxes.astype(int)):
+        img[y0:y1, x0:x1] = (40 + 150 * k, 80, 200 - 150 * k)
+        aff[y0:y1, x0:x1] = 1
+        aff[(y0 + y1) // 2 : y1, x0:x1] = 5 if k == 0 else 1
+        inst[y0:y1, x0:x1] = k + 1
+    return Sample(sample_id=f"b{i}", image=img, boxes=boxes, labels=np.array([10, 1]), affordance_map=aff,
+                  instance_masks=inst)
+
+
+def training_speed(iters: int, batch_size: int = 2) -> dict:
+    rng = np.random.default_rng(0)
+    data = [_fake_sample(rng, i) for i in range(4)]
+    torch.manual_seed(0)
+    model = AffordanceNet(get_config("lite"))
+    train(model, data, 2, None, warmup=1, batch_size=batch_size, progress=False)  # warm-up
+    t0 = time.perf_counter()
+    hist = train(model, data, iters, None, warmup=1, batch_size=batch_size, progress=False)
+    dt = time.perf_counter() - t0
+    per_it = np.diff([0.0] + [h["seconds"] for h in hist]).tolist()  # train() logs cumulative seconds (0.01 s)
+    return {
+        "config": "lite",
+        "batch_size": batch_size,
+        "iterations": iters,
+        "iters_per_s": round(iters / dt, 3),
+        "s_per_iter": spread(per_it),
+    }
+
+
+def main() -> dict:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--runs", type=int, default=5, help="timed calls per model after one warm-up")
+    p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--detections", type=int, default=4, help="objects per image every model returns")
+    p.add_argument("--train-iters", type=int, default=5)
+    p.add_argument("--skip-paper", action="store_true")
+    p.add_argument("--skip-maskrcnn", action="store_true")
+    p.add_argument("--out", type=Path, default=DEFAULT_OUT)
+    args = p.parse_args()
+    torch.set_num_threads(args.threads)
+    rgb = np.random.default_rng(0).integers(0, 255, size=(H, W, 3), dtype=np.uint8)
+
+    results: dict = {
+        "machine": f"{platform.node()} {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs",
+        "torch": torch.__version__,
+        "threads": torch.get_num_threads(),
+        "image_hw": [H, W],
+        "detections_per_image": args.detections,
+        "weights": "random (torch.manual_seed(0)); no ImageNet weights",
+        "load_average_start": [round(x, 2) for x in os.getloadavg()],
+        "inference": {},
+    }
+    inf = results["inference"]
+    print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, 640x480, {args.detections} detections, "
+          f"load {results['load_average_start']}", flush=True)
+    t_all = time.perf_counter()
+    inf["affordancenet_lite"] = affordancenet_latency("lite", rgb, args.runs, args.detections)
+    print(f"  lite done: {inf['affordancenet_lite']['median_s']:.3f} s", flush=True)
+    if not args.skip_paper:
+        inf["affordancenet_paper"] = affordancenet_latency("paper", rgb, args.runs, args.detections)
+        print(f"  paper done: {inf['affordancenet_paper']['median_s']:.3f} s", flush=True)
+    if not args.skip_maskrcnn:
+        inf["maskrcnn_resnet50_fpn"] = maskrcnn_latency(rgb, args.runs, args.detections)
+        print(f"  maskrcnn done: {inf['maskrcnn_resnet50_fpn']['median_s']:.3f} s", flush=True)
+    lite = inf["affordancenet_lite"]["median_s"]
+    results["ratio_to_lite"] = {k: round(v["median_s"] / lite, 2) for k, v in inf.items()}
+    if "maskrcnn_resnet50_fpn" in inf:
+        results["ratio_maskrcnn_over_lite"] = results["ratio_to_lite"]["maskrcnn_resnet50_fpn"]
+    results["training"] = training_speed(args.train_iters)
+    results["load_average_end"] = [round(x, 2) for x in os.getloadavg()]
+    results["wall_s"] = round(time.perf_counter() - t_all, 1)
+
+    print(f"\n{'model':<24}{'median s':>10}{'min':>8}{'max':>8}{'IQR':>8}{'dets':>6}{'params M':>10}{'x lite':>8}")
+    for k, v in inf.items():
+        print(f"{k:<24}{v['median_s']:>10.3f}{v['min_s']:>8.3f}{v['max_s']:>8.3f}{v['iqr_s']:>8.3f}"
+              f"{v['detections']:>6d}{v['params_M']:>10.1f}{results['ratio_to_lite'][k]:>8.2f}")
+    tr = results["training"]
+    print(f"\nlite training, batch {tr['batch_size']} of 640x480: {tr['iters_per_s']:.2f} it/s "
+          f"(median {tr['s_per_iter']['median_s']:.2f} s/it, {tr['s_per_iter']['min_s']:.2f}-"
+          f"{tr['s_per_iter']['max_s']:.2f})")
+    print(f"load average {results['load_average_start']} -> {results['load_average_end']} "
+          f"on {os.cpu_count()} CPUs; total {results['wall_s']} s")
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(results, indent=2) + "\n")
+    print(f"wrote {args.out}")
+    return results
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,27 @@
+"""Stand-in episode runners for the evaluation tests (imported by name inside worker processes)."""
+
+import os
+from dataclasses import dataclass, field
+
+
+@dataclass
+class FakeOutcome:
+    success: bool
+    poured_fraction: float
+    spilled_fraction: float = 0.0
+    failure_reason: str | None = None
+    phase_times: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        return dict(self.__dict__)
+
+
+def run(seed: int, perception: str = "oracle", target=None, **_):
+    """Succeeds except on seeds divisible by 4 (which spill); seed 7 with perception 'crash' kills its worker."""
+    if seed == 7 and perception == "crash":
+        os._exit(3)  # a hard crash: no exception, the process just dies
+    if seed == 5 and perception == "raise":
+        raise RuntimeError("boom")
+    if seed % 4 == 0:
+        return FakeOutcome(False, 0.3, 0.6, "spilled", {"pour": 3.0})
+    return FakeOutcome(True, 0.9 + 0.01 * (seed % 3), 0.02, None, {"pour": 2.0})
