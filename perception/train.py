@@ -224,6 +224,8 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     p.add_argument("--config", default="lite", choices=["lite", "paper"])
     p.add_argument("--min-size", type=int, default=None, help="shorter input side in pixels (config default)")
     p.add_argument("--max-size", type=int, default=None, help="longer side cap in pixels (config default)")
+    p.add_argument("--max-mask-rois", type=int, default=None,
+                   help="positive RoIs per image through the affordance branch in training (config default)")
     p.add_argument("--iters", type=int, default=20000)
     p.add_argument("--out", type=Path, required=True)
     p.add_argument("--lr", type=float, default=0.01)
@@ -245,7 +247,8 @@ def main(argv: Sequence[str] | None = None) -> None:
 
     if args.threads > 0:
         torch.set_num_threads(args.threads)
-    changes = {k: v for k, v in (("min_size", args.min_size), ("max_size", args.max_size)) if v is not None}
+    changes = {k: v for k, v in (("min_size", args.min_size), ("max_size", args.max_size),
+                                 ("max_mask_rois_per_image", args.max_mask_rois)) if v is not None}
     cfg: AffordanceNetConfig = get_config(args.config, **changes)
     model = AffordanceNet(cfg)
     try:

@@ -125,10 +125,11 @@ def paper_config(**changes: Any) -> AffordanceNetConfig:
 
 
 def lite_config(**changes: Any) -> AffordanceNetConfig:
-    """CPU default: ResNet-18 to C4 (stride 16, 256 ch, also the RPN width), 64-wide affordance branch, fc 512.
+    """CPU default: ResNet-18 to C4 (stride 16, 256 ch, also the RPN width), 32-wide affordance branch, fc 512.
 
-    Fewer RPN proposals (test 1000 -> 300, as torchvision's mobile detectors) and at most 4 positive RoIs per
-    image through the affordance branch in training keep CPU inference ~0.3 s and training ~1 it/s-ish.
+    Fewer RPN proposals (test 1000 -> 300, as torchvision's mobile detectors) and at most 2 positive RoIs per
+    image through the affordance branch in training: the 244x244 branch dominates training time on a CPU (its
+    last deconvolution and the score layer run at 244x244 per RoI), so its width and RoI count set the budget.
     """
     cfg = AffordanceNetConfig(
         name="lite",
@@ -136,10 +137,10 @@ def lite_config(**changes: Any) -> AffordanceNetConfig:
         max_size=640,
         backbone="resnet18_c4",
         fc_dim=512,
-        mask_conv_channels=64,
-        mask_deconv_channels=64,
+        mask_conv_channels=32,
+        mask_deconv_channels=32,
         mask_convs_per_stage=1,
-        max_mask_rois_per_image=4,
+        max_mask_rois_per_image=2,
         rpn_pre_nms_train=2000,
         rpn_post_nms_train=600,
         rpn_pre_nms_test=1000,

@@ -1,0 +1,253 @@
+"""mink differential IK on the Franka's tool frame, over a reduced kinematic model of the scene.
+
+The IK model is the simulator's scene with every free body (task objects, liquid) removed and every joint except
+the 7 arm joints frozen, so the QP has 7 variables. Perceived objects come back as static cylinders, and the
+carried bottle as a cylinder geom on the hand whose pose is set once the grasp is known; collision avoidance
+(mink.CollisionAvoidanceLimit) keeps the hand, the fingers and the carried bottle off the counter, the cabinets and
+the containers.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import mink
+import mujoco
+import numpy as np
+
+from control.franka import FrankaSpec
+from control.targets import ObstacleLike
+
+OBSTACLE_PREFIX = "ik_obstacle/"
+CARRIED_GEOM = "ik_carried_bottle"
+# Region (world, m) around the stove-top workspace whose static kitchen geoms are avoided.
+WORKSPACE_BOX = (np.array([-0.7, 0.15, 1.55]), np.array([0.7, 1.1, 2.5]))
+
+
+def _is_free_or_mocap(body: mujoco.MjsBody) -> bool:
+    return body.mocap or any(j.type == mujoco.mjtJoint.mjJNT_FREE for j in body.joints)
+
+
+def build_ik_model(spec: mujoco.MjSpec, franka: FrankaSpec = FrankaSpec(),
+                   obstacles: Sequence[ObstacleLike] = (), finger_half_width: float = 0.04) -> mujoco.MjModel:
+    """Compile the reduced IK model from a copy of the scene's MjSpec (the spec itself is left untouched).
+
+    Removes free and mocap bodies and equality constraints, freezes every non-arm joint (fingers at
+    `finger_half_width` m each, i.e. open), adds one static cylinder per obstacle and a (disabled-until-grasp)
+    carried-bottle cylinder on the hand.
+    """
+    sp = spec.copy()
+    for eq in list(sp.equalities):
+        sp.delete(eq)
+    for body in [b for b in sp.bodies if b.name and _is_free_or_mocap(b)]:
+        sp.delete(body)
+    for item in [*sp.keys, *sp.actuators, *sp.sensors, *sp.tendons]:
+        sp.delete(item)
+    keep = set(franka.arm_joints)
+    for joint in list(sp.joints):
+        if joint.name in franka.finger_joints:
+            # Fingers slide along their body's +y (left) / -y (right) axis; freeze them open.
+            body = joint.parent
+            axis = np.asarray(joint.axis, dtype=float)
+            body.pos = list(np.asarray(body.pos) + axis * finger_half_width)
+            sp.delete(joint)
+        elif joint.name not in keep:
+            sp.delete(joint)
+    for i, ob in enumerate(obstacles):
+        g = sp.worldbody.add_geom()
+        g.name = f"{OBSTACLE_PREFIX}{i}"
+        g.type = mujoco.mjtGeom.mjGEOM_CYLINDER
+        half = max((ob.top_z - ob.bottom_z) / 2, 0.005)
+        g.size = [float(ob.radius), half, 0.0]
+        g.pos = [float(ob.centre_xy[0]), float(ob.centre_xy[1]), float(ob.bottom_z + half)]
+        g.contype, g.conaffinity = 0, 1
+    hand = sp.body(franka.hand_body)
+    g = hand.add_geom()
+    g.name = CARRIED_GEOM
+    g.type = mujoco.mjtGeom.mjGEOM_CYLINDER
+    g.size = [0.035, 0.1, 0.0]
+    g.contype, g.conaffinity = 1, 0
+    g.mass = 0.0
+    g.density = 0.0
+    model = sp.compile()
+    if model.nv != len(franka.arm_joints):
+        raise RuntimeError(f"IK model has {model.nv} dofs, expected {len(franka.arm_joints)}")
+    return model
+
+
+@dataclass
+class IKReport:
+    """Result of a static IK solve: converged within tolerance, final arm q, residual errors (m, rad)."""
+
+    converged: bool
+    q: np.ndarray
+    position_error: float
+    rotation_error: float
+    iterations: int
+
+
+@dataclass
+class IKTimer:
+    """Wall-clock cost of IK steps (s)."""
+
+    samples: list[float] = field(default_factory=list)
+
+    def summary(self) -> dict[str, float]:
+        a = np.asarray(self.samples) if self.samples else np.zeros(1)
+        return {"mean_ms": float(a.mean() * 1e3), "p95_ms": float(np.percentile(a, 95) * 1e3),
+                "max_ms": float(a.max() * 1e3), "count": float(len(self.samples))}
+
+
+def pose_error(a: mink.SE3, b: mink.SE3) -> tuple[float, float]:
+    """Position (m) and rotation (rad) distance between two poses."""
+    dp = float(np.linalg.norm(a.translation() - b.translation()))
+    dr = float(np.linalg.norm((a.rotation().inverse() @ b.rotation()).log()))
+    return dp, dr
+
+
+class DifferentialIK:
+    """One QP per control step: FrameTask on the tool site + PostureTask, under joint position, velocity and
+    collision-avoidance limits. The IK keeps its own configuration (the commanded trajectory), which is what the
+    joint servo tracks.
+    """
+
+    def __init__(self, model: mujoco.MjModel, franka: FrankaSpec = FrankaSpec(), q0: np.ndarray | None = None,
+                 posture_cost: float = 5e-3, collision: bool = True, solver: str = "daqp",
+                 min_distance: float = 0.008, detection_distance: float = 0.04,
+                 velocity_limits: np.ndarray | None = None):
+        self.model = model
+        self.franka = franka
+        self.solver = solver
+        self.configuration = mink.Configuration(model, q0)
+        self.frame_task = mink.FrameTask(franka.tool_site, "site", position_cost=1.0, orientation_cost=0.5,
+                                         lm_damping=1e-4)
+        self.posture_task = mink.PostureTask(model, cost=posture_cost)
+        self.posture_task.set_target(self.configuration.q if q0 is None else q0)
+        # Default: the Franka's datasheet joint speed limits; pass lower ones (e.g. what the simulated actuators
+        # can sustain, control.servo.actuator_velocity_limits) to keep the commanded motion trackable.
+        vmax = franka.velocity_limits if velocity_limits is None else velocity_limits
+        self.velocity_limit = mink.VelocityLimit(model, {j: float(v) for j, v in zip(franka.arm_joints, vmax)})
+        self.limits: list[mink.Limit] = [mink.ConfigurationLimit(model), self.velocity_limit]
+        self._collision_free = self._collision_carry = None
+        self.carrying = False
+        if collision:
+            hand = self._robot_geoms()
+            env = self._environment_geoms()
+            carried = [model.geom(CARRIED_GEOM).id]
+            kw = dict(minimum_distance_from_collisions=min_distance, collision_detection_distance=detection_distance,
+                      gain=0.5)
+            self._collision_free = mink.CollisionAvoidanceLimit(model, [(hand, env)], **kw)
+            self._collision_carry = mink.CollisionAvoidanceLimit(model, [(hand + carried, env)], **kw)
+        self.timer = IKTimer()
+        self._tool_id = model.site(franka.tool_site).id
+
+    # ------------------------------------------------------------------ geoms
+    def _robot_geoms(self) -> list[int]:
+        m = self.model
+        bodies = {m.body(self.franka.hand_body).id, *(m.body(b).id for b in self.franka.finger_bodies)}
+        arm_links = {m.body(self.franka.link_prefix + f"link{i}").id for i in (4, 5, 6)}
+        out = []
+        for g in range(m.ngeom):
+            if m.geom_contype[g] == 0 or m.geom(g).name == CARRIED_GEOM:
+                continue
+            b = int(m.geom_bodyid[g])
+            if b in bodies or b in arm_links:
+                out.append(g)
+        # Fingers: keep the tip capsules and the base boxes (the rest lie between them).
+        fingers = {m.body(b).id for b in self.franka.finger_bodies}
+        finger_geoms = [g for g in out if int(m.geom_bodyid[g]) in fingers]
+        keep_f = [g for g in finger_geoms if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX
+                  or abs(m.geom_pos[g][2] - 0.0875) < 1e-3]
+        return [g for g in out if g not in finger_geoms] + keep_f
+
+    def _environment_geoms(self) -> list[int]:
+        m, d = self.model, mujoco.MjData(self.model)
+        mujoco.mj_forward(m, d)
+        lo, hi = WORKSPACE_BOX
+        robot = m.body(self.franka.base_body).id
+        out = []
+        for g in range(m.ngeom):
+            if m.geom_conaffinity[g] == 0 or m.geom_bodyid[g] == 0 and m.geom_type[g] == mujoco.mjtGeom.mjGEOM_PLANE:
+                continue
+            b = int(m.geom_bodyid[g])
+            base_links = (robot, m.body(self.franka.link_prefix + "link1").id)
+            if m.body_rootid[b] == m.body_rootid[robot] and b != 0 and b not in base_links:
+                continue
+            if m.geom(g).name.startswith(OBSTACLE_PREFIX):
+                out.append(g)
+                continue
+            p, r = d.geom_xpos[g], m.geom_rbound[g]
+            if r > 0 and np.all(p + r >= lo) and np.all(p - r <= hi):
+                out.append(g)
+        return out
+
+    def set_carried_bottle(self, pos_in_hand: np.ndarray, quat_in_hand: np.ndarray, radius: float,
+                           half_length: float) -> None:
+        """Place the carried-bottle cylinder in the hand (link7) frame and avoid collisions with it from now on."""
+        gid = self.model.geom(CARRIED_GEOM).id
+        self.model.geom_pos[gid] = pos_in_hand
+        self.model.geom_quat[gid] = quat_in_hand
+        self.model.geom_size[gid] = [radius, half_length, 0.0]
+        self.model.geom_rbound[gid] = float(np.hypot(radius, half_length))
+        if self._collision_carry is not None:
+            self._collision_carry._init_broadphase(self.model)
+        self.carrying = True
+
+    def release_bottle(self) -> None:
+        self.carrying = False
+
+    # ------------------------------------------------------------------ state
+    @property
+    def q(self) -> np.ndarray:
+        return self.configuration.q.copy()
+
+    def reset(self, q: np.ndarray) -> None:
+        self.configuration.update(np.asarray(q, dtype=float).copy())
+
+    def set_posture(self, q: np.ndarray) -> None:
+        self.posture_task.set_target(np.asarray(q, dtype=float))
+
+    def tool_pose(self, q: np.ndarray | None = None) -> mink.SE3:
+        """World pose of the tool site at the IK configuration (or at `q`, without changing the IK state)."""
+        if q is None:
+            return self.configuration.get_transform_frame_to_world(self.franka.tool_site, "site")
+        cfg = mink.Configuration(self.model, np.asarray(q, dtype=float))
+        return cfg.get_transform_frame_to_world(self.franka.tool_site, "site")
+
+    def _active_limits(self) -> list[mink.Limit]:
+        col = self._collision_carry if self.carrying else self._collision_free
+        return self.limits + ([col] if col is not None else [])
+
+    # ------------------------------------------------------------------ solving
+    def step(self, target: mink.SE3, dt: float) -> np.ndarray:
+        """One differential-IK step of duration dt (s) towards `target`; returns the new commanded arm q."""
+        t0 = time.perf_counter()
+        self.frame_task.set_target(target)
+        try:
+            vel = mink.solve_ik(self.configuration, [self.frame_task, self.posture_task], dt, self.solver,
+                                damping=1e-3, limits=self._active_limits())
+        except mink.NoSolutionFound:
+            vel = np.zeros(self.model.nv)
+        self.configuration.integrate_inplace(vel, dt)
+        self.timer.samples.append(time.perf_counter() - t0)
+        return self.q
+
+    def solve(self, target: mink.SE3, dt: float = 0.02, max_iterations: int = 300, position_tolerance: float = 1e-3,
+              rotation_tolerance: float = 1e-2, collision: bool = True) -> IKReport:
+        """Iterate to a static solution for `target` from the current IK configuration (which it updates)."""
+        self.frame_task.set_target(target)
+        limits = self._active_limits() if collision else self.limits
+        dp = dr = np.inf
+        for it in range(1, max_iterations + 1):
+            try:
+                vel = mink.solve_ik(self.configuration, [self.frame_task, self.posture_task], dt, self.solver,
+                                    damping=1e-3, limits=limits)
+            except mink.NoSolutionFound:
+                break
+            self.configuration.integrate_inplace(vel, dt)
+            dp, dr = pose_error(self.tool_pose(), target)
+            if dp < position_tolerance and dr < rotation_tolerance:
+                return IKReport(True, self.q, dp, dr, it)
+        return IKReport(False, self.q, dp, dr, max_iterations)

@@ -1,0 +1,303 @@
+"""Pick-and-pour sequencer: plan the key tool poses from the task targets, check them with IK, then run the skills
+approach -> grasp -> lift -> transport -> pour (tilt, hold until the flow stops, untilt) -> place -> retreat.
+
+Pour geometry: the bottle is carried upright to a pose whose mouth lies above the opening centre at rim + bottle
+height + `pour_start_clearance`; it then tilts about the horizontal axis through the mouth that is parallel to the
+tool's approach axis (mostly a wrist roll), to `pour_angle`, while the mouth descends to rim + `mouth_clearance`.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import mink
+import numpy as np
+
+from control.franka import FrankaSpec
+from control.ik import DifferentialIK
+from control.motion import PourMotion, horizontal, signed_yaw, yaw_rotation
+from control.outcome import EpisodeOutcome
+from control.robot import RobotInterface
+from control.skills import SkillParams, SkillResult, Skills
+from control.targets import TargetsLike
+
+# A nominal joint configuration (rad) with the tool horizontal, pointing along +y, fingers closing along x, at
+# about (0, 0.45, 1.85) m: the posture target and the IK seed (rotated about joint 1 towards the bottle).
+READY_Q = np.array([1.08, 1.5, -0.54, -2.19, -2.3, 0.12, 0.73])
+
+
+@dataclass(frozen=True)
+class SequencerParams:
+    pregrasp_distance: float = 0.07  # m behind the grasp along the approach
+    pregrasp_lift: float = 0.07  # m above the grasp height (the last approach leg is diagonal)
+    lift_clearance: float = 0.05  # m of bottle-bottom clearance above the tallest obstacle while carrying
+    pour_start_clearance: float = 0.03  # m between the bottle bottom and the rim at the start of the tilt
+    mouth_clearance: float = 0.05  # m between the mouth and the rim at full tilt
+    pour_angle: float = math.radians(140.0)  # 130 leaves a few particles in the shoulder
+    # Approach pitch candidates (rad, tool axis below horizontal), tried in order: a close bottle needs a pitched
+    # approach so that the wrist stays clear of the robot's own base.
+    approach_pitches: tuple[float, ...] = (0.0, math.radians(20), math.radians(35))
+    # Approach yaw offsets (rad) from the radial base -> bottle direction, tried for each pitch: swinging the
+    # approach sideways moves the wrist away from the robot's base for bottles close to it.
+    approach_yaws: tuple[float, ...] = (0.0, 0.5, -0.5, 0.8, -0.8)
+    tilt_time: float = 3.0  # s
+    untilt_time: float = 3.0  # s
+    flow_quiet_time: float = 1.0  # s without any particle leaving the bottle ends the hold
+    max_hold_time: float = 4.0  # s
+    min_hold_time: float = 1.0  # s
+    place_height: float = 0.006  # m of the bottle base above the surface when released
+    retreat_distance: float = 0.05  # m back (horizontally) after lifting the open hand off the bottle
+    episode_time_limit: float = 45.0  # s of simulated time
+    success_poured_fraction: float = 0.8
+    spill_fraction_limit: float = 0.2
+
+
+def tool_rotation(approach: np.ndarray, closing: np.ndarray, pitch: float = 0.0) -> mink.SO3:
+    """Tool orientation with z along `approach` pitched down by `pitch` rad about `closing`, y along `closing`
+    (horizontal), x = y cross z."""
+    a = np.asarray(approach, dtype=float)
+    y = np.asarray(closing, dtype=float)
+    z = math.cos(pitch) * a - math.sin(pitch) * np.array([0.0, 0.0, 1.0])
+    return mink.SO3.from_matrix(np.column_stack([np.cross(y, z), y, z]))
+
+
+class PickAndPour:
+    """Runs one pick-and-pour from `TaskTargets` on a robot; `run()` returns an `EpisodeOutcome`."""
+
+    def __init__(self, robot: RobotInterface, ik: DifferentialIK, targets: TargetsLike,
+                 robot_base: np.ndarray, franka: FrankaSpec = FrankaSpec(),
+                 params: SequencerParams = SequencerParams(), skill_params: SkillParams = SkillParams()):
+        self.robot, self.ik, self.targets, self.franka, self.params = robot, ik, targets, franka, params
+        self.base = np.asarray(robot_base, dtype=float)
+        self.skills = Skills(robot, ik, franka, skill_params)
+        self.phase_times: dict[str, float] = {}
+        self.warnings: list[str] = []
+
+    # ------------------------------------------------------------------ planning
+    def _seed(self, direction: np.ndarray) -> np.ndarray:
+        q = READY_Q.copy()
+        q[0] += signed_yaw(np.array([0.0, 1.0, 0.0]), direction)
+        return q
+
+    def plan(self) -> dict[str, object]:
+        """Key tool poses for the first feasible approach pitch; raises ValueError('ik_infeasible: ...')."""
+        errors = []
+        for pitch in self.params.approach_pitches:
+            for yaw in self.params.approach_yaws:
+                try:
+                    return self._plan(pitch, yaw)
+                except ValueError as err:
+                    errors.append(f"pitch {math.degrees(pitch):.0f} yaw {math.degrees(yaw):.0f} deg: "
+                                  f"{str(err).partition(': ')[2]}")
+        raise ValueError("ik_infeasible: " + "; ".join(errors[:3]) + f" (and {max(len(errors) - 3, 0)} more)")
+
+    def _plan(self, pitch: float, yaw: float = 0.0) -> dict[str, object]:
+        t, p = self.targets, self.params
+        g, b, pour = t.grasp, t.bottle, t.pour
+        a0 = yaw_rotation(yaw).apply(horizontal(np.asarray(g.approach)))
+        r_grasp = tool_rotation(a0, np.cross([0.0, 0.0, 1.0], a0), pitch)
+        z_tool = r_grasp.as_matrix()[:, 2]
+        site_grasp = np.asarray(g.position, dtype=float) - z_tool * self.franka.pad_centre_depth
+        grasp = mink.SE3.from_rotation_and_translation(r_grasp, site_grasp)
+        pre = mink.SE3.from_rotation_and_translation(
+            r_grasp, site_grasp - z_tool * p.pregrasp_distance + [0, 0, p.pregrasp_lift])
+        pre_high = mink.SE3.from_rotation_and_translation(r_grasp, pre.translation() + [0, 0, 0.08])
+        # The bottle in the tool frame (assumed rigid after the grasp).
+        mouth_tool = r_grasp.inverse().apply(np.array([*b.axis_xy, b.top_z]) - site_grasp)
+        base_tool = r_grasp.inverse().apply(np.array([*b.axis_xy, b.bottom_z]) - site_grasp)
+        grasp_h = site_grasp[2] - b.bottom_z
+        # Carry height: bottle bottom above every obstacle and the rim at the start of the pour.
+        tallest = max([o.top_z for o in t.obstacles] + [pour.rim_z])
+        carry_bottom = max(tallest + p.lift_clearance, pour.rim_z + p.pour_start_clearance)
+        lift = mink.SE3.from_rotation_and_translation(r_grasp, np.array([*site_grasp[:2], carry_bottom + grasp_h]))
+        # Pour start: upright, approach turned to the radial direction of the container.
+        a1 = horizontal(np.asarray(pour.centre) - self.base)
+        r_pour = yaw_rotation(signed_yaw(a0, a1)) @ r_grasp
+        mouth0 = np.array([pour.centre[0], pour.centre[1], max(pour.rim_z + b.height + p.pour_start_clearance,
+                                                                 carry_bottom + b.height)])
+        mouth1 = np.array([pour.centre[0], pour.centre[1], pour.rim_z + p.mouth_clearance])
+        start = mink.SE3.from_rotation_and_translation(r_pour, mouth0 - r_pour.apply(mouth_tool))
+        over = mink.SE3.from_rotation_and_translation(r_pour, np.array([*start.translation()[:2],
+                                                                         lift.translation()[2]]))
+        place = mink.SE3.from_rotation_and_translation(r_grasp, site_grasp + [0, 0, p.place_height])
+        retreat = mink.SE3.from_rotation_and_translation(
+            r_grasp, place.translation() - horizontal(z_tool) * p.retreat_distance + [0, 0, 0.15])
+
+        ik = self.ik
+        q_saved = ik.q
+        ik.reset(self._seed(a0))
+        chain = [("pregrasp_high", pre_high), ("pregrasp", pre), ("grasp", grasp), ("lift", lift)]
+        qs = {}
+        for name, pose in chain:
+            rep = ik.solve(pose, max_iterations=400, collision=True)
+            if not rep.converged:
+                ik.reset(q_saved)
+                raise ValueError(f"ik_infeasible: {name} pose unreachable ({rep.position_error * 1000:.0f} mm, "
+                                 f"{math.degrees(rep.rotation_error):.0f} deg)")
+            qs[name] = rep.q
+        q_lift = ik.q
+        best = None
+        for sign in (1.0, -1.0):
+            motion = PourMotion(start, mouth_tool, a1, sign * p.pour_angle, mouth0, mouth1, p.tilt_time)
+            ik.reset(q_lift)
+            ok, margin = True, np.inf
+            for s in (0.0, 0.25, 0.5, 0.75, 1.0):
+                rep = ik.solve(motion.pose_at(s), max_iterations=400, collision=False)
+                if not rep.converged:
+                    ok = False
+                    break
+                lo, hi = ik.model.jnt_range[:, 0], ik.model.jnt_range[:, 1]
+                margin = min(margin, float(np.min(np.minimum(rep.q - lo, hi - rep.q))))
+            if ok and (best is None or margin > best[0]):
+                best = (margin, motion)
+        ik.reset(q_saved)
+        if best is None:
+            raise ValueError("ik_infeasible: no tilt direction keeps the pour reachable")
+        return dict(pre_high=pre_high, pre=pre, grasp=grasp, lift=lift, over=over, start=start, pour=best[1],
+                    place=place, retreat=retreat, seed=qs["pregrasp_high"], mouth_tool=mouth_tool,
+                    base_tool=base_tool)
+
+    # ------------------------------------------------------------------ execution
+    def _phase(self, name: str, fn) -> SkillResult:
+        t0 = float(self.robot.data.time)
+        res = fn()
+        self.phase_times[name] = float(self.robot.data.time) - t0
+        return res
+
+    def _carried_geom(self, plan: dict) -> None:
+        """Tell the IK model where the bottle sits in the hand (a cylinder along the bottle axis)."""
+        b = self.targets.bottle
+        cfg = self.ik.configuration
+        site = cfg.get_transform_frame_to_world(self.franka.tool_site, "site")
+        hand = cfg.get_transform_frame_to_world(self.franka.hand_body, "body")
+        mouth_w = site.apply(plan["mouth_tool"])
+        base_w = site.apply(plan["base_tool"])
+        centre_w = (mouth_w + base_w) / 2 + (mouth_w - base_w) / np.linalg.norm(mouth_w - base_w) * 0.005
+        axis_w = (mouth_w - base_w) / np.linalg.norm(mouth_w - base_w)
+        # A rotation taking z to axis_w, expressed in the hand frame.
+        z = hand.rotation().inverse().apply(axis_w)
+        x = np.cross([0.0, 1.0, 0.0], z)
+        if np.linalg.norm(x) < 1e-6:
+            x = np.cross([1.0, 0.0, 0.0], z)
+        x /= np.linalg.norm(x)
+        rot = mink.SO3.from_matrix(np.column_stack([x, np.cross(z, x), z]))
+        self.ik.set_carried_bottle(hand.inverse().apply(centre_w), rot.wxyz, b.radius,
+                                   max(b.height / 2 - 0.01, 0.02))
+
+    def run(self) -> EpisodeOutcome:
+        wall0 = time.perf_counter()
+        p, sk = self.params, self.skills
+        sk.deadline = float(self.robot.data.time) + p.episode_time_limit
+        dropped = False
+        try:
+            plan = self.plan()
+        except ValueError as err:
+            reason, _, detail = str(err).partition(": ")
+            return self._outcome(reason, detail, wall0, dropped)
+
+        def do(name, fn) -> SkillResult:
+            return self._phase(name, fn)
+
+        steps = [
+            ("approach", lambda: self._approach(plan)),
+            ("grasp", lambda: self._grasp(plan)),
+            ("lift", lambda: sk.move_to(plan["lift"], max_speed=0.15)),
+            ("transport", lambda: self._transport(plan)),
+            ("tilt", lambda: sk.follow(plan["pour"], settle=0.5)),
+            ("hold", lambda: self._hold_until_flow_stops()),
+            ("untilt", lambda: sk.follow(plan["pour"].reversed(p.untilt_time), settle=0.2)),
+            ("return", lambda: self._return(plan)),
+            ("place", lambda: self._place(plan)),
+            ("retreat", lambda: sk.move_to(plan["retreat"])),
+        ]
+        self.warnings = []
+        for name, fn in steps:
+            res = do(name, fn)
+            if not res.ok:
+                if name == "retreat" and res.reason == "ik_infeasible":
+                    # The bottle already stands released: a shortfall of the retreat is not a task failure.
+                    self.warnings.append(f"{name}: {res.detail}")
+                    break
+                if res.reason == "grasp_slipped":
+                    dropped = True
+                return self._outcome(res.reason, f"{name}: {res.detail}", wall0, dropped)
+        return self._outcome(None, "; ".join(self.warnings), wall0, dropped)
+
+    def _approach(self, plan: dict) -> SkillResult:
+        sk = self.skills
+        res = sk.move_joints(plan["seed"])
+        if not res.ok:
+            return res
+        sk.ik.set_posture(plan["seed"])
+        res = sk.move_to(plan["pre_high"])
+        if not res.ok:
+            return res
+        res = sk.move_to(plan["pre"], max_speed=0.15)
+        return res if not res.ok else sk.move_to(plan["grasp"], max_speed=0.08, settle=0.4)
+
+    def _grasp(self, plan: dict) -> SkillResult:
+        sk = self.skills
+        res = sk.close_gripper(self.targets.grasp.width)
+        if not res.ok:
+            return res
+        self._carried_geom(plan)
+        sk.monitor = sk.slip_monitor
+        return SkillResult.success()
+
+    def _transport(self, plan: dict) -> SkillResult:
+        sk = self.skills
+        res = sk.move_to(plan["over"])
+        return res if not res.ok else sk.move_to(plan["start"], max_speed=0.15, settle=0.5)
+
+    def _hold_until_flow_stops(self) -> SkillResult:
+        p = self.params
+        last = {"value": self.robot.liquid_metrics().in_bottle_fraction, "since": 0.0}
+
+        def quiet(t: float) -> bool:
+            v = self.robot.liquid_metrics().in_bottle_fraction
+            if v < last["value"] - 1e-9:
+                last["value"], last["since"] = v, t
+            return t >= p.min_hold_time and (t - last["since"] >= p.flow_quiet_time or v <= 0.0)
+
+        return self.skills.hold(p.max_hold_time, until=quiet)
+
+    def _return(self, plan: dict) -> SkillResult:
+        sk = self.skills
+        res = sk.move_to(plan["over"])
+        return res if not res.ok else sk.move_to(plan["lift"])
+
+    def _place(self, plan: dict) -> SkillResult:
+        sk = self.skills
+        self.ik.release_bottle()  # the bottle must reach the counter now
+        res = sk.move_to(plan["place"], max_speed=0.1, settle=0.3)
+        if not res.ok and res.reason != "ik_infeasible":
+            return res  # an IK shortfall of a few mm above the counter still lets the bottle be released
+        sk.monitor = None
+        sk.holding = False
+        res = sk.open_gripper()
+        if not res.ok:
+            return res
+        # Straight up first: the open fingers slide off the bottle without dragging it towards the robot.
+        up = mink.SE3.from_rotation_and_translation(plan["place"].rotation(),
+                                                    plan["place"].translation() + [0.0, 0.0, 0.10])
+        return sk.move_to(up, max_speed=0.15)
+
+    def _outcome(self, reason: str | None, detail: str, wall0: float, dropped: bool) -> EpisodeOutcome:
+        lm = self.robot.liquid_metrics()
+        bad = self.robot.instability()
+        if reason is None and bad is not None:
+            reason, detail = "sim_unstable", bad
+        if reason is None and lm.poured_fraction < self.params.success_poured_fraction:
+            reason = "spilled" if lm.spilled_fraction > self.params.spill_fraction_limit or \
+                lm.spilled_fraction >= lm.in_bottle_fraction else "timeout"
+            detail = (f"poured {lm.poured_fraction:.2f}, spilled {lm.spilled_fraction:.2f}, "
+                      f"left in bottle {lm.in_bottle_fraction:.2f}")
+        return EpisodeOutcome(
+            success=reason is None and not dropped,
+            poured_fraction=float(lm.poured_fraction), spilled_fraction=float(lm.spilled_fraction),
+            in_bottle_fraction=float(lm.in_bottle_fraction), failure_reason=reason, failure_detail=detail,
+            phase_times=dict(self.phase_times), tracking=self.skills.tracking.summary(),
+            ik_time_ms=self.ik.timer.summary(), bottle_dropped=dropped,
+            wall_time=time.perf_counter() - wall0)

@@ -1,0 +1,65 @@
+"""Joint servo: turn a commanded joint trajectory into position-actuator targets with feed-forward.
+
+The kitchen Franka's position actuators apply tau = kp (ctrl - q); the joints also have viscous damping and the
+links body gravity compensation. Commanding ctrl = q_des + (D qdot_des + qfrc_bias - qfrc_gravcomp) / kp cancels
+the damping lag during motion and the residual sag at rest, so the arm tracks q_des closely. Between two IK
+updates the target is interpolated linearly at the physics rate.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from control.franka import FrankaSpec
+from control.robot import RobotInterface
+
+
+def actuator_velocity_limits(model, franka: FrankaSpec = FrankaSpec(), headroom: float = 0.8) -> np.ndarray:
+    """Joint speeds (rad/s) the position actuators can sustain against the joints' viscous damping:
+    min(datasheet limit, headroom * force limit / damping). In the kitchen model these (about 0.7 rad/s for
+    joints 1-4, 0.96 for 5-7) are below the Franka's datasheet limits."""
+    dof = np.array([model.jnt_dofadr[model.joint(j).id] for j in franka.arm_joints])
+    act = np.array([model.actuator(a).id for a in franka.arm_actuators])
+    force = np.abs(model.actuator_forcerange[act]).min(axis=1)
+    damping = np.maximum(model.dof_damping[dof], 1e-9)
+    return np.minimum(np.asarray(franka.velocity_limits), headroom * force / damping)
+
+
+class JointServo:
+    """Streams interpolated, feed-forward-corrected arm targets and a gripper target to the robot."""
+
+    def __init__(self, robot: RobotInterface, franka: FrankaSpec = FrankaSpec(), integral_gain: float = 0.0):
+        m = robot.model
+        self.robot = robot
+        self.dof = np.array([m.jnt_dofadr[m.joint(j).id] for j in franka.arm_joints])
+        act = np.array([m.actuator(a).id for a in franka.arm_actuators])
+        self.kp = m.actuator_gainprm[act, 0].copy()
+        self.ctrl_range = m.actuator_ctrlrange[act].copy()
+        self.damping = m.dof_damping[self.dof].copy()
+        self.timestep = float(m.opt.timestep)
+        self.gripper_width = franka.finger_open_width
+        self.integral_gain = integral_gain
+        self._integral = np.zeros(len(self.dof))
+
+    def feedforward(self, qd_des: np.ndarray) -> np.ndarray:
+        """Joint torque (N m) the position loop must add: damping at qd_des plus uncompensated bias forces."""
+        d = self.robot.data
+        return self.damping * qd_des + d.qfrc_bias[self.dof] - d.qfrc_gravcomp[self.dof]
+
+    def track(self, q_from: np.ndarray, q_to: np.ndarray, duration: float) -> None:
+        """Move the target from q_from to q_to over `duration` s (linear), stepping physics meanwhile."""
+        n = max(1, int(round(duration / self.timestep)))
+        qd = (np.asarray(q_to) - np.asarray(q_from)) / (n * self.timestep)
+        for i in range(1, n + 1):
+            q_des = q_from + (q_to - q_from) * (i / n)
+            self.send(q_des, qd)
+            self.robot.step(1)
+
+    def send(self, q_des: np.ndarray, qd_des: np.ndarray) -> None:
+        """Write one actuator command for the desired joint state (rad, rad/s)."""
+        if self.integral_gain > 0:
+            err = q_des - self.robot.arm_qpos()
+            self._integral = np.clip(self._integral + self.integral_gain * err * self.timestep, -0.02, 0.02)
+        ctrl = q_des + self.feedforward(qd_des) / self.kp + self._integral
+        ctrl = np.clip(ctrl, self.ctrl_range[:, 0], self.ctrl_range[:, 1])
+        self.robot.set_control(ctrl, self.gripper_width)

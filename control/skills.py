@@ -1,0 +1,230 @@
+"""Composable manipulation skills. Each runs the closed control loop (IK at the control rate, joint servo at the
+physics rate) and returns a `SkillResult`: ok, or a named failure reason from `control.outcome.FAILURE_REASONS`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable, Protocol
+
+import mink
+import mujoco
+import numpy as np
+
+from control.franka import FrankaSpec
+from control.ik import DifferentialIK, pose_error
+from control.motion import HoldMotion, LinearMotion
+from control.robot import RobotInterface
+from control.servo import JointServo
+
+
+class Motion(Protocol):
+    duration: float
+
+    def pose(self, t: float) -> mink.SE3: ...
+
+
+@dataclass
+class SkillResult:
+    ok: bool
+    reason: str | None = None
+    detail: str = ""
+
+    @staticmethod
+    def success() -> "SkillResult":
+        return SkillResult(True)
+
+    @staticmethod
+    def failure(reason: str, detail: str = "") -> "SkillResult":
+        return SkillResult(False, reason, detail)
+
+
+@dataclass
+class TrackingStats:
+    """Tool tracking errors (m, rad) between the commanded target pose and the measured tool pose."""
+
+    moving_position: list[float] = field(default_factory=list)
+    moving_rotation: list[float] = field(default_factory=list)
+    rest_position: list[float] = field(default_factory=list)
+    rest_rotation: list[float] = field(default_factory=list)
+
+    def summary(self) -> dict[str, float]:
+        def stat(values: list[float], fn) -> float:
+            return float(fn(values)) if values else float("nan")
+
+        return {
+            "moving_pos_mean_m": stat(self.moving_position, np.mean),
+            "moving_pos_max_m": stat(self.moving_position, np.max),
+            "moving_rot_max_rad": stat(self.moving_rotation, np.max),
+            "rest_pos_mean_m": stat(self.rest_position, np.mean),
+            "rest_pos_max_m": stat(self.rest_position, np.max),
+            "rest_rot_max_rad": stat(self.rest_rotation, np.max),
+        }
+
+
+@dataclass(frozen=True)
+class SkillParams:
+    control_dt: float = 0.02  # s between IK updates (50 Hz)
+    max_speed: float = 0.25  # m/s peak tool speed
+    max_angular_speed: float = 0.8  # rad/s peak tool angular speed
+    settle_time: float = 0.3  # s held at the end of each motion
+    ik_position_tolerance: float = 0.01  # m: IK residual above this at a motion's end -> ik_infeasible
+    ik_rotation_tolerance: float = 0.05  # rad
+    close_time: float = 0.8  # s to close the gripper
+    open_time: float = 0.5
+    grasp_min_width_ratio: float = 0.6  # finger gap / expected width below this: nothing in the hand
+    grasp_max_width_ratio: float = 1.15
+
+
+class Skills:
+    """Skills over one robot: move along motions, open / close the gripper, check the grasp."""
+
+    def __init__(self, robot: RobotInterface, ik: DifferentialIK, franka: FrankaSpec = FrankaSpec(),
+                 params: SkillParams = SkillParams()):
+        self.robot, self.ik, self.franka, self.params = robot, ik, franka, params
+        self.servo = JointServo(robot, franka)
+        m = robot.model
+        self._site = m.site(franka.tool_site).id
+        self._fingers = [m.body(b).id for b in franka.finger_bodies]
+        self.tracking = TrackingStats()
+        self.q_cmd = robot.arm_qpos()
+        self.ik.reset(self.q_cmd)
+        self.expected_width = franka.finger_open_width
+        self.holding = False  # a grasp is being monitored
+        self.monitor: Callable[[], SkillResult | None] | None = None
+        self.deadline = float("inf")  # simulated time (s) after which any skill fails with `timeout`
+
+    # ------------------------------------------------------------------ measurements
+    def measured_tool_pose(self) -> mink.SE3:
+        d = self.robot.data
+        return mink.SE3.from_rotation_and_translation(mink.SO3.from_matrix(d.site_xmat[self._site].reshape(3, 3)),
+                                                      d.site_xpos[self._site].copy())
+
+    def held_body(self) -> int | None:
+        """Id of a free body touched by both fingers, or None."""
+        m, d = self.robot.model, self.robot.data
+        touched: list[set[int]] = [set(), set()]
+        for i in range(d.ncon):
+            c = d.contact[i]
+            b1, b2 = int(m.geom_bodyid[c.geom1]), int(m.geom_bodyid[c.geom2])
+            for k, f in enumerate(self._fingers):
+                other = b2 if b1 == f else b1 if b2 == f else None
+                if other is not None and m.body_jntnum[other] > 0 and \
+                        m.jnt_type[m.body_jntadr[other]] == mujoco.mjtJoint.mjJNT_FREE:
+                    touched[k].add(other)
+        common = touched[0] & touched[1]
+        if not common:
+            return None
+        # The heaviest common body (the bottle, not a liquid particle).
+        return max(common, key=lambda b: float(m.body_mass[b]))
+
+    def grasp_check(self) -> SkillResult:
+        """Finger gap within the expected object width band and both fingers on the same free body."""
+        w = self.robot.gripper_width()
+        lo = self.params.grasp_min_width_ratio * self.expected_width
+        hi = self.params.grasp_max_width_ratio * self.expected_width
+        if not lo <= w <= hi:
+            return SkillResult.failure("grasp_failed", f"finger gap {w * 1000:.1f} mm outside "
+                                       f"[{lo * 1000:.1f}, {hi * 1000:.1f}] mm")
+        if self.held_body() is None:
+            return SkillResult.failure("grasp_failed", "the fingers do not both touch one object")
+        return SkillResult.success()
+
+    # ------------------------------------------------------------------ control loop
+    def _tick(self, target: mink.SE3, moving: bool | None) -> SkillResult | None:
+        """One control period towards `target`; records the tracking error as moving (True), at rest (False) or
+        not at all (None, while settling)."""
+        dt = self.params.control_dt
+        q_next = self.ik.step(target, dt)
+        self.servo.track(self.q_cmd, q_next, dt)
+        self.q_cmd = q_next
+        bad = self.robot.instability()
+        if bad is not None:
+            return SkillResult.failure("sim_unstable", bad)
+        if self.robot.data.time > self.deadline:
+            return SkillResult.failure("timeout", f"simulated time {self.robot.data.time:.1f} s past the deadline")
+        if moving is not None:
+            dp, dr = pose_error(self.measured_tool_pose(), target)
+            (self.tracking.moving_position if moving else self.tracking.rest_position).append(dp)
+            (self.tracking.moving_rotation if moving else self.tracking.rest_rotation).append(dr)
+        if self.holding and self.monitor is not None:
+            return self.monitor()
+        return None
+
+    def follow(self, motion: Motion, settle: float | None = None,
+               until: Callable[[float], bool] | None = None) -> SkillResult:
+        """Track `motion`, then hold its final pose for `settle` s; fail with ik_infeasible when the IK cannot
+        reach the final pose. `until(t)` may end the motion early (returns True to stop)."""
+        dt = self.params.control_dt
+        settle = self.params.settle_time if settle is None else settle
+        n_move = int(np.ceil(motion.duration / dt))
+        for k in range(1, n_move + 1):
+            t = k * dt
+            res = self._tick(motion.pose(t), moving=not isinstance(motion, HoldMotion))
+            if res is not None:
+                return res
+            if until is not None and until(t):
+                return SkillResult.success()
+        goal = motion.pose(motion.duration)
+        n_settle = int(round(settle / dt))
+        for k in range(n_settle):
+            # At rest = the end of the settle period.
+            res = self._tick(goal, moving=None if k < n_settle - 1 else False)
+            if res is not None:
+                return res
+        dp, dr = pose_error(self.ik.tool_pose(), goal)
+        if dp > self.params.ik_position_tolerance or dr > self.params.ik_rotation_tolerance:
+            return SkillResult.failure("ik_infeasible", f"IK residual {dp * 1000:.1f} mm / {np.degrees(dr):.1f} deg "
+                                       "at the end of a motion")
+        return SkillResult.success()
+
+    def move_to(self, goal: mink.SE3, max_speed: float | None = None, settle: float | None = None) -> SkillResult:
+        """Minimum-jerk straight-line move of the tool from its commanded pose to `goal`."""
+        start = self.ik.tool_pose()
+        motion = LinearMotion.between(start, goal, max_speed or self.params.max_speed,
+                                      self.params.max_angular_speed)
+        return self.follow(motion, settle)
+
+    def move_joints(self, q_goal: np.ndarray, max_joint_speed: float = 0.8) -> SkillResult:
+        """Minimum-jerk joint-space move of the commanded configuration to q_goal (used from the home pose)."""
+        from control.motion import min_jerk
+
+        q0 = self.q_cmd.copy()
+        duration = max(1.875 * float(np.max(np.abs(q_goal - q0))) / max_joint_speed, 0.5)
+        dt = self.params.control_dt
+        for k in range(1, int(np.ceil(duration / dt)) + 1):
+            q_next = q0 + (q_goal - q0) * min_jerk(k * dt / duration)
+            self.servo.track(self.q_cmd, q_next, dt)
+            self.q_cmd = q_next
+            bad = self.robot.instability()
+            if bad is not None:
+                return SkillResult.failure("sim_unstable", bad)
+        self.ik.reset(self.q_cmd)
+        return self.hold(self.params.settle_time)
+
+    def hold(self, duration: float, until: Callable[[float], bool] | None = None) -> SkillResult:
+        """Keep the commanded pose for `duration` s (or until `until(t)` says stop)."""
+        return self.follow(HoldMotion(self.ik.tool_pose(), duration), settle=0.0, until=until)
+
+    # ------------------------------------------------------------------ gripper
+    def open_gripper(self) -> SkillResult:
+        self.holding = False
+        self.servo.gripper_width = self.franka.finger_open_width
+        return self.hold(self.params.open_time)
+
+    def close_gripper(self, expected_width: float) -> SkillResult:
+        """Close on an object of `expected_width` m and check the grasp (finger gap and contacts)."""
+        self.expected_width = expected_width
+        self.servo.gripper_width = 0.0
+        res = self.hold(self.params.close_time)
+        if not res.ok:
+            return res
+        res = self.grasp_check()
+        if res.ok:
+            self.holding = True
+        return res
+
+    def slip_monitor(self) -> SkillResult | None:
+        """While carrying: fail with grasp_slipped when the grasp check stops passing."""
+        res = self.grasp_check()
+        return None if res.ok else SkillResult.failure("grasp_slipped", res.detail)

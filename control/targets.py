@@ -1,0 +1,51 @@
+"""What the controller reads about the task, as structural protocols.
+
+`perception.geometry.TaskTargets` satisfies `TargetsLike`; control does not import perception (layering), it only
+relies on these attribute names. World frame, metres.
+"""
+
+from __future__ import annotations
+
+from typing import Protocol, Sequence
+
+import numpy as np
+
+
+class BottleLike(Protocol):
+    axis_xy: np.ndarray  # (2,)
+    bottom_z: float
+    top_z: float
+    radius: float
+
+    @property
+    def height(self) -> float: ...
+
+
+class GraspLike(Protocol):
+    position: np.ndarray  # (3,) on the body axis
+    approach: np.ndarray  # (3,) horizontal unit vector, robot -> bottle
+    closing: np.ndarray  # (3,) horizontal unit vector across the body
+    height: float  # above the bottle base
+    width: float  # body diameter
+
+
+class PourLike(Protocol):
+    centre: np.ndarray  # (3,) opening centre at rim height
+    radius: float
+    rim_z: float
+    mouth_point: np.ndarray  # (3,)
+
+
+class ObstacleLike(Protocol):
+    centre_xy: np.ndarray
+    radius: float
+    bottom_z: float
+    top_z: float
+
+
+class TargetsLike(Protocol):
+    bottle: BottleLike
+    grasp: GraspLike
+    pour: PourLike
+    obstacles: Sequence[ObstacleLike]
+    surface_z: float

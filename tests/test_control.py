@@ -1,0 +1,150 @@
+"""control: IK accuracy and limits, motion profiles, servo accuracy at rest, grasp through a transport, pouring."""
+
+from __future__ import annotations
+
+import math
+
+import mink
+import numpy as np
+import pytest
+
+from control import FrankaSpec, LinearMotion, PickAndPour, min_jerk
+from control.ik import DifferentialIK, build_ik_model, pose_error
+from control.motion import PourMotion, trapezoid
+from control.servo import actuator_velocity_limits
+from pour.episode import targets_from_frame
+from pour.oracle import oracle_objects
+from sim import KitchenSim
+
+FRANKA = FrankaSpec()
+
+
+@pytest.fixture(scope="module")
+def ik_model():
+    sim = KitchenSim()
+    sim.reset(0)
+    return build_ik_model(sim.scene.spec)
+
+
+def test_min_jerk_and_trapezoid_profiles():
+    s = np.linspace(0, 1, 2001)
+    for fn, peak in ((min_jerk, 1.875), (trapezoid, 1.25)):
+        y = np.array([fn(x) for x in s])
+        v = np.diff(y) / np.diff(s)
+        assert y[0] == pytest.approx(0.0) and y[-1] == pytest.approx(1.0)
+        assert np.all(v >= -1e-9)
+        assert v.max() == pytest.approx(peak, rel=1e-2)
+        assert abs(v[0]) < 1e-2 and abs(v[-1]) < 1e-2
+
+
+def test_linear_motion_respects_speed_bounds():
+    a = mink.SE3.from_translation(np.array([0.0, 0.5, 1.8]))
+    b = mink.SE3.from_rotation_and_translation(mink.SO3.from_z_radians(1.0), np.array([0.3, 0.4, 1.9]))
+    m = LinearMotion.between(a, b, max_speed=0.2, max_angular_speed=0.5)
+    ts = np.linspace(0, m.duration, 400)
+    poses = [m.pose(t) for t in ts]
+    dt = ts[1] - ts[0]
+    lin = [np.linalg.norm(q.translation() - p.translation()) / dt for p, q in zip(poses, poses[1:])]
+    ang = [pose_error(p, q)[1] / dt for p, q in zip(poses, poses[1:])]
+    assert max(lin) <= 0.2 * 1.01 and max(ang) <= 0.5 * 1.01
+    assert pose_error(poses[-1], b) == pytest.approx((0.0, 0.0), abs=1e-9)
+
+
+def test_pour_motion_keeps_the_mouth_on_its_line():
+    start = mink.SE3.from_rotation_and_translation(mink.SO3.from_x_radians(0.3), np.array([0.1, 0.5, 1.8]))
+    mouth_in_tool = np.array([-0.1, 0.0, 0.03])
+    m0, m1 = np.array([0.0, 0.55, 1.95]), np.array([0.0, 0.55, 1.8])
+    pm = PourMotion(start, mouth_in_tool, np.array([1.0, 0.0, 0.0]), math.radians(130), m0, m1, 3.0)
+    for s in (0.0, 0.3, 0.7, 1.0):
+        pose = pm.pose_at(s)
+        assert np.allclose(pose.apply(mouth_in_tool), (1 - s) * m0 + s * m1, atol=1e-9)
+    tilt = pose_error(pm.pose_at(1.0), pm.pose_at(0.0))[1]
+    assert tilt == pytest.approx(math.radians(130), abs=1e-6)
+
+
+def test_ik_reaches_random_reachable_poses_within_limits(ik_model):
+    """From a perturbed start, IK converges to poses that random in-limit configurations reach, within 2 mm and
+    1 degree, with every intermediate configuration inside the joint limits and every step within the Franka's
+    joint velocity limits."""
+    rng = np.random.default_rng(0)
+    lo, hi = ik_model.jnt_range[:, 0], ik_model.jnt_range[:, 1]
+    vmax = np.asarray(FRANKA.velocity_limits)
+    ik = DifferentialIK(ik_model, collision=False)
+    dt = 0.02
+    solved = 0
+    for _ in range(12):
+        q_goal = rng.uniform(lo + 0.3, hi - 0.3)
+        target = ik.tool_pose(q_goal)
+        q0 = np.clip(q_goal + rng.uniform(-0.35, 0.35, 7), lo + 0.05, hi - 0.05)
+        ik.reset(q0)
+        ik.set_posture(q0)
+        q_prev = ik.q
+        for _ in range(400):
+            q = ik.step(target, dt)
+            assert np.all(q >= lo - 1e-6) and np.all(q <= hi + 1e-6)
+            assert np.all(np.abs(q - q_prev) / dt <= vmax * (1 + 1e-6) + 1e-9)
+            q_prev = q
+            dp, dr = pose_error(ik.tool_pose(), target)
+            if dp < 0.002 and dr < math.radians(1.0):
+                solved += 1
+                break
+    assert solved == 12
+
+
+@pytest.fixture(scope="module")
+def pick_scene():
+    """Seed-1 scene (a cup) with targets from oracle masks and a sequencer ready to run."""
+    sim = KitchenSim()
+    sim.reset(1, target="cup")
+    frame = sim.render(rgb=False)
+    base = np.asarray(sim.config.robot.base_position)
+    targets = targets_from_frame(frame, oracle_objects(frame.labels), "cup", base)
+    ik = DifferentialIK(build_ik_model(sim.scene.spec, obstacles=targets.obstacles), q0=sim.arm_qpos(),
+                        velocity_limits=actuator_velocity_limits(sim.model))
+    seq = PickAndPour(sim, ik, targets, base)
+    return sim, seq, seq.plan()
+
+
+def test_servo_tracks_within_5mm_at_rest_grasp_holds_through_transport_and_pour_fills_the_cup(pick_scene):
+    sim, seq, plan = pick_scene
+    sk = seq.skills
+    assert seq._approach(plan).ok
+    # At rest before the grasp: the measured tool is within 5 mm of the commanded pose.
+    assert sk.hold(0.5).ok
+    dp, _ = pose_error(sk.measured_tool_pose(), plan["grasp"])
+    assert dp < 0.005
+    assert seq._grasp(plan).ok
+    assert sk.move_to(plan["lift"], max_speed=0.15).ok
+    z_lifted = sim.object_pose("bottle")[0][2]
+    assert z_lifted > sim.config.workspace.surface_height + 0.03
+    # 0.5 m of transport: 0.25 m sideways and back.
+    lift = plan["lift"]
+    side = np.cross([0.0, 0.0, 1.0], lift.rotation().as_matrix()[:, 2])
+    side = side / np.linalg.norm(side) * 0.25
+    away = mink.SE3.from_rotation_and_translation(lift.rotation(), lift.translation() + side)
+    assert sk.move_to(away).ok
+    assert sk.move_to(lift).ok
+    bottle = sim.model.body("bottle").id
+    assert sk.held_body() == bottle
+    hand = sk.measured_tool_pose().translation()
+    assert np.linalg.norm(sim.object_pose("bottle")[0][:2] - hand[:2]) < 0.08
+    # Pour over the container: most particles end up in it.
+    assert seq._transport(plan).ok
+    assert sk.follow(plan["pour"], settle=0.5).ok
+    assert seq._hold_until_flow_stops().ok
+    lm = sim.liquid_metrics()
+    assert lm.poured_fraction >= 0.8, lm
+    assert sk.held_body() == bottle
+    stats = sk.tracking.summary()
+    assert stats["rest_pos_mean_m"] < 0.005
+
+
+def test_layering_control_and_geometry_do_not_import_sim():
+    import subprocess
+    import sys
+
+    code = ("import sys, control, perception.geometry; "
+            "bad = [m for m in ('sim', 'pour', 'torch') if m in sys.modules]; "
+            "assert not bad, bad; "
+            "assert not any(m.startswith('perception.') and m != 'perception.geometry' for m in sys.modules)")
+    subprocess.run([sys.executable, "-c", code], check=True)

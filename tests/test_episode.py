@@ -1,0 +1,55 @@
+"""pour.episode: seeded oracle episodes succeed, impossible ones fail with a named reason and never raise."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from pour.episode import run_episode
+from scenes.iit_aff import OBJECT_ID
+
+
+@pytest.fixture(scope="module")
+def seed0():
+    return run_episode(0, perception="oracle")
+
+
+def test_seeded_oracle_episodes_succeed(seed0):
+    for outcome in (seed0, run_episode(1, perception="oracle")):
+        assert outcome.success, (outcome.failure_reason, outcome.failure_detail)
+        assert outcome.failure_reason is None
+        assert outcome.poured_fraction >= 0.8
+        assert outcome.spilled_fraction + outcome.poured_fraction + outcome.in_bottle_fraction == \
+            pytest.approx(1.0)
+        assert not outcome.bottle_dropped
+        for phase in ("approach", "grasp", "lift", "transport", "tilt", "hold", "untilt", "place", "retreat"):
+            assert outcome.phase_times[phase] > 0
+        assert outcome.tracking["rest_pos_mean_m"] < 0.005
+        assert outcome.ik_time_ms["count"] > 100
+
+
+def test_same_seed_gives_the_same_outcome(seed0):
+    again = run_episode(0, perception="oracle")
+    assert again.key() == seed0.key()
+
+
+def test_unreachable_target_fails_with_ik_infeasible():
+    def far_away(targets):
+        pour = dataclasses.replace(targets.pour, centre=np.array([0.0, 1.6, targets.pour.rim_z]),
+                                   mouth_point=np.array([0.0, 1.6, targets.pour.mouth_point[2]]))
+        return dataclasses.replace(targets, pour=pour)
+
+    outcome = run_episode(2, perception="oracle", targets_override=far_away)
+    assert not outcome.success
+    assert outcome.failure_reason == "ik_infeasible"
+    assert outcome.poured_fraction == 0.0
+
+
+def test_missing_bottle_mask_fails_with_no_grasp_target():
+    outcome = run_episode(3, perception="oracle",
+                          object_filter=lambda objs: [o for o in objs if o.class_id != OBJECT_ID["bottle"]])
+    assert not outcome.success
+    assert outcome.failure_reason == "no_grasp_target"
+    assert outcome.in_bottle_fraction == pytest.approx(1.0)

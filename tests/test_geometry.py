@@ -1,0 +1,137 @@
+"""perception.geometry: back-projection, robust fits, and task targets from oracle masks vs true object poses."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+
+from perception.geometry import (
+    GeometryError,
+    PerceivedObject,
+    backproject,
+    compute_task_targets,
+    fit_circle_xy,
+    reject_outliers,
+)
+from pour.oracle import oracle_objects
+from scenes.iit_aff import OBJECT_ID
+from sim import KitchenSim
+
+# Tolerances (m) of targets from a single oracle view against the simulator's ground truth.
+AXIS_TOL = 0.01
+MOUTH_TOL = 0.01
+BASE_TOL = 0.01
+CONTAINER_CENTRE_TOL = 0.015
+RIM_TOL = 0.01
+RADIUS_TOL = 0.01
+
+
+@dataclass
+class _K:
+    fx: float = 500.0
+    fy: float = 500.0
+    cx: float = 31.5
+    cy: float = 23.5
+
+
+def test_backproject_recovers_points_seen_by_a_synthetic_camera():
+    rng = np.random.default_rng(0)
+    k = _K()
+    # Camera at (0.2, -0.1, 1.0) looking straight down (-z_cam = -z_world): camera x = world x, y = world y.
+    T = np.eye(4)
+    T[:3, 3] = [0.2, -0.1, 1.0]
+    h, w = 48, 64
+    depth = rng.uniform(0.5, 0.9, (h, w)).astype(np.float32)
+    depth[0, 0] = np.nan
+    depth[0, 1] = 0.0
+    mask = np.ones((h, w), dtype=bool)
+    pts = backproject(mask, depth, k, T)
+    assert len(pts) == h * w - 2  # invalid depths dropped
+    v, u = 10, 20
+    d = float(depth[v, u])
+    expected = np.array([0.2 + (u - k.cx) / k.fx * d, -0.1 - (v - k.cy) / k.fy * d, 1.0 - d])
+    assert np.min(np.linalg.norm(pts - expected, axis=1)) < 1e-6
+
+
+def test_circle_fit_on_a_half_arc_with_noise_and_outliers():
+    rng = np.random.default_rng(1)
+    ang = rng.uniform(-0.2, np.pi + 0.2, 400)
+    centre, r = np.array([0.11, 0.52]), 0.031
+    pts = np.column_stack([centre + r * np.column_stack([np.cos(ang), np.sin(ang)]), np.zeros(400)])
+    pts[:, :2] += rng.normal(0, 0.0005, (400, 2))
+    pts[:10, :2] += 0.05  # outliers
+    c, rad = fit_circle_xy(pts)
+    assert np.linalg.norm(c - centre) < 1e-3
+    assert abs(rad - r) < 1e-3
+
+
+def test_reject_outliers_drops_far_points_and_keeps_the_cloud():
+    rng = np.random.default_rng(2)
+    pts = rng.normal(0, 0.01, (500, 3))
+    pts[:5] += 1.0
+    kept = reject_outliers(pts)
+    assert len(kept) >= 490 and np.abs(kept).max() < 0.2
+
+
+@pytest.fixture(scope="module")
+def scenes():
+    """(targets, sim state) for one scene of each container kind."""
+    out = []
+    for seed, target in ((0, "bowl"), (1, "cup"), (2, "pan"), (3, "cup")):
+        sim = KitchenSim()
+        sim.reset(seed, target=target)
+        frame = sim.render(rgb=False)
+        objs = oracle_objects(frame.labels)
+        tt = compute_task_targets(objs, frame.depth, frame.intrinsics, frame.world_from_camera, OBJECT_ID[target],
+                                  sim.config.robot.base_position[:2])
+        bpos, _ = sim.object_pose("bottle")
+        cpos, _ = sim.object_pose(target)
+        out.append((tt, sim.object("bottle").geometry, bpos, sim.object(target).geometry, cpos, frame, objs, sim))
+    return out
+
+
+def test_bottle_axis_mouth_and_grasp_match_ground_truth(scenes):
+    for tt, bg, bpos, _, _, _, _, sim in scenes:
+        assert np.linalg.norm(tt.bottle.axis_xy - bpos[:2]) < AXIS_TOL
+        assert abs(tt.bottle.top_z - (bpos[2] + bg.height)) < MOUTH_TOL
+        assert abs(tt.bottle.bottom_z - bpos[2]) < BASE_TOL
+        outer_radius = bg.inner_rim_radius + float(sim.config.objects["bottle"]["wall_thickness"])
+        assert abs(tt.bottle.radius - outer_radius) < 0.004
+        g = tt.grasp
+        # The grasp point lies on the true axis, on the body (below the shoulder), above the finger clearance.
+        assert np.linalg.norm(g.position[:2] - bpos[:2]) < AXIS_TOL
+        body_top = bpos[2] + bg.height - 0.035 - 0.03
+        assert bpos[2] + 0.04 < g.position[2] < body_top
+        # Horizontal approach from the robot base towards the bottle; closing axis horizontal and across it.
+        to_bottle = bpos[:2] - np.asarray(sim.config.robot.base_position[:2])
+        assert abs(g.approach[2]) < 1e-9 and abs(np.linalg.norm(g.approach) - 1) < 1e-9
+        assert np.dot(g.approach[:2], to_bottle / np.linalg.norm(to_bottle)) > 0.999
+        assert abs(np.dot(g.closing, g.approach)) < 1e-9 and abs(g.closing[2]) < 1e-9
+        assert abs(g.width - 2 * outer_radius) < 0.008
+
+
+def test_container_opening_matches_ground_truth(scenes):
+    for tt, _, _, cg, cpos, _, _, _ in scenes:
+        assert np.linalg.norm(tt.pour.centre[:2] - cpos[:2]) < CONTAINER_CENTRE_TOL
+        assert abs(tt.pour.rim_z - (cpos[2] + cg.rim_height)) < RIM_TOL
+        assert abs(tt.pour.radius - cg.inner_rim_radius) < RADIUS_TOL
+        assert tt.pour.mouth_point[2] > tt.pour.rim_z
+        assert np.allclose(tt.pour.mouth_point[:2], tt.pour.centre[:2])
+
+
+def test_missing_bottle_or_target_mask_raises_geometry_error(scenes):
+    tt, _, _, _, _, frame, objs, sim = scenes[0]
+    no_bottle = [o for o in objs if o.class_id != OBJECT_ID["bottle"]]
+    with pytest.raises(GeometryError, match="bottle"):
+        compute_task_targets(no_bottle, frame.depth, frame.intrinsics, frame.world_from_camera, OBJECT_ID["bowl"],
+                             (0, 0))
+    with pytest.raises(GeometryError, match="container"):
+        compute_task_targets(objs, frame.depth, frame.intrinsics, frame.world_from_camera, OBJECT_ID["cup"], (0, 0))
+    # A bottle mask with no depth behind it (all invalid) is "not seen", not a bogus target.
+    empty = [PerceivedObject(o.class_id, o.mask, o.affordance) for o in objs]
+    depth = frame.depth.copy()
+    depth[empty[0].mask] = np.nan
+    with pytest.raises(GeometryError, match="bottle"):
+        compute_task_targets(empty, depth, frame.intrinsics, frame.world_from_camera, OBJECT_ID["bowl"], (0, 0))
