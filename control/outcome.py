@@ -31,6 +31,9 @@ class EpisodeOutcome:
     seed: int | None = None
     target: str | None = None
     wall_time: float = 0.0
+    perception: str | None = None
+    detections: list[dict[str, Any]] = field(default_factory=list)  # class_name, score, box (pixels)
+    targets: dict[str, Any] = field(default_factory=dict)  # grasp / mouth / pour point, opening (m, world)
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)

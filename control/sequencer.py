@@ -162,6 +162,9 @@ class PickAndPour:
     # ------------------------------------------------------------------ execution
     def _phase(self, name: str, fn) -> SkillResult:
         t0 = float(self.robot.data.time)
+        on_phase = getattr(self.robot, "on_phase", None)  # optional observer hook (the episode recorder)
+        if on_phase is not None:
+            on_phase(name)
         res = fn()
         self.phase_times[name] = float(self.robot.data.time) - t0
         return res

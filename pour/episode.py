@@ -60,7 +60,7 @@ def run_episode(seed: int, perception: str = "oracle", target: str | None = None
     perception: 'oracle' (ground-truth masks) or 'affordancenet' / 'learned' (AffordanceNet with `weights`,
     unless a `detector` is given). `object_filter` and `targets_override` let tests inject perception failures
     (a missing mask) or impossible targets (an unreachable container). `record_path`: a Rerun recording of the
-    camera frame and the outcome (best effort; a recording error never fails the episode).
+    whole episode, streamed to the file as it runs.
     """
     wall0 = time.perf_counter()
     if perception != "oracle" and detector is None:
@@ -70,48 +70,125 @@ def run_episode(seed: int, perception: str = "oracle", target: str | None = None
     sim = sim or KitchenSim()
     sim.reset(seed, target=target)
     kind = sim.scene.target
-    frame = sim.render(rgb=perception != "oracle" or record_path is not None, depth=True, labels=True)
+    recorder = _start_recording(record_path, seed, perception, sim) if record_path is not None else None
+    frame = sim.render(rgb=perception != "oracle" or recorder is not None, depth=True, labels=True)
     objects = perceive(frame, perception, detector)
     if object_filter is not None:
         objects = object_filter(objects)
+    detections = _detections(objects, detector)
+    if recorder is not None:
+        _record_perception(recorder, frame, objects, detector)
     base = np.asarray(sim.config.robot.base_position, dtype=float)
+
+    def finish(outcome: EpisodeOutcome) -> EpisodeOutcome:
+        outcome.seed, outcome.target, outcome.perception = seed, kind, perception
+        outcome.detections = detections
+        outcome.wall_time = time.perf_counter() - wall0
+        if verbose:
+            print(f"seed {seed} {kind}: {'success' if outcome.success else outcome.failure_reason} "
+                  f"poured {outcome.poured_fraction:.2f} {outcome.failure_detail}")
+        if recorder is not None:
+            recorder.set_time(float(sim.data.time))
+            recorder.log_outcome(outcome.to_dict())
+            recorder.close()
+        return outcome
+
     try:
         targets = targets_from_frame(frame, objects, kind, base, geometry_params)
     except GeometryError as err:
         reason = "no_grasp_target" if "bottle" in str(err) else "no_pour_target"
         lm = sim.liquid_metrics()
-        return EpisodeOutcome(False, lm.poured_fraction, lm.spilled_fraction, lm.in_bottle_fraction, reason,
-                              str(err), seed=seed, target=kind, wall_time=time.perf_counter() - wall0)
+        return finish(EpisodeOutcome(False, lm.poured_fraction, lm.spilled_fraction, lm.in_bottle_fraction, reason,
+                                     str(err)))
     if targets_override is not None:
         targets = targets_override(targets)
+    target_summary = _targets_summary(targets)
+    if recorder is not None:
+        _record_targets(recorder, targets)
     franka = FrankaSpec(tool_site=sim.config.robot.tool_site, finger_open_width=sim.config.robot.finger_open_width)
     ik_model = build_ik_model(sim.scene.spec, franka, targets.obstacles)
     ik = DifferentialIK(ik_model, franka, q0=sim.arm_qpos(),
                         velocity_limits=actuator_velocity_limits(sim.model, franka))
-    outcome = PickAndPour(sim, ik, targets, base, franka, sequencer_params).run()
-    outcome.seed, outcome.target = seed, kind
-    outcome.wall_time = time.perf_counter() - wall0
-    if verbose:
-        print(f"seed {seed} {kind}: {'success' if outcome.success else outcome.failure_reason} "
-              f"poured {outcome.poured_fraction:.2f} {outcome.failure_detail}")
-    if record_path is not None:
-        _record(record_path, seed, sim, frame, targets, outcome)
-    return outcome
+    robot = sim
+    if recorder is not None:
+        from pour.recording import RecordedRobot
+
+        robot = RecordedRobot(sim, recorder, franka.tool_site)
+        robot.ik = ik
+    outcome = PickAndPour(robot, ik, targets, base, franka, sequencer_params).run()
+    outcome.targets = target_summary
+    return finish(outcome)
 
 
-def _record(path, seed: int, sim: KitchenSim, frame: Frame, targets: TaskTargets, outcome: EpisodeOutcome) -> None:
-    """Best-effort Rerun recording: the start frame, the task targets, the final scene state and the outcome."""
-    try:
-        from pour.recording import EpisodeRecorder
+def _detections(objects: Sequence[PerceivedObject], detector) -> list[dict]:
+    """JSON-ready detections: the network's boxes and scores, or the oracle's mask bounds (score 1)."""
+    from scenes.iit_aff import OBJECT_CLASSES
 
-        rec = EpisodeRecorder(path, seed, {"target": outcome.target})
-        rec.set_time(0.0)
-        rec.log_camera(frame, frame.labels.affordance_map if frame.labels is not None else None)
-        rec.log_point("targets/grasp", targets.grasp.position)
-        rec.log_point("targets/mouth", targets.bottle.mouth)
-        rec.log_circle("targets/opening", targets.pour.centre, targets.pour.radius)
-        rec.set_time(float(sim.data.time))
-        rec.log_outcome(outcome.to_dict())
-        rec.close()
-    except Exception as err:  # recording is a side product: never fail the episode for it
-        outcome.failure_detail = (outcome.failure_detail + f"; recording failed: {err}").lstrip("; ")
+    prediction = getattr(detector, "last_prediction", None)
+    if prediction is not None:
+        return [{"class_name": d.class_name, "score": round(float(d.score), 3),
+                 "box": [int(round(v)) for v in d.box_xyxy]} for d in prediction.detections]
+    out = []
+    for obj in objects:
+        rows, cols = np.nonzero(obj.mask)
+        out.append({"class_name": OBJECT_CLASSES[obj.class_id], "score": round(float(obj.score), 3),
+                    "box": [int(cols.min()), int(rows.min()), int(cols.max()), int(rows.max())]})
+    return out
+
+
+def _targets_summary(targets: TaskTargets) -> dict:
+    r = lambda v: [round(float(x), 4) for x in np.atleast_1d(v)]  # noqa: E731
+    return {"grasp_position_m": r(targets.grasp.position), "approach": r(targets.grasp.approach),
+            "mouth_m": r(targets.bottle.mouth), "opening_centre_m": r(targets.pour.centre),
+            "opening_radius_m": round(float(targets.pour.radius), 4), "pour_point_m": r(targets.pour.mouth_point)}
+
+
+def _start_recording(path, seed: int, perception: str, sim: KitchenSim):
+    from pour.recording import EpisodeRecorder
+
+    recorder = EpisodeRecorder(path, seed, {"perception": perception, "target": sim.scene.target,
+                                            "config": sim.config.source_path})
+    recorder.set_time(float(sim.data.time))
+    particles = [sim.model.body(b).id for b in sim.scene.particle_bodies]
+    recorder.log_model(sim.model, sim.data, particles)
+    recorder.log_state(sim.data)
+    return recorder
+
+
+def _record_perception(recorder, frame: Frame, objects: Sequence[PerceivedObject], detector) -> None:
+    from perception.geometry import backproject
+    from pour.oracle import merged_affordance_map
+
+    recorder.log_camera(frame, frame.labels.affordance_map if frame.labels is not None else None)
+    prediction = getattr(detector, "last_prediction", None)
+    if prediction is not None:
+        boxes = np.array([d.box_xyxy for d in prediction.detections], dtype=np.float32).reshape(-1, 4)
+        classes = np.array([d.object_class for d in prediction.detections])
+        scores = np.array([d.score for d in prediction.detections])
+        affordance_map = prediction.affordance_map
+    else:
+        dets = _detections(objects, None)
+        boxes = np.array([d["box"] for d in dets], dtype=np.float32).reshape(-1, 4)
+        classes = np.array([o.class_id for o in objects])
+        scores = np.array([o.score for o in objects])
+        affordance_map = merged_affordance_map(objects, frame.depth.shape)
+    recorder.log_detections(boxes, classes, scores, affordance_map)
+    points, ids = [], []
+    for obj in objects:
+        for aff in np.unique(obj.affordance[obj.mask]):
+            if aff == 0:
+                continue
+            pts = backproject(obj.region(int(aff)), frame.depth, frame.intrinsics, frame.world_from_camera)
+            points.append(pts)
+            ids.append(np.full(len(pts), aff, dtype=np.int64))
+    if points:
+        recorder.log_affordance_points(np.concatenate(points), np.concatenate(ids))
+
+
+def _record_targets(recorder, targets: TaskTargets) -> None:
+    g = targets.grasp
+    rotation = np.column_stack([g.closing, np.cross(g.approach, g.closing), g.approach])
+    recorder.log_pose("grasp_pose", g.position, rotation)
+    recorder.log_point("bottle_mouth", targets.bottle.mouth)
+    recorder.log_point("pour_point", targets.pour.mouth_point)
+    recorder.log_circle("container_opening", targets.pour.centre, targets.pour.radius)

@@ -106,7 +106,7 @@ class EpisodeRecorder:
             if body in skip:
                 continue
             name = model.body(body).name or f"body_{body}"
-            path = f"world/scene/{name.replace('/', '_')}"
+            path = f"world/scene/{name.replace('/', '_').replace(' ', '_')}"
             self._body_paths[body] = path
             geoms = [g for g in range(model.body_geomadr[body], model.body_geomadr[body] + model.body_geomnum[body])
                      if model.geom_group[g] in VISIBLE_GROUPS and model.geom_rgba[g, 3] > 0]
@@ -221,3 +221,51 @@ class EpisodeRecorder:
     def close(self) -> None:
         self.rec.flush()
         self.rec.disconnect()
+
+
+class RecordedRobot:
+    """The simulator as the controller's robot interface, logging the episode as physics advances.
+
+    Every `period` seconds of simulated time it logs the moving bodies, the liquid, the tool path, joint
+    positions, gripper width, liquid fractions and the gap between the IK's commanded tool pose and the measured
+    one. Everything else is forwarded to the wrapped simulator unchanged, so control behaves exactly the same.
+    """
+
+    def __init__(self, sim, recorder: EpisodeRecorder, tool_site: str, period: float = 0.05):
+        self._sim = sim
+        self.recorder = recorder
+        self.model, self.data = sim.model, sim.data
+        self._tool_site = sim.model.site(tool_site).id
+        self._steps_per_log = max(1, int(round(period / sim.model.opt.timestep)))
+        self._step_count = 0
+        self.ik = None  # set by the episode once the IK exists, for the tracking-error series
+
+    def __getattr__(self, name):  # set_control, arm_qpos, gripper_width, instability, liquid_metrics, ...
+        return getattr(self._sim, name)
+
+    def on_phase(self, name: str) -> None:
+        self.recorder.set_time(self.data.time)
+        self.recorder.log_text(f"phase {name} starts at t = {self.data.time:.2f} s")
+
+    def step(self, n_steps: int = 1) -> None:
+        for _ in range(int(n_steps)):
+            self._sim.step(1)
+            self._step_count += 1
+            if self._step_count % self._steps_per_log == 0:
+                self.log_now()
+
+    def log_now(self) -> None:
+        rec, d = self.recorder, self.data
+        rec.set_time(d.time)
+        tool = d.site_xpos[self._tool_site]
+        rec.log_state(d, tool)
+        metrics = self._sim.liquid_metrics()
+        rec.log_scalar("metrics/poured_fraction", metrics.poured_fraction)
+        rec.log_scalar("metrics/spilled_fraction", metrics.spilled_fraction)
+        rec.log_scalar("metrics/in_bottle_fraction", metrics.in_bottle_fraction)
+        rec.log_scalar("robot/gripper_width", self._sim.gripper_width())
+        for i, q in enumerate(self._sim.arm_qpos()):
+            rec.log_scalar(f"robot/joints/q{i + 1}", q)
+        if self.ik is not None:
+            commanded = self.ik.tool_pose().translation()
+            rec.log_scalar("control/tool_tracking_error_mm", 1000 * float(np.linalg.norm(commanded - tool)))
