@@ -147,6 +147,9 @@ class Skills:
             dp, dr = pose_error(self.measured_tool_pose(), target)
             (self.tracking.moving_position if moving else self.tracking.rest_position).append(dp)
             (self.tracking.moving_rotation if moving else self.tracking.rest_rotation).append(dr)
+            on_tracking = getattr(self.robot, "on_tracking", None)  # optional observer hook (the recorder)
+            if on_tracking is not None:
+                on_tracking(dp, dr)
         if self.holding and self.monitor is not None:
             return self.monitor()
         return None

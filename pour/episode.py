@@ -114,7 +114,6 @@ def run_episode(seed: int, perception: str = "oracle", target: str | None = None
         from pour.recording import RecordedRobot
 
         robot = RecordedRobot(sim, recorder, franka.tool_site)
-        robot.ik = ik
     outcome = PickAndPour(robot, ik, targets, base, franka, sequencer_params).run()
     outcome.targets = target_summary
     return finish(outcome)

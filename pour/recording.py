@@ -227,8 +227,9 @@ class RecordedRobot:
     """The simulator as the controller's robot interface, logging the episode as physics advances.
 
     Every `period` seconds of simulated time it logs the moving bodies, the liquid, the tool path, joint
-    positions, gripper width, liquid fractions and the gap between the IK's commanded tool pose and the measured
-    one. Everything else is forwarded to the wrapped simulator unchanged, so control behaves exactly the same.
+    positions, gripper width, liquid fractions and the latest Cartesian tracking error the skills reported
+    (measured tool pose vs the motion's target; none during joint-space moves). Everything else is forwarded to
+    the wrapped simulator unchanged, so control behaves exactly the same.
     """
 
     def __init__(self, sim, recorder: EpisodeRecorder, tool_site: str, period: float = 0.05):
@@ -238,10 +239,14 @@ class RecordedRobot:
         self._tool_site = sim.model.site(tool_site).id
         self._steps_per_log = max(1, int(round(period / sim.model.opt.timestep)))
         self._step_count = 0
-        self.ik = None  # set by the episode once the IK exists, for the tracking-error series
+        self._tracking: tuple[float, float] | None = None
 
     def __getattr__(self, name):  # set_control, arm_qpos, gripper_width, instability, liquid_metrics, ...
         return getattr(self._sim, name)
+
+    def on_tracking(self, position_error: float, rotation_error: float) -> None:
+        """Called by the skills with the tool's pose error (m, rad) at each Cartesian control step."""
+        self._tracking = (position_error, rotation_error)
 
     def on_phase(self, name: str) -> None:
         self.recorder.set_time(self.data.time)
@@ -266,6 +271,7 @@ class RecordedRobot:
         rec.log_scalar("robot/gripper_width", self._sim.gripper_width())
         for i, q in enumerate(self._sim.arm_qpos()):
             rec.log_scalar(f"robot/joints/q{i + 1}", q)
-        if self.ik is not None:
-            commanded = self.ik.tool_pose().translation()
-            rec.log_scalar("control/tool_tracking_error_mm", 1000 * float(np.linalg.norm(commanded - tool)))
+        if self._tracking is not None:
+            rec.log_scalar("control/tool_position_error_mm", 1000 * self._tracking[0])
+            rec.log_scalar("control/tool_rotation_error_deg", float(np.degrees(self._tracking[1])))
+            self._tracking = None

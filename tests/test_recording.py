@@ -36,7 +36,7 @@ def test_recording_has_the_entities_and_the_sim_timeline(recorded):
                    "/world/targets/pour_point", "/world/targets/container_opening", "/world/tool_trajectory",
                    "/camera/rgb", "/camera/rgb/detections", "/camera/affordance_pred", "/camera/affordance_gt",
                    "/camera/depth", "/metrics/poured_fraction", "/metrics/spilled_fraction", "/robot/gripper_width",
-                   "/robot/joints/q1", "/control/tool_tracking_error_mm", "/log/phases",
+                   "/robot/joints/q1", "/control/tool_position_error_mm", "/log/phases",
                    "/world/scene/panda0_link7", "/world/scene/bottle"):
         assert entity in chunks, entity
     assert subprocess.run([str(Path(sys.executable).parent / "rerun"), "rrd", "verify", str(path)],
