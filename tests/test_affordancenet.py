@@ -336,3 +336,25 @@ def test_checkpoint_errors_name_file_and_fix(tmp_path):
     (tmp_path / "junk.pt").write_bytes(b"not a checkpoint")
     with pytest.raises(CheckpointError, match="junk.pt: cannot be read safely"):
         AffordancePredictor.from_checkpoint(tmp_path / "junk.pt")
+
+
+def test_exported_half_precision_weights_match_the_source(tmp_path):
+    import torch
+
+    from perception.affordancenet.checkpoint import export_weights, load_checkpoint, save_checkpoint
+    from perception.affordancenet.config import get_config
+    from perception.affordancenet.model import AffordanceNet
+
+    torch.manual_seed(0)
+    model = AffordanceNet(get_config("lite", min_size=160, max_size=224)).eval()
+    src = save_checkpoint(tmp_path / "full.pt", model, training_state={"iteration": 3})
+    dst = export_weights(src, tmp_path / "ship.pt", metadata={"note": "test"})
+    assert dst.stat().st_size < 0.6 * src.stat().st_size
+    shipped, meta = load_checkpoint(dst)
+    assert meta["note"] == "test"
+    assert "training_state" not in torch.load(dst, weights_only=True)
+    full = {k: v for k, v in model.state_dict().items() if v.is_floating_point()}
+    for k, v in shipped.state_dict().items():
+        if k in full:
+            assert torch.allclose(v, full[k], rtol=1e-3, atol=1e-4), k
+    assert all(v.dtype == torch.float32 for v in shipped.state_dict().values() if v.is_floating_point())

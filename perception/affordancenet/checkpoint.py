@@ -97,3 +97,44 @@ def load_checkpoint(
         ) from e
     model.to(device).eval()
     return model, dict(payload.get("metadata", {}))
+
+
+def export_weights(src: str | Path, dst: str | Path, metadata: dict[str, Any] | None = None,
+                   half: bool = True) -> Path:
+    """Write a shippable copy of a checkpoint: config + weights (+ metadata), no optimizer state.
+
+    With ``half`` the floating-point tensors are stored as float16 (half the file size); loading converts them
+    back to the model's float32 parameters, so a shipped file behaves like its source to ~1e-3 relative.
+    """
+    payload = read_checkpoint(src)
+    state = {k: (v.half() if half and v.is_floating_point() else v) for k, v in payload["state_dict"].items()}
+    out = {"format": FORMAT, "config": payload["config"], "state_dict": state,
+           "metadata": {**payload.get("metadata", {}), **(metadata or {})}}
+    dst = Path(dst)
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    tmp = dst.with_name(dst.name + ".tmp")
+    torch.save(out, tmp)
+    tmp.replace(dst)
+    return dst
+
+
+def main(argv: list[str] | None = None) -> None:
+    """python -m perception.affordancenet.checkpoint export SRC DST [--full-precision]"""
+    import argparse
+
+    parser = argparse.ArgumentParser(description="Export a training checkpoint as shippable weights.")
+    sub = parser.add_subparsers(dest="command", required=True)
+    exp = sub.add_parser("export", help="config + weights only, float16 by default")
+    exp.add_argument("src", type=Path)
+    exp.add_argument("dst", type=Path)
+    exp.add_argument("--full-precision", action="store_true", help="keep float32 tensors")
+    args = parser.parse_args(argv)
+    try:
+        path = export_weights(args.src, args.dst, half=not args.full_precision)
+    except CheckpointError as e:
+        raise SystemExit(f"error: {e}") from None
+    print(f"wrote {path} ({path.stat().st_size / 1e6:.1f} MB)")
+
+
+if __name__ == "__main__":
+    main()
