@@ -72,6 +72,8 @@ def run_episode(seed: int, perception: str = "oracle", target: str | None = None
     kind = sim.scene.target
     recorder = _start_recording(record_path, seed, perception, sim) if record_path is not None else None
     frame = sim.render(rgb=perception != "oracle" or recorder is not None, depth=True, labels=True)
+    if hasattr(detector, "required_classes"):  # the task names what it needs: the bottle and this container
+        detector.required_classes = (OBJECT_ID["bottle"], OBJECT_ID[kind])
     objects = perceive(frame, perception, detector)
     if object_filter is not None:
         objects = object_filter(objects)

@@ -16,17 +16,23 @@ DEFAULT_WEIGHTS = Path(__file__).resolve().parent.parent / "perception" / "weigh
 
 
 class AffordanceNetDetector:
-    """Callable `Frame -> list[PerceivedObject]`; keeps the last `Prediction` for logging."""
+    """Callable `Frame -> list[PerceivedObject]`; keeps the last `Prediction` for logging.
 
-    def __init__(self, weights: Path | str = DEFAULT_WEIGHTS, device: str = "cpu"):
+    `required_classes`: object ids the task needs (the bottle and the named container). Their best detection is
+    kept even below the paper's 0.9 score threshold when nothing of that class passes it; the episode sets them.
+    """
+
+    def __init__(self, weights: Path | str = DEFAULT_WEIGHTS, device: str = "cpu",
+                 required_classes: tuple[int, ...] = ()):
         self.weights = Path(weights)
         self.predictor = AffordancePredictor.from_checkpoint(self.weights, device=device)
+        self.required_classes = tuple(required_classes)
         self.last_prediction: Prediction | None = None
 
     def __call__(self, frame) -> list[PerceivedObject]:
         if frame.rgb is None:
             raise ValueError("AffordanceNetDetector needs the frame's RGB image; render with rgb=True")
-        prediction = self.predictor(frame.rgb)
+        prediction = self.predictor(frame.rgb, ensure_classes=self.required_classes)
         self.last_prediction = prediction
         objects = []
         for det in prediction.detections:

@@ -358,3 +358,24 @@ def test_exported_half_precision_weights_match_the_source(tmp_path):
         if k in full:
             assert torch.allclose(v, full[k], rtol=1e-3, atol=1e-4), k
     assert all(v.dtype == torch.float32 for v in shipped.state_dict().values() if v.is_floating_point())
+
+
+def test_ensure_classes_keeps_the_best_detection_of_a_required_class_below_the_threshold():
+    import torch
+
+    from perception.affordancenet.config import get_config
+    from perception.affordancenet.model import AffordanceNet
+
+    heads = AffordanceNet(get_config("lite")).eval().roi_heads
+    proposals = [torch.tensor([[10.0, 10.0, 60.0, 80.0], [100.0, 100.0, 200.0, 180.0]])]
+    logits = torch.full((2, 11), -10.0)
+    logits[0, 10] = 10.0  # a confident bottle
+    logits[1, 3], logits[1, 0] = 1.0, 0.6  # a pan at ~0.6 (background ~0.4)
+    regression = torch.zeros(2, 11 * 4)
+    boxes, scores, labels = heads.select_detections(logits, regression, proposals, [(240, 320)])
+    assert labels[0].tolist() == [10]  # the paper's rule: only scores >= 0.9
+    boxes, scores, labels = heads.select_detections(logits, regression, proposals, [(240, 320)],
+                                                    ensure_classes=(10, 3))
+    assert labels[0].tolist() == [10, 3]
+    assert 0.5 < float(scores[0][1]) < 0.9
+    assert torch.allclose(boxes[0][1], proposals[0][1], atol=1e-3)

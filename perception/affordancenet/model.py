@@ -61,6 +61,7 @@ class AffordanceNet(nn.Module):
         images: list[Tensor],
         targets: list[dict[str, Tensor]] | None = None,
         return_all_detections: bool = False,
+        ensure_classes: tuple[int, ...] = (),
     ) -> dict[str, Tensor] | list[dict[str, Tensor]]:
         if self.training and targets is None:
             raise ValueError("AffordanceNet in training mode needs targets")
@@ -69,7 +70,8 @@ class AffordanceNet(nn.Module):
         features = OrderedDict([("0", self.backbone(image_list.tensors))])
         proposals, rpn_losses = self.rpn(image_list, features, targets)
         detections, roi_losses = self.roi_heads(
-            features, proposals, image_list.image_sizes, targets, original_sizes, return_all_detections
+            features, proposals, image_list.image_sizes, targets, original_sizes, return_all_detections,
+            ensure_classes,
         )
         if self.training:
             losses = {

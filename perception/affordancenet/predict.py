@@ -74,8 +74,12 @@ class AffordancePredictor:
         return cls(model, device)
 
     @torch.inference_mode()
-    def __call__(self, rgb: np.ndarray, return_all_detections: bool = False) -> Prediction:
+    def __call__(self, rgb: np.ndarray, return_all_detections: bool = False,
+                 ensure_classes: tuple[int, ...] = ()) -> Prediction:
         """Detect objects and their affordances in one RGB image.
+
+        ``ensure_classes``: object ids whose best detection is kept (with its mask) even below the paper's 0.9
+        threshold, when the selection has none of that class (default: none, the paper's behaviour).
 
         ``return_all_detections=True`` also fills ``Prediction.ranked`` with every post-NMS detection; the
         selected detections, their masks and the affordance map are the same either way.
@@ -85,7 +89,8 @@ class AffordancePredictor:
             raise ValueError(f"AffordancePredictor expects an (H, W, 3) uint8 RGB image, got {rgb.shape} {rgb.dtype}")
         H, W = rgb.shape[:2]
         image = torch.from_numpy(np.ascontiguousarray(rgb)).to(self.device).permute(2, 0, 1).float() / 255.0
-        out = self.model([image], return_all_detections=return_all_detections)[0]
+        out = self.model([image], return_all_detections=return_all_detections,
+                         ensure_classes=tuple(int(c) for c in ensure_classes))[0]
         boxes = out["boxes"].cpu().numpy().astype(np.float32)
         masks = paste_affordance_masks(
             out["affordance_labels"].cpu().numpy(),

@@ -8,6 +8,8 @@ softmax loss on positive RoIs, robust-resized mask targets, and the paper's dete
 
 from __future__ import annotations
 
+from typing import Sequence
+
 import numpy as np
 import torch
 import torch.nn.functional as F
@@ -121,8 +123,13 @@ class AffordanceRoIHeads(RoIHeads):
         proposals: list[Tensor],
         image_shapes: list[tuple[int, int]],
         ranked: list[tuple[Tensor, Tensor, Tensor]] | None = None,
+        ensure_classes: Sequence[int] = (),
     ) -> tuple[list[Tensor], list[Tensor], list[Tensor]]:
         """Per-class decode and NMS (torchvision), then keep score >= keep_score or else the top-1.
+
+        ``ensure_classes`` (not in the paper; empty by default): for each listed class that the selection lacks,
+        also keep that class's best post-NMS detection. A robot told which object to use looks for the best
+        candidate of that class even when it scores below the 0.9 threshold.
 
         The fallback takes the best (class, box) over all proposals, so an image with proposals always yields
         one detection unless even that scores below ``fallback_min_score`` (original demo: 0.001).
@@ -140,6 +147,7 @@ class AffordanceRoIHeads(RoIHeads):
         raw_boxes = raw_boxes.split([len(p) for p in proposals])
         out_b, out_s, out_l = [], [], []
         for b, s, l, rb, rs, shape in zip(boxes, scores, labels, raw_boxes, raw_scores, image_shapes):
+            ba, sa, la = b, s, l
             keep = s >= cfg.keep_score
             if bool(keep.any()):
                 b, s, l = b[keep], s[keep], l[keep]
@@ -151,6 +159,10 @@ class AffordanceRoIHeads(RoIHeads):
                 i, c = divmod(flat, fg.shape[1])
                 b = box_ops.clip_boxes_to_image(rb[i, c + 1][None], shape)
                 s, l = fg[i, c][None], torch.tensor([c + 1], device=fg.device)
+            for c in ensure_classes:
+                if not bool((l == c).any()) and bool((la == c).any()):
+                    best = int(torch.nonzero(la == c)[0])  # postprocess_detections sorts by score
+                    b, s, l = torch.cat([b, ba[best][None]]), torch.cat([s, sa[best][None]]), torch.cat([l, la[best][None]])
             keep = s >= cfg.fallback_min_score
             out_b.append(b[keep]), out_s.append(s[keep]), out_l.append(l[keep])
         if ranked is not None:
@@ -167,6 +179,7 @@ class AffordanceRoIHeads(RoIHeads):
         targets: list[dict[str, Tensor]] | None = None,
         original_image_sizes: list[tuple[int, int]] | None = None,
         return_all_detections: bool = False,
+        ensure_classes: Sequence[int] = (),
     ) -> tuple[list[dict[str, Tensor]], dict[str, Tensor]]:
         if self.training:
             if targets is None or original_image_sizes is None:
@@ -183,7 +196,8 @@ class AffordanceRoIHeads(RoIHeads):
             return [], {"loss_cls": loss_cls, "loss_box": loss_box, "loss_aff": loss_aff}
 
         ranked: list[tuple[Tensor, Tensor, Tensor]] | None = [] if return_all_detections else None
-        boxes, scores, labels = self.select_detections(class_logits, box_regression, proposals, image_shapes, ranked)
+        boxes, scores, labels = self.select_detections(class_logits, box_regression, proposals, image_shapes, ranked,
+                                                       ensure_classes)
         logits = self.affordance_head(self.mask_roi_pool(features, boxes, image_shapes))
         per_image = logits.split([len(b) for b in boxes])
         result = [
