@@ -6,7 +6,7 @@ import argparse
 import json
 from pathlib import Path
 
-from pour.evaluate import EpisodeJob, markdown_report, run_evaluation, summarise, write_report
+from pour.evaluate import EpisodeJob, markdown_report, recording_path, run_evaluation, summarise, write_report
 from pour.learned import DEFAULT_WEIGHTS
 
 
@@ -53,7 +53,7 @@ def run_cli(args: argparse.Namespace) -> int:
         record = True if args.record is None else args.record
         from pour.episode import run_episode
 
-        record_path = args.recordings / f"episode_seed{args.seed}_{perception}.rrd" if record else None
+        record_path = recording_path(args.recordings, args.seed, perception) if record else None
         outcome = run_episode(args.seed, perception=perception, target=args.target, weights=weights,
                               record_path=record_path, verbose=args.verbose).to_dict()
         outcome["perception"] = perception

@@ -79,7 +79,7 @@ def run_episode(seed: int, perception: str = "oracle", target: str | None = None
         objects = object_filter(objects)
     detections = _detections(objects, detector)
     if recorder is not None:
-        _record_perception(recorder, frame, objects, detector)
+        _record_perception(recorder, frame, objects, detector, detections)
     base = np.asarray(sim.config.robot.base_position, dtype=float)
 
     def finish(outcome: EpisodeOutcome) -> EpisodeOutcome:
@@ -156,9 +156,10 @@ def _start_recording(path, seed: int, perception: str, sim: KitchenSim):
     return recorder
 
 
-def _record_perception(recorder, frame: Frame, objects: Sequence[PerceivedObject], detector) -> None:
+def _record_perception(recorder, frame: Frame, objects: Sequence[PerceivedObject], detector,
+                       detections: list[dict]) -> None:
+    from perception.affordancenet.inference import merge_by_priority
     from perception.geometry import backproject
-    from pour.oracle import merged_affordance_map
 
     recorder.log_camera(frame, frame.labels.affordance_map if frame.labels is not None else None)
     prediction = getattr(detector, "last_prediction", None)
@@ -168,11 +169,11 @@ def _record_perception(recorder, frame: Frame, objects: Sequence[PerceivedObject
         scores = np.array([d.score for d in prediction.detections])
         affordance_map = prediction.affordance_map
     else:
-        dets = _detections(objects, None)
-        boxes = np.array([d["box"] for d in dets], dtype=np.float32).reshape(-1, 4)
+        boxes = np.array([d["box"] for d in detections], dtype=np.float32).reshape(-1, 4)
         classes = np.array([o.class_id for o in objects])
         scores = np.array([o.score for o in objects])
-        affordance_map = merged_affordance_map(objects, frame.depth.shape)
+        affordance_map = merge_by_priority(np.array([o.affordance for o in objects], dtype=np.uint8).reshape(
+            -1, *frame.depth.shape), frame.depth.shape)
     recorder.log_detections(boxes, classes, scores, affordance_map)
     points, ids = [], []
     for obj in objects:

@@ -41,6 +41,11 @@ class EpisodeJob:
         return (self.seed, self.perception, self.target)
 
 
+def recording_path(folder: Path | str, seed: int, perception: str) -> Path:
+    """Where an episode's Rerun recording goes inside `folder`."""
+    return Path(folder) / f"episode_seed{seed}_{perception}.rrd"
+
+
 def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:
     """95% Wilson score interval of a binomial proportion."""
     if n == 0:
@@ -62,7 +67,7 @@ def run_job(job: EpisodeJob) -> dict[str, Any]:
         if job.weights is not None:
             kwargs["weights"] = Path(job.weights)
         if job.record_dir is not None:
-            kwargs["record_path"] = Path(job.record_dir) / f"episode_seed{job.seed}_{job.perception}.rrd"
+            kwargs["record_path"] = recording_path(job.record_dir, job.seed, job.perception)
         outcome = run_episode(job.seed, **kwargs).to_dict()
     except Exception as err:  # an unexpected crash is an outcome too, never a lost run
         outcome = {"success": False, "failure_reason": "error",

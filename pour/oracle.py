@@ -22,10 +22,3 @@ def oracle_objects(labels, min_pixels: int = MIN_POINTS) -> list[PerceivedObject
         out.append(PerceivedObject(int(labels.instance_classes[iid]), mask, aff, 1.0, labels.instance_names[iid - 1]))
     return out
 
-
-def merged_affordance_map(objects: list[PerceivedObject], shape: tuple[int, int]) -> np.ndarray:
-    """One image-level affordance map from per-object maps (later objects over earlier ones where they overlap)."""
-    out = np.zeros(shape, dtype=np.uint8)
-    for obj in objects:
-        out = np.where(obj.mask & (obj.affordance > 0), obj.affordance, out)
-    return out
