@@ -12,7 +12,7 @@ calls it makes, so the phases add up to the timed part of the episode and `other
     perception       pour.episode.perceive: the oracle's masks or the AffordanceNet detector call
     perception_setup AffordanceNetDetector construction (loading the checkpoint)
     targets          pour.episode.targets_from_frame: masks + depth -> grasp and pour targets
-    ik_setup         build_ik_model + DifferentialIK construction
+    ik_setup         IKModelBuilder (reduction, once per process) + build + DifferentialIK construction
     ik               DifferentialIK.step / DifferentialIK.solve (mink QPs)
     physics          KitchenSim.step (mj_step; the reset's settling steps included)
     control          JointServo.send (feed-forward + actuator command, once per physics step)
@@ -24,6 +24,11 @@ machine it slows the other phases instead). The raw physics real-time factor is 
 `KitchenSim.reset(seed)` of the same scene (robot holding its home pose, liquid in the bottle), for the episode's
 simulated duration after the reset (or `--physics-seconds`), measured in the same process right after the episode.
 Timings taken while other processes load the CPUs are marked `under_load`.
+
+By default the timed episode is the second run of the seed in this process (`--warm`): the first, untimed but
+for its total wall time (`cold_wall_s`), fills the per-process caches that every episode of an evaluation
+worker after its first finds warm (the parsed kitchen, its IK reduction, the loaded weights, torch's kernels).
+The two runs simulate the same thing (the simulator is deterministic). `--no-warm` times the cold episode.
 
 Prints a table and ratios and writes JSON to benchmarks/results/episode_profile.json (`--out` to change).
 With `--profile` it also profiles the episode (pyinstrument when installed, else cProfile) and writes the report
@@ -53,7 +58,7 @@ def instrument(timer: PhaseTimer, perception: str) -> dict[str, list[float]]:
     import control.sequencer as sequencer
     import pour.episode as episode
     import pour.recording as recording
-    from control.ik import DifferentialIK
+    from control.ik import DifferentialIK, IKModelBuilder
     from control.servo import JointServo
     from sim import KitchenSim
 
@@ -62,7 +67,8 @@ def instrument(timer: PhaseTimer, perception: str) -> dict[str, list[float]]:
     timer.patch(KitchenSim, "step", "physics")
     timer.patch(episode, "perceive", "perception")
     timer.patch(episode, "targets_from_frame", "targets")
-    timer.patch(episode, "build_ik_model", "ik_setup")
+    timer.patch(IKModelBuilder, "__init__", "ik_setup")
+    timer.patch(IKModelBuilder, "build", "ik_setup")
     timer.patch(DifferentialIK, "__init__", "ik_setup")
     timer.patch(DifferentialIK, "step", "ik")
     timer.patch(DifferentialIK, "solve", "ik")
@@ -158,6 +164,8 @@ def main() -> dict:
     p.add_argument("--threads", type=int, default=2, help="torch threads for --perception affordancenet")
     p.add_argument("--physics-seconds", type=float, default=None,
                    help="simulated seconds for the raw physics RTF (default: the episode's duration after reset)")
+    p.add_argument("--warm", action=argparse.BooleanOptionalAction, default=True,
+                   help="time a second run of the seed, after an untimed one filled the per-process caches")
     p.add_argument("--profile", action="store_true", help="also profile the episode (pyinstrument or cProfile)")
     p.add_argument("--out", type=Path, default=RESULTS / "episode_profile.json")
     args = p.parse_args()
@@ -173,9 +181,17 @@ def main() -> dict:
     from pour.episode import run_episode
     from sim import KitchenSim
 
+    sim = KitchenSim()
+    if args.warm:
+        print(f"cold episode (untimed phases) seed {args.seed} ...", flush=True)
+        t0 = time.perf_counter()
+        cold = run_episode(args.seed, perception=args.perception, weights=args.weights, sim=sim)
+        results["cold_wall_s"] = round(time.perf_counter() - t0, 3)
+        results["cold_episode_rtf"] = round(float(sim.data.time) / results["cold_wall_s"], 3)
+        results["cold_outcome_success"] = cold.success
+    results["warm"] = args.warm
     timer = PhaseTimer()
     task_phases = instrument(timer, args.perception)
-    sim = KitchenSim()
     tmp = tempfile.TemporaryDirectory(prefix="episode_profile_")
     record_path = None
     if args.record:
@@ -256,6 +272,9 @@ def main() -> dict:
           f"{o['poured_fraction']})")
     print(f"simulated {sim_end:.2f} s in {wall:.2f} s wall: episode RTF {results['episode_rtf']:.2f} "
           f"({results['episode_rtf_after_setup']:.2f} without reset/model load)")
+    if args.warm:
+        print(f"cold (first in this process) episode: {results['cold_wall_s']:.2f} s wall, RTF "
+              f"{results['cold_episode_rtf']:.2f}")
     print(f"physics RTF inside the episode {results['physics_rtf_in_episode']:.1f}; raw mj_step RTF of the same "
           f"scene {results['raw_physics']['rtf']:.1f} ({results['raw_physics']['simulated_s']} s simulated, "
           f"{results['raw_physics']['contacts_at_end']} contacts at the end)")

@@ -2,6 +2,8 @@
 
     python -m perception.train --data data/synth --config lite --iters 20000 --out runs/lite
     python -m perception.train --data data/synth --config lite --iters 40000 --out runs/lite --resume
+    python -m perception.train --data data/synth --config lite --iters 4000 --out runs/lite_ft \
+        --init runs/lite/model.pt      # fine-tune: start from those weights, fresh optimizer and schedule
 
 Writes into --out: ``checkpoint.pt`` (latest, with optimizer state; --resume continues from it), ``model.pt``
 (final weights for ``AffordancePredictor.from_checkpoint``), ``losses.jsonl`` (one JSON object per logged
@@ -22,7 +24,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from perception.affordancenet.checkpoint import CheckpointError, read_checkpoint, save_checkpoint
+from perception.affordancenet.checkpoint import CheckpointError, load_checkpoint, read_checkpoint, save_checkpoint
 from perception.affordancenet.config import AffordanceNetConfig, get_config
 from perception.affordancenet.model import LOSS_KEYS, AffordanceNet
 
@@ -125,12 +127,15 @@ def train(
     log_every: int = 10,
     ckpt_every: int = 500,
     resume: bool = False,
+    init_from: Path | None = None,
     progress: bool = True,
 ) -> list[dict[str, float]]:
     """Run SGD for ``iters`` iterations over ``dataset`` (any sequence of ``Sample``); returns per-iteration losses.
 
     With ``out_dir`` it writes the log, plot and checkpoints described in the module docstring; ``resume``
-    continues from ``out_dir/checkpoint.pt`` (same config required) up to ``iters`` in total.
+    continues from ``out_dir/checkpoint.pt`` (same config required) up to ``iters`` in total. ``init_from``
+    (a checkpoint of the same architecture; training-only fields such as the mask-RoI sampling may differ)
+    sets the starting weights of a new run; it is ignored when resuming, whose checkpoint already holds them.
     """
     if len(dataset) == 0:
         raise ValueError("training dataset is empty; generate data first (python -m perception.generate)")
@@ -161,12 +166,18 @@ def train(
             start = int(state.get("iteration", 0))
         elif log_path.exists():
             log_path.unlink()
+    if init_from is not None and start == 0 and not resume:
+        # the stored weights, built with this run's config: a mismatching architecture fails with the file named
+        init_model, _ = load_checkpoint(init_from, config=model.cfg)
+        model.load_state_dict(init_model.state_dict())
+        del init_model
 
     def save(it: int, path: Path) -> None:
         save_checkpoint(
             path,
             model,
-            metadata={"iteration": it, "dataset_size": len(dataset), "seed": seed, "lr": lr},
+            metadata={"iteration": it, "dataset_size": len(dataset), "seed": seed, "lr": lr,
+                      "init_from": None if init_from is None else str(init_from)},
             training_state={"optimizer": opt.state_dict(), "scheduler": sched.state_dict(), "iteration": it},
         )
 
@@ -238,6 +249,10 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     p.add_argument("--ckpt-every", type=int, default=500)
     p.add_argument("--threads", type=int, default=0, help="torch threads (0 = torch default)")
     p.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.pt")
+    p.add_argument("--init", type=Path, default=None,
+                   help="start from these weights (fine-tuning: fresh optimizer and schedule)")
+    p.add_argument("--mask-roi-sampling", choices=["per_object", "random"], default=None,
+                   help="how positives fill --max-mask-rois (config default)")
     return p.parse_args(argv)
 
 
@@ -248,7 +263,8 @@ def main(argv: Sequence[str] | None = None) -> None:
     if args.threads > 0:
         torch.set_num_threads(args.threads)
     changes = {k: v for k, v in (("min_size", args.min_size), ("max_size", args.max_size),
-                                 ("max_mask_rois_per_image", args.max_mask_rois)) if v is not None}
+                                 ("max_mask_rois_per_image", args.max_mask_rois),
+                                 ("mask_roi_sampling", args.mask_roi_sampling)) if v is not None}
     cfg: AffordanceNetConfig = get_config(args.config, **changes)
     model = AffordanceNet(cfg)
     try:
@@ -275,6 +291,7 @@ def _run(args: argparse.Namespace, model: AffordanceNet, dataset: Any) -> list[d
         log_every=args.log_every,
         ckpt_every=args.ckpt_every,
         resume=args.resume,
+        init_from=args.init,
     )
 
 

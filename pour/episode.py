@@ -15,7 +15,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from control import EpisodeOutcome, FrankaSpec, PickAndPour, SequencerParams
-from control.ik import DifferentialIK, build_ik_model
+from control.ik import DifferentialIK, ik_model_builder
 from control.servo import actuator_velocity_limits
 from perception.geometry import (
     GeometryError,
@@ -108,7 +108,8 @@ def run_episode(seed: int, perception: str = "oracle", target: str | None = None
     if recorder is not None:
         _record_targets(recorder, targets)
     franka = FrankaSpec(tool_site=sim.config.robot.tool_site, finger_open_width=sim.config.robot.finger_open_width)
-    ik_model = build_ik_model(sim.scene.spec, franka, targets.obstacles)
+    # the kitchen without task objects is shared by every reset in this process: reduce it for IK only once
+    ik_model = ik_model_builder(sim.scene.robot_spec, franka).build(targets.obstacles)
     ik = DifferentialIK(ik_model, franka, q0=sim.arm_qpos(),
                         velocity_limits=actuator_velocity_limits(sim.model, franka))
     robot = sim

@@ -14,6 +14,19 @@ from perception.geometry import PerceivedObject
 
 DEFAULT_WEIGHTS = Path(__file__).resolve().parent.parent / "perception" / "weights" / "affordancenet_lite.pt"
 
+# Loaded predictors per (file, modification time, device): an evaluation worker loads its weights once, not
+# once per episode. The predictor holds no per-image state, so episodes can share it.
+_PREDICTORS: dict[tuple[str, int, str], AffordancePredictor] = {}
+
+
+def load_predictor(weights: Path | str, device: str = "cpu") -> AffordancePredictor:
+    """The predictor of a checkpoint, loaded once per process (again if the file changes)."""
+    path = Path(weights).resolve()
+    key = (str(path), path.stat().st_mtime_ns if path.is_file() else -1, str(device))
+    if key not in _PREDICTORS:
+        _PREDICTORS[key] = AffordancePredictor.from_checkpoint(path, device=device)  # names the file if unusable
+    return _PREDICTORS[key]
+
 
 class AffordanceNetDetector:
     """Callable `Frame -> list[PerceivedObject]`; keeps the last `Prediction` for logging.
@@ -25,7 +38,7 @@ class AffordanceNetDetector:
     def __init__(self, weights: Path | str = DEFAULT_WEIGHTS, device: str = "cpu",
                  required_classes: tuple[int, ...] = ()):
         self.weights = Path(weights)
-        self.predictor = AffordancePredictor.from_checkpoint(self.weights, device=device)
+        self.predictor = load_predictor(self.weights, device=device)
         self.required_classes = tuple(required_classes)
         self.last_prediction: Prediction | None = None
 

@@ -11,6 +11,15 @@ kitchen:
   offsamples: 0
   offscreen_size: [1280, 960]
 
+# MuJoCo solver options, set on top of the kitchen MJCF's (which keeps MuJoCo's defaults).
+physics:
+  # Newton factorises a dense Hessian over all ~290 dofs (the 40 free particles make 240 of them) every step;
+  # CG needs only matrix-vector products and, with the liquid at rest, converges in the same single iteration.
+  solver: CG
+  iterations: 100
+  tolerance: 1.0e-8
+  ls_iterations: 50
+
 robot:
   base_position: [0.0, 0.0, 1.8]   # panda0_link0 in the world frame (from the kitchen MJCF)
   # Arm joints 1-7 then the two finger joints (finger 0.04 = open, 0.0 = closed).

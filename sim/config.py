@@ -40,6 +40,19 @@ class KitchenConfig:
     offscreen_size: tuple[int, int]
 
 
+SOLVERS = ("Newton", "CG", "PGS")
+
+
+@dataclass(frozen=True)
+class PhysicsConfig:
+    """MuJoCo solver options (``mjOption``) that the scene sets on top of the kitchen MJCF's."""
+
+    solver: str  # one of SOLVERS
+    iterations: int
+    tolerance: float
+    ls_iterations: int
+
+
 @dataclass(frozen=True)
 class RobotConfig:
     base_position: tuple[float, float, float]
@@ -112,6 +125,7 @@ class TaskSpec:
 @dataclass(frozen=True)
 class TaskConfig:
     kitchen: KitchenConfig
+    physics: PhysicsConfig
     robot: RobotConfig
     workspace: WorkspaceConfig
     camera: CameraConfig
@@ -138,10 +152,14 @@ class TaskConfig:
     @staticmethod
     def _from_dict(raw: dict[str, Any], path: Path) -> "TaskConfig":
         k, r, w, c = raw["kitchen"], raw["robot"], raw["workspace"], raw["camera"]
-        lq, m, t = raw["liquid"], raw["metrics"], raw["task"]
+        lq, m, t, ph = raw["liquid"], raw["metrics"], raw["task"], raw["physics"]
+        if ph["solver"] not in SOLVERS:
+            raise SceneConfigError(f"{path}: physics.solver is {ph['solver']!r}; choose one of {list(SOLVERS)}")
         cfg = TaskConfig(
             kitchen=KitchenConfig(k["package"], k["model"], tuple(k.get("remove_bodies", [])), int(k["shadowsize"]),
                                   int(k["offsamples"]), tuple(k["offscreen_size"])),
+            physics=PhysicsConfig(ph["solver"], int(ph["iterations"]), float(ph["tolerance"]),
+                                  int(ph["ls_iterations"])),
             robot=RobotConfig(tuple(r["base_position"]), tuple(float(q) for q in r["home_qpos"]),
                               bool(r["gravity_compensation"]), r["tool_site"], float(r["finger_open_width"])),
             workspace=WorkspaceConfig(float(w["surface_height"]), _range(w["x_range"], "workspace.x_range"),

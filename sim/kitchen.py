@@ -59,6 +59,7 @@ class BuiltScene:
     particle_bodies: list[str]
     target: str
     cameras: list[str] = field(default_factory=list)
+    robot_spec: mujoco.MjSpec | None = None  # kitchen_spec(cfg): the scene without task objects (do not modify)
 
 
 def kitchen_model_path(cfg: TaskConfig) -> Path:
@@ -175,17 +176,32 @@ def _particle_offsets(geometry: ObjectGeometry, radius: float, gap: float, count
     return np.asarray(offsets[:count])
 
 
-def build_scene(cfg: TaskConfig, rng: np.random.Generator, target: str | None = None,
-                distractor_count: int | None = None) -> BuiltScene:
-    """Build and compile one randomised task scene. All random choices come from `rng`."""
+_KITCHEN_SPECS: dict[tuple, mujoco.MjSpec] = {}
+
+
+def kitchen_spec(cfg: TaskConfig) -> mujoco.MjSpec:
+    """The kitchen and the robot without any task object, camera or lighting choice: the same for every seed.
+
+    Parsed once per process and configuration, then shared (parsing the kitchen MJCF and deleting the kettle
+    cost ~0.2 s per reset). Callers must not modify it: ``build_scene`` works on a copy, and the IK model builder
+    (``control.ik.ik_model_builder``) caches its reduced model per spec object.
+    """
+    key = (cfg.kitchen, cfg.physics, cfg.robot.gravity_compensation)
+    cached = _KITCHEN_SPECS.get(key)
+    if cached is not None:
+        return cached
     spec = mujoco.MjSpec.from_file(str(kitchen_model_path(cfg)))
     for name in cfg.kitchen.remove_bodies:
         body = spec.body(name)
         if body is None:
             raise SceneConfigError(f"kitchen.remove_bodies names '{name}', which the kitchen MJCF does not have")
         spec.delete(body)
-    for key in list(spec.keys):  # the stock keyframe refers to the removed kettle's joints
-        spec.delete(key)
+    for key_frame in list(spec.keys):  # the stock keyframe refers to the removed kettle's joints
+        spec.delete(key_frame)
+    spec.option.solver = getattr(mujoco.mjtSolver, f"mjSOL_{cfg.physics.solver.upper()}")
+    spec.option.iterations = cfg.physics.iterations
+    spec.option.tolerance = cfg.physics.tolerance
+    spec.option.ls_iterations = cfg.physics.ls_iterations
     spec.visual.quality.shadowsize = cfg.kitchen.shadowsize
     spec.visual.quality.offsamples = cfg.kitchen.offsamples
     spec.visual.global_.offwidth, spec.visual.global_.offheight = cfg.kitchen.offscreen_size
@@ -195,6 +211,15 @@ def build_scene(cfg: TaskConfig, rng: np.random.Generator, target: str | None = 
         for body in spec.bodies:
             if body.name.startswith(ROBOT_BODY_PREFIX):
                 body.gravcomp = 1.0
+    _KITCHEN_SPECS[key] = spec
+    return spec
+
+
+def build_scene(cfg: TaskConfig, rng: np.random.Generator, target: str | None = None,
+                distractor_count: int | None = None) -> BuiltScene:
+    """Build and compile one randomised task scene. All random choices come from `rng`."""
+    robot_spec = kitchen_spec(cfg)
+    spec = robot_spec.copy()
 
     # Which objects this episode has.
     tgt = cfg.check_target(target) if target is not None else str(rng.choice(cfg.task.targets))
@@ -288,4 +313,4 @@ def build_scene(cfg: TaskConfig, rng: np.random.Generator, target: str | None = 
         model = spec.compile()
     except ValueError as err:
         raise SceneConfigError(f"the task scene does not compile: {err}") from err
-    return BuiltScene(spec, model, objects, particle_bodies, tgt, cameras)
+    return BuiltScene(spec, model, objects, particle_bodies, tgt, cameras, robot_spec)

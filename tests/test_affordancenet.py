@@ -24,6 +24,7 @@ from perception.affordancenet.heads import AffordanceHead, deconv_output_size
 from perception.affordancenet.inference import merge_by_priority
 from perception.affordancenet.mask_targets import build_mask_targets
 from perception.affordancenet.robust_resize import paste_label_mask
+from perception.affordancenet.roi_heads import sample_mask_rois
 from perception.dataset import Sample
 from perception.train import hflip, train
 from scenes.iit_aff import AFFORDANCE_ID, NUM_AFFORDANCES, OBJECT_ID
@@ -224,6 +225,25 @@ def test_mask_targets_instance_restriction_and_ignore_outside_gt():
     # gt 0 window x 10..40, object 1 covers x 30..40, y 20..40 of it (RoI columns 183..244, rows 61..183)
     assert t_inst[122, 230] == 0 and t_full[122, 230] == 1
     assert set(np.unique(t_inst)) <= {0, 5, IGNORE} and set(np.unique(t_full)) <= {0, 1, 5, IGNORE}
+
+
+def test_per_object_mask_roi_sampling_covers_every_object_first():
+    # 12 positives of a bowl (object 0), 2 of a knife (object 1), 1 of a hammer (object 2)
+    matched = torch.tensor([0] * 12 + [1] * 2 + [2])
+    for seed in range(20):
+        torch.manual_seed(seed)
+        picked = sample_mask_rois(matched, 4, "per_object")
+        assert picked.numel() == 4 and picked.unique().numel() == 4
+        objects = matched[picked].tolist()
+        assert set(objects) == {0, 1, 2}  # every object once, the 4th is a second RoI of bowl or knife
+    # uniform drawing misses the hammer's single RoI most of the time: 1 - C(14,4)/C(15,4) = 27% hit rate
+    torch.manual_seed(0)
+    hits = sum(2 in matched[sample_mask_rois(matched, 4, "random")].tolist() for _ in range(400))
+    assert 60 < hits < 160
+    assert sample_mask_rois(matched, 0, "per_object").numel() == 15  # no cap: all positives
+    assert sample_mask_rois(matched[:3], 4, "per_object").numel() == 3
+    with pytest.raises(ValueError, match="mask_roi_sampling"):
+        sample_mask_rois(matched, 4, "balanced")
 
 
 def test_merge_by_priority_contain_loses_overlaps():

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from control import FrankaSpec, LinearMotion, PickAndPour, min_jerk
-from control.ik import DifferentialIK, build_ik_model, pose_error
+from control.ik import DifferentialIK, build_ik_model, ik_model_builder, pose_error
 from control.motion import PourMotion, trapezoid
 from control.servo import actuator_velocity_limits
 from pour.episode import targets_from_frame
@@ -24,6 +24,25 @@ def ik_model():
     sim = KitchenSim()
     sim.reset(0)
     return build_ik_model(sim.scene.spec)
+
+
+def test_cached_ik_builder_matches_a_fresh_reduction_and_adds_each_episodes_obstacles(ik_model):
+    sim = KitchenSim()
+    sim.reset(0)
+    builder = ik_model_builder(sim.scene.robot_spec)
+    sim.reset(1)
+    assert ik_model_builder(sim.scene.robot_spec) is builder  # every reset shares the reduced kitchen
+    plain = builder.build()
+    assert plain.nv == 7 and plain.ngeom == ik_model.ngeom  # same model as reducing the full scene
+    obstacles = targets_from_frame(sim.render(rgb=False), oracle_objects(sim.render(rgb=False).labels), sim.scene.target,
+                                   np.asarray(sim.config.robot.base_position)).obstacles
+    assert len(obstacles) >= 1
+    with_obstacles = builder.build(obstacles)
+    assert with_obstacles.ngeom == plain.ngeom + len(obstacles)
+    for i, ob in enumerate(obstacles):
+        g = with_obstacles.geom(f"ik_obstacle/{i}")
+        assert g.size[0] == pytest.approx(ob.radius) and g.pos[:2] == pytest.approx(np.asarray(ob.centre_xy))
+    assert builder.build().ngeom == plain.ngeom  # an episode's obstacles do not leak into the next one
 
 
 def test_min_jerk_and_trapezoid_profiles():

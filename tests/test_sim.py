@@ -192,3 +192,33 @@ def test_unknown_object_in_yaml_and_impossible_placement_fail_clearly(tmp_path):
         KitchenSim(path).reset(0)
     with pytest.raises(SceneConfigError, match="does not exist"):
         TaskConfig.load(tmp_path / "missing.yaml")
+    raw = yaml.safe_load(DEFAULT_TASK_CONFIG.read_text())
+    raw["physics"]["solver"] = "Jacobi"
+    path.write_text(yaml.safe_dump(raw))
+    with pytest.raises(SceneConfigError, match="physics.solver is 'Jacobi'; choose one of"):
+        TaskConfig.load(path)
+
+
+def test_solver_options_come_from_the_yaml_and_the_kitchen_is_parsed_once(tmp_path):
+    import yaml
+
+    from scenes import DEFAULT_TASK_CONFIG
+
+    sim = KitchenSim(target="cup")
+    sim.reset(1)
+    cfg = sim.config.physics
+    assert sim.model.opt.solver == getattr(mujoco.mjtSolver, f"mjSOL_{cfg.solver.upper()}")
+    assert sim.model.opt.iterations == cfg.iterations and sim.model.opt.tolerance == cfg.tolerance
+    shared = sim.scene.robot_spec
+    n_bodies = len(list(shared.bodies))
+    sim.reset(2)
+    # every reset starts from the same parsed kitchen and adds its objects to a copy, never to the shared spec
+    assert sim.scene.robot_spec is shared and len(list(shared.bodies)) == n_bodies
+    assert len(list(sim.scene.spec.bodies)) > n_bodies + sim.config.liquid.particle_count
+    raw = yaml.safe_load(DEFAULT_TASK_CONFIG.read_text())
+    raw["physics"]["solver"] = "Newton"
+    path = tmp_path / "newton.yaml"
+    path.write_text(yaml.safe_dump(raw))
+    newton = KitchenSim(path, target="cup")
+    newton.reset(1)
+    assert newton.model.opt.solver == mujoco.mjtSolver.mjSOL_NEWTON and newton.scene.robot_spec is not shared

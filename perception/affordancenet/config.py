@@ -63,6 +63,9 @@ class AffordanceNetConfig:
     mask_convs_per_stage: int = 1  # original 2
     mask_size: int = 244
     max_mask_rois_per_image: int = 0  # cap on positive RoIs fed to the mask branch in training (0 = all)
+    # which positives fill that cap: "per_object" takes one RoI of every matched object before a second of any
+    # (small objects keep their share of the mask loss), "random" draws uniformly from all positives
+    mask_roi_sampling: str = "per_object"
     # --- robust resize
     robust_alpha: float = 0.005
     ignore_index: int = 255
@@ -127,9 +130,10 @@ def paper_config(**changes: Any) -> AffordanceNetConfig:
 def lite_config(**changes: Any) -> AffordanceNetConfig:
     """CPU default: ResNet-18 to C4 (stride 16, 256 ch, also the RPN width), 32-wide affordance branch, fc 512.
 
-    Fewer RPN proposals (test 1000 -> 300, as torchvision's mobile detectors) and at most 2 positive RoIs per
-    image through the affordance branch in training: the 244x244 branch dominates training time on a CPU (its
-    last deconvolution and the score layer run at 244x244 per RoI), so its width and RoI count set the budget.
+    Fewer RPN proposals (test 1000 -> 300, as torchvision's mobile detectors) and at most 4 positive RoIs per
+    image through the affordance branch in training, one per object first: the 244x244 branch dominates
+    training time on a CPU (its last deconvolution and the score layer run at 244x244 per RoI), so its width
+    and RoI count set the budget, and 4 covers every object of a kitchen scene (bottle, container, 0-2 tools).
     """
     cfg = AffordanceNetConfig(
         name="lite",
@@ -140,7 +144,7 @@ def lite_config(**changes: Any) -> AffordanceNetConfig:
         mask_conv_channels=32,
         mask_deconv_channels=32,
         mask_convs_per_stage=1,
-        max_mask_rois_per_image=2,
+        max_mask_rois_per_image=4,
         rpn_pre_nms_train=2000,
         rpn_post_nms_train=600,
         rpn_pre_nms_test=1000,

@@ -23,6 +23,34 @@ from .heads import AffordanceHead
 from .mask_targets import build_mask_targets
 
 
+MASK_ROI_SAMPLING = ("per_object", "random")
+
+
+def sample_mask_rois(matched_gt: Tensor, max_rois: int, mode: str = "per_object") -> Tensor:
+    """Indices into ``matched_gt`` (the gt object of each positive RoI) of the RoIs that train the mask branch.
+
+    ``max_rois <= 0`` keeps all. ``"random"`` draws ``max_rois`` uniformly. ``"per_object"`` shuffles, then takes
+    one RoI of every object before a second of any: a thin knife with 2 positives among a bowl's 10 still gets
+    its mask trained in every image, which uniform drawing misses most of the time.
+    """
+    if mode not in MASK_ROI_SAMPLING:
+        raise ValueError(f"mask_roi_sampling must be one of {MASK_ROI_SAMPLING}, got {mode!r}")
+    n = int(matched_gt.numel())
+    perm = torch.randperm(n, device=matched_gt.device)
+    if max_rois <= 0 or n <= max_rois:
+        return perm
+    if mode == "random":
+        return perm[:max_rois]
+    shuffled = matched_gt[perm]
+    # rank of each RoI among the earlier (shuffled) RoIs of its object: 0 for the first of every object, ...
+    rank = torch.zeros(n, dtype=torch.long, device=matched_gt.device)
+    for obj in torch.unique(shuffled):
+        where = torch.nonzero(shuffled == obj).flatten()
+        rank[where] = torch.arange(where.numel(), device=matched_gt.device)
+    order = torch.sort(rank, stable=True).indices
+    return perm[order[:max_rois]]
+
+
 class AffordanceRoIHeads(RoIHeads):
     """Two-FC detection branch (11 classes, per-class boxes) and conv-deconv affordance branch.
 
@@ -84,8 +112,7 @@ class AffordanceRoIHeads(RoIHeads):
             proposals, matched_idxs, labels, image_shapes, original_image_sizes, targets
         ):
             pos = torch.where(lab > 0)[0]
-            if cfg.max_mask_rois_per_image > 0 and pos.numel() > cfg.max_mask_rois_per_image:
-                pos = pos[torch.randperm(pos.numel(), device=pos.device)[: cfg.max_mask_rois_per_image]]
+            pos = pos[sample_mask_rois(idx[pos], cfg.max_mask_rois_per_image, cfg.mask_roi_sampling)]
             pos_props.append(props[pos])
             if pos.numel() == 0:
                 mask_targets.append(np.empty((0, cfg.mask_size, cfg.mask_size), np.uint8))
