@@ -182,17 +182,18 @@ def main() -> dict:
     from sim import KitchenSim
 
     sim = KitchenSim()
+    tmp = tempfile.TemporaryDirectory(prefix="episode_profile_")
     if args.warm:
         print(f"cold episode (untimed phases) seed {args.seed} ...", flush=True)
         t0 = time.perf_counter()
-        cold = run_episode(args.seed, perception=args.perception, weights=args.weights, sim=sim)
+        cold = run_episode(args.seed, perception=args.perception, weights=args.weights, sim=sim,
+                           record_path=Path(tmp.name) / "cold.rrd" if args.record else None)
         results["cold_wall_s"] = round(time.perf_counter() - t0, 3)
         results["cold_episode_rtf"] = round(float(sim.data.time) / results["cold_wall_s"], 3)
         results["cold_outcome_success"] = cold.success
     results["warm"] = args.warm
     timer = PhaseTimer()
     task_phases = instrument(timer, args.perception)
-    tmp = tempfile.TemporaryDirectory(prefix="episode_profile_")
     record_path = None
     if args.record:
         record_path = args.record_path or Path(tmp.name) / f"episode_seed{args.seed}.rrd"

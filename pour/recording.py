@@ -8,10 +8,15 @@ at the edge):
     world/camera                  the scene camera (pose + pinhole, MuJoCo camera axes = RUB)
     world/affordance_points       back-projected affordance pixels, coloured in the paper's palette
     world/targets/...             grasp pose, pour point, container opening
-    world/tool_trajectory         the tool frame's path
+    world/tool_trajectory         the tool frame's path (updated at every flush of the state buffer)
     camera/rgb, camera/rgb/detections, camera/affordance_pred, camera/affordance_gt, camera/depth
     metrics/*, robot/*, control/* time series;  log/phases text log
 Timeline: `sim_time` (seconds of simulated time).
+
+The per-tick state (moving bodies, liquid, tool, time series) is buffered and sent as columns
+(`send_columns`, one call per entity) every `flush_period` seconds of simulated time, at every text line (phase
+starts) and at `close`: one `rr.log` per body and tick cost ~2 s per episode. A crash loses at most the last
+`flush_period` of state; everything before it is already in the file.
 """
 
 from __future__ import annotations
@@ -33,6 +38,12 @@ AFFORDANCE_PALETTE = np.asarray(AFFORDANCE_COLORS, dtype=np.uint8)
 
 def _xyzw(quat_wxyz: np.ndarray) -> np.ndarray:
     return np.array([quat_wxyz[1], quat_wxyz[2], quat_wxyz[3], quat_wxyz[0]])
+
+
+def _sim_times(seconds: np.ndarray) -> np.ndarray:
+    """Simulated times as microsecond durations (the timestep is a whole number of microseconds; float seconds
+    would become nanoseconds like 2049999999)."""
+    return np.round(np.asarray(seconds, dtype=float) * 1e6).astype(np.int64).astype("timedelta64[us]")
 
 
 def package_versions() -> dict[str, str]:
@@ -77,8 +88,10 @@ def default_blueprint() -> rrb.Blueprint:
 class EpisodeRecorder:
     """Streams one episode to `path` as it runs (nothing is lost if the episode dies half way)."""
 
-    def __init__(self, path: Path, seed: int, properties: dict[str, object] | None = None):
+    def __init__(self, path: Path, seed: int, properties: dict[str, object] | None = None,
+                 flush_period: float = 1.0):
         self.path = Path(path)
+        self.flush_period = float(flush_period)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.rec = rr.RecordingStream("affordance_pour", recording_id=f"episode-seed-{seed}")
         self.rec.save(str(self.path))
@@ -93,6 +106,11 @@ class EpisodeRecorder:
         self._body_paths: dict[int, str] = {}
         self._particle_bodies: np.ndarray = np.zeros(0, dtype=int)
         self._tool_path: list[np.ndarray] = []
+        # buffered ticks: times (s), body poses (T, B, 7), liquid (T, P, 3), named scalars
+        self._tick_times: list[float] = []
+        self._tick_poses: list[np.ndarray] = []
+        self._tick_liquid: list[np.ndarray] = []
+        self._tick_scalars: dict[str, list[tuple[int, float]]] = {}
 
     def set_time(self, seconds: float) -> None:
         self.rec.set_time(TIMELINE, duration=float(seconds))
@@ -147,18 +165,50 @@ class EpisodeRecorder:
         self.rec.log(self._body_paths[body],
                      rr.Transform3D(translation=data.xpos[body], quaternion=_xyzw(data.xquat[body])), static=static)
 
-    def log_state(self, data: mujoco.MjData, tool_position: np.ndarray | None = None) -> None:
-        """Moving bodies' poses, the liquid and the tool path at the current time."""
-        for body in self._moving_bodies:
-            self._log_body_pose(data, body)
+    def log_state(self, data: mujoco.MjData, tool_position: np.ndarray | None = None,
+                  scalars: dict[str, float] | None = None) -> None:
+        """Buffer the moving bodies' poses, the liquid, the tool path and ``scalars`` (entity path -> value) at
+        ``data.time``; sent at the next flush (see the module docstring)."""
+        self._tick_times.append(float(data.time))
+        if self._moving_bodies:
+            self._tick_poses.append(np.concatenate([data.xpos[self._moving_bodies],
+                                                    data.xquat[self._moving_bodies][:, [1, 2, 3, 0]]], axis=1))
         if self._particle_bodies.size:
-            self.rec.log("world/liquid", rr.Points3D(data.xpos[self._particle_bodies], radii=0.005,
-                                                     colors=[(64, 140, 242)]))
+            self._tick_liquid.append(data.xpos[self._particle_bodies].copy())
+        tick = len(self._tick_times) - 1
+        for path, value in (scalars or {}).items():
+            self._tick_scalars.setdefault(path, []).append((tick, float(value)))
         if tool_position is not None:
             self._tool_path.append(np.asarray(tool_position, dtype=float).copy())
-            if len(self._tool_path) >= 2:
-                self.rec.log("world/tool_trajectory", rr.LineStrips3D([np.asarray(self._tool_path)], radii=0.002,
-                                                                      colors=[(255, 200, 0)]))
+        if self._tick_times[-1] - self._tick_times[0] >= self.flush_period:
+            self.flush_state()
+
+    def flush_state(self) -> None:
+        """Send the buffered ticks as columns on the ``sim_time`` timeline, then the tool path so far."""
+        if not self._tick_times:
+            return
+        times = np.asarray(self._tick_times)
+        index = [rr.TimeColumn(TIMELINE, duration=_sim_times(times))]
+        if self._tick_poses:
+            poses = np.stack(self._tick_poses)  # (T, B, 7): x y z, qx qy qz qw
+            for j, body in enumerate(self._moving_bodies):
+                self.rec.send_columns(self._body_paths[body], indexes=index, columns=rr.Transform3D.columns(
+                    translation=poses[:, j, :3], quaternion=poses[:, j, 3:]))
+        if self._tick_liquid:
+            liquid = np.stack(self._tick_liquid)  # (T, P, 3)
+            n = liquid.shape[1]
+            self.rec.send_columns("world/liquid", indexes=index, columns=[
+                *rr.Points3D.columns(positions=liquid.reshape(-1, 3)).partition([n] * len(times)),
+                *rr.Points3D.columns(radii=[0.005] * len(times), colors=[(64, 140, 242)] * len(times))])
+        for path, rows in self._tick_scalars.items():
+            ticks = [t for t, _ in rows]
+            self.rec.send_columns(path, indexes=[rr.TimeColumn(TIMELINE, duration=_sim_times(times[ticks]))],
+                                  columns=rr.Scalars.columns(scalars=[v for _, v in rows]))
+        if len(self._tool_path) >= 2:  # one row at the last tick; send_columns leaves the stream's time alone
+            self.rec.send_columns("world/tool_trajectory", indexes=[rr.TimeColumn(TIMELINE, duration=_sim_times(times[-1:]))],
+                                  columns=[*rr.LineStrips3D.columns(strips=[np.asarray(self._tool_path)]),
+                                           *rr.LineStrips3D.columns(radii=[0.002], colors=[(255, 200, 0)])])
+        self._tick_times, self._tick_poses, self._tick_liquid, self._tick_scalars = [], [], [], {}
 
     # ------------------------------------------------------------------ camera and perception
     def log_camera(self, frame, affordance_gt: np.ndarray | None = None) -> None:
@@ -205,10 +255,8 @@ class EpisodeRecorder:
         self.rec.log(f"world/targets/{name}", rr.LineStrips3D([ring], radii=0.002, colors=[(205, 0, 0)]))
 
     # ------------------------------------------------------------------ time series and text
-    def log_scalar(self, path: str, value: float) -> None:
-        self.rec.log(path, rr.Scalars([float(value)]))
-
     def log_text(self, text: str, level: str = "INFO") -> None:
+        self.flush_state()  # the state up to this line is in the file before it
         self.rec.log("log/phases", rr.TextLog(text, level=level))
 
     def log_outcome(self, outcome: dict[str, object]) -> None:
@@ -219,6 +267,7 @@ class EpisodeRecorder:
                       level="INFO" if success else "WARN")
 
     def close(self) -> None:
+        self.flush_state()
         self.rec.flush()
         self.rec.disconnect()
 
@@ -260,18 +309,16 @@ class RecordedRobot:
                 self.log_now()
 
     def log_now(self) -> None:
-        rec, d = self.recorder, self.data
-        rec.set_time(d.time)
-        tool = d.site_xpos[self._tool_site]
-        rec.log_state(d, tool)
+        d = self.data
         metrics = self._sim.liquid_metrics()
-        rec.log_scalar("metrics/poured_fraction", metrics.poured_fraction)
-        rec.log_scalar("metrics/spilled_fraction", metrics.spilled_fraction)
-        rec.log_scalar("metrics/in_bottle_fraction", metrics.in_bottle_fraction)
-        rec.log_scalar("robot/gripper_width", self._sim.gripper_width())
+        scalars = {"metrics/poured_fraction": metrics.poured_fraction,
+                   "metrics/spilled_fraction": metrics.spilled_fraction,
+                   "metrics/in_bottle_fraction": metrics.in_bottle_fraction,
+                   "robot/gripper_width": self._sim.gripper_width()}
         for i, q in enumerate(self._sim.arm_qpos()):
-            rec.log_scalar(f"robot/joints/q{i + 1}", q)
+            scalars[f"robot/joints/q{i + 1}"] = q
         if self._tracking is not None:
-            rec.log_scalar("control/tool_position_error_mm", 1000 * self._tracking[0])
-            rec.log_scalar("control/tool_rotation_error_deg", float(np.degrees(self._tracking[1])))
+            scalars["control/tool_position_error_mm"] = 1000 * self._tracking[0]
+            scalars["control/tool_rotation_error_deg"] = float(np.degrees(self._tracking[1]))
             self._tracking = None
+        self.recorder.log_state(d, d.site_xpos[self._tool_site], scalars)
