@@ -11,6 +11,7 @@ import importlib
 import json
 import math
 import multiprocessing as mp
+import os
 import statistics
 import time
 import traceback
@@ -102,11 +103,39 @@ def _error_record(job: EpisodeJob, detail: str) -> dict[str, Any]:
             "failure_reason": "error", "failure_detail": detail}
 
 
+def _needs_learned(jobs: list[EpisodeJob]) -> bool:
+    return any(j.perception != "oracle" for j in jobs)
+
+
+def init_worker(threads: int, learned: bool) -> None:
+    """Set up an evaluation worker process before its first episode.
+
+    ``threads``: CPU threads for its math and rendering libraries (OpenMP/torch, MKL, Mesa's llvmpipe), so that
+    the workers share the cores instead of each starting one thread per core. ``learned``: some job of the batch
+    uses AffordanceNet, so torchvision is loaded now, before the worker renders (see
+    ``pour.prepare_learned_perception``); oracle-only workers skip those imports.
+    """
+    for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "LP_NUM_THREADS"):
+        os.environ[var] = str(threads)
+    if learned:
+        from pour import prepare_learned_perception
+
+        prepare_learned_perception()
+        import torch
+
+        torch.set_num_threads(threads)
+
+
+def threads_per_worker(workers: int) -> int:
+    return max(1, (os.cpu_count() or 1) // max(1, workers))
+
+
 def _run_pool(jobs: list[EpisodeJob], workers: int, on_result: Callable[[dict[str, Any]], None]) -> list[EpisodeJob]:
     """Run jobs in one process pool; returns the jobs left unfinished because a worker process died."""
     finished: set[tuple] = set()
     ctx = mp.get_context("spawn")  # each worker gets its own EGL context and MuJoCo state
-    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=init_worker,
+                             initargs=(threads_per_worker(workers), _needs_learned(jobs))) as pool:
         futures = {pool.submit(run_job, job): job for job in jobs}
         try:
             for fut in as_completed(futures):
@@ -119,6 +148,10 @@ def _run_pool(jobs: list[EpisodeJob], workers: int, on_result: Callable[[dict[st
 
 def _run_local(jobs: list[EpisodeJob], workers: int, on_result: Callable[[dict[str, Any]], None]) -> None:
     if workers <= 1:
+        if _needs_learned(jobs):  # this process may already have rendered by the time a learned job comes
+            from pour import prepare_learned_perception
+
+            prepare_learned_perception()
         for job in jobs:
             on_result(run_job(job))
         return
@@ -139,6 +172,15 @@ def _run_local(jobs: list[EpisodeJob], workers: int, on_result: Callable[[dict[s
                 breaks[job.key()] += 1
 
 
+def _run_job_in_ray_worker(job: EpisodeJob, learned: bool) -> dict[str, Any]:
+    """A Ray task: a worker may run several jobs, so it loads torchvision first whenever the batch needs it."""
+    if learned:
+        from pour import prepare_learned_perception
+
+        prepare_learned_perception()
+    return run_job(job)
+
+
 def _run_ray(jobs: list[EpisodeJob], workers: int, address: str | None,
              on_result: Callable[[dict[str, Any]], None]) -> None:
     try:
@@ -149,8 +191,9 @@ def _run_ray(jobs: list[EpisodeJob], workers: int, address: str | None,
     if started_here:
         ray.init(address=address, num_cpus=None if address else workers, include_dashboard=False,
                  log_to_driver=False)
-    remote = ray.remote(num_cpus=1, max_retries=0)(run_job)
-    refs = {remote.remote(job): job for job in jobs}
+    remote = ray.remote(num_cpus=1, max_retries=0)(_run_job_in_ray_worker)
+    learned = _needs_learned(jobs)
+    refs = {remote.remote(job, learned): job for job in jobs}
     try:
         while refs:
             ready, _ = ray.wait(list(refs), num_returns=1)

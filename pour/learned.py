@@ -9,6 +9,13 @@ from pathlib import Path
 
 import numpy as np
 
+from pour import learned_perception_loadable
+
+if not learned_perception_loadable():  # fail clearly instead of the segfault torchvision would cause
+    raise ImportError("pour.learned (AffordanceNet, torchvision) is imported after this process rendered with EGL, "
+                      "which crashes Mesa's llvmpipe; call pour.prepare_learned_perception() before the first "
+                      "render (the demo CLI and evaluation workers do)")
+
 from perception.affordancenet.predict import AffordancePredictor, Prediction
 from perception.geometry import PerceivedObject
 

@@ -30,6 +30,14 @@ from sim.kitchen import (
 MIN_BOX_PIXELS = 30  # an instance with fewer visible pixels gets no box
 
 
+
+_GL_CONTEXT_CREATED = False  # whether this process has made an offscreen GL context (see gl_context_created)
+
+
+def gl_context_created() -> bool:
+    """True once any KitchenSim in this process has rendered (created an offscreen GL context)."""
+    return _GL_CONTEXT_CREATED
+
 class RenderingUnavailable(RuntimeError):
     """No OpenGL context could be created for offscreen rendering."""
 
@@ -261,8 +269,10 @@ class KitchenSim:
         return list(self.scene.cameras)
 
     def _renderer(self, width: int, height: int) -> mujoco.Renderer:
+        global _GL_CONTEXT_CREATED
         key = (width, height)
         if key not in self._renderers:
+            _GL_CONTEXT_CREATED = True
             try:
                 self._renderers[key] = mujoco.Renderer(self.model, height=height, width=width)
             except Exception as err:  # the GL backends raise several types
