@@ -1,6 +1,6 @@
 """Evaluation throughput: episodes per hour with 1 and 2 workers on the same seeds, and the ratio.
 
-    python benchmarks/eval_scaling.py [--episodes 4] [--perception oracle] [--workers 1 2] [--first-seed 0]
+    python benchmarks/eval_scaling.py [--episodes 8] [--perception oracle] [--workers 1 2] [--first-seed 0]
 
 Each worker count runs `pour.evaluate.run_evaluation` on the same seeded `EpisodeJob`s into its own temporary
 results file (so nothing is skipped as already done), and the whole call is timed: with 1 worker the episodes run
@@ -54,7 +54,7 @@ def throughput(jobs, workers: int) -> dict:
 
 def main() -> dict:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--episodes", type=int, default=4, help="episodes per worker count (the same seeds each time)")
+    p.add_argument("--episodes", type=int, default=8, help="episodes per worker count (the same seeds each time)")
     p.add_argument("--first-seed", type=int, default=0)
     p.add_argument("--perception", choices=("oracle", "affordancenet"), default="oracle")
     p.add_argument("--workers", type=int, nargs="+", default=[1, 2])

@@ -10,7 +10,10 @@ With random weights the number of detections would be arbitrary (AffordanceNet's
 R-CNN's 0.05 score threshold keeps ~0), so every model is made to return exactly ``--detections`` objects (a
 kitchen scene has 2-4: bottle, container, distractors) and runs its mask/affordance branch on those. Timing is
 the whole predict call (normalise, backbone, RPN, heads, pasting masks to full resolution), one warm-up call
-first, then ``--runs`` timed calls: median, min, max and IQR. Training: ``perception.train.train`` on batch 2 of
+first, then ``--runs`` timed calls: median, min, max and IQR. AffordanceNet runs as ``AffordancePredictor`` runs
+it, with channels-last weights (``affordancenet_lite_nchw`` is the same model in PyTorch's default layout, the
+before of that change). Mask R-CNN runs in both layouts and the target ratio uses its faster one, so that the
+layout change is not counted as an architectural advantage. Training: ``perception.train.train`` on batch 2 of
 synthetic 640x480 images with two boxes each, after two warm-up iterations.
 
 Prints a table and writes JSON to benchmarks/results/perception_latency.json.
@@ -60,24 +63,27 @@ def time_calls(fn, runs: int) -> tuple[dict[str, float], object]:
     return spread(times), out
 
 
-def affordancenet_latency(name: str, rgb: np.ndarray, runs: int, detections: int) -> dict:
+def affordancenet_latency(name: str, rgb: np.ndarray, runs: int, detections: int,
+                          channels_last: bool = True) -> dict:
     torch.manual_seed(0)
     # score_thresh 0 + keep_score 0 + detections_per_img k: exactly k post-NMS detections reach the affordance
     # branch, whatever the random weights score them
     cfg = get_config(name, min_size=H, max_size=W, score_thresh=0.0, keep_score=0.0, detections_per_img=detections)
-    pred = AffordancePredictor(AffordanceNet(cfg))
+    pred = AffordancePredictor(AffordanceNet(cfg), channels_last=channels_last)
     stats, out = time_calls(lambda: pred(rgb), runs)
     stats["detections"] = len(out.detections)
     stats["params_M"] = round(sum(p.numel() for p in pred.model.parameters()) / 1e6, 2)
     return stats
 
 
-def maskrcnn_latency(rgb: np.ndarray, runs: int, detections: int) -> dict:
+def maskrcnn_latency(rgb: np.ndarray, runs: int, detections: int, channels_last: bool = False) -> dict:
     from torchvision.models.detection import maskrcnn_resnet50_fpn
 
     torch.manual_seed(0)
     model = maskrcnn_resnet50_fpn(weights=None, weights_backbone=None, min_size=H, max_size=W,
                                   box_score_thresh=0.0, box_detections_per_img=detections).eval()
+    if channels_last:
+        model = model.to(memory_format=torch.channels_last)
     image = torch.from_numpy(rgb).permute(2, 0, 1).float() / 255.0
 
     @torch.inference_mode()
@@ -154,16 +160,26 @@ def main() -> dict:
     t_all = time.perf_counter()
     inf["affordancenet_lite"] = affordancenet_latency("lite", rgb, args.runs, args.detections)
     print(f"  lite done: {inf['affordancenet_lite']['median_s']:.3f} s", flush=True)
+    inf["affordancenet_lite_nchw"] = affordancenet_latency("lite", rgb, args.runs, args.detections,
+                                                           channels_last=False)
+    print(f"  lite (NCHW) done: {inf['affordancenet_lite_nchw']['median_s']:.3f} s", flush=True)
     if not args.skip_paper:
         inf["affordancenet_paper"] = affordancenet_latency("paper", rgb, args.runs, args.detections)
         print(f"  paper done: {inf['affordancenet_paper']['median_s']:.3f} s", flush=True)
     if not args.skip_maskrcnn:
         inf["maskrcnn_resnet50_fpn"] = maskrcnn_latency(rgb, args.runs, args.detections)
         print(f"  maskrcnn done: {inf['maskrcnn_resnet50_fpn']['median_s']:.3f} s", flush=True)
+        inf["maskrcnn_resnet50_fpn_channels_last"] = maskrcnn_latency(rgb, args.runs, args.detections,
+                                                                      channels_last=True)
+        print(f"  maskrcnn (channels last) done: {inf['maskrcnn_resnet50_fpn_channels_last']['median_s']:.3f} s",
+              flush=True)
     lite = inf["affordancenet_lite"]["median_s"]
     results["ratio_to_lite"] = {k: round(v["median_s"] / lite, 2) for k, v in inf.items()}
     if "maskrcnn_resnet50_fpn" in inf:
-        results["ratio_maskrcnn_over_lite"] = results["ratio_to_lite"]["maskrcnn_resnet50_fpn"]
+        best = min(inf["maskrcnn_resnet50_fpn"]["median_s"], inf["maskrcnn_resnet50_fpn_channels_last"]["median_s"])
+        results["ratio_maskrcnn_over_lite"] = round(best / lite, 2)  # Mask R-CNN in its faster layout
+        results["ratio_maskrcnn_over_lite_nchw"] = round(inf["maskrcnn_resnet50_fpn"]["median_s"]
+                                                         / inf["affordancenet_lite_nchw"]["median_s"], 2)
     results["training"] = training_speed(args.train_iters)
     results["load_average_end"] = [round(x, 2) for x in os.getloadavg()]
     results["wall_s"] = round(time.perf_counter() - t_all, 1)

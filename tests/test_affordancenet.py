@@ -323,6 +323,27 @@ def test_inference_top1_fallback_and_full_resolution_masks():
         AffordancePredictor(model)(rgb.astype(np.float32))
 
 
+def test_channels_last_inference_matches_contiguous():
+    torch.manual_seed(3)
+    state = AffordanceNet(tiny_config(keep_score=0.0)).state_dict()
+    rgb = synthetic_samples(1, hw=(128, 160), seed=4)[0].image
+    preds = []
+    for channels_last in (False, True):
+        model = AffordanceNet(tiny_config(keep_score=0.0))
+        model.load_state_dict(state)
+        predictor = AffordancePredictor(model, channels_last=channels_last)
+        conv = next(w for w in predictor.model.parameters() if w.dim() == 4 and w.shape[-1] > 1)
+        assert conv.is_contiguous(memory_format=torch.channels_last) == channels_last
+        preds.append(predictor(rgb))
+    a, b = preds
+    assert len(a.detections) == len(b.detections) > 1
+    for da, db in zip(a.detections, b.detections):
+        assert da.object_class == db.object_class and da.score == pytest.approx(db.score, abs=1e-4)
+        assert np.allclose(da.box_xyxy, db.box_xyxy, atol=1e-2)
+    # float sums run in another order: a pixel whose two best labels tie to 1e-6 may flip, nothing more
+    assert (a.affordance_map == b.affordance_map).mean() > 0.999
+
+
 # ------------------------------------------------------------------------------------------ checkpoints
 def test_checkpoint_round_trip_identical_outputs(tmp_path):
     torch.manual_seed(1)

@@ -62,9 +62,14 @@ class Prediction:
 class AffordancePredictor:
     """Wraps an :class:`AffordanceNet` in eval mode; ``__call__(rgb_uint8_HxWx3) -> Prediction``."""
 
-    def __init__(self, model: AffordanceNet, device: str | torch.device = "cpu") -> None:
+    def __init__(self, model: AffordanceNet, device: str | torch.device = "cpu",
+                 channels_last: bool = True) -> None:
         self.device = torch.device(device)
-        self.model = model.to(self.device).eval()
+        # channels-last weights make every convolution run on oneDNN's NHWC kernels: on the CPU the stem's
+        # max-pool, the 122 -> 244 deconvolution and the per-pixel argmax were each 3-6x slower in NCHW
+        # (lite: 0.39 -> 0.26 s per 640x480 image on 1 thread; benchmarks/perception_latency.py)
+        self.model = model.to(self.device, memory_format=torch.channels_last if channels_last else
+                              torch.contiguous_format).eval()
         self.cfg: AffordanceNetConfig = model.cfg
 
     @classmethod
