@@ -104,7 +104,7 @@ def _error_record(job: EpisodeJob, detail: str) -> dict[str, Any]:
 
 
 def _needs_learned(jobs: list[EpisodeJob]) -> bool:
-    return any(j.perception != "oracle" for j in jobs)
+    return any(j.perception in ("affordancenet", "learned") for j in jobs)
 
 
 def init_worker(threads: int, learned: bool) -> None:

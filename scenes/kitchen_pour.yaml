@@ -19,6 +19,12 @@ physics:
   iterations: 100
   tolerance: 1.0e-8
   ls_iterations: 50
+  # MuJoCo's soft friction lets a held object creep: with pyramidal cones and impratio 1 the bottle slides 8-20 mm
+  # down the fingers during every transport (grip ~15 N per finger, friction 1, weight 1.5 N). Elliptic cones
+  # with impratio 10 stop the creep (< 2 mm), but the pour geometry was tuned with it: then 3 of 12 seeds spill.
+  # Kept as measured until the pour is retuned without creep (see the closing note of issue 6).
+  cone: pyramidal
+  impratio: 1.0
 
 robot:
   base_position: [0.0, 0.0, 1.8]   # panda0_link0 in the world frame (from the kitchen MJCF)

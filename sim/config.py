@@ -41,6 +41,7 @@ class KitchenConfig:
 
 
 SOLVERS = ("Newton", "CG", "PGS")
+CONES = ("pyramidal", "elliptic")
 
 
 @dataclass(frozen=True)
@@ -51,6 +52,8 @@ class PhysicsConfig:
     iterations: int
     tolerance: float
     ls_iterations: int
+    cone: str  # friction cone, one of CONES
+    impratio: float  # frictional / normal constraint impedance ratio (> 1: stiffer friction, less creep)
 
 
 @dataclass(frozen=True)
@@ -155,11 +158,13 @@ class TaskConfig:
         lq, m, t, ph = raw["liquid"], raw["metrics"], raw["task"], raw["physics"]
         if ph["solver"] not in SOLVERS:
             raise SceneConfigError(f"{path}: physics.solver is {ph['solver']!r}; choose one of {list(SOLVERS)}")
+        if ph["cone"] not in CONES:
+            raise SceneConfigError(f"{path}: physics.cone is {ph['cone']!r}; choose one of {list(CONES)}")
         cfg = TaskConfig(
             kitchen=KitchenConfig(k["package"], k["model"], tuple(k.get("remove_bodies", [])), int(k["shadowsize"]),
                                   int(k["offsamples"]), tuple(k["offscreen_size"])),
             physics=PhysicsConfig(ph["solver"], int(ph["iterations"]), float(ph["tolerance"]),
-                                  int(ph["ls_iterations"])),
+                                  int(ph["ls_iterations"]), ph["cone"], float(ph["impratio"])),
             robot=RobotConfig(tuple(r["base_position"]), tuple(float(q) for q in r["home_qpos"]),
                               bool(r["gravity_compensation"]), r["tool_site"], float(r["finger_open_width"])),
             workspace=WorkspaceConfig(float(w["surface_height"]), _range(w["x_range"], "workspace.x_range"),

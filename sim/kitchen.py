@@ -202,6 +202,8 @@ def kitchen_spec(cfg: TaskConfig) -> mujoco.MjSpec:
     spec.option.iterations = cfg.physics.iterations
     spec.option.tolerance = cfg.physics.tolerance
     spec.option.ls_iterations = cfg.physics.ls_iterations
+    spec.option.cone = getattr(mujoco.mjtCone, f"mjCONE_{cfg.physics.cone.upper()}")
+    spec.option.impratio = cfg.physics.impratio
     spec.visual.quality.shadowsize = cfg.kitchen.shadowsize
     spec.visual.quality.offsamples = cfg.kitchen.offsamples
     spec.visual.global_.offwidth, spec.visual.global_.offheight = cfg.kitchen.offscreen_size

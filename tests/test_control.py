@@ -81,6 +81,7 @@ def test_pour_motion_keeps_the_mouth_on_its_line():
     assert tilt == pytest.approx(math.radians(130), abs=1e-6)
 
 
+
 def test_ik_reaches_random_reachable_poses_within_limits(ik_model):
     """From a perturbed start, IK converges to poses that random in-limit configurations reach, within 2 mm and
     1 degree, with every intermediate configuration inside the joint limits and every step within the Franka's

@@ -47,3 +47,14 @@ def test_a_crashing_worker_becomes_an_error_outcome_and_loses_nothing(tmp_path):
     assert all(records[(s, "crash")]["success"] for s in (5, 6, 9))
     assert records[(8, "crash")]["failure_reason"] == "spilled"
     assert len(load_results(path)) == 6
+
+
+def test_ray_backend_runs_every_job_and_isolates_a_crash(tmp_path):
+    pytest.importorskip("ray", reason="Ray is an optional extra: pip install -e '.[ray]'")
+    path = tmp_path / "eval.jsonl"
+    jobs = [EpisodeJob(s, "crash", runner=FAKE) for s in range(5, 10)]
+    records = {r["seed"]: r for r in run_evaluation(jobs, path, workers=2, backend="ray", progress=False)}
+    assert sorted(records) == [5, 6, 7, 8, 9]
+    assert records[7]["failure_reason"] == "error"  # its Ray worker died; the others finished
+    assert all(records[s]["success"] for s in (5, 6, 9)) and records[8]["failure_reason"] == "spilled"
+    assert len(load_results(path)) == 5
