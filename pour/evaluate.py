@@ -189,6 +189,10 @@ def _run_ray(jobs: list[EpisodeJob], workers: int, address: str | None,
         raise SystemExit("--backend ray needs Ray: pip install -e '.[ray]'") from None
     started_here = not ray.is_initialized()
     if started_here:
+        if address is None:
+            # Ray starts its workers at nice 15: beside any other busy process they got a sliver of the CPU and
+            # an episode took 110 s instead of 7 s. A local cluster started here runs them at normal priority.
+            os.environ.setdefault("RAY_worker_niceness", "0")
         ray.init(address=address, num_cpus=None if address else workers, include_dashboard=False,
                  log_to_driver=False)
     remote = ray.remote(num_cpus=1, max_retries=0)(_run_job_in_ray_worker)
