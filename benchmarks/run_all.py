@@ -79,9 +79,61 @@ def run_benchmarks(names: list[str], quick: bool, timeout: float | None) -> dict
 
 
 # ---------------------------------------------------------------------------------------------- markdown
-def _load(result: str) -> dict | None:
-    path = RESULTS / result
+def _load(result: str, folder: Path = RESULTS) -> dict | None:
+    path = folder / result
     return json.loads(path.read_text()) if path.exists() else None
+
+
+BEFORE = RESULTS / "before"  # the results of an earlier run_all, kept to compare against (see BEFORE/README.md)
+
+
+def _get(d: dict | None, *keys):
+    for k in keys:
+        if not isinstance(d, dict) or k not in d:
+            return None
+        d = d[k]
+    return d
+
+
+# (label, result file, key path, higher is better)
+KEY_FIGURES = [
+    ("lite inference s (2 threads)", "perception_latency.json", ("inference", "affordancenet_lite", "median_s"), False),
+    ("Mask R-CNN R50-FPN inference s", "perception_latency.json", ("inference", "maskrcnn_resnet50_fpn", "median_s"),
+     False),
+    ("Mask R-CNN / lite", "perception_latency.json", ("ratio_maskrcnn_over_lite",), True),
+    ("physics RTF with liquid (sim_timing)", "sim_timing.json", ("physics_rtf_with_liquid",), True),
+    # before, every profile timed the first (cold) episode of its process; now the timed one is warm and the cold
+    # one is reported beside it: compare cold with cold
+    ("episode RTF, oracle, first in its process", "episode_profile.json", (("episode_rtf",), ("cold_episode_rtf",)),
+     True),
+    ("episode RTF, learned, first in its process", "episode_profile_affordancenet.json",
+     (("episode_rtf",), ("cold_episode_rtf",)), True),
+    ("episode RTF, learned + recording, first in its process", "episode_profile_affordancenet_record.json",
+     (("episode_rtf",), ("cold_episode_rtf",)), True),
+    ("episode RTF, learned, later episodes (warm)", "episode_profile_affordancenet.json", ((), ("episode_rtf",)),
+     True),
+    ("physics s per episode, learned", "episode_profile_affordancenet.json", ("phases_s", "physics"), False),
+    ("ik_setup s per episode, learned", "episode_profile_affordancenet.json", ("phases_s", "ik_setup"), False),
+    ("recording s per episode", "episode_profile_affordancenet_record.json", ("phases_s", "recording"), False),
+    ("2 workers / 1 worker, episodes per hour", "eval_scaling.json", ("ratio_2_over_1",), True),
+]
+
+
+def _before_after() -> list[str]:
+    if not BEFORE.is_dir():
+        return []
+    rows = []
+    for label, result, keys, higher in KEY_FIGURES:
+        before_keys, after_keys = keys if isinstance(keys[0], tuple) else (keys, keys)
+        b = _get(_load(result, BEFORE), *before_keys) if before_keys else None
+        a = _get(_load(result), *after_keys)
+        gain = None
+        if isinstance(a, (int, float)) and isinstance(b, (int, float)) and a and b:
+            gain = f"{(a / b if higher else b / a):.2f}x"
+        rows.append([label, b, a, gain])
+    note = (BEFORE / "README.md").read_text().strip() if (BEFORE / "README.md").exists() else ""
+    out = ["## Before and after", ""] + ([note, ""] if note else [])
+    return out + _table(["figure", "before", "after", "improvement"], rows)
 
 
 def _fmt(x, digits: int = 2) -> str:
@@ -233,6 +285,9 @@ def write_docs(path: Path, meta: dict) -> None:
                   "average above a quarter of the cores): they are slower and noisier than an idle machine gives, "
                   "and scaling ratios (2 workers) say little then. Rerun on an idle machine before quoting them.", ""]
     lines += ["## Targets", ""] + _targets(results) + [""]
+    before_after = _before_after()
+    if before_after:
+        lines += before_after + [""]
     sections = [("Simulator: render times and physics", "sim_timing", _sim_timing),
                 ("Perception latency (random weights)", "perception_latency", _perception)]
     for title, name, fn in sections:
