@@ -259,7 +259,8 @@ def _targets(results: dict[str, dict]) -> list[str]:
     for name, goal, label in (("episode_learned_record", 1.0, "learned perception + recording >= real time"),
                               ("episode_learned", 3.0, "learned perception, no recording >= 3x real time")):
         e = results.get(name)
-        v = e and e.get("episode_rtf")
+        # the slower of the cold (first in its process) and the warm episode: both are what users run
+        v = e and min(x for x in (e.get("episode_rtf"), e.get("cold_episode_rtf")) if x is not None)
         rows.append([label, f"RTF {goal}", _fmt(v), _status(v, goal, e or {})])
     s = results.get("eval_scaling")
     v = s and s.get("ratio_2_over_1")
