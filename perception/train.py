@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from perception.affordancenet.checkpoint import CheckpointError, load_checkpoint, read_checkpoint, save_checkpoint
+from perception.affordancenet.checkpoint import CheckpointError, read_checkpoint, save_checkpoint
 from perception.affordancenet.config import AffordanceNetConfig, get_config
 from perception.affordancenet.model import LOSS_KEYS, AffordanceNet
 
@@ -75,6 +75,39 @@ def to_model_inputs(
     if sample.instance_masks is not None:
         target["instance_masks"] = torch.from_numpy(np.ascontiguousarray(sample.instance_masks, dtype=np.uint8))
     return image, target
+
+
+# ---------------------------------------------------------------------------------------------- fine-tuning
+def init_weights_from(model: AffordanceNet, path: Path) -> list[str]:
+    """Copy a checkpoint's weights into ``model`` (same architecture, or inputs widened); returns widened keys.
+
+    A weight whose input-channel dimension (dim 1) grew, e.g. the affordance branch's first convolution when
+    ``mask_roi_context`` is switched on, gets the stored weights in its first channels and zeros in the new
+    ones: the model starts out computing exactly what the checkpoint computed. Any other mismatch raises a
+    ``CheckpointError`` naming the file and the tensors.
+    """
+    stored = read_checkpoint(path)["state_dict"]
+    own = model.state_dict()
+    missing = sorted(set(own) - set(stored))
+    unexpected = sorted(set(stored) - set(own))
+    widened, bad = [], []
+    for key, value in own.items():
+        if key not in stored:
+            continue
+        old = stored[key].to(value.dtype)
+        if old.shape == value.shape:
+            value.copy_(old)
+        elif (old.dim() == value.dim() >= 2 and old.shape[0] == value.shape[0] and old.shape[2:] == value.shape[2:]
+              and old.shape[1] < value.shape[1]):
+            value.zero_()
+            value[:, : old.shape[1]].copy_(old)
+            widened.append(key)
+        else:
+            bad.append(f"{key} {tuple(old.shape)} -> {tuple(value.shape)}")
+    if missing or unexpected or bad:
+        raise CheckpointError(path, f"weights do not fit this model (missing {missing[:3]}, unexpected "
+                                    f"{unexpected[:3]}, shapes {bad[:3]})", "pass --init a checkpoint of the same --config")
+    return widened
 
 
 # ---------------------------------------------------------------------------------------------- schedule
@@ -169,10 +202,7 @@ def train(
         elif log_path.exists():
             log_path.unlink()
     if init_from is not None and start == 0 and not resume:
-        # the stored weights, built with this run's config: a mismatching architecture fails with the file named
-        init_model, _ = load_checkpoint(init_from, config=model.cfg)
-        model.load_state_dict(init_model.state_dict())
-        del init_model
+        init_weights_from(model, init_from)
 
     def save(it: int, path: Path) -> None:
         save_checkpoint(

@@ -26,7 +26,7 @@ from perception.affordancenet.mask_targets import build_mask_targets
 from perception.affordancenet.robust_resize import paste_label_mask
 from perception.affordancenet.roi_heads import sample_mask_rois
 from perception.dataset import Sample
-from perception.train import hflip, train
+from perception.train import hflip, init_weights_from, train
 from scenes.iit_aff import AFFORDANCE_ID, NUM_AFFORDANCES, OBJECT_ID
 
 torch.set_num_threads(2)
@@ -103,6 +103,30 @@ def test_lite_affordance_branch_7_30_122_244():
     assert model.roi_heads.box_predictor.cls_score.out_features == 11
     assert model.roi_heads.box_predictor.bbox_pred.out_features == 44
     assert model.roi_heads.box_roi_pool.output_size == (7, 7)
+
+
+def test_roi_context_sees_the_whole_roi_and_widened_init_starts_identical(tmp_path):
+    torch.manual_seed(0)
+    head = AffordanceHead(8, 4, 4, 1, NUM_AFFORDANCES, roi_context=True).eval()
+    assert head.body[0].in_channels == 16
+    x = torch.randn(1, 8, 7, 7)
+    far = x.clone()
+    far[..., 6, 6] += 5.0  # a change in the far corner of the RoI
+    with torch.no_grad():
+        # the top-left output pixel only sees the top-left cells locally; with the RoI mean it sees the change
+        assert not torch.allclose(head(x)[0, :, 0, 0], head(far)[0, :, 0, 0])
+        plain = AffordanceHead(8, 4, 4, 1, NUM_AFFORDANCES).eval()
+        assert torch.allclose(plain(x)[0, :, 0, 0], plain(far)[0, :, 0, 0])
+    # fine-tuning a checkpoint without the context: same outputs at the start, new inputs weighted zero
+    old = AffordanceNet(tiny_config(mask_roi_context=False)).eval()
+    path = save_checkpoint(tmp_path / "old.pt", old)
+    new = AffordanceNet(tiny_config(mask_roi_context=True)).eval()
+    assert init_weights_from(new, path) == ["roi_heads.affordance_head.body.0.weight"]
+    feats = torch.randn(3, old.backbone.out_channels, 7, 7)
+    with torch.no_grad():
+        assert torch.allclose(old.roi_heads.affordance_head(feats), new.roi_heads.affordance_head(feats), atol=1e-6)
+    with pytest.raises(CheckpointError, match="do not fit"):
+        init_weights_from(AffordanceNet(tiny_config(fc_dim=64)), path)
 
 
 def test_paper_head_and_backbone():

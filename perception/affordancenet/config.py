@@ -62,6 +62,7 @@ class AffordanceNetConfig:
     mask_deconv_channels: int = 64  # original 256
     mask_convs_per_stage: int = 1  # original 2
     mask_size: int = 244
+    mask_roi_context: bool = False  # append the RoI's mean feature to the branch input (heads.py says why)
     max_mask_rois_per_image: int = 0  # cap on positive RoIs fed to the mask branch in training (0 = all)
     # which positives fill that cap: "per_object" takes one RoI of every matched object before a second of any
     # (small objects keep their share of the mask loss), "random" draws uniformly from all positives
@@ -145,6 +146,7 @@ def lite_config(**changes: Any) -> AffordanceNetConfig:
         mask_deconv_channels=32,
         mask_convs_per_stage=1,
         max_mask_rois_per_image=4,
+        mask_roi_context=True,
         rpn_pre_nms_train=2000,
         rpn_post_nms_train=600,
         rpn_pre_nms_test=1000,

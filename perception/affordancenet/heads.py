@@ -8,6 +8,12 @@ Layout from the original ``train.prototxt`` (``pool5_2_conv*`` / ``mask_deconv*`
 
 Convolutions are 3x3 (padding 1) except the very first one when k = 2, which is 1x1 as in the prototxt.
 Deconvolutions have no ReLU after them and start as bilinear upsamplers (Caffe's ``bilinear`` filler).
+
+``roi_context`` (not in the paper; the ``lite`` default) appends the RoI's mean feature to every cell of the 7x7
+input. The branch is class-agnostic and its first layers see only a few cells each: with ``lite``'s narrow
+ResNet-18 features it labelled every tool head with the most frequent head affordance (support; p(cut) and
+p(pound) stayed at their label frequencies, 0.2), because a knife blade and a spatula head look alike locally.
+The RoI-wide mean tells it which tool it is looking at.
 """
 
 from __future__ import annotations
@@ -49,12 +55,14 @@ class AffordanceHead(nn.Module):
         deconv_channels: int,
         convs_per_stage: int,
         num_affordances: int,
+        roi_context: bool = False,
     ) -> None:
         super().__init__()
         if convs_per_stage < 1:
             raise ValueError("convs_per_stage must be >= 1")
+        self.roi_context = roi_context
         layers: list[nn.Module] = []
-        c = in_channels
+        c = 2 * in_channels if roi_context else in_channels
         for stage, (k, s, p) in enumerate(DECONV_SPECS):
             for j in range(convs_per_stage):
                 ksize = 1 if (stage == 0 and j == 0 and convs_per_stage > 1) else 3
@@ -80,4 +88,6 @@ class AffordanceHead(nn.Module):
         nn.init.zeros_(self.score.bias)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if self.roi_context:
+            x = torch.cat([x, x.mean(dim=(2, 3), keepdim=True).expand_as(x)], dim=1)
         return self.score(self.body(x))

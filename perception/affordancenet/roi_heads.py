@@ -92,6 +92,7 @@ class AffordanceRoIHeads(RoIHeads):
             cfg.mask_deconv_channels,
             cfg.mask_convs_per_stage,
             cfg.num_affordances,
+            roi_context=cfg.mask_roi_context,
         )
 
     # ------------------------------------------------------------------ training
