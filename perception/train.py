@@ -27,6 +27,7 @@ import torch
 from perception.affordancenet.checkpoint import CheckpointError, read_checkpoint, save_checkpoint
 from perception.affordancenet.config import AffordanceNetConfig, get_config
 from perception.affordancenet.model import LOSS_KEYS, AffordanceNet
+from perception.affordancenet.roi_heads import MASK_ROI_SAMPLING
 
 
 # ---------------------------------------------------------------------------------------------- augmentation
@@ -283,7 +284,7 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     p.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.pt")
     p.add_argument("--init", type=Path, default=None,
                    help="start from these weights (fine-tuning: fresh optimizer and schedule)")
-    p.add_argument("--mask-roi-sampling", choices=["per_object", "random"], default=None,
+    p.add_argument("--mask-roi-sampling", choices=MASK_ROI_SAMPLING, default=None,
                    help="how positives fill --max-mask-rois (config default)")
     return p.parse_args(argv)
 

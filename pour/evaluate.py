@@ -107,6 +107,15 @@ def _needs_learned(jobs: list[EpisodeJob]) -> bool:
     return any(j.perception in ("affordancenet", "learned") for j in jobs)
 
 
+def _prepare_process(learned: bool) -> None:
+    """Before a process's first episode: load torchvision now when a job may use AffordanceNet (it cannot be
+    loaded after rendering, see ``pour.prepare_learned_perception``); oracle-only processes skip the imports."""
+    if learned:
+        from pour import prepare_learned_perception
+
+        prepare_learned_perception()
+
+
 def init_worker(threads: int, learned: bool) -> None:
     """Set up an evaluation worker process before its first episode.
 
@@ -117,10 +126,8 @@ def init_worker(threads: int, learned: bool) -> None:
     """
     for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "LP_NUM_THREADS"):
         os.environ[var] = str(threads)
+    _prepare_process(learned)
     if learned:
-        from pour import prepare_learned_perception
-
-        prepare_learned_perception()
         import torch
 
         torch.set_num_threads(threads)
@@ -148,10 +155,7 @@ def _run_pool(jobs: list[EpisodeJob], workers: int, on_result: Callable[[dict[st
 
 def _run_local(jobs: list[EpisodeJob], workers: int, on_result: Callable[[dict[str, Any]], None]) -> None:
     if workers <= 1:
-        if _needs_learned(jobs):  # this process may already have rendered by the time a learned job comes
-            from pour import prepare_learned_perception
-
-            prepare_learned_perception()
+        _prepare_process(_needs_learned(jobs))  # this process renders before a later learned job comes
         for job in jobs:
             on_result(run_job(job))
         return
@@ -174,10 +178,7 @@ def _run_local(jobs: list[EpisodeJob], workers: int, on_result: Callable[[dict[s
 
 def _run_job_in_ray_worker(job: EpisodeJob, learned: bool) -> dict[str, Any]:
     """A Ray task: a worker may run several jobs, so it loads torchvision first whenever the batch needs it."""
-    if learned:
-        from pour import prepare_learned_perception
-
-        prepare_learned_perception()
+    _prepare_process(learned)
     return run_job(job)
 
 

@@ -37,7 +37,8 @@ AFFORDANCE_PALETTE = np.asarray(AFFORDANCE_COLORS, dtype=np.uint8)
 
 
 def _xyzw(quat_wxyz: np.ndarray) -> np.ndarray:
-    return np.array([quat_wxyz[1], quat_wxyz[2], quat_wxyz[3], quat_wxyz[0]])
+    """MuJoCo w, x, y, z quaternion(s) (last axis) as Rerun's x, y, z, w."""
+    return np.asarray(quat_wxyz)[..., [1, 2, 3, 0]]
 
 
 def _sim_times(seconds: np.ndarray) -> np.ndarray:
@@ -172,7 +173,7 @@ class EpisodeRecorder:
         self._tick_times.append(float(data.time))
         if self._moving_bodies:
             self._tick_poses.append(np.concatenate([data.xpos[self._moving_bodies],
-                                                    data.xquat[self._moving_bodies][:, [1, 2, 3, 0]]], axis=1))
+                                                    _xyzw(data.xquat[self._moving_bodies])], axis=1))
         if self._particle_bodies.size:
             self._tick_liquid.append(data.xpos[self._particle_bodies].copy())
         tick = len(self._tick_times) - 1
@@ -205,7 +206,8 @@ class EpisodeRecorder:
             self.rec.send_columns(path, indexes=[rr.TimeColumn(TIMELINE, duration=_sim_times(times[ticks]))],
                                   columns=rr.Scalars.columns(scalars=[v for _, v in rows]))
         if len(self._tool_path) >= 2:  # one row at the last tick; send_columns leaves the stream's time alone
-            self.rec.send_columns("world/tool_trajectory", indexes=[rr.TimeColumn(TIMELINE, duration=_sim_times(times[-1:]))],
+            self.rec.send_columns("world/tool_trajectory",
+                                  indexes=[rr.TimeColumn(TIMELINE, duration=_sim_times(times[-1:]))],
                                   columns=[*rr.LineStrips3D.columns(strips=[np.asarray(self._tool_path)]),
                                            *rr.LineStrips3D.columns(radii=[0.002], colors=[(255, 200, 0)])])
         self._tick_times, self._tick_poses, self._tick_liquid, self._tick_scalars = [], [], [], {}

@@ -28,15 +28,13 @@ from sim.kitchen import (
 )
 
 MIN_BOX_PIXELS = 30  # an instance with fewer visible pixels gets no box
-
-
-
 _GL_CONTEXT_CREATED = False  # whether this process has made an offscreen GL context (see gl_context_created)
 
 
 def gl_context_created() -> bool:
     """True once any KitchenSim in this process has rendered (created an offscreen GL context)."""
     return _GL_CONTEXT_CREATED
+
 
 class RenderingUnavailable(RuntimeError):
     """No OpenGL context could be created for offscreen rendering."""
