@@ -52,6 +52,7 @@ class EvaluationReport:
     detections_per_class: dict[int, int]  # detections ranked for AP, per predicted class
     ap_detections: str  # "ranked" (all post-NMS detections) or "selected" (the 0.9 / top-1 selection)
     checkpoint: str | None = None
+    inference: dict[str, Any] = field(default_factory=dict)  # the model's inference-only config fields, if known
     data: str | None = None
     split: str | None = None
     per_image: list[dict[str, Any]] = field(default_factory=list)
@@ -87,12 +88,24 @@ class EvaluationReport:
             "",
             f"- checkpoint: `{self.checkpoint}`" if self.checkpoint else "- checkpoint: (in-memory predictor)",
             f"- data: `{self.data}` split `{self.split}`, {self.num_images} images",
+            *([f"- inference: " + ", ".join(f"{k} {v}" for k, v in sorted(self.inference.items()))]
+              if self.inference else []),
             f"- box AP from {self.ap_detections} detections; F_beta^w per affordance averaged over the images "
             "whose ground truth contains it",
             f"- {self.seconds_per_image:.3f} s/image mean, {self.seconds_per_image_median:.3f} s median",
             "",
         ]
         return "\n".join(head) + self.table()
+
+
+def _inference_fields(predictor: Any) -> dict[str, Any]:
+    """The predictor's model's inference-only config fields (proposals, thresholds), or {} if it has none."""
+    cfg = getattr(getattr(predictor, "model", None), "cfg", None)
+    if cfg is None:
+        return {}
+    from perception.affordancenet.config import INFERENCE_FIELDS  # here: the CLI's error paths stay torch-free
+
+    return {f: getattr(cfg, f) for f in sorted(INFERENCE_FIELDS)}
 
 
 def _mean(values: Sequence[float]) -> float | None:
@@ -196,6 +209,7 @@ def evaluate(
         detections_per_class=dict(sorted(det_counts.items())),
         ap_detections="ranked" if all_ranked else "selected",
         checkpoint=checkpoint,
+        inference=_inference_fields(predictor),
         data=None if root is None else str(root),
         split=getattr(dataset, "split", None),
         per_image=per_image,
@@ -213,12 +227,16 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     p.add_argument("--markdown", type=Path, default=None, help="write the table as markdown here")
     p.add_argument("--ap-detections", choices=AP_SOURCES, default="ranked",
                    help="rank every post-NMS detection for AP (default) or only the 0.9 / top-1 selection")
+    p.add_argument("--test-proposals", type=int, default=None,
+                   help="RPN proposals scored per image (default: the checkpoint's rpn_post_nms_test)")
     p.add_argument("--device", default="cpu")
     p.add_argument("--threads", type=int, default=0, help="torch threads (0 = torch default)")
     p.add_argument("--no-progress", action="store_true")
     args = p.parse_args(argv)
     if args.limit is not None and args.limit < 1:
         p.error(f"--limit must be a positive number of images, got {args.limit}")
+    if args.test_proposals is not None and args.test_proposals < 1:
+        p.error(f"--test-proposals must be a positive number of proposals, got {args.test_proposals}")
     return args
 
 
@@ -246,7 +264,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.threads > 0:
         torch.set_num_threads(args.threads)
     try:
-        predictor = AffordancePredictor.from_checkpoint(args.checkpoint, device=args.device)
+        overrides = {} if args.test_proposals is None else {"rpn_post_nms_test": args.test_proposals}
+        predictor = AffordancePredictor.from_checkpoint(args.checkpoint, device=args.device,
+                                                        inference_overrides=overrides)
         report = evaluate(predictor, dataset, args.limit, ap_detections=args.ap_detections,
                           progress=not args.no_progress, checkpoint=str(args.checkpoint))
     except (CheckpointError, DatasetError) as e:

@@ -80,17 +80,23 @@ def to_model_inputs(
 
 # ---------------------------------------------------------------------------------------------- fine-tuning
 def init_weights_from(model: AffordanceNet, path: Path) -> list[str]:
-    """Copy a checkpoint's weights into ``model`` (same architecture, or inputs widened); returns widened keys.
+    """Copy a checkpoint's weights into ``model`` (same architecture, inputs widened, or neutral additions).
 
-    A weight whose input-channel dimension (dim 1) grew, e.g. the affordance branch's first convolution when
-    ``mask_roi_context`` is switched on, gets the stored weights in its first channels and zeros in the new
-    ones: the model starts out computing exactly what the checkpoint computed. Any other mismatch raises a
+    Returns the keys that were not copied one to one, each tagged ``(widened)`` or ``(added)``:
+      * a weight whose input-channel dimension (dim 1) grew, e.g. the affordance branch's first convolution
+        when ``mask_roi_context`` is switched on, gets the stored weights in its first channels and zeros in
+        the new ones;
+      * a parameter the checkpoint lacks is accepted only if the model initialises it to zeros and zero makes
+        it the identity, e.g. the class FiLM of ``mask_class_conditioning`` (``heads.ClassFiLM``).
+    Either way the model starts out computing exactly what the checkpoint computed. Any other mismatch raises a
     ``CheckpointError`` naming the file and the tensors.
     """
     stored = read_checkpoint(path)["state_dict"]
     own = model.state_dict()
     missing = sorted(set(own) - set(stored))
     unexpected = sorted(set(stored) - set(own))
+    added = [k for k in missing if bool((own[k] == 0).all())]
+    missing = [k for k in missing if k not in added]
     widened, bad = [], []
     for key, value in own.items():
         if key not in stored:
@@ -108,7 +114,7 @@ def init_weights_from(model: AffordanceNet, path: Path) -> list[str]:
     if missing or unexpected or bad:
         raise CheckpointError(path, f"weights do not fit this model (missing {missing[:3]}, unexpected "
                                     f"{unexpected[:3]}, shapes {bad[:3]})", "pass --init a checkpoint of the same --config")
-    return widened
+    return [f"{k} (widened)" for k in widened] + [f"{k} (added)" for k in added]
 
 
 # ---------------------------------------------------------------------------------------------- schedule
@@ -203,7 +209,8 @@ def train(
         elif log_path.exists():
             log_path.unlink()
     if init_from is not None and start == 0 and not resume:
-        init_weights_from(model, init_from)
+        changed = init_weights_from(model, init_from)
+        print(f"initialised from {init_from}" + (f"; not copied one to one: {', '.join(changed)}" if changed else ""))
 
     def save(it: int, path: Path) -> None:
         save_checkpoint(

@@ -80,8 +80,9 @@ def deconv_sizes(head: nn.Module, x: torch.Tensor) -> tuple[list[int], torch.Ten
     sizes: list[int] = []
     hooks = [m.register_forward_hook(lambda _m, _i, o: sizes.append(o.shape[-1]))
              for m in head.modules() if isinstance(m, nn.ConvTranspose2d)]
+    classes = torch.ones(len(x), dtype=torch.long)  # bottles, for a class-conditioned head
     with torch.no_grad():
-        y = head(x)
+        y = head(x, classes) if head.class_conditioned else head(x)
     for h in hooks:
         h.remove()
     return sizes, y
@@ -118,15 +119,45 @@ def test_roi_context_sees_the_whole_roi_and_widened_init_starts_identical(tmp_pa
         plain = AffordanceHead(8, 4, 4, 1, NUM_AFFORDANCES).eval()
         assert torch.allclose(plain(x)[0, :, 0, 0], plain(far)[0, :, 0, 0])
     # fine-tuning a checkpoint without the context: same outputs at the start, new inputs weighted zero
-    old = AffordanceNet(tiny_config(mask_roi_context=False)).eval()
+    old = AffordanceNet(tiny_config(mask_roi_context=False, mask_class_conditioning=False)).eval()
     path = save_checkpoint(tmp_path / "old.pt", old)
-    new = AffordanceNet(tiny_config(mask_roi_context=True)).eval()
-    assert init_weights_from(new, path) == ["roi_heads.affordance_head.body.0.weight"]
+    new = AffordanceNet(tiny_config(mask_roi_context=True, mask_class_conditioning=False)).eval()
+    assert init_weights_from(new, path) == ["roi_heads.affordance_head.body.0.weight (widened)"]
     feats = torch.randn(3, old.backbone.out_channels, 7, 7)
     with torch.no_grad():
         assert torch.allclose(old.roi_heads.affordance_head(feats), new.roi_heads.affordance_head(feats), atol=1e-6)
     with pytest.raises(CheckpointError, match="do not fit"):
         init_weights_from(AffordanceNet(tiny_config(fc_dim=64)), path)
+
+
+def test_class_film_conditions_the_branch_and_starts_as_the_identity(tmp_path):
+    torch.manual_seed(0)
+    head = AffordanceHead(8, 4, 4, 1, NUM_AFFORDANCES, num_classes=11).eval()
+    plain = AffordanceHead(8, 4, 4, 1, NUM_AFFORDANCES).eval()
+    plain.load_state_dict({k: v for k, v in head.state_dict().items() if not k.startswith("class_film")})
+    assert len(head.class_film) == 3  # one per convolution
+    x = torch.randn(2, 8, 7, 7)
+    hammer, spatula = torch.tensor([7, 7]), torch.tensor([9, 9])
+    with torch.no_grad():
+        # zero scales and shifts: the identity, whatever the class
+        assert torch.allclose(head(x, hammer), plain(x), atol=1e-6)
+        for film in head.class_film:
+            film.embed.weight.normal_()
+        # the same RoI features give different labels for different object classes, equal ones for equal classes
+        assert not torch.allclose(head(x, hammer), head(x, spatula), atol=1e-3)
+        assert torch.allclose(head(x, torch.tensor([7, 9]))[1], head(x, spatula)[1], atol=1e-6)
+    with pytest.raises(ValueError, match="one object id per RoI"):
+        head(x)
+    # fine-tuning a checkpoint without the FiLM: its parameters are added at zero, same outputs at the start
+    old = AffordanceNet(tiny_config(mask_class_conditioning=False)).eval()
+    path = save_checkpoint(tmp_path / "old.pt", old)
+    new = AffordanceNet(tiny_config(mask_class_conditioning=True)).eval()
+    changed = init_weights_from(new, path)
+    assert changed == [f"roi_heads.affordance_head.class_film.{i}.embed.weight (added)" for i in range(3)]
+    feats = torch.randn(3, old.backbone.out_channels, 7, 7)
+    with torch.no_grad():
+        assert torch.allclose(old.roi_heads.affordance_head(feats), new.roi_heads.affordance_head(feats, hammer[:1].repeat(3)),
+                              atol=1e-6)
 
 
 def test_paper_head_and_backbone():
@@ -423,6 +454,28 @@ def test_exported_half_precision_weights_match_the_source(tmp_path):
         if k in full:
             assert torch.allclose(v, full[k], rtol=1e-3, atol=1e-4), k
     assert all(v.dtype == torch.float32 for v in shipped.state_dict().values() if v.is_floating_point())
+
+
+def test_inference_overrides_change_only_inference_fields(tmp_path):
+    import torch
+
+    from perception.affordancenet.checkpoint import export_weights, load_checkpoint, save_checkpoint
+
+    torch.manual_seed(0)
+    src = save_checkpoint(tmp_path / "full.pt", AffordanceNet(tiny_config()).eval())
+    model, _ = load_checkpoint(src, inference_overrides={"rpn_post_nms_test": 7})
+    assert model.cfg.rpn_post_nms_test == 7 and model.rpn.post_nms_top_n() == 7
+    with torch.no_grad():  # the RPN hands at most 7 proposals to the box head
+        image_list, _ = model.transform([torch.rand(3, 128, 160)])
+        feats = {"0": model.backbone(image_list.tensors)}
+        proposals, _ = model.rpn(image_list, feats)
+    assert len(proposals[0]) <= 7
+    shipped, _ = load_checkpoint(export_weights(src, tmp_path / "ship.pt", inference_overrides={"rpn_post_nms_test": 9}))
+    assert shipped.cfg.rpn_post_nms_test == 9
+    with pytest.raises(ValueError, match=r"\['fc_dim'\] change the trained network"):
+        load_checkpoint(src, inference_overrides={"fc_dim": 64})
+    with pytest.raises(ValueError, match="mask_conv_channels"):
+        export_weights(src, tmp_path / "x.pt", inference_overrides={"mask_conv_channels": 8})
 
 
 def test_ensure_classes_keeps_the_best_detection_of_a_required_class_below_the_threshold():

@@ -12,7 +12,7 @@ from typing import Any
 
 import torch
 
-from .config import AffordanceNetConfig
+from .config import INFERENCE_FIELDS, AffordanceNetConfig
 from .model import AffordanceNet
 
 FORMAT = "affordancenet-v1"
@@ -73,9 +73,12 @@ def load_checkpoint(
     path: str | Path,
     device: str | torch.device = "cpu",
     config: AffordanceNetConfig | None = None,
+    inference_overrides: dict[str, Any] | None = None,
 ) -> tuple[AffordanceNet, dict[str, Any]]:
     """Build the model from the stored config (or ``config`` if given) and load its weights strictly.
 
+    ``inference_overrides`` replaces fields of ``config.INFERENCE_FIELDS`` (e.g. ``{"rpn_post_nms_test": 100}``);
+    any other field raises ``ValueError``, since the weights were trained for the stored one.
     Returns ``(model in eval mode on device, metadata)``.
     """
     payload = read_checkpoint(path, device)
@@ -84,6 +87,8 @@ def load_checkpoint(
             config = AffordanceNetConfig.from_dict(payload["config"])
         except Exception as e:
             raise CheckpointError(path, f"stored config is invalid ({e})") from e
+    if inference_overrides:
+        config = config.replace(**check_inference_overrides(inference_overrides))
     try:
         model = AffordanceNet(config)
     except Exception as e:
@@ -99,16 +104,27 @@ def load_checkpoint(
     return model, dict(payload.get("metadata", {}))
 
 
+def check_inference_overrides(overrides: dict[str, Any]) -> dict[str, Any]:
+    """``overrides`` unchanged if every key is an inference-only field, else one ``ValueError`` naming them."""
+    bad = sorted(set(overrides) - INFERENCE_FIELDS)
+    if bad:
+        raise ValueError(f"{bad} change the trained network, not only its inference; only these can be overridden "
+                         f"on a checkpoint: {sorted(INFERENCE_FIELDS)} (retrain to change the others)")
+    return dict(overrides)
+
+
 def export_weights(src: str | Path, dst: str | Path, metadata: dict[str, Any] | None = None,
-                   half: bool = True) -> Path:
+                   half: bool = True, inference_overrides: dict[str, Any] | None = None) -> Path:
     """Write a shippable copy of a checkpoint: config + weights (+ metadata), no optimizer state.
 
     With ``half`` the floating-point tensors are stored as float16 (half the file size); loading converts them
     back to the model's float32 parameters, so a shipped file behaves like its source to ~1e-3 relative.
+    ``inference_overrides`` (inference-only fields, see :func:`load_checkpoint`) are written into the config.
     """
     payload = read_checkpoint(src)
+    config = {**payload["config"], **check_inference_overrides(inference_overrides or {})}
     state = {k: (v.half() if half and v.is_floating_point() else v) for k, v in payload["state_dict"].items()}
-    out = {"format": FORMAT, "config": payload["config"], "state_dict": state,
+    out = {"format": FORMAT, "config": config, "state_dict": state,
            "metadata": {**payload.get("metadata", {}), **(metadata or {})}}
     dst = Path(dst)
     dst.parent.mkdir(parents=True, exist_ok=True)
@@ -128,9 +144,12 @@ def main(argv: list[str] | None = None) -> None:
     exp.add_argument("src", type=Path)
     exp.add_argument("dst", type=Path)
     exp.add_argument("--full-precision", action="store_true", help="keep float32 tensors")
+    exp.add_argument("--test-proposals", type=int, default=None,
+                     help="RPN proposals scored per image at inference (stored config's rpn_post_nms_test otherwise)")
     args = parser.parse_args(argv)
+    overrides = {} if args.test_proposals is None else {"rpn_post_nms_test": args.test_proposals}
     try:
-        path = export_weights(args.src, args.dst, half=not args.full_precision)
+        path = export_weights(args.src, args.dst, half=not args.full_precision, inference_overrides=overrides)
     except CheckpointError as e:
         raise SystemExit(f"error: {e}") from None
     print(f"wrote {path} ({path.stat().st_size / 1e6:.1f} MB)")

@@ -63,6 +63,7 @@ class AffordanceNetConfig:
     mask_convs_per_stage: int = 1  # original 2
     mask_size: int = 244
     mask_roi_context: bool = False  # append the RoI's mean feature to the branch input (heads.py says why)
+    mask_class_conditioning: bool = False  # per-class scale/shift after each branch conv (heads.py says why)
     max_mask_rois_per_image: int = 0  # cap on positive RoIs fed to the mask branch in training (0 = all)
     # which positives fill that cap: "per_object" takes one RoI of every matched object before a second of any
     # (small objects keep their share of the mask loss), "random" draws uniformly from all positives
@@ -135,6 +136,8 @@ def lite_config(**changes: Any) -> AffordanceNetConfig:
     image through the affordance branch in training, one per object first: the 244x244 branch dominates
     training time on a CPU (its last deconvolution and the score layer run at 244x244 per RoI), so its width
     and RoI count set the budget, and 4 covers every object of a kitchen scene (bottle, container, 0-2 tools).
+    The narrow branch also gets the RoI's mean feature and the object class (``mask_roi_context``,
+    ``mask_class_conditioning``; ``heads.py`` says why), which the paper's class-agnostic branch does without.
     """
     cfg = AffordanceNetConfig(
         name="lite",
@@ -147,6 +150,7 @@ def lite_config(**changes: Any) -> AffordanceNetConfig:
         mask_convs_per_stage=1,
         max_mask_rois_per_image=4,
         mask_roi_context=True,
+        mask_class_conditioning=True,
         rpn_pre_nms_train=2000,
         rpn_post_nms_train=600,
         rpn_pre_nms_test=1000,
@@ -156,6 +160,13 @@ def lite_config(**changes: Any) -> AffordanceNetConfig:
 
 
 CONFIGS = {"paper": paper_config, "lite": lite_config}
+
+# Fields that change only what inference does with the trained weights (how many proposals it scores, which
+# detections it keeps): a checkpoint can be evaluated or exported with other values without retraining.
+INFERENCE_FIELDS: frozenset[str] = frozenset({
+    "rpn_pre_nms_test", "rpn_post_nms_test", "score_thresh", "nms_thresh", "detections_per_img", "keep_score",
+    "fallback_min_score", "paste_uncertain",
+})
 
 
 def get_config(name: str, **changes: Any) -> AffordanceNetConfig:

@@ -14,6 +14,14 @@ input. The branch is class-agnostic and its first layers see only a few cells ea
 ResNet-18 features it labelled every tool head with the most frequent head affordance (support; p(cut) and
 p(pound) stayed at their label frequencies, 0.2), because a knife blade and a spatula head look alike locally.
 The RoI-wide mean tells it which tool it is looking at.
+
+``num_classes > 0`` (not in the paper either; the ``lite`` default) conditions the branch on the object class:
+after every convolution, a per-class scale and shift of its channels (FiLM, Perez et al. 2018) driven by the
+detected class at inference and by the matched ground-truth class in training. With the RoI context alone the
+hammer head was still labelled support (pound F_beta^w 0.17 against support 0.81): the mean of ``lite``'s
+features separates the tools only weakly, while the detection branch tells them apart (hammer AP50 1.00). The
+object class is what decides a tool head's affordance in IIT-AFF, so the branch is told it. The scales and
+shifts start at zero, i.e. as the identity, so a checkpoint without them fine-tunes from its own outputs.
 """
 
 from __future__ import annotations
@@ -42,10 +50,25 @@ def _bilinear_kernel(k: int) -> torch.Tensor:
     return filt[:, None] * filt[None, :]
 
 
+class ClassFiLM(nn.Module):
+    """Per-class affine map of a feature map's channels, ``x * (1 + gamma[c]) + beta[c]``; identity at init."""
+
+    def __init__(self, num_classes: int, channels: int) -> None:
+        super().__init__()
+        self.embed = nn.Embedding(num_classes, 2 * channels)
+        nn.init.zeros_(self.embed.weight)
+
+    def forward(self, x: torch.Tensor, classes: torch.Tensor) -> torch.Tensor:
+        """x (R, C, H, W), classes (R,) int64 object ids -> (R, C, H, W)."""
+        gamma, beta = self.embed(classes).chunk(2, dim=1)
+        return x * (1 + gamma[:, :, None, None]) + beta[:, :, None, None]
+
+
 class AffordanceHead(nn.Module):
     """Conv-deconv affordance branch.
 
-    Input (R, C_in, 7, 7) RoI features; output (R, num_affordances, 244, 244) logits (before softmax).
+    Input (R, C_in, 7, 7) RoI features (and, with ``num_classes > 0``, the (R,) object id of every RoI);
+    output (R, num_affordances, 244, 244) logits (before softmax).
     """
 
     def __init__(
@@ -56,6 +79,7 @@ class AffordanceHead(nn.Module):
         convs_per_stage: int,
         num_affordances: int,
         roi_context: bool = False,
+        num_classes: int = 0,
     ) -> None:
         super().__init__()
         if convs_per_stage < 1:
@@ -71,6 +95,10 @@ class AffordanceHead(nn.Module):
             layers.append(nn.ConvTranspose2d(c, deconv_channels, k, stride=s, padding=p))
             c = deconv_channels
         self.body = nn.Sequential(*layers)
+        n_convs = sum(isinstance(m, nn.Conv2d) for m in layers)
+        self.class_film = nn.ModuleList(
+            [ClassFiLM(num_classes, conv_channels) for _ in range(n_convs)] if num_classes > 0 else []
+        )
         self.score = nn.Conv2d(c, num_affordances, 1)
         self._init_weights()
 
@@ -87,7 +115,21 @@ class AffordanceHead(nn.Module):
         nn.init.normal_(self.score.weight, std=0.01)
         nn.init.zeros_(self.score.bias)
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
+    @property
+    def class_conditioned(self) -> bool:
+        return len(self.class_film) > 0
+
+    def forward(self, x: torch.Tensor, classes: torch.Tensor | None = None) -> torch.Tensor:
         if self.roi_context:
             x = torch.cat([x, x.mean(dim=(2, 3), keepdim=True).expand_as(x)], dim=1)
-        return self.score(self.body(x))
+        if not self.class_conditioned:
+            return self.score(self.body(x))
+        if classes is None or classes.shape != (x.shape[0],):
+            raise ValueError(f"a class-conditioned affordance head needs one object id per RoI: {x.shape[0]} RoIs, "
+                             f"classes {None if classes is None else tuple(classes.shape)}")
+        films = iter(self.class_film)
+        for layer in self.body:
+            x = layer(x)
+            if isinstance(layer, nn.Conv2d):
+                x = next(films)(x, classes)
+        return self.score(x)

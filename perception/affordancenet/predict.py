@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
@@ -73,9 +74,13 @@ class AffordancePredictor:
         self.cfg: AffordanceNetConfig = model.cfg
 
     @classmethod
-    def from_checkpoint(cls, path: str | Path, device: str | torch.device = "cpu") -> "AffordancePredictor":
-        """Load a checkpoint written by ``perception.train``; raises ``CheckpointError`` if unusable."""
-        model, _ = load_checkpoint(path, device=device)
+    def from_checkpoint(cls, path: str | Path, device: str | torch.device = "cpu",
+                        inference_overrides: dict[str, Any] | None = None) -> "AffordancePredictor":
+        """Load a checkpoint written by ``perception.train``; raises ``CheckpointError`` if unusable.
+
+        ``inference_overrides``: inference-only config fields to change (``checkpoint.load_checkpoint``).
+        """
+        model, _ = load_checkpoint(path, device=device, inference_overrides=inference_overrides)
         return cls(model, device)
 
     @torch.inference_mode()

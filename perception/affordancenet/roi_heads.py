@@ -93,6 +93,7 @@ class AffordanceRoIHeads(RoIHeads):
             cfg.mask_convs_per_stage,
             cfg.num_affordances,
             roi_context=cfg.mask_roi_context,
+            num_classes=cfg.num_object_classes if cfg.mask_class_conditioning else 0,
         )
 
     # ------------------------------------------------------------------ training
@@ -108,13 +109,14 @@ class AffordanceRoIHeads(RoIHeads):
     ) -> Tensor:
         """Per-pixel softmax cross-entropy over positive RoIs; pixels marked ignore (255) do not count."""
         cfg = self.cfg
-        pos_props, mask_targets = [], []
+        pos_props, pos_classes, mask_targets = [], [], []
         for props, idx, lab, shape, orig, tgt in zip(
             proposals, matched_idxs, labels, image_shapes, original_image_sizes, targets
         ):
             pos = torch.where(lab > 0)[0]
             pos = pos[sample_mask_rois(idx[pos], cfg.max_mask_rois_per_image, cfg.mask_roi_sampling)]
             pos_props.append(props[pos])
+            pos_classes.append(lab[pos])  # the matched gt object's class (teacher forcing for the class FiLM)
             if pos.numel() == 0:
                 mask_targets.append(np.empty((0, cfg.mask_size, cfg.mask_size), np.uint8))
                 continue
@@ -137,7 +139,7 @@ class AffordanceRoIHeads(RoIHeads):
                 )
             )
         roi_feats = self.mask_roi_pool(features, pos_props, image_shapes)
-        logits = self.affordance_head(roi_feats)
+        logits = self.affordance_head(roi_feats, torch.cat(pos_classes))
         target = torch.from_numpy(np.concatenate(mask_targets)).to(logits.device).long()
         if target.numel() == 0 or bool((target == cfg.ignore_index).all()):
             return logits.sum() * 0.0  # no positive RoI / nothing to learn: zero loss, graph kept
@@ -226,7 +228,7 @@ class AffordanceRoIHeads(RoIHeads):
         ranked: list[tuple[Tensor, Tensor, Tensor]] | None = [] if return_all_detections else None
         boxes, scores, labels = self.select_detections(class_logits, box_regression, proposals, image_shapes, ranked,
                                                        ensure_classes)
-        logits = self.affordance_head(self.mask_roi_pool(features, boxes, image_shapes))
+        logits = self.affordance_head(self.mask_roi_pool(features, boxes, image_shapes), torch.cat(labels))
         per_image = logits.split([len(b) for b in boxes])
         result = [
             {"boxes": b, "labels": l, "scores": s, "affordance_logits": m}
