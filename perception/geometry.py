@@ -301,10 +301,13 @@ def compute_task_targets(objects: Sequence[PerceivedObject], depth: np.ndarray, 
     pour = estimate_pour(contain_pts, cloud(c.mask & (c.affordance != AFF_GRASP)), c.class_id, params)
     obstacles = [Obstacle(pour.centre[:2].copy(), pour.radius + params.wall_thickness_prior, bottle.bottom_z,
                           pour.rim_z, c.class_id)]
+    # a pixel belongs to one object: the bottle and the target claim theirs first, so a neighbour's mask that
+    # bleeds onto the bottle (learned masks are pasted into overlapping boxes) does not wall the bottle in
+    claimed = b.mask | c.mask
     for o in objects:
         if o is b or o is c:
             continue
-        obs = obstacle_from_points(cloud(o.mask), o.class_id, bottle.bottom_z)
+        obs = obstacle_from_points(cloud(o.mask & ~claimed), o.class_id, bottle.bottom_z)
         if obs is not None:
             obstacles.append(obs)
     return TaskTargets(bottle, grasp, pour, tuple(obstacles), bottle.bottom_z)

@@ -135,3 +135,22 @@ def test_missing_bottle_or_target_mask_raises_geometry_error(scenes):
     depth[empty[0].mask] = np.nan
     with pytest.raises(GeometryError, match="bottle"):
         compute_task_targets(empty, depth, frame.intrinsics, frame.world_from_camera, OBJECT_ID["bowl"], (0, 0))
+
+
+def test_a_neighbour_mask_bleeding_onto_the_bottle_does_not_wall_it_in(scenes):
+    """Learned masks are pasted into boxes that overlap: a tool's mask may cover part of the bottle. The tool's
+    obstacle must still come from the tool's own pixels, or its cylinder grows to the bottle's height around the
+    grasp (learned episode seed 1 was ik_infeasible that way, with a hammer)."""
+    tt, _, _, _, _, frame, objs, sim = scenes[1]  # a cup scene with a spatula beside the bottle
+    bottle = next(o for o in objs if o.class_id == OBJECT_ID["bottle"])
+    tool = next(o for o in objs if o.class_id not in (OBJECT_ID["bottle"], OBJECT_ID["cup"]))
+    bled = PerceivedObject(tool.class_id, tool.mask | bottle.mask, np.where(bottle.mask, 1, tool.affordance))
+    objs_bled = [bled if o is tool else o for o in objs]
+    tt_bled = compute_task_targets(objs_bled, frame.depth, frame.intrinsics, frame.world_from_camera,
+                                   OBJECT_ID["cup"], sim.config.robot.base_position[:2])
+    clean = [ob for ob in tt.obstacles if ob.class_id == tool.class_id]
+    got = [ob for ob in tt_bled.obstacles if ob.class_id == tool.class_id]
+    assert len(clean) == len(got) == 1
+    assert np.allclose(got[0].centre_xy, clean[0].centre_xy) and got[0].radius == clean[0].radius
+    # the tool lies flat: its cylinder stays far below the grasp, so the gripper can reach over it
+    assert got[0].top_z == clean[0].top_z < tt_bled.grasp.position[2] - 0.05
