@@ -13,7 +13,9 @@ the whole predict call (normalise, backbone, RPN, heads, pasting masks to full r
 first, then ``--runs`` timed calls: median, min, max and IQR. AffordanceNet runs as ``AffordancePredictor`` runs
 it, with channels-last weights (``affordancenet_lite_nchw`` is the same model in PyTorch's default layout, the
 before of that change). Mask R-CNN runs in both layouts and the target ratio uses its faster one, so that the
-layout change is not counted as an architectural advantage. Training: ``perception.train.train`` on batch 2 of
+layout change is not counted as an architectural advantage. ``lite_stages`` times `lite`'s stages one by one
+(median ms over the same calls; the remainder of the predict call is pasting and merging the masks at full
+resolution): the profile that says where the 10x target's time goes. Training: ``perception.train.train`` on batch 2 of
 synthetic 640x480 images with two boxes each, after two warm-up iterations.
 
 Prints a table and writes JSON to benchmarks/results/perception_latency.json.
@@ -98,6 +100,49 @@ def maskrcnn_latency(rgb: np.ndarray, runs: int, detections: int, channels_last:
     return stats
 
 
+def lite_stage_profile(rgb: np.ndarray, runs: int, detections: int) -> dict:
+    """Median ms of each stage of the `lite` predictor (channels-last), run stage by stage on the same image."""
+    from collections import OrderedDict
+
+    torch.manual_seed(0)
+    cfg = get_config("lite", min_size=H, max_size=W, score_thresh=0.0, keep_score=0.0, detections_per_img=detections)
+    pred = AffordancePredictor(AffordanceNet(cfg))
+    m, heads = pred.model, pred.model.roi_heads
+    times: dict[str, list[float]] = {}
+
+    def tick(name: str, t0: float) -> float:
+        t = time.perf_counter()
+        times.setdefault(name, []).append(1000 * (t - t0))
+        return t
+
+    for i in range(runs + 1):  # the first is a warm-up
+        t_call = time.perf_counter()
+        pred(rgb)
+        tick("predict call (total)", t_call)
+        with torch.inference_mode():
+            t0 = time.perf_counter()
+            images, _ = m.transform([torch.from_numpy(rgb).permute(2, 0, 1).float() / 255])
+            x = images.tensors.contiguous(memory_format=torch.channels_last)
+            t0 = tick("normalise", t0)
+            feats = OrderedDict([("0", m.backbone(x))])
+            t0 = tick("backbone (ResNet-18 to C4)", t0)
+            proposals, _ = m.rpn(images, feats)
+            t0 = tick(f"RPN ({cfg.rpn_post_nms_test} proposals)", t0)
+            box_feats = heads.box_head(heads.box_roi_pool(feats, proposals, images.image_sizes))
+            logits, regression = heads.box_predictor(box_feats)
+            boxes, _, labels = heads.select_detections(logits, regression, proposals, images.image_sizes)
+            t0 = tick("detection branch + NMS", t0)
+            aff = heads.affordance_head(heads.mask_roi_pool(feats, boxes, images.image_sizes), torch.cat(labels))
+            aff.argmax(1)
+            tick(f"affordance branch ({detections} RoIs, 244x244) + argmax", t0)
+        if i == 0:
+            times.clear()
+    out = {k: round(statistics.median(v), 1) for k, v in times.items()}
+    staged = sum(v for k, v in out.items() if k != "predict call (total)")
+    out["pasting + merging at full resolution (remainder)"] = round(out["predict call (total)"] - staged, 1)
+    return out
+
+
 def _fake_sample(rng: np.random.Generator, i: int) -> Sample:
     img = rng.integers(0, 255, size=(H, W, 3), dtype=np.uint8)
     aff = np.zeros((H, W), np.uint8)
@@ -173,6 +218,7 @@ def main() -> dict:
                                                                       channels_last=True)
         print(f"  maskrcnn (channels last) done: {inf['maskrcnn_resnet50_fpn_channels_last']['median_s']:.3f} s",
               flush=True)
+    results["lite_stages_ms"] = lite_stage_profile(rgb, args.runs, args.detections)
     lite = inf["affordancenet_lite"]["median_s"]
     results["ratio_to_lite"] = {k: round(v["median_s"] / lite, 2) for k, v in inf.items()}
     if "maskrcnn_resnet50_fpn" in inf:
@@ -188,6 +234,9 @@ def main() -> dict:
     for k, v in inf.items():
         print(f"{k:<24}{v['median_s']:>10.3f}{v['min_s']:>8.3f}{v['max_s']:>8.3f}{v['iqr_s']:>8.3f}"
               f"{v['detections']:>6d}{v['params_M']:>10.1f}{results['ratio_to_lite'][k]:>8.2f}")
+    print("\nlite stages (median ms):")
+    for k, v in results["lite_stages_ms"].items():
+        print(f"  {k:<52}{v:>8.1f}")
     tr = results["training"]
     print(f"\nlite training, batch {tr['batch_size']} of 640x480: {tr['iters_per_s']:.2f} it/s "
           f"(median {tr['s_per_iter']['median_s']:.2f} s/it, {tr['s_per_iter']['min_s']:.2f}-"

@@ -89,21 +89,47 @@ def reject_outliers(points: np.ndarray, k: float = 4.0, min_scale: float = 0.005
     return points[dist <= med + k * mad]
 
 
-def fit_circle_xy(points: np.ndarray, iterations: int = 10, trim: float = 3.0) -> tuple[np.ndarray, float]:
+def _ransac_circle_xy(xy: np.ndarray, tol: float, trials: int = 200, seed: int = 0
+                      ) -> tuple[np.ndarray, float, np.ndarray] | None:
+    """Best circle through 3 sampled points by inlier count (|distance - radius| <= tol, m), or None if every
+    sample was degenerate. Vectorised over the trials; seeded, so a fit is reproducible."""
+    rng = np.random.default_rng(seed)
+    idx = np.array([rng.choice(len(xy), 3, replace=False) for _ in range(trials)])
+    p1, p2, p3 = xy[idx[:, 0]], xy[idx[:, 1]], xy[idx[:, 2]]
+    # circumcentre of each triple: solve 2 (p2 - p1) . c = |p2|^2 - |p1|^2, likewise for p3
+    a, b = 2 * (p2 - p1), 2 * (p3 - p1)
+    det = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+    ok = np.abs(det) > 1e-12
+    if not ok.any():
+        return None
+    ra = (p2**2).sum(1) - (p1**2).sum(1)
+    rb = (p3**2).sum(1) - (p1**2).sum(1)
+    cx = (ra * b[:, 1] - rb * a[:, 1]) / np.where(ok, det, 1.0)
+    cy = (a[:, 0] * rb - b[:, 0] * ra) / np.where(ok, det, 1.0)
+    centres = np.column_stack([cx, cy])[ok]
+    radii = np.linalg.norm(centres - p1[ok], axis=1)
+    dist = np.linalg.norm(xy[None, :, :] - centres[:, None, :], axis=2)
+    inliers = np.abs(dist - radii[:, None]) <= tol
+    best = int(inliers.sum(axis=1).argmax())
+    return centres[best], float(radii[best]), inliers[best]
+
+
+def fit_circle_xy(points: np.ndarray, iterations: int = 10, trim: float = 3.0,
+                  ransac_tol: float = 0.003) -> tuple[np.ndarray, float]:
     """Robust circle fit to the xy projection of `points`: centre (2,) and radius, both in m.
 
-    An algebraic (Kasa) fit starts a Gauss-Newton geometric fit; points whose residual exceeds `trim` robust sigmas
-    are dropped between iterations. Works on partial arcs (a single view sees about half of a cylinder).
+    RANSAC over 3-point circles (inliers within `ransac_tol` m) picks the starting circle and its inliers, so a
+    cluster of foreign points (a learned mask's pixels on a neighbouring tool) cannot drag the start; then a
+    Gauss-Newton geometric fit, dropping points whose residual exceeds `trim` robust sigmas between iterations.
+    Works on partial arcs (a single view sees about half of a cylinder).
     """
     xy = np.asarray(points, dtype=np.float64)[:, :2]
     if len(xy) < 3:
         raise GeometryError(f"a circle fit needs at least 3 points, got {len(xy)}")
-    A = np.column_stack([2 * xy, np.ones(len(xy))])
-    b = (xy**2).sum(axis=1)
-    sol, *_ = np.linalg.lstsq(A, b, rcond=None)
-    centre = sol[:2]
-    radius = float(np.sqrt(max(sol[2] + centre @ centre, 1e-12)))
-    keep = np.ones(len(xy), dtype=bool)
+    start = _ransac_circle_xy(xy, ransac_tol)
+    if start is None:
+        raise GeometryError(f"the {len(xy)} points of a circle fit are collinear or coincide")
+    centre, radius, keep = start
     for _ in range(iterations):
         diff = xy[keep] - centre
         dist = np.maximum(np.linalg.norm(diff, axis=1), 1e-9)
@@ -202,6 +228,7 @@ class GeometryParams:
     pour_mouth_clearance: float = 0.05  # mouth above the rim while pouring
     wall_thickness_prior: float = 0.005  # container wall: fitted mid-wall radius minus half of it
     rim_band: float = 0.012  # top band of a container used for the opening fit
+    bottle_axis_margin: float = 0.01  # wrap-grasp points beyond the fitted radius plus this are not the bottle's
 
 
 def estimate_bottle(grasp_points: np.ndarray, neck_points: np.ndarray | None,
@@ -218,6 +245,12 @@ def estimate_bottle(grasp_points: np.ndarray, neck_points: np.ndarray | None,
     if len(band) < MIN_POINTS:
         band = pts
     centre, radius = fit_circle_xy(band)
+    # points off the fitted body (a learned mask that spilled onto a tool on the counter) would lower the base:
+    # take base and shoulder again from the points on the body
+    on_body = np.linalg.norm(pts[:, :2] - centre, axis=1) <= radius + params.bottle_axis_margin
+    if on_body.sum() >= MIN_POINTS and not on_body.all():
+        z = pts[on_body, 2]
+        bottom, shoulder = float(np.percentile(z, 0.5)), float(np.percentile(z, 99.5))
     top = shoulder + params.neck_height_prior
     if neck_points is not None and len(neck_points) >= 10:
         neck = reject_outliers(neck_points)
@@ -302,12 +335,15 @@ def compute_task_targets(objects: Sequence[PerceivedObject], depth: np.ndarray, 
     obstacles = [Obstacle(pour.centre[:2].copy(), pour.radius + params.wall_thickness_prior, bottle.bottom_z,
                           pour.rim_z, c.class_id)]
     # a pixel belongs to one object: the bottle and the target claim theirs first, so a neighbour's mask that
-    # bleeds onto the bottle (learned masks are pasted into overlapping boxes) does not wall the bottle in
+    # bleeds onto the bottle (learned masks are pasted into overlapping boxes) does not wall the bottle in; the
+    # bottle pixels its own mask missed are caught in 3D, inside the fitted body
     claimed = b.mask | c.mask
     for o in objects:
         if o is b or o is c:
             continue
-        obs = obstacle_from_points(cloud(o.mask & ~claimed), o.class_id, bottle.bottom_z)
+        pts = cloud(o.mask & ~claimed)
+        on_bottle = np.linalg.norm(pts[:, :2] - bottle.axis_xy, axis=1) <= bottle.radius + params.bottle_axis_margin
+        obs = obstacle_from_points(pts[~on_bottle], o.class_id, bottle.bottom_z)
         if obs is not None:
             obstacles.append(obs)
     return TaskTargets(bottle, grasp, pour, tuple(obstacles), bottle.bottom_z)

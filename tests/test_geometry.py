@@ -67,6 +67,24 @@ def test_circle_fit_on_a_half_arc_with_noise_and_outliers():
     assert abs(rad - r) < 1e-3
 
 
+def test_circle_fit_ignores_a_cluster_of_foreign_points_on_one_side():
+    """A learned bottle mask that spills onto a tool beside it adds a streak of points 3-15 cm off the axis on
+    one side (learned episode seed 15: 121 of 2202 points, which dragged the fit 2.8 cm away; here the least-
+    squares start with trimming lands half a metre off)."""
+    rng = np.random.default_rng(2)
+    ang = rng.uniform(-0.2, np.pi + 0.2, 400)
+    centre, r = np.array([-0.21, 0.47]), 0.031
+    arc = centre + r * np.column_stack([np.cos(ang), np.sin(ang)]) + rng.normal(0, 0.0005, (400, 2))
+    t = rng.uniform(0.03, 0.15, 30)  # along a tool's handle, which runs away from the bottle
+    foreign = centre + np.column_stack([t, 0.3 * t + 0.01]) + rng.normal(0, 0.003, (30, 2))
+    pts = np.column_stack([np.vstack([arc, foreign]), np.zeros(430)])
+    c, rad = fit_circle_xy(pts)
+    assert np.linalg.norm(c - centre) < 1e-3
+    assert abs(rad - r) < 1e-3
+    with pytest.raises(GeometryError, match="collinear"):
+        fit_circle_xy(np.column_stack([np.linspace(0, 1, 20), np.zeros(20), np.zeros(20)]))
+
+
 def test_reject_outliers_drops_far_points_and_keeps_the_cloud():
     rng = np.random.default_rng(2)
     pts = rng.normal(0, 0.01, (500, 3))

@@ -132,7 +132,8 @@ def paper_config(**changes: Any) -> AffordanceNetConfig:
 def lite_config(**changes: Any) -> AffordanceNetConfig:
     """CPU default: ResNet-18 to C4 (stride 16, 256 ch, also the RPN width), 32-wide affordance branch, fc 512.
 
-    Fewer RPN proposals (test 1000 -> 300, as torchvision's mobile detectors) and at most 4 positive RoIs per
+    Fewer RPN proposals (train 2000 -> 600; test 1000 -> 150, as torchvision's mobile detectors: the shipped
+    weights lose nothing against 300 on the test scenes, 100 lost knife AP) and at most 4 positive RoIs per
     image through the affordance branch in training, one per object first: the 244x244 branch dominates
     training time on a CPU (its last deconvolution and the score layer run at 244x244 per RoI), so its width
     and RoI count set the budget, and 4 covers every object of a kitchen scene (bottle, container, 0-2 tools).
@@ -154,7 +155,7 @@ def lite_config(**changes: Any) -> AffordanceNetConfig:
         rpn_pre_nms_train=2000,
         rpn_post_nms_train=600,
         rpn_pre_nms_test=1000,
-        rpn_post_nms_test=300,
+        rpn_post_nms_test=150,
     )
     return cfg.replace(**changes)
 
