@@ -228,7 +228,8 @@ class GeometryParams:
     pour_mouth_clearance: float = 0.05  # mouth above the rim while pouring
     wall_thickness_prior: float = 0.005  # container wall: fitted mid-wall radius minus half of it
     rim_band: float = 0.012  # top band of a container used for the opening fit
-    bottle_axis_margin: float = 0.01  # wrap-grasp points beyond the fitted radius plus this are not the bottle's
+    bottle_axis_margin: float = 0.01  # points farther than radius + this from the fitted bottle axis are not the
+    #                                   bottle's (for its base and shoulder, and for its neighbours' obstacles)
 
 
 def estimate_bottle(grasp_points: np.ndarray, neck_points: np.ndarray | None,
