@@ -239,13 +239,6 @@ def _data(d: dict) -> list[str]:
     rows = [[k, v["images"], v["seconds"], v["images_per_s"], d["generation_ratio_to_first"].get(k),
              (v.get("load_average_start") or [None])[0]] for k, v in d["generation"].items()]
     out = _table(["generator workers", "images", "seconds", "images / s", "ratio", "load (1 min) at start"], rows)
-    stages = d.get("lite_stages_ms")
-    if stages:
-        total = stages.get("predict call (total)") or 1.0
-        out += ["", "Where `lite`'s time goes (each stage run on its own after the timed calls, median ms):", ""]
-        out += _table(["`lite` stage", "ms", "share"],
-                      [[k, v, "" if k.startswith("predict call") else f"{100 * v / total:.0f}%"]
-                       for k, v in stages.items()])
     tr = d.get("training")
     if tr:
         out += ["", f"`lite` training, batch {tr['batch_size']} of 640x480, {tr.get('threads')} threads: "

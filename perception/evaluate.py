@@ -260,13 +260,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     import torch
 
     from perception.affordancenet import AffordancePredictor, CheckpointError
+    from perception.affordancenet.checkpoint import proposals_override
 
     if args.threads > 0:
         torch.set_num_threads(args.threads)
     try:
-        overrides = {} if args.test_proposals is None else {"rpn_post_nms_test": args.test_proposals}
         predictor = AffordancePredictor.from_checkpoint(args.checkpoint, device=args.device,
-                                                        inference_overrides=overrides)
+                                                        inference_overrides=proposals_override(args.test_proposals))
         report = evaluate(predictor, dataset, args.limit, ap_detections=args.ap_detections,
                           progress=not args.no_progress, checkpoint=str(args.checkpoint))
     except (CheckpointError, DatasetError) as e:

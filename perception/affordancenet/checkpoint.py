@@ -113,6 +113,11 @@ def check_inference_overrides(overrides: dict[str, Any]) -> dict[str, Any]:
     return dict(overrides)
 
 
+def proposals_override(test_proposals: int | None) -> dict[str, Any]:
+    """The inference override behind the CLIs' ``--test-proposals N`` ({} when not given)."""
+    return {} if test_proposals is None else {"rpn_post_nms_test": test_proposals}
+
+
 def export_weights(src: str | Path, dst: str | Path, metadata: dict[str, Any] | None = None,
                    half: bool = True, inference_overrides: dict[str, Any] | None = None) -> Path:
     """Write a shippable copy of a checkpoint: config + weights (+ metadata), no optimizer state.
@@ -147,9 +152,9 @@ def main(argv: list[str] | None = None) -> None:
     exp.add_argument("--test-proposals", type=int, default=None,
                      help="RPN proposals scored per image at inference (stored config's rpn_post_nms_test otherwise)")
     args = parser.parse_args(argv)
-    overrides = {} if args.test_proposals is None else {"rpn_post_nms_test": args.test_proposals}
     try:
-        path = export_weights(args.src, args.dst, half=not args.full_precision, inference_overrides=overrides)
+        path = export_weights(args.src, args.dst, half=not args.full_precision,
+                              inference_overrides=proposals_override(args.test_proposals))
     except CheckpointError as e:
         raise SystemExit(f"error: {e}") from None
     print(f"wrote {path} ({path.stat().st_size / 1e6:.1f} MB)")
