@@ -10,13 +10,20 @@ With random weights the number of detections would be arbitrary (AffordanceNet's
 R-CNN's 0.05 score threshold keeps ~0), so every model is made to return exactly ``--detections`` objects (a
 kitchen scene has 2-4: bottle, container, distractors) and runs its mask/affordance branch on those. Timing is
 the whole predict call (normalise, backbone, RPN, heads, pasting masks to full resolution), one warm-up call
-first, then ``--runs`` timed calls: median, min, max and IQR. AffordanceNet runs as ``AffordancePredictor`` runs
-it, with channels-last weights (``affordancenet_lite_nchw`` is the same model in PyTorch's default layout, the
-before of that change). Mask R-CNN runs in both layouts and the target ratio uses its faster one, so that the
-layout change is not counted as an architectural advantage. ``lite_stages`` times `lite`'s stages one by one
+first, then ``--runs`` timed calls: median, min, max and IQR.
+
+AffordanceNet runs as ``AffordancePredictor`` runs it: channels-last weights and its default precision
+(``precision="auto"``: bfloat16 convolutions where the CPU has bfloat16 in hardware, see
+``perception/affordancenet/precision.py``). ``affordancenet_lite_fp32`` is the same model in float32 and
+``affordancenet_lite_nchw`` in float32 and PyTorch's default layout (the befores of those two changes). Mask
+R-CNN runs as torchvision ships it (float32, NCHW), channels-last, and, where the CPU has native bfloat16,
+channels-last under ``torch.autocast(bfloat16)`` (the whole model: the most generous setting for it). The target
+ratio (``ratio_maskrcnn_over_lite``) divides Mask R-CNN's fastest setting by lite's default, so that neither a
+layout nor a precision counts as an architectural advantage; ``ratio_same_precision`` gives the ratio within
+float32 and within bfloat16. ``lite_stages_ms`` (and ``lite_stages_ms_fp32``) time `lite`'s stages one by one
 (median ms over the same calls; the remainder of the predict call is pasting and merging the masks at full
-resolution): the profile that says where the 10x target's time goes. Training: ``perception.train.train`` on batch 2 of
-synthetic 640x480 images with two boxes each, after two warm-up iterations.
+resolution): the profile that says where the 10x target's time goes. Training: ``perception.train.train`` on
+batch 2 of synthetic 640x480 images with two boxes each, after two warm-up iterations.
 
 Prints a table and writes JSON to benchmarks/results/perception_latency.json.
 """
@@ -36,6 +43,7 @@ import torch
 
 from perception.affordancenet.config import get_config
 from perception.affordancenet.model import AffordanceNet
+from perception.affordancenet.precision import cpu_has_native_bf16
 from perception.affordancenet.predict import AffordancePredictor
 from perception.dataset import Sample
 from perception.train import train
@@ -66,19 +74,22 @@ def time_calls(fn, runs: int) -> tuple[dict[str, float], object]:
 
 
 def affordancenet_latency(name: str, rgb: np.ndarray, runs: int, detections: int,
-                          channels_last: bool = True) -> dict:
+                          channels_last: bool = True, precision: str = "auto") -> dict:
     torch.manual_seed(0)
     # score_thresh 0 + keep_score 0 + detections_per_img k: exactly k post-NMS detections reach the affordance
     # branch, whatever the random weights score them
     cfg = get_config(name, min_size=H, max_size=W, score_thresh=0.0, keep_score=0.0, detections_per_img=detections)
-    pred = AffordancePredictor(AffordanceNet(cfg), channels_last=channels_last)
+    pred = AffordancePredictor(AffordanceNet(cfg), channels_last=channels_last, precision=precision)
     stats, out = time_calls(lambda: pred(rgb), runs)
     stats["detections"] = len(out.detections)
     stats["params_M"] = round(sum(p.numel() for p in pred.model.parameters()) / 1e6, 2)
+    stats["precision"] = pred.precision
+    stats["layout"] = "channels-last" if channels_last else "NCHW"
     return stats
 
 
-def maskrcnn_latency(rgb: np.ndarray, runs: int, detections: int, channels_last: bool = False) -> dict:
+def maskrcnn_latency(rgb: np.ndarray, runs: int, detections: int, channels_last: bool = False,
+                     bf16: bool = False) -> dict:
     from torchvision.models.detection import maskrcnn_resnet50_fpn
 
     torch.manual_seed(0)
@@ -90,23 +101,26 @@ def maskrcnn_latency(rgb: np.ndarray, runs: int, detections: int, channels_last:
 
     @torch.inference_mode()
     def run():
-        out = model([image])[0]
+        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
+            out = model([image])[0]
         (out["masks"][:, 0] > 0.5).numpy()  # binary full-resolution masks, as the affordance maps are
         return out
 
     stats, out = time_calls(run, runs)
     stats["detections"] = int(len(out["boxes"]))
     stats["params_M"] = round(sum(p.numel() for p in model.parameters()) / 1e6, 2)
+    stats["precision"] = "bf16" if bf16 else "fp32"
+    stats["layout"] = "channels-last" if channels_last else "NCHW"
     return stats
 
 
-def lite_stage_profile(rgb: np.ndarray, runs: int, detections: int) -> dict:
+def lite_stage_profile(rgb: np.ndarray, runs: int, detections: int, precision: str = "auto") -> dict:
     """Median ms of each stage of the `lite` predictor (channels-last), run stage by stage on the same image."""
     from collections import OrderedDict
 
     torch.manual_seed(0)
     cfg = get_config("lite", min_size=H, max_size=W, score_thresh=0.0, keep_score=0.0, detections_per_img=detections)
-    pred = AffordancePredictor(AffordanceNet(cfg))
+    pred = AffordancePredictor(AffordanceNet(cfg), precision=precision)
     m, heads = pred.model, pred.model.roi_heads
     times: dict[str, list[float]] = {}
 
@@ -128,10 +142,11 @@ def lite_stage_profile(rgb: np.ndarray, runs: int, detections: int) -> dict:
             t0 = tick("backbone (ResNet-18 to C4)", t0)
             proposals, _ = m.rpn(images, feats)
             t0 = tick(f"RPN ({cfg.rpn_post_nms_test} proposals)", t0)
-            box_feats = heads.box_head(heads.box_roi_pool(feats, proposals, images.image_sizes))
-            logits, regression = heads.box_predictor(box_feats)
+            pooled = heads.box_roi_pool(feats, proposals, images.image_sizes)
+            t0 = tick(f"RoIAlign of the {cfg.rpn_post_nms_test} proposals (torchvision, one thread)", t0)
+            logits, regression = heads.box_predictor(heads.box_head(pooled))
             boxes, _, labels = heads.select_detections(logits, regression, proposals, images.image_sizes)
-            t0 = tick("detection branch + NMS", t0)
+            t0 = tick("detection branch (fc6, fc7, predictor) + NMS", t0)
             aff = heads.affordance_head(heads.mask_roi_pool(feats, boxes, images.image_sizes), torch.cat(labels))
             aff.argmax(1)
             tick(f"affordance branch ({detections} RoIs, 244x244) + argmax", t0)
@@ -140,6 +155,7 @@ def lite_stage_profile(rgb: np.ndarray, runs: int, detections: int) -> dict:
     out = {k: round(statistics.median(v), 1) for k, v in times.items()}
     staged = sum(v for k, v in out.items() if k != "predict call (total)")
     out["pasting + merging at full resolution (remainder)"] = round(out["predict call (total)"] - staged, 1)
+    out["precision"] = pred.precision
     return out
 
 
@@ -203,40 +219,66 @@ def main() -> dict:
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, 640x480, {args.detections} detections, "
           f"load {results['load_average_start']}", flush=True)
     t_all = time.perf_counter()
-    inf["affordancenet_lite"] = affordancenet_latency("lite", rgb, args.runs, args.detections)
-    print(f"  lite done: {inf['affordancenet_lite']['median_s']:.3f} s", flush=True)
-    inf["affordancenet_lite_nchw"] = affordancenet_latency("lite", rgb, args.runs, args.detections,
-                                                           channels_last=False)
-    print(f"  lite (NCHW) done: {inf['affordancenet_lite_nchw']['median_s']:.3f} s", flush=True)
+    bf16 = cpu_has_native_bf16()
+    results["cpu_native_bf16"] = bf16
+
+    def timed(key: str, fn, *a, **kw) -> None:
+        inf[key] = fn(*a, **kw)
+        print(f"  {key} ({inf[key]['precision']}, {inf[key]['layout']}): {inf[key]['median_s']:.3f} s", flush=True)
+
+    timed("affordancenet_lite", affordancenet_latency, "lite", rgb, args.runs, args.detections)
+    if inf["affordancenet_lite"]["precision"] != "fp32":
+        timed("affordancenet_lite_fp32", affordancenet_latency, "lite", rgb, args.runs, args.detections,
+              precision="fp32")
+    timed("affordancenet_lite_nchw", affordancenet_latency, "lite", rgb, args.runs, args.detections,
+          channels_last=False, precision="fp32")
     if not args.skip_paper:
-        inf["affordancenet_paper"] = affordancenet_latency("paper", rgb, args.runs, args.detections)
-        print(f"  paper done: {inf['affordancenet_paper']['median_s']:.3f} s", flush=True)
+        timed("affordancenet_paper", affordancenet_latency, "paper", rgb, args.runs, args.detections)
     if not args.skip_maskrcnn:
-        inf["maskrcnn_resnet50_fpn"] = maskrcnn_latency(rgb, args.runs, args.detections)
-        print(f"  maskrcnn done: {inf['maskrcnn_resnet50_fpn']['median_s']:.3f} s", flush=True)
-        inf["maskrcnn_resnet50_fpn_channels_last"] = maskrcnn_latency(rgb, args.runs, args.detections,
-                                                                      channels_last=True)
-        print(f"  maskrcnn (channels last) done: {inf['maskrcnn_resnet50_fpn_channels_last']['median_s']:.3f} s",
-              flush=True)
+        timed("maskrcnn_resnet50_fpn", maskrcnn_latency, rgb, args.runs, args.detections)
+        timed("maskrcnn_resnet50_fpn_channels_last", maskrcnn_latency, rgb, args.runs, args.detections,
+              channels_last=True)
+        if bf16:
+            timed("maskrcnn_resnet50_fpn_bf16", maskrcnn_latency, rgb, args.runs, args.detections,
+                  channels_last=True, bf16=True)
     results["lite_stages_ms"] = lite_stage_profile(rgb, args.runs, args.detections)
+    if results["lite_stages_ms"]["precision"] != "fp32":
+        results["lite_stages_ms_fp32"] = lite_stage_profile(rgb, args.runs, args.detections, precision="fp32")
     lite = inf["affordancenet_lite"]["median_s"]
     results["ratio_to_lite"] = {k: round(v["median_s"] / lite, 2) for k, v in inf.items()}
-    if "maskrcnn_resnet50_fpn" in inf:
-        best = min(inf["maskrcnn_resnet50_fpn"]["median_s"], inf["maskrcnn_resnet50_fpn_channels_last"]["median_s"])
-        results["ratio_maskrcnn_over_lite"] = round(best / lite, 2)  # Mask R-CNN in its faster layout
+    mrcnn = {k: v for k, v in inf.items() if k.startswith("maskrcnn")}
+    if mrcnn:
+        # the target ratio: Mask R-CNN in its fastest setting over lite as the predictor runs it
+        results["ratio_maskrcnn_over_lite"] = round(min(v["median_s"] for v in mrcnn.values()) / lite, 2)
+        results["ratio_stock_maskrcnn_over_lite"] = round(inf["maskrcnn_resnet50_fpn"]["median_s"] / lite, 2)
+        same = {}
+        for prec in ("fp32", "bf16"):
+            m_best = [v["median_s"] for v in mrcnn.values() if v["precision"] == prec]
+            l_best = [v["median_s"] for k, v in inf.items() if k.startswith("affordancenet_lite")
+                      and v["precision"] == prec]
+            if m_best and l_best:
+                same[prec] = round(min(m_best) / min(l_best), 2)
+        results["ratio_same_precision"] = same
         results["ratio_maskrcnn_over_lite_nchw"] = round(inf["maskrcnn_resnet50_fpn"]["median_s"]
                                                          / inf["affordancenet_lite_nchw"]["median_s"], 2)
     results["training"] = training_speed(args.train_iters)
     results["load_average_end"] = [round(x, 2) for x in os.getloadavg()]
     results["wall_s"] = round(time.perf_counter() - t_all, 1)
 
-    print(f"\n{'model':<24}{'median s':>10}{'min':>8}{'max':>8}{'IQR':>8}{'dets':>6}{'params M':>10}{'x lite':>8}")
+    print(f"\n{'model':<38}{'prec':>6}{'median s':>10}{'min':>8}{'max':>8}{'IQR':>8}{'dets':>6}{'params M':>10}"
+          f"{'x lite':>8}")
     for k, v in inf.items():
-        print(f"{k:<24}{v['median_s']:>10.3f}{v['min_s']:>8.3f}{v['max_s']:>8.3f}{v['iqr_s']:>8.3f}"
-              f"{v['detections']:>6d}{v['params_M']:>10.1f}{results['ratio_to_lite'][k]:>8.2f}")
-    print("\nlite stages (median ms):")
-    for k, v in results["lite_stages_ms"].items():
-        print(f"  {k:<52}{v:>8.1f}")
+        print(f"{k:<38}{v['precision']:>6}{v['median_s']:>10.3f}{v['min_s']:>8.3f}{v['max_s']:>8.3f}"
+              f"{v['iqr_s']:>8.3f}{v['detections']:>6d}{v['params_M']:>10.1f}{results['ratio_to_lite'][k]:>8.2f}")
+    if "ratio_maskrcnn_over_lite" in results:
+        print(f"Mask R-CNN (fastest) / lite: {results['ratio_maskrcnn_over_lite']:.2f}x; stock Mask R-CNN / lite: "
+              f"{results['ratio_stock_maskrcnn_over_lite']:.2f}x; same precision: {results['ratio_same_precision']}")
+    for key in ("lite_stages_ms", "lite_stages_ms_fp32"):
+        if key in results:
+            print(f"\nlite stages, {results[key]['precision']} (median ms):")
+            for k, v in results[key].items():
+                if k != "precision":
+                    print(f"  {k:<68}{v:>8.1f}")
     tr = results["training"]
     print(f"\nlite training, batch {tr['batch_size']} of 640x480: {tr['iters_per_s']:.2f} it/s "
           f"(median {tr['s_per_iter']['median_s']:.2f} s/it, {tr['s_per_iter']['min_s']:.2f}-"

@@ -183,14 +183,26 @@ def _sim_timing(d: dict) -> list[str]:
 
 def _perception(d: dict) -> list[str]:
     inf = d.get("inference", {})
-    rows = [[k, v["median_s"], v["min_s"], v["max_s"], v["iqr_s"], v["runs"], v["params_M"],
-             d.get("ratio_to_lite", {}).get(k)] for k, v in inf.items()]
-    out = _table(["model (640x480, %s threads)" % d.get("threads", "?"), "median s", "min", "max", "IQR", "runs",
-                  "params M", "x lite"], rows)
-    stages = d.get("lite_stages_ms")
-    if stages:
+    rows = [[k, v.get("precision", "fp32"), v.get("layout", ""), v["median_s"], v["min_s"], v["max_s"], v["iqr_s"],
+             v["runs"], v["params_M"], d.get("ratio_to_lite", {}).get(k)] for k, v in inf.items()]
+    out = _table(["model (640x480, %s threads)" % d.get("threads", "?"), "precision", "layout", "median s", "min",
+                  "max", "IQR", "runs", "params M", "x lite"], rows)
+    if "ratio_maskrcnn_over_lite" in d:
+        same = d.get("ratio_same_precision") or {}
+        out += ["", f"Mask R-CNN in its fastest setting / `lite` as the predictor runs it: "
+                    f"**{d['ratio_maskrcnn_over_lite']:.2f}x** (the target's ratio). Torchvision's stock Mask R-CNN "
+                    f"(float32, NCHW) / `lite`: {_fmt(d.get('ratio_stock_maskrcnn_over_lite'))}x. Within one "
+                    "precision (each model in its faster layout): "
+                    + ", ".join(f"{k} {v:.2f}x" for k, v in same.items()) + "."]
+    for key in ("lite_stages_ms", "lite_stages_ms_fp32"):
+        stages = d.get(key)
+        if not stages:
+            continue
+        stages = dict(stages)
+        precision = stages.pop("precision", "fp32")
         total = stages.get("predict call (total)") or 1.0
-        out += ["", "Where `lite`'s time goes (each stage run on its own after the timed calls, median ms):", ""]
+        out += ["", f"Where `lite`'s time goes in {precision} (each stage run on its own after the timed calls, "
+                    "median ms):", ""]
         out += _table(["`lite` stage", "ms", "share"],
                       [[k, v, "" if k.startswith("predict call") else f"{100 * v / total:.0f}%"]
                        for k, v in stages.items()])

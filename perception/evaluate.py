@@ -99,13 +99,17 @@ class EvaluationReport:
 
 
 def _inference_fields(predictor: Any) -> dict[str, Any]:
-    """The predictor's model's inference-only config fields (proposals, thresholds), or {} if it has none."""
+    """The predictor's model's inference-only config fields (proposals, thresholds) and its compute precision,
+    or {} if it has none."""
     cfg = getattr(getattr(predictor, "model", None), "cfg", None)
     if cfg is None:
         return {}
     from perception.affordancenet.config import INFERENCE_FIELDS  # here: the CLI's error paths stay torch-free
 
-    return {f: getattr(cfg, f) for f in sorted(INFERENCE_FIELDS)}
+    fields = {f: getattr(cfg, f) for f in sorted(INFERENCE_FIELDS)}
+    if getattr(predictor, "precision", None) is not None:
+        fields["precision"] = predictor.precision
+    return fields
 
 
 def _mean(values: Sequence[float]) -> float | None:
@@ -229,6 +233,9 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
                    help="rank every post-NMS detection for AP (default) or only the 0.9 / top-1 selection")
     p.add_argument("--test-proposals", type=int, default=None,
                    help="RPN proposals scored per image (default: the checkpoint's rpn_post_nms_test)")
+    p.add_argument("--precision", default="auto",
+                   help="auto (bf16 convolutions where the CPU has bfloat16 in hardware, else fp32), fp32 or bf16; "
+                        "perception/affordancenet/precision.py says what runs in which")
     p.add_argument("--device", default="cpu")
     p.add_argument("--threads", type=int, default=0, help="torch threads (0 = torch default)")
     p.add_argument("--no-progress", action="store_true")
@@ -266,7 +273,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         torch.set_num_threads(args.threads)
     try:
         predictor = AffordancePredictor.from_checkpoint(args.checkpoint, device=args.device,
-                                                        inference_overrides=proposals_override(args.test_proposals))
+                                                        inference_overrides=proposals_override(args.test_proposals),
+                                                        precision=args.precision)
+    except (CheckpointError, ValueError) as e:  # also an unknown --precision, or bf16 where it is not implemented
+        return fail(str(e))
+    try:
         report = evaluate(predictor, dataset, args.limit, ap_detections=args.ap_detections,
                           progress=not args.no_progress, checkpoint=str(args.checkpoint))
     except (CheckpointError, DatasetError) as e:

@@ -77,6 +77,11 @@ def synthetic_samples(n: int, hw: tuple[int, int] = (128, 160), seed: int = 0) -
 
 
 def deconv_sizes(head: nn.Module, x: torch.Tensor) -> tuple[list[int], torch.Tensor]:
+    """Spatial size after each deconvolution of the branch, and its output.
+
+    The deconvolution modules report theirs through hooks; the last one runs fused with the score layer
+    (``AffordanceHead.scored_last_deconv``), so its size is the output's.
+    """
     sizes: list[int] = []
     hooks = [m.register_forward_hook(lambda _m, _i, o: sizes.append(o.shape[-1]))
              for m in head.modules() if isinstance(m, nn.ConvTranspose2d)]
@@ -85,7 +90,7 @@ def deconv_sizes(head: nn.Module, x: torch.Tensor) -> tuple[list[int], torch.Ten
         y = head(x, classes) if head.class_conditioned else head(x)
     for h in hooks:
         h.remove()
-    return sizes, y
+    return sizes + [y.shape[-1]], y
 
 
 # ------------------------------------------------------------------------------------------ structure
@@ -386,7 +391,7 @@ def test_channels_last_inference_matches_contiguous():
     for channels_last in (False, True):
         model = AffordanceNet(tiny_config(keep_score=0.0))
         model.load_state_dict(state)
-        predictor = AffordancePredictor(model, channels_last=channels_last)
+        predictor = AffordancePredictor(model, channels_last=channels_last, precision="fp32")
         conv = next(w for w in predictor.model.parameters() if w.dim() == 4 and w.shape[-1] > 1)
         assert conv.is_contiguous(memory_format=torch.channels_last) == channels_last
         preds.append(predictor(rgb))

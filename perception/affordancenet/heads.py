@@ -119,17 +119,31 @@ class AffordanceHead(nn.Module):
     def class_conditioned(self) -> bool:
         return len(self.class_film) > 0
 
+    def scored_last_deconv(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """Weight and bias of the last deconvolution followed by the 1x1 score layer, as one deconvolution.
+
+        Nothing non-linear lies between the two, so ``score(deconv(x))`` is the deconvolution whose weight is
+        the score layer applied to the deconvolution's output channels: (C_in, A, k, k) instead of
+        (C_in, C_deconv, k, k). It produces the A logits at 244x244 directly, without the C_deconv-channel map
+        in between, which was the branch's largest tensor and most of its time (inference and training).
+        """
+        deconv = self.body[-1]
+        score_w = self.score.weight[:, :, 0, 0]  # (A, C_deconv)
+        weight = torch.einsum("idhw,ad->iahw", deconv.weight, score_w)
+        bias = score_w @ deconv.bias + self.score.bias
+        return weight, bias
+
     def forward(self, x: torch.Tensor, classes: torch.Tensor | None = None) -> torch.Tensor:
         if self.roi_context:
             x = torch.cat([x, x.mean(dim=(2, 3), keepdim=True).expand_as(x)], dim=1)
-        if not self.class_conditioned:
-            return self.score(self.body(x))
-        if classes is None or classes.shape != (x.shape[0],):
+        if self.class_conditioned and (classes is None or classes.shape != (x.shape[0],)):
             raise ValueError(f"a class-conditioned affordance head needs one object id per RoI: {x.shape[0]} RoIs, "
                              f"classes {None if classes is None else tuple(classes.shape)}")
         films = iter(self.class_film)
-        for layer in self.body:
+        *layers, deconv = self.body
+        for layer in layers:
             x = layer(x)
-            if isinstance(layer, nn.Conv2d):
+            if self.class_conditioned and isinstance(layer, nn.Conv2d):
                 x = next(films)(x, classes)
-        return self.score(x)
+        weight, bias = self.scored_last_deconv()
+        return nn.functional.conv_transpose2d(x, weight, bias, stride=deconv.stride, padding=deconv.padding)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 
 from scenes.iit_aff import AFFORDANCE_PRIORITY
@@ -42,8 +43,17 @@ def merge_by_priority(
     H, W = int(image_hw[0]), int(image_hw[1])
     if len(masks) == 0:
         return np.zeros((H, W), dtype=np.uint8)
-    rank = np.zeros(256, dtype=np.int16)
-    rank[list(priority)] = np.arange(len(priority), dtype=np.int16)
-    ranks = rank[masks]  # (N, H, W)
-    winner = ranks.argmax(axis=0)
-    return np.take_along_axis(masks, winner[None], axis=0)[0].astype(np.uint8)
+    if len(set(priority)) != len(priority) or not set(priority) <= set(range(255)):
+        raise ValueError(f"priority must list distinct affordance ids 0..254, got {priority}")
+    # the winner is the pixel's highest rank over the objects: a max over uint8 rank maps (cv2.LUT), then back
+    # to ids (an argmax over the object axis and a gather took 4x as long at 640x480)
+    unranked = np.uint8(255)  # ids missing from `priority` rank above all, so one check finds them
+    rank = np.full(256, unranked, dtype=np.uint8)
+    rank[list(priority)] = np.arange(len(priority), dtype=np.uint8)
+    top = cv2.LUT(np.ascontiguousarray(masks[0]), rank)
+    for m in masks[1:]:
+        np.maximum(top, cv2.LUT(np.ascontiguousarray(m), rank), out=top)
+    if int(top.max()) == unranked:
+        missing = sorted(set(np.unique(masks).tolist()) - set(priority))
+        raise ValueError(f"affordance ids {missing} are missing from the merge priority {priority}; add them")
+    return np.asarray(priority, dtype=np.uint8)[top]

@@ -22,6 +22,7 @@ from .checkpoint import load_checkpoint
 from .config import AffordanceNetConfig
 from .inference import merge_by_priority, paste_affordance_masks
 from .model import AffordanceNet
+from .precision import enable_bf16_compute, resolve_precision
 
 
 @dataclass
@@ -64,24 +65,33 @@ class AffordancePredictor:
     """Wraps an :class:`AffordanceNet` in eval mode; ``__call__(rgb_uint8_HxWx3) -> Prediction``."""
 
     def __init__(self, model: AffordanceNet, device: str | torch.device = "cpu",
-                 channels_last: bool = True) -> None:
+                 channels_last: bool = True, precision: str = "auto") -> None:
+        """``precision``: ``"fp32"``, ``"bf16"`` (convolutions and matrix products in bfloat16, CPU only) or
+        ``"auto"`` (bf16 where the CPU has it in hardware); ``precision.py`` says what runs in which.
+        """
         self.device = torch.device(device)
+        self.precision = resolve_precision(precision, self.device)
         # channels-last weights make every convolution run on oneDNN's NHWC kernels: on the CPU the stem's
         # max-pool, the 122 -> 244 deconvolution and the per-pixel argmax were each 3-6x slower in NCHW
         # (lite: 0.39 -> 0.26 s per 640x480 image on 1 thread; benchmarks/perception_latency.py)
         self.model = model.to(self.device, memory_format=torch.channels_last if channels_last else
                               torch.contiguous_format).eval()
         self.cfg: AffordanceNetConfig = model.cfg
+        if self.precision == "bf16":
+            enable_bf16_compute(self.model)
 
     @classmethod
     def from_checkpoint(cls, path: str | Path, device: str | torch.device = "cpu",
-                        inference_overrides: dict[str, Any] | None = None) -> "AffordancePredictor":
+                        inference_overrides: dict[str, Any] | None = None,
+                        precision: str = "auto") -> "AffordancePredictor":
         """Load a checkpoint written by ``perception.train``; raises ``CheckpointError`` if unusable.
 
-        ``inference_overrides``: inference-only config fields to change (``checkpoint.load_checkpoint``).
+        ``inference_overrides``: inference-only config fields to change (``checkpoint.load_checkpoint``);
+        ``precision``: as for the constructor.
         """
+        resolve_precision(precision, device)  # a bad name fails before the checkpoint is read
         model, _ = load_checkpoint(path, device=device, inference_overrides=inference_overrides)
-        return cls(model, device)
+        return cls(model, device, precision=precision)
 
     @torch.inference_mode()
     def __call__(self, rgb: np.ndarray, return_all_detections: bool = False,
