@@ -45,6 +45,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="container to pour into (default: chosen by each seed)")
     p.add_argument("--weights", type=Path, default=None,
                    help="AffordanceNet checkpoint (default: perception/weights/affordancenet_lite.pt)")
+    # the names of perception.affordancenet.precision.PRECISIONS, written out: the parser imports no torch
+    p.add_argument("--precision", choices=("auto", "fp32", "bf16"), default="auto",
+                   help="AffordanceNet compute precision: auto (bf16 convolutions where the CPU has bfloat16 in "
+                        "hardware, else fp32), fp32 or bf16 (default auto)")
     p.add_argument("--workers", type=_positive_int, default=1, help="parallel episode processes (default 1)")
     p.add_argument("--backend", choices=("local", "ray"), default="local",
                    help="'local' process pool, or 'ray' tasks (pip install -e '.[ray]')")

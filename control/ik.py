@@ -61,15 +61,20 @@ class IKModelBuilder:
         self._reduced = sp
 
     def build(self, obstacles: Sequence[ObstacleLike] = ()) -> mujoco.MjModel:
-        """The IK model: the reduced scene plus one static cylinder per obstacle and a (disabled-until-grasp)
+        """The IK model: the reduced scene plus one static cylinder or box per obstacle and a (disabled-until-grasp)
         carried-bottle cylinder on the hand."""
         sp = self._reduced.copy()
         for i, ob in enumerate(obstacles):
             g = sp.worldbody.add_geom()
             g.name = f"{OBSTACLE_PREFIX}{i}"
-            g.type = mujoco.mjtGeom.mjGEOM_CYLINDER
             half = max((ob.top_z - ob.bottom_z) / 2, 0.005)
-            g.size = [float(ob.radius), half, 0.0]
+            if ob.half_extents_xy is not None:
+                g.type = mujoco.mjtGeom.mjGEOM_BOX
+                g.size = [float(ob.half_extents_xy[0]), float(ob.half_extents_xy[1]), half]
+                g.quat = [float(np.cos(ob.yaw / 2)), 0.0, 0.0, float(np.sin(ob.yaw / 2))]
+            else:
+                g.type = mujoco.mjtGeom.mjGEOM_CYLINDER
+                g.size = [float(ob.radius), half, 0.0]
             g.pos = [float(ob.centre_xy[0]), float(ob.centre_xy[1]), float(ob.bottom_z + half)]
             g.contype, g.conaffinity = 0, 1
         hand = sp.body(self.franka.hand_body)

@@ -32,6 +32,7 @@ class EpisodeOutcome:
     target: str | None = None
     wall_time: float = 0.0
     perception: str | None = None
+    perception_precision: str | None = None  # the network's compute precision ("fp32" / "bf16"); None for oracle
     detections: list[dict[str, Any]] = field(default_factory=list)  # class_name, score, box (pixels)
     targets: dict[str, Any] = field(default_factory=dict)  # grasp / mouth / pour point, opening (m, world)
 

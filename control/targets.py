@@ -38,9 +38,11 @@ class PourLike(Protocol):
 
 class ObstacleLike(Protocol):
     centre_xy: np.ndarray
-    radius: float
+    radius: float  # a cylinder's, or the bound of a box's footprint
     bottom_z: float
     top_z: float
+    half_extents_xy: np.ndarray | None  # set: a box of these half extents, turned by yaw about z (rad)
+    yaw: float
 
 
 class TargetsLike(Protocol):

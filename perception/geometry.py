@@ -198,13 +198,25 @@ class PourTarget:
 
 @dataclass(frozen=True)
 class Obstacle:
-    """A vertical cylinder bounding a perceived object the gripper must not hit. World frame, m."""
+    """A vertical prism bounding a perceived object the gripper must not hit. World frame, m, rad.
+
+    A cylinder of ``radius`` about ``centre_xy``, or, when ``half_extents_xy`` is set, a box of those half
+    extents rotated by ``yaw`` (about z, from the world x axis to the box's first axis): a tool lying on the
+    counter is long and thin, and its bounding cylinder would reach far beyond it (a 30 cm hammer's covered a
+    bottle 10 cm from its centre). ``radius`` always bounds the footprint.
+    """
 
     centre_xy: np.ndarray
     radius: float
     bottom_z: float
     top_z: float
     class_id: int
+    half_extents_xy: np.ndarray | None = None
+    yaw: float = 0.0
+
+    @property
+    def is_box(self) -> bool:
+        return self.half_extents_xy is not None
 
 
 @dataclass(frozen=True)
@@ -297,13 +309,33 @@ def estimate_pour(contain_points: np.ndarray, object_points: np.ndarray | None, 
 
 
 def obstacle_from_points(points: np.ndarray, class_id: int, surface_z: float) -> Obstacle | None:
-    """A bounding vertical cylinder (centroid-centred) around an object's points, or None when too few."""
+    """The tighter of two vertical prisms around an object's points, or None when too few points.
+
+    A cylinder about the median point (99th percentile radius) or a box along the footprint's principal axes
+    (0.5 to 99.5 percentile along each): the box wins when its footprint is the smaller, i.e. for elongated
+    objects (tools); a round one keeps its cylinder. Both reach from ``surface_z`` to the 99.5th percentile height.
+    The box's extents come from all the points, not only those within reach of the median: distance-to-median
+    outlier rejection trims a long tool's ends (6% of a spatula's points, up to 1.5 cm beyond the rest), and the
+    percentiles along each axis already drop stray pixels.
+    """
     pts = reject_outliers(points, k=5.0)
     if len(pts) < MIN_POINTS:
         return None
-    c = np.median(pts[:, :2], axis=0)
-    r = float(np.percentile(np.linalg.norm(pts[:, :2] - c, axis=1), 99.0))
-    return Obstacle(c, r, surface_z, float(np.percentile(pts[:, 2], 99.5)), class_id)
+    xy = pts[:, :2]
+    top = float(np.percentile(pts[:, 2], 99.5))
+    c = np.median(xy, axis=0)
+    r = float(np.percentile(np.linalg.norm(xy - c, axis=1), 99.0))
+    _, axes = np.linalg.eigh(np.cov((xy - xy.mean(axis=0)).T))
+    major = axes[:, 1]  # eigenvalues ascend: the last vector is the long axis
+    yaw = float(np.arctan2(major[1], major[0]))
+    rot = np.array([[np.cos(yaw), -np.sin(yaw)], [np.sin(yaw), np.cos(yaw)]])  # box axes as columns
+    lo, hi = np.percentile(points[:, :2] @ rot, [0.5, 99.5], axis=0)
+    half = (hi - lo) / 2
+    if 4 * half[0] * half[1] < np.pi * r * r:
+        centre = rot @ ((lo + hi) / 2)
+        bound = float(np.linalg.norm(half))
+        return Obstacle(centre, bound, surface_z, top, class_id, half_extents_xy=half, yaw=yaw)
+    return Obstacle(c, r, surface_z, top, class_id)
 
 
 def compute_task_targets(objects: Sequence[PerceivedObject], depth: np.ndarray, intrinsics: Intrinsics,

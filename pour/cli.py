@@ -26,7 +26,8 @@ def _check_weights(weights: Path) -> None:
 
 def format_summary(outcome: dict) -> str:
     """A one-screen summary of one episode's outcome record."""
-    lines = [f"episode seed {outcome.get('seed')}  perception {outcome.get('perception')}  "
+    precision = f" ({outcome['perception_precision']})" if outcome.get("perception_precision") else ""
+    lines = [f"episode seed {outcome.get('seed')}  perception {outcome.get('perception')}{precision}  "
              f"target {outcome.get('target')}"]
     for det in outcome.get("detections") or []:
         lines.append(f"  detected {det['class_name']:<8s} score {det['score']:.2f}  box {det['box']}")
@@ -55,7 +56,7 @@ def run_cli(args: argparse.Namespace) -> int:
 
         record_path = recording_path(args.recordings, args.seed, perception) if record else None
         outcome = run_episode(args.seed, perception=perception, target=args.target, weights=weights,
-                              record_path=record_path, verbose=args.verbose).to_dict()
+                              precision=args.precision, record_path=record_path, verbose=args.verbose).to_dict()
         outcome["perception"] = perception
         print(format_summary(outcome) if not args.quiet else
               f"seed {args.seed}: {'success' if outcome['success'] else outcome['failure_reason']}")
@@ -67,7 +68,7 @@ def run_cli(args: argparse.Namespace) -> int:
     if "affordancenet" in modes:
         _check_weights(weights)
     record_dir = str(args.recordings) if args.record else None
-    jobs = [EpisodeJob(seed, mode, args.target, record_dir, str(weights))
+    jobs = [EpisodeJob(seed, mode, args.target, record_dir, str(weights), args.precision)
             for mode in modes for seed in range(args.seed, args.seed + args.episodes)]
     report = args.report or Path("reports/eval.json")
     results = report.with_suffix(".jsonl")

@@ -54,11 +54,11 @@ def run_episode(seed: int, perception: str = "oracle", target: str | None = None
                 geometry_params: GeometryParams = GeometryParams(),
                 object_filter: Callable[[list[PerceivedObject]], list[PerceivedObject]] | None = None,
                 targets_override: Callable[[TaskTargets], TaskTargets] | None = None,
-                weights=None, record_path=None, verbose: bool = False) -> EpisodeOutcome:
+                weights=None, precision: str = "auto", record_path=None, verbose: bool = False) -> EpisodeOutcome:
     """Run one episode and return its outcome; task failures become a failure reason, never an exception.
 
     perception: 'oracle' (ground-truth masks) or 'affordancenet' / 'learned' (AffordanceNet with `weights`,
-    unless a `detector` is given). `object_filter` and `targets_override` let tests inject perception failures
+    unless a `detector` is given; `precision` "auto", "fp32" or "bf16" is its compute precision). `object_filter` and `targets_override` let tests inject perception failures
     (a missing mask) or impossible targets (an unreachable container). `record_path`: a Rerun recording of the
     whole episode, streamed to the file as it runs.
     """
@@ -66,7 +66,7 @@ def run_episode(seed: int, perception: str = "oracle", target: str | None = None
     if perception != "oracle" and detector is None:
         from pour.learned import DEFAULT_WEIGHTS, AffordanceNetDetector
 
-        detector = AffordanceNetDetector(weights or DEFAULT_WEIGHTS)
+        detector = AffordanceNetDetector(weights or DEFAULT_WEIGHTS, precision=precision)
     sim = sim or KitchenSim()
     sim.reset(seed, target=target)
     kind = sim.scene.target
@@ -85,6 +85,7 @@ def run_episode(seed: int, perception: str = "oracle", target: str | None = None
     def finish(outcome: EpisodeOutcome) -> EpisodeOutcome:
         outcome.seed, outcome.target, outcome.perception = seed, kind, perception
         outcome.detections = detections
+        outcome.perception_precision = getattr(getattr(detector, "predictor", None), "precision", None)
         outcome.wall_time = time.perf_counter() - wall0
         if verbose:
             print(f"seed {seed} {kind}: {'success' if outcome.success else outcome.failure_reason} "
@@ -195,3 +196,4 @@ def _record_targets(recorder, targets: TaskTargets) -> None:
     recorder.log_point("bottle_mouth", targets.bottle.mouth)
     recorder.log_point("pour_point", targets.pour.mouth_point)
     recorder.log_circle("container_opening", targets.pour.centre, targets.pour.radius)
+    recorder.log_obstacles(targets.obstacles)

@@ -36,6 +36,7 @@ class EpisodeJob:
     target: str | None = None
     record_dir: str | None = None
     weights: str | None = None  # AffordanceNet checkpoint for perception="affordancenet"
+    precision: str = "auto"  # AffordanceNet compute precision (perception/affordancenet/precision.py)
     runner: str = "pour.episode:run_episode"  # "module:function" that runs one episode (tests plug in fakes)
 
     def key(self) -> tuple[int, str, str | None]:
@@ -64,7 +65,7 @@ def run_job(job: EpisodeJob) -> dict[str, Any]:
     try:
         module_name, function_name = job.runner.split(":")
         run_episode = getattr(importlib.import_module(module_name), function_name)
-        kwargs: dict[str, Any] = {"perception": job.perception, "target": job.target}
+        kwargs: dict[str, Any] = {"perception": job.perception, "target": job.target, "precision": job.precision}
         if job.weights is not None:
             kwargs["weights"] = Path(job.weights)
         if job.record_dir is not None:

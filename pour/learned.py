@@ -21,17 +21,18 @@ from perception.geometry import PerceivedObject
 
 DEFAULT_WEIGHTS = Path(__file__).resolve().parent.parent / "perception" / "weights" / "affordancenet_lite.pt"
 
-# Loaded predictors per (file, modification time, device): an evaluation worker loads its weights once, not
-# once per episode. The predictor holds no per-image state, so episodes can share it.
-_PREDICTORS: dict[tuple[str, int, str], AffordancePredictor] = {}
+# Loaded predictors per (file, modification time, device, precision): an evaluation worker loads its weights
+# once, not once per episode. The predictor holds no per-image state, so episodes can share it.
+_PREDICTORS: dict[tuple[str, int, str, str], AffordancePredictor] = {}
 
 
-def load_predictor(weights: Path | str, device: str = "cpu") -> AffordancePredictor:
+def load_predictor(weights: Path | str, device: str = "cpu", precision: str = "auto") -> AffordancePredictor:
     """The predictor of a checkpoint, loaded once per process (again if the file changes)."""
     path = Path(weights).resolve()
-    key = (str(path), path.stat().st_mtime_ns if path.is_file() else -1, str(device))
+    key = (str(path), path.stat().st_mtime_ns if path.is_file() else -1, str(device), precision)
     if key not in _PREDICTORS:
-        _PREDICTORS[key] = AffordancePredictor.from_checkpoint(path, device=device)  # names the file if unusable
+        # names the file if unusable, the choices if `precision` is unknown
+        _PREDICTORS[key] = AffordancePredictor.from_checkpoint(path, device=device, precision=precision)
     return _PREDICTORS[key]
 
 
@@ -43,9 +44,9 @@ class AffordanceNetDetector:
     """
 
     def __init__(self, weights: Path | str = DEFAULT_WEIGHTS, device: str = "cpu",
-                 required_classes: tuple[int, ...] = ()):
+                 required_classes: tuple[int, ...] = (), precision: str = "auto"):
         self.weights = Path(weights)
-        self.predictor = load_predictor(self.weights, device=device)
+        self.predictor = load_predictor(self.weights, device=device, precision=precision)
         self.required_classes = tuple(required_classes)
         self.last_prediction: Prediction | None = None
 

@@ -256,6 +256,29 @@ class EpisodeRecorder:
         ring = np.stack([centre[0] + radius * np.cos(a), centre[1] + radius * np.sin(a), np.full_like(a, centre[2])], 1)
         self.rec.log(f"world/targets/{name}", rr.LineStrips3D([ring], radii=0.002, colors=[(205, 0, 0)]))
 
+    def log_obstacles(self, obstacles) -> None:
+        """The IK's obstacles (``perception.geometry.Obstacle``): boxes and cylinders, wireframe, labelled."""
+        boxes = [o for o in obstacles if o.half_extents_xy is not None]
+        cylinders = [o for o in obstacles if o.half_extents_xy is None]
+
+        def label(o) -> str:
+            return f"obstacle: {OBJECT_CLASSES[int(o.class_id)]}"
+
+        def centre(o) -> list[float]:
+            return [float(o.centre_xy[0]), float(o.centre_xy[1]), (o.bottom_z + o.top_z) / 2]
+
+        if boxes:
+            self.rec.log("world/targets/obstacles/boxes", rr.Boxes3D(
+                centers=[centre(o) for o in boxes],
+                half_sizes=[[*map(float, o.half_extents_xy), (o.top_z - o.bottom_z) / 2] for o in boxes],
+                rotation_axis_angles=[rr.RotationAxisAngle(axis=[0, 0, 1], radians=float(o.yaw)) for o in boxes],
+                colors=[(255, 140, 0)], labels=[label(o) for o in boxes]))
+        if cylinders:
+            self.rec.log("world/targets/obstacles/cylinders", rr.Cylinders3D(
+                centers=[centre(o) for o in cylinders], radii=[float(o.radius) for o in cylinders],
+                lengths=[o.top_z - o.bottom_z for o in cylinders], colors=[(255, 140, 0)],
+                labels=[label(o) for o in cylinders]))
+
     # ------------------------------------------------------------------ time series and text
     def log_text(self, text: str, level: str = "INFO") -> None:
         self.flush_state()  # the state up to this line is in the file before it

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import mink
+import mujoco
 import numpy as np
 import pytest
 
@@ -41,7 +42,13 @@ def test_cached_ik_builder_matches_a_fresh_reduction_and_adds_each_episodes_obst
     assert with_obstacles.ngeom == plain.ngeom + len(obstacles)
     for i, ob in enumerate(obstacles):
         g = with_obstacles.geom(f"ik_obstacle/{i}")
-        assert g.size[0] == pytest.approx(ob.radius) and g.pos[:2] == pytest.approx(np.asarray(ob.centre_xy))
+        assert g.pos[:2] == pytest.approx(np.asarray(ob.centre_xy))
+        assert g.size[2 if ob.half_extents_xy is not None else 1] == pytest.approx(max((ob.top_z - ob.bottom_z) / 2, 0.005))
+        if ob.half_extents_xy is not None:  # a box turned by yaw about z
+            assert g.type == mujoco.mjtGeom.mjGEOM_BOX and g.size[:2] == pytest.approx(np.asarray(ob.half_extents_xy))
+            assert g.quat == pytest.approx([np.cos(ob.yaw / 2), 0, 0, np.sin(ob.yaw / 2)], abs=1e-6)
+        else:
+            assert g.type == mujoco.mjtGeom.mjGEOM_CYLINDER and g.size[0] == pytest.approx(ob.radius)
     assert builder.build().ngeom == plain.ngeom  # an episode's obstacles do not leak into the next one
 
 

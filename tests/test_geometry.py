@@ -13,6 +13,7 @@ from perception.geometry import (
     backproject,
     compute_task_targets,
     fit_circle_xy,
+    obstacle_from_points,
     reject_outliers,
 )
 from pour.oracle import oracle_objects
@@ -172,3 +173,44 @@ def test_a_neighbour_mask_bleeding_onto_the_bottle_does_not_wall_it_in(scenes):
     assert np.allclose(got[0].centre_xy, clean[0].centre_xy) and got[0].radius == clean[0].radius
     # the tool lies flat: its cylinder stays far below the grasp, so the gripper can reach over it
     assert got[0].top_z == clean[0].top_z < tt_bled.grasp.position[2] - 0.05
+
+
+def test_an_elongated_object_gets_a_box_and_a_round_one_a_cylinder():
+    rng = np.random.default_rng(0)
+    yaw = np.radians(30)
+    rot = np.array([[np.cos(yaw), -np.sin(yaw)], [np.sin(yaw), np.cos(yaw)]])
+    # a 30 x 3 cm tool lying on the counter (z 1.60 .. 1.62) around (0.4, -0.1)
+    local = rng.uniform([-0.15, -0.015], [0.15, 0.015], size=(3000, 2))
+    tool = np.column_stack([local @ rot.T + [0.4, -0.1], rng.uniform(1.60, 1.62, 3000)])
+    box = obstacle_from_points(tool, OBJECT_ID["knife"], 1.60)
+    assert box is not None and box.is_box
+    assert np.allclose(box.centre_xy, [0.4, -0.1], atol=0.005)
+    assert np.allclose(box.half_extents_xy, [0.15, 0.015], atol=0.005)
+    assert np.isclose(np.cos(2 * (box.yaw - yaw)), 1.0, atol=1e-3)  # the axis, either way along it
+    assert box.bottom_z == 1.60 and box.top_z == pytest.approx(1.62, abs=0.001)
+    assert box.radius == pytest.approx(np.hypot(0.15, 0.015), abs=0.005)  # bounds the footprint
+    # a point 6 cm beside the tool's middle: inside its bounding cylinder, outside the box
+    beside = np.array([0.4, -0.1]) + rot @ [0.0, 0.06]
+    assert np.linalg.norm(beside - box.centre_xy) < box.radius
+    # a cup-like disc of 5 cm keeps its cylinder
+    angle, r = rng.uniform(0, 2 * np.pi, 3000), 0.05 * np.sqrt(rng.uniform(0, 1, 3000))
+    disc = np.column_stack([0.1 + r * np.cos(angle), 0.2 + r * np.sin(angle), rng.uniform(1.6, 1.7, 3000)])
+    cyl = obstacle_from_points(disc, OBJECT_ID["cup"], 1.60)
+    assert cyl is not None and not cyl.is_box and cyl.radius == pytest.approx(0.05, abs=0.003)
+
+
+def test_a_tool_beside_the_bottle_is_bounded_by_its_own_footprint(scenes):
+    """Seed 15 (learned) was ik_infeasible: the hammer beside the bottle got a bounding cylinder of 15-17 cm
+    radius that enclosed the bottle, and a grasp 6 mm lower than the oracle's put the fingers into its top."""
+    tt, _, _, _, _, frame, objs, sim = scenes[1]  # a cup scene with a spatula beside the bottle
+    tool = next(o for o in objs if o.class_id not in (OBJECT_ID["bottle"], OBJECT_ID["cup"]))
+    ob = next(ob for ob in tt.obstacles if ob.class_id == tool.class_id)
+    assert ob.is_box
+    pts = backproject(tool.mask, frame.depth, frame.intrinsics, frame.world_from_camera)
+    rot = np.array([[np.cos(ob.yaw), -np.sin(ob.yaw)], [np.sin(ob.yaw), np.cos(ob.yaw)]])
+    local = (pts[:, :2] - ob.centre_xy) @ rot
+    inside = (np.abs(local) <= ob.half_extents_xy + 0.002).all(axis=1)
+    assert inside.mean() > 0.97  # the box holds the tool
+    assert 4 * np.prod(ob.half_extents_xy) < 0.5 * np.pi * ob.radius**2  # and is far smaller than a cylinder
+    bottle_local = np.abs((tt.bottle.axis_xy - ob.centre_xy) @ rot) - ob.half_extents_xy
+    assert bottle_local.max() > tt.bottle.radius  # the bottle stands clear of it

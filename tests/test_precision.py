@@ -103,3 +103,20 @@ def test_shipped_weights_detect_the_same_objects_in_bf16_as_in_fp32():
             assert np.abs(da.box_xyxy - db.box_xyxy).max() < 0.5  # pixels
             on_object = (da.affordance_mask > 0) | (db.affordance_mask > 0)
             assert (da.affordance_mask == db.affordance_mask)[on_object].mean() > 0.97
+
+
+def test_precision_reaches_the_episode_detector_and_the_demo_cli():
+    import run_demo
+    from perception.affordancenet.precision import PRECISIONS
+    from pour.learned import AffordanceNetDetector
+
+    action = next(a for a in run_demo.build_parser()._actions if a.dest == "precision")
+    assert tuple(action.choices) == PRECISIONS and action.default == "auto"
+    if not DEFAULT_WEIGHTS.is_file():
+        pytest.skip("needs the shipped weights")
+    fp32 = AffordanceNetDetector(DEFAULT_WEIGHTS, precision="fp32")
+    bf16 = AffordanceNetDetector(DEFAULT_WEIGHTS, precision="bf16")
+    assert (fp32.predictor.precision, bf16.predictor.precision) == ("fp32", "bf16")
+    assert AffordanceNetDetector(DEFAULT_WEIGHTS, precision="fp32").predictor is fp32.predictor  # loaded once
+    with pytest.raises(ValueError, match="unknown inference precision"):
+        AffordanceNetDetector(DEFAULT_WEIGHTS, precision="half")

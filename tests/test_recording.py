@@ -34,6 +34,7 @@ def test_recording_has_the_entities_and_the_sim_timeline(recorded):
     assert "sim_time" in timelines
     for entity in ("/world/liquid", "/world/camera", "/world/affordance_points", "/world/targets/grasp_pose",
                    "/world/targets/pour_point", "/world/targets/container_opening", "/world/tool_trajectory",
+                   "/world/targets/obstacles/cylinders",  # the container, always
                    "/camera/rgb", "/camera/rgb/detections", "/camera/affordance_pred", "/camera/affordance_gt",
                    "/camera/depth", "/metrics/poured_fraction", "/metrics/spilled_fraction", "/robot/gripper_width",
                    "/robot/joints/q1", "/control/tool_position_error_mm", "/log/phases",

@@ -11,11 +11,12 @@ and each handing float32 back. Everything that works in pixel coordinates (ancho
 sampling positions, NMS, score thresholds) stays float32: in bfloat16 a coordinate near 600 px would be
 rounded to a multiple of 4 px.
 
-The backbone's first convolution also stays float32, because it reads the image itself: bfloat16 keeps 8
-significant bits, so a normalised pixel value above 2 is rounded to a multiple of 1/64, coarser than one step
-of the 8-bit image (1/255/0.225 = 0.017). With the whole backbone in bfloat16 the shipped lite weights moved
-by -0.7 F_beta^w points on the test scenes and +0.2 on the validation scenes (a few knives on either side of
-the 0.9 score rule); with the stem in float32 both stay within 0.05 of float32.
+The backbone's first convolution (and the norm after it) also stays float32, because it reads the image
+itself: bfloat16 keeps 8 significant bits, so a normalised pixel value above 2 is rounded to a multiple of
+1/64, coarser than one step of the 8-bit image (1/255/0.225 = 0.017). With the whole backbone in bfloat16 the
+shipped lite weights moved by -0.7 F_beta^w points on the test scenes and +0.2 on the validation scenes (a few
+knives on either side of the 0.9 score rule); with the stem in float32 they score 85.79 / 85.82 against
+float32's 85.75 / 85.74 (test / validation; perception/weights/MODEL_CARD.md).
 """
 
 from __future__ import annotations
