@@ -100,7 +100,10 @@ KEY_FIGURES = [
     ("lite inference s (2 threads)", "perception_latency.json", ("inference", "affordancenet_lite", "median_s"), False),
     ("Mask R-CNN R50-FPN inference s", "perception_latency.json", ("inference", "maskrcnn_resnet50_fpn", "median_s"),
      False),
-    ("Mask R-CNN / lite", "perception_latency.json", ("ratio_maskrcnn_over_lite",), True),
+    # before, both ran in float32 only; now the target ratio takes each model's fastest setting (bf16 on AMX)
+    ("Mask R-CNN (fastest setting) / lite", "perception_latency.json", ("ratio_maskrcnn_over_lite",), True),
+    ("Mask R-CNN / lite, both float32", "perception_latency.json",
+     (("ratio_maskrcnn_over_lite",), ("ratio_same_precision", "fp32")), True),
     ("physics RTF with liquid (sim_timing)", "sim_timing.json", ("physics_rtf_with_liquid",), True),
     # before, every profile timed the first (cold) episode of its process; now the timed one is warm and the cold
     # one is reported beside it: compare cold with cold
