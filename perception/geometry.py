@@ -242,6 +242,8 @@ class GeometryParams:
     rim_band: float = 0.012  # top band of a container used for the opening fit
     bottle_axis_margin: float = 0.01  # points farther than radius + this from the fitted bottle axis are not the
     #                                   bottle's (for its base and shoulder, and for its neighbours' obstacles)
+    container_axis_margin: float = 0.01  # a neighbour's points within the container's outer radius + this of its
+    #                                      axis are the container's (its own obstacle already covers them)
 
 
 def estimate_bottle(grasp_points: np.ndarray, neck_points: np.ndarray | None,
@@ -369,14 +371,18 @@ def compute_task_targets(objects: Sequence[PerceivedObject], depth: np.ndarray, 
                           pour.rim_z, c.class_id)]
     # a pixel belongs to one object: the bottle and the target claim theirs first, so a neighbour's mask that
     # bleeds onto the bottle (learned masks are pasted into overlapping boxes) does not wall the bottle in; the
-    # bottle pixels its own mask missed are caught in 3D, inside the fitted body
+    # pixels of the bottle or the container that their own masks missed are caught in 3D, inside the fitted
+    # bodies (learned seed 140: a spatula's mask took 28 pixels of the cup's rim and its obstacle grew to the
+    # rim's height, across the path to the bottle)
     claimed = b.mask | c.mask
+    container_reach = obstacles[0].radius + params.container_axis_margin
     for o in objects:
         if o is b or o is c:
             continue
         pts = cloud(o.mask & ~claimed)
         on_bottle = np.linalg.norm(pts[:, :2] - bottle.axis_xy, axis=1) <= bottle.radius + params.bottle_axis_margin
-        obs = obstacle_from_points(pts[~on_bottle], o.class_id, bottle.bottom_z)
+        on_container = np.linalg.norm(pts[:, :2] - pour.centre[:2], axis=1) <= container_reach
+        obs = obstacle_from_points(pts[~(on_bottle | on_container)], o.class_id, bottle.bottom_z)
         if obs is not None:
             obstacles.append(obs)
     return TaskTargets(bottle, grasp, pour, tuple(obstacles), bottle.bottom_z)

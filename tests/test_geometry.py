@@ -175,6 +175,31 @@ def test_a_neighbour_mask_bleeding_onto_the_bottle_does_not_wall_it_in(scenes):
     assert got[0].top_z == clean[0].top_z < tt_bled.grasp.position[2] - 0.05
 
 
+def test_container_rim_pixels_in_a_neighbours_mask_do_not_raise_its_obstacle(scenes):
+    """Learned seed 140 was ik_infeasible: a spatula's mask took 28 pixels of the cup's rim that the cup's own
+    mask missed, and the spatula's obstacle grew to the rim's height, across the path to the bottle."""
+    tt, _, _, _, _, frame, objs, sim = scenes[1]  # a cup scene with a spatula beside the bottle
+    cup = next(o for o in objs if o.class_id == OBJECT_ID["cup"])
+    tool = next(o for o in objs if o.class_id not in (OBJECT_ID["bottle"], OBJECT_ID["cup"]))
+    # the cup's top 40 pixels (its rim) move from the cup's mask to the tool's
+    rows, cols = np.nonzero(cup.mask)
+    pts = backproject(cup.mask, frame.depth, frame.intrinsics, frame.world_from_camera)
+    assert len(pts) == len(rows)  # every cup pixel has depth, so points and pixels line up
+    rim = np.argsort(pts[:, 2])[-40:]
+    moved = np.zeros_like(cup.mask)
+    moved[rows[rim], cols[rim]] = True
+    cup_missing = PerceivedObject(cup.class_id, cup.mask & ~moved, np.where(moved, 0, cup.affordance))
+    tool_bled = PerceivedObject(tool.class_id, tool.mask | moved, np.where(moved, 1, tool.affordance))
+    swap = {id(cup): cup_missing, id(tool): tool_bled}
+    tt_bled = compute_task_targets([swap.get(id(o), o) for o in objs], frame.depth, frame.intrinsics,
+                                   frame.world_from_camera, OBJECT_ID["cup"], sim.config.robot.base_position[:2])
+    clean = next(ob for ob in tt.obstacles if ob.class_id == tool.class_id)
+    got = next(ob for ob in tt_bled.obstacles if ob.class_id == tool.class_id)
+    assert pts[rim, 2].min() > clean.top_z + 0.03  # the moved pixels are far above the tool
+    assert got.top_z == pytest.approx(clean.top_z, abs=0.002)
+    assert np.allclose(got.centre_xy, clean.centre_xy, atol=0.005)
+
+
 def test_an_elongated_object_gets_a_box_and_a_round_one_a_cylinder():
     rng = np.random.default_rng(0)
     yaw = np.radians(30)
