@@ -20,9 +20,11 @@ R-CNN runs as torchvision ships it (float32, NCHW), channels-last, and, where th
 channels-last under ``torch.autocast(bfloat16)`` (the whole model: the most generous setting for it). The target
 ratio (``ratio_maskrcnn_over_lite``) divides Mask R-CNN's fastest setting by lite's default, so that neither a
 layout nor a precision counts as an architectural advantage; ``ratio_same_precision`` gives the ratio within
-float32 and within bfloat16. ``lite_stages_ms`` (and ``lite_stages_ms_fp32``) time `lite`'s stages one by one
-(median ms over the same calls; the remainder of the predict call is pasting and merging the masks at full
-resolution): the profile that says where the 10x target's time goes. Training: ``perception.train.train`` on
+float32 and within bfloat16 (all at torchvision's 1000 proposals; ``maskrcnn_resnet50_fpn_150_proposals``, in
+its fastest setting with lite's 150, is reported beside them and kept out of the ratios). ``lite_stages_ms``
+(and ``lite_stages_ms_fp32``) time `lite`'s stages one by one (median ms over the same calls; the remainder of
+the predict call is pasting and merging the masks at full resolution): the profile that says where the 10x
+target's time goes. Training: ``perception.train.train`` on
 batch 2 of synthetic 640x480 images with two boxes each, after two warm-up iterations.
 
 Prints a table and writes JSON to benchmarks/results/perception_latency.json.
@@ -85,16 +87,19 @@ def affordancenet_latency(name: str, rgb: np.ndarray, runs: int, detections: int
     stats["params_M"] = round(sum(p.numel() for p in pred.model.parameters()) / 1e6, 2)
     stats["precision"] = pred.precision
     stats["layout"] = "channels-last" if channels_last else "NCHW"
+    stats["proposals"] = cfg.rpn_post_nms_test
     return stats
 
 
 def maskrcnn_latency(rgb: np.ndarray, runs: int, detections: int, channels_last: bool = False,
-                     bf16: bool = False) -> dict:
+                     bf16: bool = False, proposals: int | None = None) -> dict:
+    """``proposals``: RPN proposals scored per image (torchvision's default 1000 when None)."""
     from torchvision.models.detection import maskrcnn_resnet50_fpn
 
     torch.manual_seed(0)
+    extra = {} if proposals is None else {"rpn_post_nms_top_n_test": proposals}
     model = maskrcnn_resnet50_fpn(weights=None, weights_backbone=None, min_size=H, max_size=W,
-                                  box_score_thresh=0.0, box_detections_per_img=detections).eval()
+                                  box_score_thresh=0.0, box_detections_per_img=detections, **extra).eval()
     if channels_last:
         model = model.to(memory_format=torch.channels_last)
     image = torch.from_numpy(rgb).permute(2, 0, 1).float() / 255.0
@@ -111,6 +116,7 @@ def maskrcnn_latency(rgb: np.ndarray, runs: int, detections: int, channels_last:
     stats["params_M"] = round(sum(p.numel() for p in model.parameters()) / 1e6, 2)
     stats["precision"] = "bf16" if bf16 else "fp32"
     stats["layout"] = "channels-last" if channels_last else "NCHW"
+    stats["proposals"] = 1000 if proposals is None else proposals
     return stats
 
 
@@ -241,12 +247,17 @@ def main() -> dict:
         if bf16:
             timed("maskrcnn_resnet50_fpn_bf16", maskrcnn_latency, rgb, args.runs, args.detections,
                   channels_last=True, bf16=True)
+        # informative, not in the target ratio: Mask R-CNN scoring as few proposals as lite does (an operating
+        # point torchvision does not ship), to show how much of the gap the proposal count is
+        fastest = dict(channels_last=True, bf16=bf16)
+        timed("maskrcnn_resnet50_fpn_150_proposals", maskrcnn_latency, rgb, args.runs, args.detections,
+              proposals=get_config("lite").rpn_post_nms_test, **fastest)
     results["lite_stages_ms"] = lite_stage_profile(rgb, args.runs, args.detections)
     if results["lite_stages_ms"]["precision"] != "fp32":
         results["lite_stages_ms_fp32"] = lite_stage_profile(rgb, args.runs, args.detections, precision="fp32")
     lite = inf["affordancenet_lite"]["median_s"]
     results["ratio_to_lite"] = {k: round(v["median_s"] / lite, 2) for k, v in inf.items()}
-    mrcnn = {k: v for k, v in inf.items() if k.startswith("maskrcnn")}
+    mrcnn = {k: v for k, v in inf.items() if k.startswith("maskrcnn") and v["proposals"] == 1000}
     if mrcnn:
         # the target ratio: Mask R-CNN in its fastest setting over lite as the predictor runs it
         results["ratio_maskrcnn_over_lite"] = round(min(v["median_s"] for v in mrcnn.values()) / lite, 2)

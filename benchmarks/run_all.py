@@ -186,10 +186,10 @@ def _sim_timing(d: dict) -> list[str]:
 
 def _perception(d: dict) -> list[str]:
     inf = d.get("inference", {})
-    rows = [[k, v.get("precision", "fp32"), v.get("layout", ""), v["median_s"], v["min_s"], v["max_s"], v["iqr_s"],
-             v["runs"], v["params_M"], d.get("ratio_to_lite", {}).get(k)] for k, v in inf.items()]
-    out = _table(["model (640x480, %s threads)" % d.get("threads", "?"), "precision", "layout", "median s", "min",
-                  "max", "IQR", "runs", "params M", "x lite"], rows)
+    rows = [[k, v.get("precision", "fp32"), v.get("layout", ""), v.get("proposals", ""), v["median_s"], v["min_s"],
+             v["max_s"], v["iqr_s"], v["runs"], v["params_M"], d.get("ratio_to_lite", {}).get(k)] for k, v in inf.items()]
+    out = _table(["model (640x480, %s threads)" % d.get("threads", "?"), "precision", "layout", "proposals",
+                  "median s", "min", "max", "IQR", "runs", "params M", "x lite"], rows)
     if "ratio_maskrcnn_over_lite" in d:
         same = d.get("ratio_same_precision") or {}
         out += ["", f"Mask R-CNN in its fastest setting / `lite` as the predictor runs it: "
