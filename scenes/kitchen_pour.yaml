@@ -22,7 +22,9 @@ physics:
   # MuJoCo's soft friction lets a held object creep: with pyramidal cones and impratio 1 the bottle slides 8-20 mm
   # down the fingers during every transport (grip ~15 N per finger, friction 1, weight 1.5 N). Elliptic cones
   # with impratio 10 stop the creep (< 2 mm), but the pour geometry was tuned with it: then 3 of 12 seeds spill.
-  # Kept as measured until the pour is retuned without creep (see the closing note of issue 6).
+  # Kept as measured until the pour is retuned without creep (see the closing note of issue 6). A bottle contact
+  # solimp of [0.99, 0.999, ...] halves the creep and saves oracle seeds 62 and 131, but over seeds 0-199 it
+  # spilled 3 others (learned 41, 199; oracle 70) and poured less on average: it too needs the pour retuned.
   cone: pyramidal
   impratio: 1.0
 

@@ -2,12 +2,13 @@
 
 CPUs with bfloat16 in hardware (Intel AMX or AVX-512 BF16; ``lscpu`` lists ``amx_bf16`` / ``avx512_bf16``) run
 oneDNN's bfloat16 convolutions several times faster than float32 ones: on this project's Xeon (AMX) the lite
-backbone drops from ~70 to ~22 ms per 640x480 image (``benchmarks/perception_latency.py``). Elsewhere bfloat16
-is emulated and slower than float32, so ``"auto"`` picks it only where the hardware has it.
+backbone drops from 67 to 28 ms per 640x480 image, and the whole predict call from 129 to 75 ms
+(``benchmarks/perception_latency.py``). Elsewhere bfloat16 is emulated and no faster than float32, so
+``"auto"`` picks it only where the hardware has it.
 
 Only the modules that are pure tensor maths run in bfloat16 (``BF16_MODULES``: backbone, RPN head, detection
-branch, affordance branch), each under ``torch.autocast`` (which keeps reductions such as GroupNorm in float32)
-and each handing float32 back. Everything that works in pixel coordinates (anchors, box decoding, RoIAlign
+branch, affordance branch), each under ``torch.autocast`` (which casts the convolutions' and linear layers'
+inputs to bfloat16; the ops in between take the dtype they are given) and each handing float32 back. Everything that works in pixel coordinates (anchors, box decoding, RoIAlign
 sampling positions, NMS, score thresholds) stays float32: in bfloat16 a coordinate near 600 px would be
 rounded to a multiple of 4 px.
 
