@@ -318,6 +318,12 @@ def test_merge_by_priority_contain_loses_overlaps():
         assert merged[6, 6] == AFFORDANCE_ID["contain"] and merged[0, 4] == AFFORDANCE_ID["grasp"]
         assert merged[9, 9] == 0
     assert merge_by_priority(np.zeros((0, H, W), np.uint8), (H, W)).shape == (H, W)
+    unknown = bowl.copy()
+    unknown[0, 0] = 77  # an id the priority does not rank: named, not merged as if it were background
+    with pytest.raises(ValueError, match=r"\[77\] are missing from the merge priority"):
+        merge_by_priority(np.stack([unknown, bottle]), (H, W))
+    with pytest.raises(ValueError, match="uint8"):
+        merge_by_priority(np.stack([bowl, bottle]).astype(np.int64), (H, W))
 
 
 def test_hflip_keeps_boxes_on_their_pixels():
