@@ -24,8 +24,8 @@ float32 and within bfloat16 (all at torchvision's 1000 proposals; ``maskrcnn_res
 its fastest setting with lite's 150, is reported beside them and kept out of the ratios). ``lite_stages_ms``
 (and ``lite_stages_ms_fp32``) time `lite`'s stages one by one (median ms over the same calls; the remainder of
 the predict call is pasting and merging the masks at full resolution): the profile that says where the 10x
-target's time goes. Training: ``perception.train.train`` on
-batch 2 of synthetic 640x480 images with two boxes each, after two warm-up iterations.
+target's time goes. Training: ``perception.train.train`` on batch 2 of synthetic 640x480 images with two boxes
+each, after two warm-up iterations.
 
 Prints a table and writes JSON to benchmarks/results/perception_latency.json.
 """
@@ -249,9 +249,8 @@ def main() -> dict:
                   channels_last=True, bf16=True)
         # informative, not in the target ratio: Mask R-CNN scoring as few proposals as lite does (an operating
         # point torchvision does not ship), to show how much of the gap the proposal count is
-        fastest = dict(channels_last=True, bf16=bf16)
         timed("maskrcnn_resnet50_fpn_150_proposals", maskrcnn_latency, rgb, args.runs, args.detections,
-              proposals=get_config("lite").rpn_post_nms_test, **fastest)
+              channels_last=True, bf16=bf16, proposals=get_config("lite").rpn_post_nms_test)
     results["lite_stages_ms"] = lite_stage_profile(rgb, args.runs, args.detections)
     if results["lite_stages_ms"]["precision"] != "fp32":
         results["lite_stages_ms_fp32"] = lite_stage_profile(rgb, args.runs, args.detections, precision="fp32")

@@ -89,6 +89,11 @@ def reject_outliers(points: np.ndarray, k: float = 4.0, min_scale: float = 0.005
     return points[dist <= med + k * mad]
 
 
+def _near_axis_xy(points: np.ndarray, axis_xy: np.ndarray, reach: float) -> np.ndarray:
+    """Mask of the points whose horizontal distance to a vertical axis through ``axis_xy`` is at most ``reach`` (m)."""
+    return np.linalg.norm(points[:, :2] - np.asarray(axis_xy)[:2], axis=1) <= reach
+
+
 def _ransac_circle_xy(xy: np.ndarray, tol: float, trials: int = 200, seed: int = 0
                       ) -> tuple[np.ndarray, float, np.ndarray] | None:
     """Best circle through 3 sampled points by inlier count (|distance - radius| <= tol, m), or None if every
@@ -262,7 +267,7 @@ def estimate_bottle(grasp_points: np.ndarray, neck_points: np.ndarray | None,
     centre, radius = fit_circle_xy(band)
     # points off the fitted body (a learned mask that spilled onto a tool on the counter) would lower the base:
     # take base and shoulder again from the points on the body
-    on_body = np.linalg.norm(pts[:, :2] - centre, axis=1) <= radius + params.bottle_axis_margin
+    on_body = _near_axis_xy(pts, centre, radius + params.bottle_axis_margin)
     if on_body.sum() >= MIN_POINTS and not on_body.all():
         z = pts[on_body, 2]
         bottom, shoulder = float(np.percentile(z, 0.5)), float(np.percentile(z, 99.5))
@@ -380,8 +385,8 @@ def compute_task_targets(objects: Sequence[PerceivedObject], depth: np.ndarray, 
         if o is b or o is c:
             continue
         pts = cloud(o.mask & ~claimed)
-        on_bottle = np.linalg.norm(pts[:, :2] - bottle.axis_xy, axis=1) <= bottle.radius + params.bottle_axis_margin
-        on_container = np.linalg.norm(pts[:, :2] - pour.centre[:2], axis=1) <= container_reach
+        on_bottle = _near_axis_xy(pts, bottle.axis_xy, bottle.radius + params.bottle_axis_margin)
+        on_container = _near_axis_xy(pts, pour.centre, container_reach)
         obs = obstacle_from_points(pts[~(on_bottle | on_container)], o.class_id, bottle.bottom_z)
         if obs is not None:
             obstacles.append(obs)

@@ -58,8 +58,9 @@ def run_episode(seed: int, perception: str = "oracle", target: str | None = None
     """Run one episode and return its outcome; task failures become a failure reason, never an exception.
 
     perception: 'oracle' (ground-truth masks) or 'affordancenet' / 'learned' (AffordanceNet with `weights`,
-    unless a `detector` is given; `precision` "auto", "fp32" or "bf16" is its compute precision). `object_filter` and `targets_override` let tests inject perception failures
-    (a missing mask) or impossible targets (an unreachable container). `record_path`: a Rerun recording of the
+    unless a `detector` is given; `precision` "auto", "fp32" or "bf16" is its compute precision).
+    `object_filter` and `targets_override` let tests inject perception failures (a missing mask) or impossible
+    targets (an unreachable container). `record_path`: a Rerun recording of the
     whole episode, streamed to the file as it runs.
     """
     wall0 = time.perf_counter()
