@@ -6,8 +6,9 @@
 
 One episode prints a summary (detections, targets, phases, poured and spilled fractions, outcome) and writes a
 Rerun recording under recordings/ (open it with `rerun FILE.rrd`). Several episodes run as an evaluation:
-outcomes are appended to a JSON-lines file as they finish (a rerun skips finished seeds) and a report with
-Wilson intervals is written as JSON and markdown.
+outcomes are appended to a JSON-lines file as they finish (a rerun skips the finished episodes of the same run
+and retries crashed ones; Ctrl-C keeps everything finished) and a report with Wilson intervals is written as JSON
+and markdown. Bad input fails before the first episode with one line naming the problem and the fix.
 """
 
 from __future__ import annotations
@@ -16,28 +17,40 @@ import argparse
 import sys
 from pathlib import Path
 
+from pour.exit_codes import EXIT_CODES_HELP, CommandError, ExitCode
+
 TARGETS = ("bowl", "cup", "pan")
 
 
-def _positive_int(text: str) -> int:
-    value = int(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
-    return value
+def _whole_number(minimum: int):
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be a whole number >= {minimum}, got {text!r}") from None
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"must be >= {minimum}, got {value}")
+        return value
+
+    return parse
 
 
-def _non_negative_int(text: str) -> int:
-    value = int(text)
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
+def _rate(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not 0.0 <= value <= 1.0:
+        raise argparse.ArgumentTypeError(f"must be a success rate between 0 and 1 (e.g. 0.95), got {text!r}")
     return value
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--seed", type=_non_negative_int, default=0,
+    p = argparse.ArgumentParser(description=__doc__, epilog=EXIT_CODES_HELP,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--seed", type=_whole_number(0), default=0,
                    help="seed of the (first) episode; episodes use seeds seed .. seed+episodes-1 (default 0)")
-    p.add_argument("--episodes", type=_positive_int, default=1, help="number of seeded episodes (default 1)")
+    p.add_argument("--episodes", type=_whole_number(1), default=1, help="number of seeded episodes (default 1)")
     p.add_argument("--perception", choices=("affordancenet", "oracle", "both"), default=None,
                    help="where the masks come from: the network on RGB ('affordancenet', default for one episode), "
                         "the simulator's ground truth ('oracle'), or 'both' side by side (default for several)")
@@ -49,7 +62,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--precision", choices=("auto", "fp32", "bf16"), default="auto",
                    help="AffordanceNet compute precision: auto (bf16 convolutions where the CPU has bfloat16 in "
                         "hardware, else fp32), fp32 or bf16 (default auto)")
-    p.add_argument("--workers", type=_positive_int, default=1, help="parallel episode processes (default 1)")
+    p.add_argument("--workers", type=_whole_number(1), default=1, help="parallel episode processes (default 1)")
     p.add_argument("--backend", choices=("local", "ray"), default="local",
                    help="'local' process pool, or 'ray' tasks (pip install -e '.[ray]')")
     p.add_argument("--ray-address", default=None, help="address of an existing Ray cluster (default: start one)")
@@ -59,18 +72,31 @@ def build_parser() -> argparse.ArgumentParser:
     rec.add_argument("--no-record", dest="record", action="store_false", help="write no recording")
     p.add_argument("--recordings", type=Path, default=Path("recordings"), help="folder for .rrd files")
     p.add_argument("--report", type=Path, default=None,
-                   help="JSON report path for several episodes (default reports/eval.json); the per-episode "
-                        "results go beside it as .jsonl and a markdown table as .md")
+                   help="JSON report path (default reports/eval.json; given, it makes even one episode an "
+                        "evaluation); the per-episode results go beside it as .jsonl and a markdown table as .md. "
+                        "A rerun reuses the finished episodes of the same run identity (perception, weights, "
+                        "precision, scene file, version) and retries those that ended in error")
+    p.add_argument("--fail-under", type=_rate, default=None, metavar="RATE",
+                   help="exit 1 when a perception mode's success rate falls below RATE (0-1), for CI gates; "
+                        "runs an evaluation even for one episode")
     p.add_argument("-v", "--verbose", action="count", default=0, help="more output (-v phases, -vv debug)")
     p.add_argument("-q", "--quiet", action="store_true", help="print only the outcome line(s)")
     return p
 
 
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
     args = build_parser().parse_args(argv)
-    from pour.cli import run_cli
+    try:
+        from pour.cli import run_cli
 
-    return run_cli(args)
+        return int(run_cli(args, argv))
+    except CommandError as err:
+        print(f"run_demo.py: error: {err}", file=sys.stderr)
+        return int(err.exit_code)
+    except KeyboardInterrupt:
+        print("run_demo.py: interrupted", file=sys.stderr)
+        return int(ExitCode.INTERRUPTED)
 
 
 if __name__ == "__main__":

@@ -1,27 +1,35 @@
-"""What `run_demo.py` does with its parsed arguments: one episode with a summary, or an evaluation."""
+"""What `run_demo.py` does with its parsed arguments: one episode with a summary, or an evaluation.
+
+Every problem the user can fix is raised as a `CommandError` (one line, the exit code of its kind); the checks
+in `pour.preflight` run before the first episode.
+"""
 
 from __future__ import annotations
 
 import argparse
 import json
+import shlex
+import sys
 from pathlib import Path
 
-from pour.evaluate import EpisodeJob, markdown_report, recording_path, run_evaluation, summarise, write_report
-from pour.learned import DEFAULT_WEIGHTS
+from perception.shipped import DEFAULT_WEIGHTS
+from pour.evaluate import (
+    ERROR,
+    EpisodeJob,
+    EvaluationInterrupted,
+    ResultsConflict,
+    ResultsCorrupt,
+    markdown_report,
+    recording_path,
+    run_evaluation,
+    summarise,
+    write_report,
+)
+from pour.evaluate.jobs import LEARNED_MODES
+from pour.exit_codes import EnvironmentProblem, ExitCode, UsageError
+from pour.preflight import check_rendering, check_weights, check_writable_file, check_writable_folder, report_paths
 
-
-class DemoError(SystemExit):
-    """A bad argument or a missing file: one message naming the problem and the fix, exit code 2."""
-
-    def __init__(self, message: str):
-        print(f"run_demo.py: error: {message}")
-        super().__init__(2)
-
-
-def _check_weights(weights: Path) -> None:
-    if not weights.is_file():
-        raise DemoError(f"no AffordanceNet weights at {weights}; train them (see perception/weights/MODEL_CARD.md) "
-                        "or pass --weights FILE, or run with --perception oracle")
+DEFAULT_REPORT = Path("reports/eval.json")
 
 
 def format_summary(outcome: dict) -> str:
@@ -44,42 +52,90 @@ def format_summary(outcome: dict) -> str:
     return "\n".join(lines)
 
 
-def run_cli(args: argparse.Namespace) -> int:
+def _is_single_episode(args: argparse.Namespace) -> bool:
+    """One episode with a summary, unless the user asked for what only an evaluation gives (a report, a gate)."""
+    return (args.episodes == 1 and args.perception != "both" and args.report is None
+            and args.fail_under is None)
+
+
+def _preflight(modes: list[str], weights: Path, precision: str, recordings: Path | None) -> None:
+    if recordings is not None:
+        check_writable_folder(recordings, "--recordings")
+    if any(mode in LEARNED_MODES for mode in modes):
+        check_weights(weights, precision)
+    check_rendering()
+
+
+def run_cli(args: argparse.Namespace, argv: list[str]) -> int:
+    """Run what the arguments ask for; returns the exit code (`ExitCode`), raises `CommandError`."""
     weights = args.weights or DEFAULT_WEIGHTS
-    single = args.episodes == 1 and args.perception != "both"
-    if single:
-        perception = args.perception or "affordancenet"
-        if perception == "affordancenet":
-            _check_weights(weights)
-        record = True if args.record is None else args.record
-        from pour.episode import run_episode
+    if _is_single_episode(args):
+        return _run_single(args, weights)
+    return _run_evaluation(args, weights, argv)
 
-        record_path = recording_path(args.recordings, args.seed, perception) if record else None
-        outcome = run_episode(args.seed, perception=perception, target=args.target, weights=weights,
-                              precision=args.precision, record_path=record_path, verbose=args.verbose).to_dict()
-        outcome["perception"] = perception
-        print(format_summary(outcome) if not args.quiet else
-              f"seed {args.seed}: {'success' if outcome['success'] else outcome['failure_reason']}")
-        if record_path is not None:
-            print(f"recording: {record_path}   open it with: rerun {record_path}")
-        return 0 if outcome["success"] else 1
 
+def _run_single(args: argparse.Namespace, weights: Path) -> int:
+    perception = args.perception or "affordancenet"
+    record = True if args.record is None else args.record
+    _preflight([perception], weights, args.precision, args.recordings if record else None)
+    from pour.episode import run_episode
+
+    record_path = recording_path(args.recordings, args.seed, perception) if record else None
+    outcome = run_episode(args.seed, perception=perception, target=args.target, weights=weights,
+                          precision=args.precision, record_path=record_path, verbose=args.verbose).to_dict()
+    outcome["perception"] = perception
+    print(format_summary(outcome) if not args.quiet else
+          f"seed {args.seed}: {'success' if outcome['success'] else outcome['failure_reason']}")
+    if record_path is not None:
+        print(f"recording: {record_path}   open it with: rerun {record_path}")
+    return ExitCode.OK if outcome["success"] else ExitCode.TASK_FAILED
+
+
+def _run_evaluation(args: argparse.Namespace, weights: Path, argv: list[str]) -> int:
     modes = ["affordancenet", "oracle"] if args.perception in (None, "both") else [args.perception]
-    if "affordancenet" in modes:
-        _check_weights(weights)
+    report, results, markdown = report_paths(args.report or DEFAULT_REPORT)
+    for path in (report, results, markdown):
+        check_writable_file(path, "--report")
+    _preflight(modes, weights, args.precision, args.recordings if args.record else None)
     record_dir = str(args.recordings) if args.record else None
     jobs = [EpisodeJob(seed, mode, args.target, record_dir, str(weights), args.precision)
             for mode in modes for seed in range(args.seed, args.seed + args.episodes)]
-    report = args.report or Path("reports/eval.json")
-    results = report.with_suffix(".jsonl")
-    records = run_evaluation(jobs, results, workers=args.workers, backend=args.backend,
-                             ray_address=args.ray_address, progress=not args.quiet)
-    write_report(records, report, report.with_suffix(".md"))
-    print(markdown_report(summarise(records)))
+    try:
+        records = run_evaluation(jobs, results, workers=args.workers, backend=args.backend,
+                                 ray_address=args.ray_address, progress=not args.quiet, notify=print)
+    except (ResultsConflict, ResultsCorrupt) as err:
+        raise UsageError(str(err)) from None
+    except EvaluationInterrupted as err:
+        print(f"run_demo.py: interrupted; {err.finished} episodes finished in this run and every finished result is "
+              f"in {results}\nresume with: python run_demo.py {shlex.join(argv)}", file=sys.stderr)
+        return ExitCode.INTERRUPTED
+    except OSError as err:
+        raise EnvironmentProblem(f"writing results to {results} failed ({err.strerror or err}); the results written "
+                                 "before are kept: free space or pass another --report, then rerun") from None
+    write_report(records, report, markdown)
+    summaries = summarise(records)
+    print(markdown_report(summaries))
     if args.verbose:
         for r in records:
             if not r.get("success"):
                 print(f"  seed {r['seed']} {r['perception']}: {r.get('failure_reason')} {r.get('failure_detail', '')}")
-    print(f"per-episode results: {results}\nreport: {report} and {report.with_suffix('.md')}")
-    print(json.dumps({m: round(s.success_rate, 3) for m, s in summarise(records).items()}))
-    return 0
+    print(f"per-episode results: {results}\nreport: {report} and {markdown}")
+    print(json.dumps({m: round(s.success_rate, 3) for m, s in summaries.items()}))
+    return _verdict(records, summaries, args.fail_under)
+
+
+def _verdict(records: list[dict], summaries: dict, fail_under: float | None) -> int:
+    errored = [r for r in records if r.get("failure_reason") == ERROR]
+    if errored:
+        first = errored[0]
+        detail = (str(first.get("failure_detail", "")).strip().splitlines() or ["no detail"])[0]
+        print(f"run_demo.py: error: {len(errored)} of {len(records)} episodes crashed instead of ending (first: seed "
+              f"{first['seed']} {first['perception']}: {detail}); rerun the same command to retry only those",
+              file=sys.stderr)
+        return ExitCode.EPISODE_ERRORS
+    below = {m: s.success_rate for m, s in summaries.items() if fail_under is not None and s.success_rate < fail_under}
+    if below:
+        print("run_demo.py: success rate below --fail-under " + f"{fail_under:g}: "
+              + ", ".join(f"{m} {rate:.3f}" for m, rate in below.items()), file=sys.stderr)
+        return ExitCode.TASK_FAILED
+    return ExitCode.OK

@@ -161,7 +161,7 @@ def _start_recording(path, seed: int, perception: str, sim: KitchenSim):
 
 def _record_perception(recorder, frame: Frame, objects: Sequence[PerceivedObject], detector,
                        detections: list[dict]) -> None:
-    from perception.affordancenet.inference import merge_by_priority
+    from perception.affordance_map import merge_by_priority
     from perception.geometry import backproject
 
     recorder.log_camera(frame, frame.labels.affordance_map if frame.labels is not None else None)

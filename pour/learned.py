@@ -9,17 +9,9 @@ from pathlib import Path
 
 import numpy as np
 
-from pour import learned_perception_loadable
-
-if not learned_perception_loadable():  # fail clearly instead of the segfault torchvision would cause
-    raise ImportError("pour.learned (AffordanceNet, torchvision) is imported after this process rendered with EGL, "
-                      "which crashes Mesa's llvmpipe; call pour.prepare_learned_perception() before the first "
-                      "render (the demo CLI and evaluation workers do)")
-
 from perception.affordancenet.predict import AffordancePredictor, Prediction
 from perception.geometry import PerceivedObject
-
-DEFAULT_WEIGHTS = Path(__file__).resolve().parent.parent / "perception" / "weights" / "affordancenet_lite.pt"
+from perception.shipped import DEFAULT_WEIGHTS
 
 # Loaded predictors per (file, modification time, device, precision): an evaluation worker loads its weights
 # once, not once per episode. The predictor holds no per-image state, so episodes can share it.

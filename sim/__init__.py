@@ -4,23 +4,10 @@ Importing `sim` chooses headless EGL rendering when the user has not set `MUJOCO
 when it is first imported, so this must happen before `import mujoco`).
 """
 
-import os
-import sys
+from sim.gl import RenderingUnavailable, choose_backend, import_mujoco
 
-_GL_CHOSEN_BY_USER = "MUJOCO_GL" in os.environ
-_MUJOCO_IMPORTED_FIRST = "mujoco" in sys.modules
-os.environ.setdefault("MUJOCO_GL", "egl")
-if os.environ["MUJOCO_GL"] == "egl":
-    os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
-if _MUJOCO_IMPORTED_FIRST and not _GL_CHOSEN_BY_USER:
-    # mujoco was imported before us and picked GLFW, which needs a display; switch its offscreen context to EGL.
-    try:
-        from mujoco.egl import GLContext as _EGLContext
-        from mujoco.rendering.classic import gl_context as _gl_context
-
-        _gl_context.GLContext = _EGLContext
-    except ImportError:  # no EGL library: the renderer raises RenderingUnavailable with the fix
-        pass
+choose_backend()
+import_mujoco()  # a backend that cannot load fails here with one line naming it
 
 from sim.config import SceneConfigError, TaskConfig  # noqa: E402
 from sim.env import (  # noqa: E402
@@ -29,7 +16,6 @@ from sim.env import (  # noqa: E402
     GroundTruthLabels,
     KitchenSim,
     LiquidMetrics,
-    RenderingUnavailable,
 )
 
 __all__ = [

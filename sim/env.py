@@ -14,6 +14,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from sim import gl
 from sim.config import SceneConfigError, TaskConfig
 from sim.kitchen import (
     ARM_ACTUATORS,
@@ -28,17 +29,6 @@ from sim.kitchen import (
 )
 
 MIN_BOX_PIXELS = 30  # an instance with fewer visible pixels gets no box
-_GL_CONTEXT_CREATED = False  # whether this process has made an offscreen GL context (see gl_context_created)
-
-
-def gl_context_created() -> bool:
-    """True once any KitchenSim in this process has rendered (created an offscreen GL context)."""
-    return _GL_CONTEXT_CREATED
-
-
-class RenderingUnavailable(RuntimeError):
-    """No OpenGL context could be created for offscreen rendering."""
-
 
 @dataclass(frozen=True)
 class CameraIntrinsics:
@@ -267,19 +257,10 @@ class KitchenSim:
         return list(self.scene.cameras)
 
     def _renderer(self, width: int, height: int) -> mujoco.Renderer:
-        global _GL_CONTEXT_CREATED
         key = (width, height)
         if key not in self._renderers:
-            _GL_CONTEXT_CREATED = True
-            try:
+            with gl.creating_context():
                 self._renderers[key] = mujoco.Renderer(self.model, height=height, width=width)
-            except Exception as err:  # the GL backends raise several types
-                import os
-
-                raise RenderingUnavailable(
-                    f"offscreen rendering with MUJOCO_GL={os.environ.get('MUJOCO_GL')} failed ({err}). On a machine "
-                    "without a GPU install Mesa's EGL: apt-get install libegl1 libgl1-mesa-dri; or set MUJOCO_GL to "
-                    "a backend you have (egl, glfw)") from err
         return self._renderers[key]
 
     def camera_intrinsics(self, camera: str) -> CameraIntrinsics:

@@ -21,7 +21,7 @@ from perception.affordancenet import (
 from perception.affordancenet.backbone import build_backbone
 from perception.affordancenet.config import AffordanceNetConfig
 from perception.affordancenet.heads import AffordanceHead, deconv_output_size
-from perception.affordancenet.inference import merge_by_priority
+from perception.affordance_map import merge_by_priority
 from perception.affordancenet.mask_targets import build_mask_targets
 from perception.affordancenet.robust_resize import paste_label_mask
 from perception.affordancenet.roi_heads import sample_mask_rois

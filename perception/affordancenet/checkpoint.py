@@ -60,10 +60,13 @@ def read_checkpoint(path: str | Path, device: str | torch.device = "cpu") -> dic
     path = Path(path)
     if not path.is_file():
         raise CheckpointError(path, "file not found")
+    if path.stat().st_size == 0:
+        raise CheckpointError(path, "file is empty (0 bytes)")
     try:
         payload = torch.load(path, map_location=device, weights_only=True)
     except Exception as e:  # corrupt file, pickle with arbitrary objects, ...
-        raise CheckpointError(path, f"cannot be read safely ({type(e).__name__}: {str(e).splitlines()[0][:200]})") from e
+        first_sentence = (str(e).strip().splitlines() or ["no message"])[0].split(". ")[0][:200]
+        raise CheckpointError(path, f"cannot be read safely ({type(e).__name__}: {first_sentence})") from e
     if not isinstance(payload, dict) or payload.get("format") != FORMAT or "state_dict" not in payload:
         raise CheckpointError(path, f"not an AffordanceNet checkpoint (expected format {FORMAT!r})")
     return payload

@@ -16,11 +16,12 @@ from typing import Any
 import numpy as np
 import torch
 
+from perception.affordance_map import merge_by_priority
 from scenes.iit_aff import OBJECT_CLASSES
 
 from .checkpoint import load_checkpoint
 from .config import AffordanceNetConfig
-from .inference import merge_by_priority, paste_affordance_masks
+from .inference import paste_affordance_masks
 from .model import AffordanceNet
 from .precision import enable_bf16_compute, resolve_precision
 

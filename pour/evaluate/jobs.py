@@ -1,0 +1,147 @@
+"""One episode of an evaluation: what to run (`EpisodeJob`), what produced its result (`RunIdentity`), and
+running it in this process (`run_job`)."""
+
+from __future__ import annotations
+
+import hashlib
+import importlib
+import importlib.metadata
+import time
+import traceback
+from dataclasses import asdict, dataclass, fields
+from functools import lru_cache
+from pathlib import Path
+from typing import Any
+
+LEARNED_MODES = ("affordancenet", "learned")
+ERROR = "error"  # the failure reason of an episode that crashed instead of ending: never a result
+
+
+@dataclass(frozen=True)
+class EpisodeJob:
+    """One episode to run. `target` None lets the seed choose the container."""
+
+    seed: int
+    perception: str
+    target: str | None = None
+    record_dir: str | None = None
+    weights: str | None = None  # AffordanceNet checkpoint for perception="affordancenet"
+    precision: str = "auto"  # AffordanceNet compute precision (perception/affordancenet/precision.py)
+    runner: str = "pour.episode:run_episode"  # "module:function" that runs one episode (tests plug in fakes)
+
+    def key(self) -> tuple[int, str, str | None]:
+        return (self.seed, self.perception, self.target)
+
+    @property
+    def learned(self) -> bool:
+        return self.perception in LEARNED_MODES
+
+
+def record_key(record: dict[str, Any]) -> tuple[int, str, str | None]:
+    """The `EpisodeJob.key` of a stored result."""
+    return (int(record["seed"]), str(record["perception"]), record.get("requested_target"))
+
+
+@dataclass(frozen=True)
+class RunIdentity:
+    """What produced a result. A stored result is reused only by a run of the same identity: the same
+    perception mode, weights file (by content), resolved compute precision, scene YAML (by content) and
+    package version. `weights_sha256` and `precision` are None for modes that run no network."""
+
+    perception: str
+    weights_sha256: str | None
+    precision: str | None
+    scene_sha256: str
+    version: str
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @staticmethod
+    def from_dict(raw: Any) -> "RunIdentity | None":
+        """The identity stored with a result, or None when the line has none (written before identities)."""
+        names = {f.name for f in fields(RunIdentity)}
+        if not isinstance(raw, dict) or set(raw) != names:
+            return None
+        return RunIdentity(**raw)
+
+    def differences(self, other: "RunIdentity | None") -> list[str]:
+        """'field: theirs -> ours' for every field that differs (everything when `other` has no identity)."""
+        if other is None:
+            return ["no run identity (written by an older version)"]
+        return [f"{f.name} {_short(getattr(other, f.name))} there, {_short(getattr(self, f.name))} here"
+                for f in fields(self) if getattr(self, f.name) != getattr(other, f.name)]
+
+
+def _short(value: Any) -> str:
+    return value[:12] if isinstance(value, str) and len(value) == 64 else str(value)
+
+
+@lru_cache(maxsize=32)
+def _file_sha256(path: str, mtime_ns: int, size: int) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def file_sha256(path: Path | str) -> str:
+    """SHA-256 of a file's bytes (cached while its modification time and size stay the same)."""
+    stat = Path(path).stat()
+    return _file_sha256(str(Path(path).resolve()), stat.st_mtime_ns, stat.st_size)
+
+
+def package_version() -> str:
+    try:
+        return importlib.metadata.version("affordance-pour")
+    except importlib.metadata.PackageNotFoundError:  # run from a source tree that was never installed
+        return "unknown"
+
+
+def identity_of(job: EpisodeJob) -> RunIdentity:
+    """The identity of the run `job` belongs to. For learned jobs this reads the weights file and resolves the
+    precision on this machine ("auto" becomes "bf16" or "fp32"), which imports torch (not torchvision)."""
+    from scenes import DEFAULT_TASK_CONFIG
+
+    weights_sha = precision = None
+    if job.learned:
+        from perception.affordancenet.precision import resolve_precision
+        from perception.shipped import DEFAULT_WEIGHTS
+
+        weights_sha = file_sha256(job.weights or DEFAULT_WEIGHTS)
+        precision = resolve_precision(job.precision, "cpu")
+    return RunIdentity(job.perception, weights_sha, precision, file_sha256(DEFAULT_TASK_CONFIG), package_version())
+
+
+def recording_path(folder: Path | str, seed: int, perception: str) -> Path:
+    """Where an episode's Rerun recording goes inside `folder`."""
+    return Path(folder) / f"episode_seed{seed}_{perception}.rrd"
+
+
+def error_record(job: EpisodeJob, detail: str) -> dict[str, Any]:
+    """The stored line of an episode that crashed: kept for the report, retried by the next run."""
+    return {"seed": job.seed, "perception": job.perception, "requested_target": job.target, "success": False,
+            "failure_reason": ERROR, "failure_detail": detail}
+
+
+def run_job(job: EpisodeJob) -> dict[str, Any]:
+    """Run one episode in this process and return its outcome as a JSON-ready dict.
+
+    An exception inside the episode becomes an `error` record (with its traceback); KeyboardInterrupt passes.
+    """
+    start = time.perf_counter()
+    try:
+        module_name, function_name = job.runner.split(":")
+        run_episode = getattr(importlib.import_module(module_name), function_name)
+        kwargs: dict[str, Any] = {"perception": job.perception, "target": job.target, "precision": job.precision}
+        if job.weights is not None:
+            kwargs["weights"] = Path(job.weights)
+        if job.record_dir is not None:
+            kwargs["record_path"] = recording_path(job.record_dir, job.seed, job.perception)
+        outcome = run_episode(job.seed, **kwargs).to_dict()
+    except Exception as err:
+        outcome = error_record(job, f"{type(err).__name__}: {err}\n{traceback.format_exc(limit=5)}")
+    outcome.update(seed=job.seed, perception=job.perception, requested_target=job.target,
+                   wall_time=outcome.get("wall_time") or time.perf_counter() - start)
+    return outcome

@@ -1,0 +1,110 @@
+"""Success rates with Wilson intervals, learned vs oracle side by side, as JSON and markdown.
+
+Episodes that ended in `error` crashed instead of ending: they are counted apart (`errored`) and left out of
+every rate, since they say nothing about the task.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import statistics
+from collections import Counter
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from pour.evaluate.jobs import ERROR
+
+
+def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:
+    """95% Wilson score interval of a binomial proportion."""
+    if n == 0:
+        return (0.0, 1.0)
+    p = successes / n
+    denom = 1 + z * z / n
+    centre = (p + z * z / (2 * n)) / denom
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
+    return (max(0.0, centre - half), min(1.0, centre + half))
+
+
+@dataclass
+class ModeSummary:
+    """Aggregates of one perception mode. `episodes` counts the episodes that ended (success or a named
+    failure); `errored` those that crashed, which no rate includes. `identity`: the run that produced them."""
+
+    perception: str
+    episodes: int
+    successes: int
+    success_rate: float
+    success_interval: tuple[float, float]
+    mean_poured: float
+    mean_poured_of_successes: float
+    mean_spilled: float
+    failure_reasons: dict[str, int] = field(default_factory=dict)
+    mean_phase_times: dict[str, float] = field(default_factory=dict)
+    mean_wall_time: float = 0.0
+    failures: list[dict[str, Any]] = field(default_factory=list)
+    errored: int = 0
+    identity: dict[str, Any] | None = None
+
+
+def summarise(records: list[dict[str, Any]]) -> dict[str, ModeSummary]:
+    """One summary per perception mode found in `records`, modes in alphabetical order."""
+    out = {}
+    for mode in sorted({r["perception"] for r in records}):
+        rs = [r for r in records if r["perception"] == mode and r.get("failure_reason") != ERROR]
+        errored = [r for r in records if r["perception"] == mode and r.get("failure_reason") == ERROR]
+        wins = [r for r in rs if r.get("success")]
+        phases: dict[str, list[float]] = {}
+        for r in rs:
+            for k, v in (r.get("phase_times") or {}).items():
+                phases.setdefault(k, []).append(float(v))
+        out[mode] = ModeSummary(
+            perception=mode, episodes=len(rs), successes=len(wins), success_rate=len(wins) / max(len(rs), 1),
+            success_interval=wilson_interval(len(wins), len(rs)),
+            mean_poured=statistics.fmean([float(r.get("poured_fraction", 0.0)) for r in rs]) if rs else 0.0,
+            mean_poured_of_successes=statistics.fmean([float(r["poured_fraction"]) for r in wins]) if wins else 0.0,
+            mean_spilled=statistics.fmean([float(r.get("spilled_fraction", 0.0)) for r in rs]) if rs else 0.0,
+            failure_reasons=dict(Counter(r.get("failure_reason") for r in rs if not r.get("success"))),
+            mean_phase_times={k: statistics.fmean(v) for k, v in sorted(phases.items())},
+            mean_wall_time=statistics.fmean([float(r.get("wall_time", 0.0)) for r in rs]) if rs else 0.0,
+            failures=[{"seed": r["seed"], "reason": r.get("failure_reason"),
+                       "detail": str(r.get("failure_detail", ""))[:200]} for r in rs + errored if not r.get("success")],
+            errored=len(errored),
+            identity=next((r["identity"] for r in records if r["perception"] == mode and r.get("identity")), None),
+        )
+    return out
+
+
+def markdown_report(summaries: dict[str, ModeSummary]) -> str:
+    modes = list(summaries)
+    rows = [("episodes", lambda s: str(s.episodes)),
+            ("success rate", lambda s: f"{100 * s.success_rate:.1f}%"),
+            ("95% interval (Wilson)", lambda s: f"{100 * s.success_interval[0]:.1f}-{100 * s.success_interval[1]:.1f}%"),
+            ("mean poured", lambda s: f"{s.mean_poured:.3f}"),
+            ("mean poured (successes)", lambda s: f"{s.mean_poured_of_successes:.3f}"),
+            ("mean spilled", lambda s: f"{s.mean_spilled:.3f}"),
+            ("failures", lambda s: ", ".join(f"{k}: {v}" for k, v in sorted(s.failure_reasons.items(),
+                                                                           key=lambda kv: str(kv[0]))) or "none"),
+            ("errored (not counted; the next run retries them)", lambda s: str(s.errored)),
+            ("mean wall time / episode (s)", lambda s: f"{s.mean_wall_time:.1f}")]
+    phases = sorted({p for s in summaries.values() for p in s.mean_phase_times})
+    rows += [(f"phase {p} (s sim)", lambda s, p=p: f"{s.mean_phase_times.get(p, float('nan')):.2f}") for p in phases]
+    lines = ["| | " + " | ".join(modes) + " |", "| --- |" + " --- |" * len(modes)]
+    lines += [f"| {name} | " + " | ".join(fn(summaries[m]) for m in modes) + " |" for name, fn in rows]
+    return "\n".join(lines) + "\n"
+
+
+def write_report(records: list[dict[str, Any]], json_path: Path | None, markdown_path: Path | None) -> dict:
+    """Write the JSON and markdown reports of `records` (either path may be None); returns the JSON content."""
+    summaries = summarise(records)
+    report = {mode: s.__dict__ for mode, s in summaries.items()}
+    if json_path is not None:
+        json_path.parent.mkdir(parents=True, exist_ok=True)
+        json_path.write_text(json.dumps(report, indent=2, default=str) + "\n")
+    md = markdown_report(summaries)
+    if markdown_path is not None:
+        markdown_path.parent.mkdir(parents=True, exist_ok=True)
+        markdown_path.write_text(md)
+    return report

@@ -1,0 +1,222 @@
+"""Run many episodes: in this process, in a pool of worker processes, or as Ray tasks; every finished episode
+goes to the results store at once.
+
+Workers are processes of our own, one episode at a time each, so a worker that dies (segfault, OOM kill) is
+known exactly: its episode becomes an `error` record (retried by the next run) and a fresh worker takes its
+place. Ctrl-C (KeyboardInterrupt in this process) stops every worker within seconds and raises
+`EvaluationInterrupted`; whatever had finished is already on disk.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+import signal
+import threading
+from collections import deque
+from contextlib import contextmanager
+from multiprocessing.connection import Connection, wait
+from typing import Any, Callable, Iterable, Iterator
+
+from tqdm import tqdm
+
+from pour.evaluate.jobs import EpisodeJob, RunIdentity, error_record, identity_of, record_key, run_job
+from pour.evaluate.store import ResultsStore
+
+OnResult = Callable[[dict[str, Any]], None]
+WORKER_STOP_TIMEOUT_S = 5.0  # a worker that has not exited this long after SIGTERM is killed
+
+
+class EvaluationInterrupted(Exception):
+    """Ctrl-C stopped an evaluation; `finished` episodes of this run are in the results file."""
+
+    def __init__(self, finished: int):
+        super().__init__(f"interrupted after {finished} finished episodes")
+        self.finished = finished
+
+
+def threads_per_worker(workers: int) -> int:
+    return max(1, (os.cpu_count() or 1) // max(1, workers))
+
+
+def set_thread_budget(threads: int) -> None:
+    """CPU threads for this process's math and rendering libraries (OpenMP/torch, MKL, Mesa's llvmpipe), read
+    when they load: workers share the cores instead of each starting one thread per core."""
+    for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "LP_NUM_THREADS"):
+        os.environ[var] = str(threads)
+
+
+@contextmanager
+def _sigint_ignored() -> Iterator[None]:
+    """Processes started inside inherit SIGINT ignored (Python keeps an inherited SIG_IGN), so Ctrl-C in a
+    terminal reaches only this process, which stops them; no worker prints a KeyboardInterrupt traceback."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+def _worker_main(conn: Connection, threads: int) -> None:
+    """A worker process: episodes in, records out, until it receives None."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    set_thread_budget(threads)
+    while True:
+        job = conn.recv()
+        if job is None:
+            return
+        conn.send(run_job(job))
+
+
+class _Worker:
+    def __init__(self, ctx, threads: int):
+        self.conn, child_conn = ctx.Pipe()
+        self.process = ctx.Process(target=_worker_main, args=(child_conn, threads), daemon=True)
+        with _sigint_ignored():
+            self.process.start()
+        child_conn.close()
+        self.job: EpisodeJob | None = None
+
+    def give(self, job: EpisodeJob) -> None:
+        self.job = job
+        self.conn.send(job)
+
+    def stop(self) -> None:
+        if self.process.is_alive():
+            self.process.terminate()
+        self.process.join(WORKER_STOP_TIMEOUT_S)
+        if self.process.is_alive():
+            self.process.kill()
+            self.process.join()
+        self.conn.close()
+
+
+def _run_serial(jobs: list[EpisodeJob], on_result: OnResult) -> None:
+    for job in jobs:
+        on_result(run_job(job))
+
+
+def _run_pool(jobs: list[EpisodeJob], workers: int, on_result: OnResult) -> None:
+    ctx = mp.get_context("spawn")  # each worker gets its own EGL context and MuJoCo state
+    threads = threads_per_worker(workers)
+    pool = [_Worker(ctx, threads) for _ in range(min(workers, len(jobs)))]
+    pending = deque(jobs)
+    try:
+        while pending or any(w.job is not None for w in pool):
+            for w in pool:
+                if w.job is None and pending:
+                    w.give(pending.popleft())
+            busy = [w for w in pool if w.job is not None]
+            ready = set(wait([w.conn for w in busy] + [w.process.sentinel for w in busy]))
+            for i, w in enumerate(pool):
+                if w.job is None:
+                    continue
+                if w.conn in ready or w.conn.poll():
+                    try:
+                        record = w.conn.recv()
+                    except EOFError:  # died after it had started sending
+                        record = None
+                    if record is not None:
+                        w.job = None
+                        on_result(record)
+                        continue
+                if w.process.sentinel in ready or not w.process.is_alive():
+                    w.process.join()
+                    on_result(error_record(w.job, "the worker process running this episode crashed "
+                                                  f"(exit code {w.process.exitcode})"))
+                    w.stop()
+                    pool[i] = _Worker(ctx, threads)
+    finally:
+        for w in pool:
+            if w.job is None and w.process.is_alive():
+                try:
+                    w.conn.send(None)
+                except OSError:
+                    pass
+            w.stop()
+
+
+def _run_ray(jobs: list[EpisodeJob], workers: int, address: str | None, on_result: OnResult) -> None:
+    try:
+        import ray
+    except ImportError:
+        raise ImportError("--backend ray needs Ray: pip install -e '.[ray]'") from None
+    started_here = not ray.is_initialized()
+    if started_here:
+        if address is None:
+            # Ray starts its workers at nice 15: beside any other busy process they got a sliver of the CPU and
+            # an episode took 110 s instead of 7 s. A local cluster started here runs them at normal priority.
+            os.environ.setdefault("RAY_worker_niceness", "0")
+        ray.init(address=address, num_cpus=None if address else workers, include_dashboard=False,
+                 log_to_driver=False)
+    remote = ray.remote(num_cpus=1, max_retries=0)(run_job)
+    refs = {remote.remote(job): job for job in jobs}
+    try:
+        while refs:
+            ready, _ = ray.wait(list(refs), num_returns=1)
+            job = refs.pop(ready[0])
+            try:
+                result = ray.get(ready[0])
+            except Exception as err:  # the task's worker died
+                result = error_record(job, f"the Ray worker running this episode crashed ({err!r})")
+            on_result(result)
+    finally:
+        for ref in refs:  # Ctrl-C or a failed write: stop the episodes still running
+            ray.cancel(ref, force=True)
+        if started_here:
+            ray.shutdown()
+
+
+def run_evaluation(jobs: Iterable[EpisodeJob], results_path, workers: int = 1, backend: str = "local",
+                   ray_address: str | None = None, progress: bool = True,
+                   notify: Callable[[str], None] | None = None) -> list[dict[str, Any]]:
+    """Run the jobs without a reusable result in `results_path`, appending each outcome as a JSON line (with
+    its run identity) as it finishes. Returns the records of the requested jobs, in job order.
+
+    `notify` receives one-line messages for the user (results reused, errors retried, a torn line dropped).
+    Raises `ResultsConflict` when the file holds another run's results for these modes, `EvaluationInterrupted`
+    on Ctrl-C, and whatever writing a result raises (the run stops at once; the workers are stopped).
+    """
+    if backend not in ("local", "ray"):
+        raise ValueError(f"unknown backend '{backend}'; choose 'local' or 'ray'")
+    jobs = list(jobs)
+    identities: dict[EpisodeJob, RunIdentity] = {job: identity_of(job) for job in jobs}
+    store = ResultsStore(results_path)
+    reuse = store.reusable(jobs, identities)
+    records = dict(reuse.records)
+    say = notify or (lambda _: None)
+    if reuse.torn_line_dropped:
+        say(f"results: dropped the torn last line of {store.path} (a run stopped mid-write); its episode reruns")
+    if records or reuse.errors_to_retry:
+        say(f"results: reusing {len(records)} finished episodes from {store.path}"
+            + (f"; retrying {reuse.errors_to_retry} that ended in error" if reuse.errors_to_retry else ""))
+    store.prepare_for_append()
+    todo = [job for job in jobs if job.key() not in records]
+    job_of = {job.key(): job for job in todo}
+    bar = tqdm(total=len(todo), desc="episodes", unit="ep", disable=not progress)
+
+    def on_result(record: dict[str, Any]) -> None:
+        record["identity"] = identities[job_of[record_key(record)]].to_dict()
+        store.append(record)
+        records[record_key(record)] = record
+        bar.update(1)
+        bar.set_postfix_str(f"seed {record['seed']} {record['perception']}: "
+                            f"{'ok' if record.get('success') else record.get('failure_reason')}")
+
+    try:
+        if not todo:
+            pass
+        elif backend == "ray":
+            _run_ray(todo, workers, ray_address, on_result)
+        elif workers <= 1:
+            _run_serial(todo, on_result)
+        else:
+            _run_pool(todo, workers, on_result)
+    except KeyboardInterrupt:
+        raise EvaluationInterrupted(bar.n) from None
+    finally:
+        bar.close()
+    return [records[job.key()] for job in jobs if job.key() in records]

@@ -1,0 +1,91 @@
+"""Checks that run before the first episode, so that a run that cannot finish fails in its first seconds with
+one line naming the problem and the fix (a `CommandError` of the right kind), not after its first episode."""
+
+from __future__ import annotations
+
+import tempfile
+from pathlib import Path
+
+from pour.exit_codes import CheckpointProblem, EnvironmentProblem, UsageError
+
+REPORT_SUFFIX = ".json"
+
+
+def _existing_parent(path: Path) -> Path:
+    parent = path.parent if str(path.parent) else Path(".")
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    return parent
+
+
+def check_writable_folder(folder: Path, flag: str) -> None:
+    """`folder` is (or can be made) a folder in which this process can create files."""
+    if folder.exists() and not folder.is_dir():
+        raise UsageError(f"{flag} {folder} is a file, not a folder; pass a folder path (it is created if missing)")
+    blocker = _existing_parent(folder / "probe")
+    if not blocker.is_dir():
+        raise UsageError(f"{flag} {folder}: {blocker} is a file, not a folder; pass a path under a folder")
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=folder, prefix=".write-check-"):
+            pass
+    except OSError as err:
+        raise EnvironmentProblem(f"{flag} {folder}: cannot write there ({err.strerror or err}); pass a folder you "
+                                 "can write to") from None
+
+
+def check_writable_file(path: Path, flag: str) -> None:
+    """`path` is not a folder, its folder is writable, and an existing file there can be appended to."""
+    if path.is_dir():
+        raise UsageError(f"{flag} {path} is a folder; pass a file path such as {path / ('eval' + REPORT_SUFFIX)}")
+    check_writable_folder(path.parent, flag)
+    if path.exists():
+        try:
+            with path.open("a"):
+                pass
+        except OSError as err:
+            raise EnvironmentProblem(f"{flag} {path}: cannot write it ({err.strerror or err}); pass another path "
+                                     "or make the file writable") from None
+
+
+def report_paths(report: Path) -> tuple[Path, Path, Path]:
+    """(JSON summary, per-episode JSON lines, markdown) for `--report FILE.json`; other suffixes are refused,
+    since the three files are named by replacing it."""
+    if report.is_dir():
+        raise UsageError(f"--report {report} is a folder; pass a file path such as {report / ('eval' + REPORT_SUFFIX)}")
+    if report.suffix != REPORT_SUFFIX:
+        raise UsageError(f"--report {report}: the report is a {REPORT_SUFFIX} file (per-episode results go beside "
+                         f"it as .jsonl, a markdown table as .md); pass e.g. --report "
+                         f"{report.with_suffix(REPORT_SUFFIX)}")
+    return report, report.with_suffix(".jsonl"), report.with_suffix(".md")
+
+
+def check_weights(weights: Path, precision: str) -> None:
+    """The AffordanceNet checkpoint loads (into this process's predictor cache) at `precision`."""
+    from perception.affordancenet.checkpoint import CheckpointError
+    from pour.learned import load_predictor
+
+    fix = ("pass --weights with a checkpoint written by perception.train (the shipped one is "
+           "perception/weights/affordancenet_lite.pt, see perception/weights/MODEL_CARD.md), or run --perception "
+           "oracle")
+    if not weights.is_file():
+        raise CheckpointProblem(f"no AffordanceNet weights at {weights}; {fix}")
+    try:
+        load_predictor(weights, precision=precision)
+    except CheckpointError as err:
+        raise CheckpointProblem(f"AffordanceNet weights {weights}: {err.reason}; {fix}") from None
+    except ValueError as err:  # a precision this device does not support
+        raise UsageError(f"--precision {precision}: {err}") from None
+
+
+def check_rendering() -> None:
+    """One tiny offscreen frame renders (see `sim.gl.check_rendering`)."""
+    try:
+        from sim import gl
+    except Exception as err:  # sim's import loads MuJoCo with the chosen GL backend
+        raise EnvironmentProblem(str(err)) from None
+    try:
+        gl.check_rendering()
+    except gl.RenderingUnavailable as err:
+        raise EnvironmentProblem(str(err)) from None
+
