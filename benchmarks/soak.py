@@ -1,0 +1,84 @@
+"""Soak: many seeded oracle episodes through the real evaluation runner, to show that nothing crashes and that
+every episode ends in success or a named failure reason.
+
+    python benchmarks/soak.py [--episodes 1000] [--workers 2] [--first-seed 200000] [--results reports/soak.jsonl]
+
+The seeds (200000 and up by default) are used by nothing else in the project. Results go to a JSON-lines file
+as they finish, so an interrupted soak resumes where it stopped (rerun the same command). Prints the counts and
+writes JSON to benchmarks/results/soak.json; exits 1 when any episode crashed (an `error` record) or ended
+without a reason from `control.FAILURE_REASONS`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections import Counter
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from _common import load_average, machine, write_json  # noqa: E402
+
+
+def classify(records: list[dict]) -> dict:
+    """Counts of a soak's records: successes, named failures by reason, errors (crashed workers among them),
+    and episodes that ended without a success or a known reason (`unexplained`)."""
+    from control import FAILURE_REASONS
+    from pour.evaluate import ERROR
+
+    errors = [r for r in records if r.get("failure_reason") == ERROR]
+    failures = [r for r in records if not r.get("success") and r.get("failure_reason") != ERROR]
+    unexplained = [r for r in records if (r.get("success") and r.get("failure_reason"))
+                   or (not r.get("success") and r.get("failure_reason") not in (*FAILURE_REASONS, ERROR))]
+    return {
+        "episodes": len(records),
+        "successes": sum(bool(r.get("success")) for r in records),
+        "failure_reasons": dict(Counter(r["failure_reason"] for r in failures)),
+        "errors": len(errors),
+        "crashes": sum("crashed" in str(r.get("failure_detail", "")) for r in errors),
+        "unexplained": len(unexplained),
+        "unexplained_seeds": [r["seed"] for r in unexplained][:20],
+        "error_seeds": [r["seed"] for r in errors][:20],
+    }
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--episodes", type=int, default=1000)
+    p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--first-seed", type=int, default=200_000)
+    p.add_argument("--results", type=Path, default=Path("reports/soak.jsonl"))
+    args = p.parse_args()
+
+    from pour.evaluate import EpisodeJob, run_evaluation, summarise
+
+    jobs = [EpisodeJob(seed, "oracle") for seed in range(args.first_seed, args.first_seed + args.episodes)]
+    load0 = load_average()
+    t0 = time.perf_counter()
+    records = run_evaluation(jobs, args.results, workers=args.workers, notify=print)
+    wall = time.perf_counter() - t0
+    counts = classify(records)
+    summary = summarise(records).get("oracle")
+    result = {
+        "command": "python benchmarks/soak.py " + " ".join(sys.argv[1:]),
+        "seeds": [args.first_seed, args.first_seed + args.episodes - 1],
+        "workers": args.workers,
+        **counts,
+        "success_rate": summary.success_rate if summary else None,
+        "success_interval": summary.success_interval if summary else None,
+        "wall_s_this_invocation": round(wall, 1),
+        "load_average_start": load0,
+        "machine": machine(),
+    }
+    out = write_json("soak", result)
+    print(f"soak over seeds {result['seeds'][0]}-{result['seeds'][1]} ({args.workers} workers): "
+          f"{counts['episodes']} episodes, {counts['successes']} successes, failures {counts['failure_reasons']}, "
+          f"{counts['errors']} errors ({counts['crashes']} crashed workers), {counts['unexplained']} without a reason")
+    print(f"written to {out}")
+    return 1 if counts["errors"] or counts["unexplained"] else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
