@@ -1,6 +1,7 @@
 """Stand-in episode runners for the evaluation tests (imported by name inside worker processes)."""
 
 import os
+import time
 from dataclasses import dataclass, field
 
 
@@ -17,11 +18,14 @@ class FakeOutcome:
 
 
 def run(seed: int, perception: str = "oracle", target=None, **_):
-    """Succeeds except on seeds divisible by 4 (which spill); seed 7 with perception 'crash' kills its worker."""
+    """Succeeds except on seeds divisible by 4 (which spill); seed 7 with perception 'crash' kills its worker,
+    seed 5 with 'raise' and every seed with 'broken' raise, and 'slow' takes 0.5 s per episode."""
     if seed == 7 and perception == "crash":
         os._exit(3)  # a hard crash: no exception, the process just dies
-    if seed == 5 and perception == "raise":
-        raise RuntimeError("boom")
+    if (seed == 5 and perception == "raise") or perception == "broken":
+        raise RuntimeError(f"boom at seed {seed}")
+    if perception == "slow":
+        time.sleep(0.5)
     if seed % 4 == 0:
         return FakeOutcome(False, 0.3, 0.6, "spilled", {"pour": 3.0})
     return FakeOutcome(True, 0.9 + 0.01 * (seed % 3), 0.02, None, {"pour": 2.0})

@@ -4,7 +4,18 @@ import json
 
 import pytest
 
-from pour.evaluate import EpisodeJob, load_results, markdown_report, run_evaluation, summarise, wilson_interval
+from pour.evaluate import (
+    EpisodeJob,
+    ResultsConflict,
+    ResultsCorrupt,
+    RunIdentity,
+    identity_of,
+    load_results,
+    markdown_report,
+    run_evaluation,
+    summarise,
+    wilson_interval,
+)
 
 FAKE = "tests.fake_episodes:run"
 
@@ -58,3 +69,156 @@ def test_ray_backend_runs_every_job_and_isolates_a_crash(tmp_path):
     assert records[7]["failure_reason"] == "error"  # its Ray worker died; the others finished
     assert all(records[s]["success"] for s in (5, 6, 9)) and records[8]["failure_reason"] == "spilled"
     assert len(load_results(path)) == 5
+
+
+def _lines(path):
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+
+
+def test_every_result_carries_the_run_identity_and_another_identity_is_refused(tmp_path):
+    path = tmp_path / "eval.jsonl"
+    jobs = [EpisodeJob(s, "oracle", runner=FAKE) for s in range(2)]
+    run_evaluation(jobs, path, progress=False)
+    identity = RunIdentity.from_dict(_lines(path)[0]["identity"])
+    assert identity == identity_of(jobs[0])
+    assert identity.weights_sha256 is None and identity.precision is None  # the oracle runs no network
+    assert len(identity.scene_sha256) == 64
+    # the same file, rewritten as if another scene file had produced it: never merged, the fix named
+    other = [{**r, "identity": {**r["identity"], "scene_sha256": "0" * 64}} for r in _lines(path)]
+    path.write_text("".join(json.dumps(r) + "\n" for r in other))
+    with pytest.raises(ResultsConflict, match=r"scene_sha256 000000000000 there.*another --report"):
+        run_evaluation(jobs, path, progress=False)
+    # lines written before identities existed are another run too
+    path.write_text("".join(json.dumps({k: v for k, v in r.items() if k != "identity"}) + "\n" for r in other))
+    with pytest.raises(ResultsConflict, match="no run identity"):
+        run_evaluation(jobs, path, progress=False)
+    # another perception mode's lines in the same file are neither reused nor a conflict
+    messages = []
+    records = run_evaluation([EpisodeJob(0, "slow", runner=FAKE)], path, progress=False, notify=messages.append)
+    assert [r["perception"] for r in records] == ["slow"] and messages == []
+
+
+def test_a_learned_identity_names_the_weights_by_content_and_the_resolved_precision(tmp_path):
+    import hashlib
+
+    from perception.affordancenet.precision import resolve_precision
+
+    weights = tmp_path / "w.pt"
+    weights.write_bytes(b"weights one")
+    first = identity_of(EpisodeJob(0, "affordancenet", weights=str(weights), precision="auto"))
+    assert first.weights_sha256 == hashlib.sha256(b"weights one").hexdigest()
+    assert first.precision == resolve_precision("auto", "cpu") and first.precision in ("fp32", "bf16")
+    weights.write_bytes(b"weights two!")
+    second = identity_of(EpisodeJob(0, "affordancenet", weights=str(weights), precision="auto"))
+    assert second.weights_sha256 != first.weights_sha256
+    assert identity_of(EpisodeJob(0, "affordancenet", weights=str(weights), precision="fp32")).precision == "fp32"
+
+
+def test_errors_are_not_results_a_rerun_retries_them(tmp_path):
+    path = tmp_path / "eval.jsonl"
+    jobs = [EpisodeJob(s, "broken", runner=FAKE) for s in range(3)]
+    records = run_evaluation(jobs, path, progress=False)
+    assert [r["failure_reason"] for r in records] == ["error"] * 3
+    assert "boom at seed 0" in records[0]["failure_detail"]
+    summary = summarise(records)["broken"]
+    assert summary.errored == 3 and summary.episodes == 0  # crashes are counted apart, in no rate
+    # the same jobs again: the three errors are retried (and fail again), nothing is reused
+    messages = []
+    run_evaluation(jobs, path, progress=False, notify=messages.append)
+    assert len(_lines(path)) == 6
+    assert messages == [f"results: reusing 0 finished episodes from {path}; retrying 3 that ended in error"]
+
+
+def test_an_error_followed_by_a_result_reuses_the_result(tmp_path):
+    path = tmp_path / "eval.jsonl"
+    job = EpisodeJob(1, "oracle", runner=FAKE)
+    run_evaluation([job], path, progress=False)
+    good = _lines(path)[0]
+    error = {**good, "success": False, "failure_reason": "error", "failure_detail": "crashed"}
+    path.write_text(json.dumps(error) + "\n" + json.dumps(good) + "\n")
+    messages = []
+    records = run_evaluation([job], path, progress=False, notify=messages.append)
+    assert records[0]["success"] and len(_lines(path)) == 2 and "reusing 1" in messages[0]
+
+
+def test_a_torn_last_line_is_cut_off_and_said_a_broken_line_inside_is_refused(tmp_path):
+    path = tmp_path / "eval.jsonl"
+    jobs = [EpisodeJob(s, "oracle", runner=FAKE) for s in range(2)]
+    run_evaluation(jobs[:1], path, progress=False)
+    path.write_text(path.read_text() + '{"seed": 1, "perc')
+    messages = []
+    run_evaluation(jobs, path, progress=False, notify=messages.append)
+    assert "dropped the torn last line" in messages[0]
+    assert [r["seed"] for r in _lines(path)] == [0, 1]  # the torn bytes are gone, not hidden in a line
+    lines = path.read_text().splitlines()
+    path.write_text(lines[0] + "\n" + "not json\n" + lines[1] + "\n")
+    with pytest.raises(ResultsCorrupt, match="line 2 is not a JSON record"):
+        run_evaluation(jobs, path, progress=False)
+
+
+def test_a_failed_write_stops_the_run_and_its_workers_at_once(tmp_path, monkeypatch):
+    import multiprocessing
+    import time
+
+    from pour.evaluate import ResultsStore
+
+    real_append = ResultsStore.append
+    written = []
+
+    def append_then_fail(self, record):
+        if written:
+            raise OSError(28, "No space left on device")
+        real_append(self, record)
+        written.append(record)
+
+    monkeypatch.setattr(ResultsStore, "append", append_then_fail)
+    path = tmp_path / "eval.jsonl"
+    jobs = [EpisodeJob(s, "slow", runner=FAKE) for s in range(1, 40)]
+    t0 = time.perf_counter()
+    with pytest.raises(OSError, match="No space"):
+        run_evaluation(jobs, path, workers=2, progress=False)
+    assert time.perf_counter() - t0 < 15  # 39 episodes of 0.5 s would take 10 s more on 2 workers
+    assert multiprocessing.active_children() == []
+    assert len(_lines(path)) == 1  # the result written before the failure is kept
+
+
+CTRL_C_SCRIPT = """
+import sys
+from pathlib import Path
+from pour.evaluate import EpisodeJob, EvaluationInterrupted, run_evaluation
+jobs = [EpisodeJob(s, "slow", runner="tests.fake_episodes:run") for s in range(1, 60)]
+try:
+    run_evaluation(jobs, Path(sys.argv[1]), workers=int(sys.argv[2]), progress=False)
+except EvaluationInterrupted as err:
+    print("INTERRUPTED", err.finished, flush=True)
+    sys.exit(130)
+"""
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_ctrl_c_stops_within_seconds_and_keeps_every_finished_result(tmp_path, workers):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+    path = tmp_path / "eval.jsonl"
+    root = Path(__file__).resolve().parent.parent
+    proc = subprocess.Popen([sys.executable, "-c", CTRL_C_SCRIPT, str(path), str(workers)], cwd=root,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env={**os.environ, "PYTHONPATH": str(root)}, start_new_session=True)
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and (not path.exists() or len(path.read_text().splitlines()) < 2):
+        time.sleep(0.1)
+    os.killpg(proc.pid, signal.SIGINT)  # what a terminal's Ctrl-C does: the whole foreground process group
+    t0 = time.monotonic()
+    out, err = proc.communicate(timeout=30)
+    assert time.monotonic() - t0 < 8
+    assert proc.returncode == 130, err[-2000:]
+    finished = int(out.split()[-1])
+    assert "Traceback" not in err and "KeyboardInterrupt" not in err
+    records = _lines(path)
+    assert len(records) == finished >= 2 and finished < 59
+    assert all(r["failure_reason"] != "error" for r in records)

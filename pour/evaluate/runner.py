@@ -197,11 +197,13 @@ def run_evaluation(jobs: Iterable[EpisodeJob], results_path, workers: int = 1, b
     todo = [job for job in jobs if job.key() not in records]
     job_of = {job.key(): job for job in todo}
     bar = tqdm(total=len(todo), desc="episodes", unit="ep", disable=not progress)
+    finished_here = []
 
     def on_result(record: dict[str, Any]) -> None:
         record["identity"] = identities[job_of[record_key(record)]].to_dict()
         store.append(record)
         records[record_key(record)] = record
+        finished_here.append(record_key(record))
         bar.update(1)
         bar.set_postfix_str(f"seed {record['seed']} {record['perception']}: "
                             f"{'ok' if record.get('success') else record.get('failure_reason')}")
@@ -216,7 +218,7 @@ def run_evaluation(jobs: Iterable[EpisodeJob], results_path, workers: int = 1, b
         else:
             _run_pool(todo, workers, on_result)
     except KeyboardInterrupt:
-        raise EvaluationInterrupted(bar.n) from None
+        raise EvaluationInterrupted(len(finished_here)) from None
     finally:
         bar.close()
     return [records[job.key()] for job in jobs if job.key() in records]
