@@ -19,6 +19,7 @@ from pour.evaluate import (
     EvaluationInterrupted,
     ResultsConflict,
     ResultsCorrupt,
+    ResultsWriteFailed,
     markdown_report,
     recording_path,
     run_evaluation,
@@ -109,9 +110,8 @@ def _run_evaluation(args: argparse.Namespace, weights: Path, argv: list[str]) ->
         print(f"run_demo.py: interrupted; {err.finished} episodes finished in this run and every finished result is "
               f"in {results}\nresume with: python run_demo.py {shlex.join(argv)}", file=sys.stderr)
         return ExitCode.INTERRUPTED
-    except OSError as err:
-        raise EnvironmentProblem(f"writing results to {results} failed ({err.strerror or err}); the results written "
-                                 "before are kept: free space or pass another --report, then rerun") from None
+    except ResultsWriteFailed as err:
+        raise EnvironmentProblem(str(err)) from None
     write_report(records, report, markdown)
     summaries = summarise(records)
     print(markdown_report(summaries))

@@ -141,3 +141,28 @@ def test_a_renderer_that_cannot_work_is_an_environment_error_before_any_episode(
     assert len(line) == 1 and says in line[0] and "apt-get install libegl1" in line[0]
     assert "Traceback" not in proc.stderr and "libc++abi" not in proc.stderr
     assert not report.with_suffix(".jsonl").exists()
+
+
+@pytest.mark.slow
+def test_ctrl_c_during_an_evaluation_prints_the_resume_command_and_a_rerun_resumes(tmp_path):
+    import signal
+    import time
+
+    report = tmp_path / "eval.json"
+    argv = ["--episodes", "6", "--perception", "oracle", "--workers", "2", "--no-record", "--report", str(report)]
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.Popen([sys.executable, str(ROOT / "run_demo.py"), *argv], cwd=ROOT, env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    results = report.with_suffix(".jsonl")
+    deadline = time.monotonic() + 240
+    while time.monotonic() < deadline and not (results.exists() and results.read_text().count("\n") >= 1):
+        time.sleep(0.2)
+    os.killpg(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == ExitCode.INTERRUPTED, err[-2000:]
+    assert "Traceback" not in err
+    assert f"resume with: python run_demo.py {' '.join(argv)}" in err
+    kept = results.read_text().count("\n")
+    assert 1 <= kept < 6
+    assert not report.exists()  # no report of a run that did not finish
+

@@ -8,6 +8,7 @@ from pour.evaluate import (
     EpisodeJob,
     ResultsConflict,
     ResultsCorrupt,
+    ResultsWriteFailed,
     RunIdentity,
     identity_of,
     load_results,
@@ -162,20 +163,20 @@ def test_a_failed_write_stops_the_run_and_its_workers_at_once(tmp_path, monkeypa
 
     from pour.evaluate import ResultsStore
 
-    real_append = ResultsStore.append
+    real_write = ResultsStore._write_line
     written = []
 
-    def append_then_fail(self, record):
+    def write_then_fail(self, line):
         if written:
             raise OSError(28, "No space left on device")
-        real_append(self, record)
-        written.append(record)
+        real_write(self, line)
+        written.append(line)
 
-    monkeypatch.setattr(ResultsStore, "append", append_then_fail)
+    monkeypatch.setattr(ResultsStore, "_write_line", write_then_fail)
     path = tmp_path / "eval.jsonl"
     jobs = [EpisodeJob(s, "slow", runner=FAKE) for s in range(1, 40)]
     t0 = time.perf_counter()
-    with pytest.raises(OSError, match="No space"):
+    with pytest.raises(ResultsWriteFailed, match="No space left on device.*results written before are kept"):
         run_evaluation(jobs, path, workers=2, progress=False)
     assert time.perf_counter() - t0 < 15  # 39 episodes of 0.5 s would take 10 s more on 2 workers
     assert multiprocessing.active_children() == []

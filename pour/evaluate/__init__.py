@@ -10,7 +10,7 @@ lines as each episode finishes, a report with Wilson intervals, learned vs oracl
 from pour.evaluate.jobs import ERROR, EpisodeJob, RunIdentity, identity_of, recording_path, run_job
 from pour.evaluate.report import ModeSummary, markdown_report, summarise, wilson_interval, write_report
 from pour.evaluate.runner import EvaluationInterrupted, run_evaluation, threads_per_worker
-from pour.evaluate.store import ResultsConflict, ResultsCorrupt, ResultsStore, load_results
+from pour.evaluate.store import ResultsConflict, ResultsCorrupt, ResultsStore, ResultsWriteFailed, load_results
 
 __all__ = [
     "ERROR",
@@ -20,6 +20,7 @@ __all__ = [
     "ResultsConflict",
     "ResultsCorrupt",
     "ResultsStore",
+    "ResultsWriteFailed",
     "RunIdentity",
     "identity_of",
     "load_results",

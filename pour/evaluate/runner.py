@@ -106,8 +106,11 @@ def _run_pool(jobs: list[EpisodeJob], workers: int, on_result: OnResult) -> None
     pending = deque(jobs)
     try:
         while pending or any(w.job is not None for w in pool):
-            for w in pool:
+            for i, w in enumerate(pool):
                 if w.job is None and pending:
+                    if not w.process.is_alive():  # died between episodes (killed from outside): replace it
+                        w.stop()
+                        pool[i] = w = _Worker(ctx, threads)
                     w.give(pending.popleft())
             busy = [w for w in pool if w.job is not None]
             ready = set(wait([w.conn for w in busy] + [w.process.sentinel for w in busy]))
@@ -178,7 +181,7 @@ def run_evaluation(jobs: Iterable[EpisodeJob], results_path, workers: int = 1, b
 
     `notify` receives one-line messages for the user (results reused, errors retried, a torn line dropped).
     Raises `ResultsConflict` when the file holds another run's results for these modes, `EvaluationInterrupted`
-    on Ctrl-C, and whatever writing a result raises (the run stops at once; the workers are stopped).
+    on Ctrl-C and `ResultsWriteFailed` when a result cannot be written (the run stops at once, so do the workers).
     """
     if backend not in ("local", "ray"):
         raise ValueError(f"unknown backend '{backend}'; choose 'local' or 'ray'")

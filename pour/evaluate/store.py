@@ -20,6 +20,10 @@ class ResultsConflict(ValueError):
     """The results file holds results of another run; the message names the difference and the fix."""
 
 
+class ResultsWriteFailed(RuntimeError):
+    """A result could not be written (disk full, file removed or made read-only); the run stops at once."""
+
+
 class ResultsCorrupt(ValueError):
     """A line inside the results file (not a torn last line) is not JSON; the message names the line."""
 
@@ -105,8 +109,16 @@ class ResultsStore:
                 fh.truncate(data.rfind(b"\n") + 1)
 
     def append(self, record: dict[str, Any]) -> None:
-        """Write one record as a line and sync it to disk before returning."""
+        """Write one record as a line and sync it to disk before returning (`ResultsWriteFailed` if it cannot)."""
+        try:
+            self._write_line(json.dumps(record, default=str) + "\n")
+        except OSError as err:
+            raise ResultsWriteFailed(f"writing a result to {self.path} failed ({err.strerror or err}); the results "
+                                     "written before are kept: free space or pass another --report, then rerun "
+                                     "the same command") from err
+
+    def _write_line(self, line: str) -> None:
         with self.path.open("a") as fh:
-            fh.write(json.dumps(record, default=str) + "\n")
+            fh.write(line)
             fh.flush()
             os.fsync(fh.fileno())
