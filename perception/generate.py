@@ -57,13 +57,18 @@ def _render_one(job: tuple[str, int, str]) -> tuple[str, int]:
     return split, len(sample.labels)
 
 
-def generate(out: Path, counts: dict[str, int], workers: int = 1) -> dict[str, float]:
+def generate(out: Path, counts: dict[str, int], workers: int = 1,
+             seed_base: dict[str, int] | None = None) -> dict[str, float]:
     """Write `counts[split]` samples per split under `out`; returns images per second. Existing samples are kept
-    (a rerun continues where an interrupted one stopped)."""
+    (a rerun continues where an interrupted one stopped).
+
+    `seed_base`: first seed per split where it differs from `SPLIT_SEED_BASE` (e.g. `{"test": 5_000_000}` for
+    scenes that no shipped model has seen); sample ids are the seeds."""
+    bases = {**SPLIT_SEED_BASE, **(seed_base or {})}
     jobs = []
     for split, n in counts.items():
         for k in range(n):
-            seed = SPLIT_SEED_BASE[split] + k
+            seed = bases[split] + k
             if not (out / split / "rgb" / f"{seed:08d}.png").exists():
                 jobs.append((split, seed, str(out)))
     start = time.perf_counter()
@@ -82,8 +87,9 @@ def generate(out: Path, counts: dict[str, int], workers: int = 1) -> dict[str, f
     elapsed = time.perf_counter() - start
     rate = done / elapsed if elapsed > 0 else 0.0
     for split, n in counts.items():
-        write_meta(out, split, {"generator": "perception.generate", "seed_base": SPLIT_SEED_BASE[split],
-                                "count": n, "camera": "scene_camera"})
+        if n > 0:  # a split asked for zero images gets no folder
+            write_meta(out, split, {"generator": "perception.generate", "seed_base": bases[split],
+                                    "count": n, "camera": "scene_camera"})
     print(f"wrote {done} new images in {elapsed:.1f} s ({rate:.2f} images/s with {workers} worker(s)) to {out}")
     return {"images": done, "seconds": elapsed, "images_per_second": rate}
 
@@ -95,11 +101,23 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--val", type=int, default=100, help="number of validation images")
     parser.add_argument("--test", type=int, default=200, help="number of test images")
     parser.add_argument("--workers", type=int, default=1, help="rendering processes")
+    parser.add_argument("--seed-base", action="append", default=[], metavar="SPLIT=SEED",
+                        help="first seed of a split instead of the default "
+                             f"({', '.join(f'{k} {v}' for k, v in SPLIT_SEED_BASE.items())}); repeatable. "
+                             "Pick a range no model was trained or validated on, e.g. test=5000000")
     args = parser.parse_args(argv)
     for name in ("train", "val", "test", "workers"):
         if getattr(args, name) < (1 if name == "workers" else 0):
             parser.error(f"--{name} must be {'>= 1' if name == 'workers' else '>= 0'}")
-    generate(args.out, {"train": args.train, "val": args.val, "test": args.test}, workers=args.workers)
+    seed_base = {}
+    for item in args.seed_base:
+        split, _, seed = item.partition("=")
+        if split not in SPLIT_SEED_BASE or not seed.isdigit():
+            parser.error(f"--seed-base {item!r}: write SPLIT=SEED with SPLIT one of {list(SPLIT_SEED_BASE)} and "
+                         "SEED a non-negative integer, e.g. --seed-base test=5000000")
+        seed_base[split] = int(seed)
+    generate(args.out, {"train": args.train, "val": args.val, "test": args.test}, workers=args.workers,
+             seed_base=seed_base)
 
 
 if __name__ == "__main__":
