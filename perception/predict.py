@@ -236,8 +236,8 @@ class ImageRecord:
     format: str = RECORD_FORMAT
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-ready dict (tuples become lists)."""
-        return asdict(self)
+        """JSON-ready dict (tuples become lists, as ``json.load`` gives them back)."""
+        return _tuples_to_lists(asdict(self))
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> "ImageRecord":
@@ -246,6 +246,14 @@ class ImageRecord:
             raise ValueError(f"not a {RECORD_FORMAT} record (format {d.get('format')!r})")
         objects = tuple(ObjectRecord(**{**o, "box_xyxy": tuple(o["box_xyxy"])}) for o in d["objects"])
         return cls(**{**d, "objects": objects, "notes": tuple(d["notes"])})
+
+
+def _tuples_to_lists(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {k: _tuples_to_lists(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_tuples_to_lists(v) for v in value]
+    return value
 
 
 def affordance_pixels(label_map: np.ndarray) -> dict[str, int]:
