@@ -13,8 +13,8 @@ side to 480, longer side at most 640 for ``lite``), so boxes and masks are in th
 record states the resize. The shipped weights were trained on synthetic kitchen scenes only (model card).
 
 Exit codes (:class:`ExitCode`): 0 every image processed; 1 some images could not be read (each named on stderr,
-the others written); 2 usage (bad arguments, no such path, a folder without images); 3 environment (output folder
-not writable, precision not available here); 4 checkpoint (weights file missing, corrupt or not AffordanceNet's).
+the others written); 2 usage (bad arguments, no such path, a folder without images); 3 environment (the output
+folder is not writable, or a write failed); 4 checkpoint (weights file missing, corrupt or not AffordanceNet's).
 
 Python API: :func:`load_image` (file -> :class:`LoadedImage`, RGB + notes), ``AffordancePredictor`` (RGB ->
 ``Prediction``, the dataclasses the episode uses), :func:`image_record` (-> :class:`ImageRecord`, the JSON),
@@ -50,6 +50,7 @@ DEFAULT_OUT = Path("predictions")
 TRAINING_SIZE_WH = (640, 480)  # every training image is a 640x480 scene-camera render (model card)
 FAR_RESIZE_FACTOR = 2.0  # the network resizes by more than this (either way): objects lie far from trained scales
 MAX_IMAGE_PIXELS = 50_000_000  # per-object masks are pasted at full resolution: H*W bytes per detection
+MIN_NETWORK_SIDE = 16  # px after the network's resize: one cell of its stride-16 feature map
 RECORD_FORMAT = "affordancenet-prediction-v1"
 IMAGE_SIGNATURES = {"PNG": b"\x89PNG\r\n\x1a\n", "JPEG": b"\xff\xd8\xff"}  # first bytes of each format
 
@@ -60,7 +61,7 @@ class ExitCode(IntEnum):
     OK = 0  # every image processed
     INPUTS_FAILED = 1  # some images could not be used; the others were written
     USAGE = 2  # bad arguments, no such path, a folder without images
-    ENVIRONMENT = 3  # output not writable, precision not available on this machine
+    ENVIRONMENT = 3  # the output folder is not writable, or writing a result failed
     CHECKPOINT = 4  # weights file missing, corrupt, or not an AffordanceNet checkpoint
 
 
@@ -122,9 +123,9 @@ def load_image(path: str | Path) -> LoadedImage:
                          "and is readable") from e
     if not data:
         raise ImageError(f"{path}: the file is empty (0 bytes); replace it with the image it should hold")
-    decoded = _decode_quietly(data)
+    kind = next((name for name, magic in IMAGE_SIGNATURES.items() if data.startswith(magic)), None)
+    decoded = _decode_quietly(data, exif_orientation=kind == "JPEG")
     if decoded is None:
-        kind = next((name for name, magic in IMAGE_SIGNATURES.items() if data.startswith(magic)), None)
         if kind is not None:
             raise ImageError(f"{path}: a {kind} file that cannot be decoded (truncated or corrupt, {len(data)} "
                              "bytes); re-export or re-download it")
@@ -134,7 +135,7 @@ def load_image(path: str | Path) -> LoadedImage:
     if height * width > MAX_IMAGE_PIXELS:
         raise ImageError(f"{path}: {width}x{height} is {height * width / 1e6:.0f} megapixels, above the "
                          f"{MAX_IMAGE_PIXELS / 1e6:.0f} MP this tool pastes masks at; downscale it first "
-                         f"(the network sees it at most {TRAINING_SIZE_WH[0]} px wide anyway)")
+                         "(the network computes on a downscaled copy anyway)")
     bits = ""
     if decoded.dtype == np.uint16:
         bits = "16-bit "
@@ -165,13 +166,19 @@ def load_image(path: str | Path) -> LoadedImage:
     return LoadedImage(path=path, rgb=np.ascontiguousarray(rgb), source_format=bits + source, notes=tuple(notes))
 
 
-def _decode_quietly(data: bytes) -> np.ndarray | None:
+def _decode_quietly(data: bytes, exif_orientation: bool) -> np.ndarray | None:
     """``cv2.imdecode`` keeping what the file holds (1, 2 or 4 channels, 16 bits: each conversion is then stated),
-    without OpenCV's own warning lines on a broken file (the caller says it in one line)."""
+    without OpenCV's own warning lines on a broken file (the caller says it in one line).
+
+    ``exif_orientation``: turn the image upright as its EXIF tag says, as image viewers do (JPEG from cameras).
+    ``IMREAD_UNCHANGED`` would ignore the tag; any-colour any-depth keeps grey and 16 bits and applies it, but
+    drops alpha, which JPEG does not have.
+    """
+    flags = cv2.IMREAD_ANYCOLOR | cv2.IMREAD_ANYDEPTH if exif_orientation else cv2.IMREAD_UNCHANGED
     level = cv2.utils.logging.getLogLevel()
     cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_SILENT)
     try:
-        return cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
+        return cv2.imdecode(np.frombuffer(data, np.uint8), flags)
     finally:
         cv2.utils.logging.setLogLevel(level)
 
@@ -185,6 +192,17 @@ def network_input_size(height: int, width: int, min_size: int, max_size: int) ->
     """
     scale = min(min_size / min(height, width), max_size / max(height, width))
     return int(height * scale), int(width * scale), float(scale)
+
+
+def check_network_size(image: LoadedImage, min_size: int, max_size: int) -> None:
+    """:class:`ImageError` when the network's resize would leave the image's shorter side under one feature cell
+    (``MIN_NETWORK_SIDE`` px): a very elongated image (e.g. 3x3000) that it cannot compute on."""
+    height, width = image.rgb.shape[:2]
+    net_h, net_w, _ = network_input_size(height, width, min_size, max_size)
+    if min(net_h, net_w) < MIN_NETWORK_SIDE:
+        raise ImageError(f"{image.path}: {width}x{height} is too elongated: the network would compute on "
+                         f"{net_w}x{net_h} (longer side at most {max_size}), under {MIN_NETWORK_SIDE} px; crop it "
+                         "closer to the 4:3 of the training images")
 
 
 def resize_note(height: int, width: int, min_size: int, max_size: int) -> str | None:
@@ -414,7 +432,7 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
                                             "image. The shipped weights were trained on synthetic kitchen scenes "
                                             "only; do not expect them to work on photos.",
                                 epilog="exit codes: 0 all processed, 1 some images failed (others written), "
-                                       "2 usage, 3 environment (output not writable, precision unavailable), "
+                                       "2 usage, 3 environment (output folder not writable, a write failed), "
                                        "4 checkpoint (missing or corrupt weights)")
     p.add_argument("paths", nargs="+", type=Path, metavar="PATH", help="PNG/JPEG image or folder of images")
     p.add_argument("--weights", type=Path, default=DEFAULT_WEIGHTS,
@@ -425,7 +443,6 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     p.add_argument("--score-threshold", type=float, default=None, metavar="S",
                    help="keep detections scoring at least S, else the best one (default: the checkpoint's, 0.9 "
                         "as in the paper)")
-    p.add_argument("--device", default="cpu")
     p.add_argument("--no-progress", action="store_true", help="no progress bar for folders")
     args = p.parse_args(argv)
     if args.score_threshold is not None and not 0.0 <= args.score_threshold <= 1.0:
@@ -458,12 +475,10 @@ def main(argv: Sequence[str] | None = None, stdout: TextIO | None = None, stderr
 
     overrides = {} if args.score_threshold is None else {"keep_score": args.score_threshold}
     try:
-        predictor = AffordancePredictor.from_checkpoint(args.weights, device=args.device,
-                                                        inference_overrides=overrides, precision=args.precision)
+        predictor = AffordancePredictor.from_checkpoint(args.weights, inference_overrides=overrides,
+                                                        precision=args.precision)
     except CheckpointError as e:
         return fail(ExitCode.CHECKPOINT, str(e))
-    except (ValueError, RuntimeError) as e:  # bf16 off the CPU, an unknown device
-        return fail(ExitCode.ENVIRONMENT, f"{e}; use --precision fp32 or another --device")
     weights_sha256 = file_sha256(args.weights)
 
     from tqdm import tqdm
@@ -475,6 +490,7 @@ def main(argv: Sequence[str] | None = None, stdout: TextIO | None = None, stderr
     for image_path, paths in zip(bar, output_paths(images, args.out)):
         try:
             image = load_image(image_path)
+            check_network_size(image, predictor.cfg.min_size, predictor.cfg.max_size)
         except ImageError as e:
             failures.append(str(image_path))
             tqdm.write(f"error: {e}", file=stderr)

@@ -23,6 +23,8 @@ from perception.predict import (
     ExitCode,
     ImageError,
     ImageRecord,
+    LoadedImage,
+    check_network_size,
     find_images,
     load_image,
     main,
@@ -229,6 +231,30 @@ def test_sixteen_bit_and_grey_alpha_are_read_as_8_bit_rgb(tmp_path: Path) -> Non
     assert deep.source_format == "16-bit RGB" and deep.notes == ("16-bit image scaled to 8 bits per channel",)
     grey = load_image(_write(tmp_path / "g.png", np.full((3, 3), 7, np.uint8)))
     assert grey.rgb.shape == (3, 3, 3) and (grey.rgb == 7).all()
+
+
+def test_jpeg_is_turned_upright_as_its_exif_says(tmp_path: Path) -> None:
+    from PIL import Image
+
+    left_white = np.zeros((20, 40, 3), np.uint8)
+    left_white[:, :20] = 255
+    exif = Image.Exif()
+    exif[0x0112] = 6  # orientation: the camera was turned 90 degrees clockwise
+    Image.fromarray(left_white).save(tmp_path / "phone.jpg", exif=exif.tobytes(), quality=95)
+    upright = load_image(tmp_path / "phone.jpg").rgb
+    assert upright.shape == (40, 20, 3)  # as viewers show it: the white half on top
+    assert upright[:16].mean() > 240 and upright[24:].mean() < 15
+
+
+@pytest.mark.parametrize("size_hw, refused", [((3, 3000), True), ((20, 640), False), ((8, 8), False)])
+def test_too_elongated_images_are_refused(size_hw: tuple[int, int], refused: bool) -> None:
+    image = LoadedImage(Path("thin.png"), np.zeros((*size_hw, 3), np.uint8), "RGB", ())
+    if refused:  # 3x3000 would be computed on at 640x0
+        with pytest.raises(ImageError, match=r"thin.png: 3000x3 is too elongated: the network would compute on "
+                                             r"640x0 .*; crop it closer to the 4:3"):
+            check_network_size(image, 480, 640)
+    else:
+        check_network_size(image, 480, 640)
 
 
 def _write(path: Path, array: np.ndarray) -> Path:
