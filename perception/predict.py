@@ -496,7 +496,13 @@ def main(argv: Sequence[str] | None = None, stdout: TextIO | None = None, stderr
             tqdm.write(f"error: {e}", file=stderr)
             continue
         start = time.perf_counter()
-        prediction = predictor(image.rgb)
+        try:
+            prediction = predictor(image.rgb)
+        except (RuntimeError, ValueError) as e:  # one image the network cannot take must not end the batch
+            failures.append(str(image_path))
+            tqdm.write(f"error: {image_path}: the network failed on it ({type(e).__name__}: "
+                       f"{str(e).splitlines()[0][:200]}); report it with the image attached", file=stderr)
+            continue
         seconds = time.perf_counter() - start
         times.append(seconds)
         record = image_record(image, prediction, predictor, seconds, args.weights, weights_sha256)

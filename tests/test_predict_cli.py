@@ -328,3 +328,35 @@ def test_repeated_names_do_not_overwrite_each_other(tmp_path: Path) -> None:
     paths = output_paths(images, tmp_path / "out")
     assert [p.json.name for p in paths] == ["x.json", "x-2.json", "y.json"]
     assert [p.overlay.name for p in paths] == ["x_overlay.png", "x-2_overlay.png", "y_overlay.png"]
+
+
+class FailsOnBrightImages:
+    """Stands in for the predictor: nothing detected on dark images, a RuntimeError on bright ones."""
+
+    def __init__(self) -> None:
+        from perception.affordancenet import lite_config
+
+        self.cfg, self.precision = lite_config(), "fp32"
+
+    def __call__(self, rgb: np.ndarray):
+        from perception.affordancenet import Prediction
+
+        if rgb.mean() > 128:
+            raise RuntimeError("something inside the network\nsecond line")
+        return Prediction(detections=[], affordance_map=np.zeros(rgb.shape[:2], np.uint8))
+
+
+def test_an_image_the_network_fails_on_is_reported_and_the_rest_go_on(tmp_path: Path,
+                                                                       monkeypatch: pytest.MonkeyPatch) -> None:
+    from perception.affordancenet import AffordancePredictor
+
+    monkeypatch.setattr(AffordancePredictor, "from_checkpoint", classmethod(lambda cls, *a, **k: FailsOnBrightImages()))
+    _write(tmp_path / "bright.png", np.full((48, 64, 3), 250, np.uint8))
+    _write(tmp_path / "dark.png", np.zeros((48, 64, 3), np.uint8))
+    code, out, err = run([str(tmp_path), "--out", str(tmp_path / "out"), "--no-progress"])
+    assert code == ExitCode.INPUTS_FAILED
+    assert error_lines(err)[0] == (f"error: {tmp_path / 'bright.png'}: the network failed on it (RuntimeError: "
+                                   "something inside the network); report it with the image attached")
+    record = json.loads((tmp_path / "out" / "dark.json").read_text())
+    assert record["objects"] == [] and record["affordance_map_pixels"] == {}
+    assert "dark.png 64x48: nothing detected; " in out and not (tmp_path / "out" / "bright.json").exists()
