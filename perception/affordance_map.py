@@ -1,12 +1,16 @@
-"""Image-level affordance maps from per-object masks, in NumPy only (no torch): the oracle, the recorder and the
-network's post-processing share it, and a process that never runs the network never loads torch for it."""
+"""Image-level affordance maps, in NumPy and OpenCV only (no torch): merging per-object masks by affordance
+priority (the network's post-processing, the oracle's recorded map) and drawing maps and boxes over an image in
+the paper's palette (the scene overview, the predict command). A process that never runs the network never
+loads torch for them."""
 
 from __future__ import annotations
 
 import cv2
 import numpy as np
 
-from scenes.iit_aff import AFFORDANCE_PRIORITY
+from scenes.iit_aff import AFFORDANCE_COLORS, AFFORDANCE_PRIORITY, OBJECT_CLASSES
+
+PALETTE = np.asarray(AFFORDANCE_COLORS, dtype=np.uint8)  # RGB per affordance id
 
 
 def merge_by_priority(
@@ -38,3 +42,24 @@ def merge_by_priority(
         missing = sorted(set(np.unique(masks).tolist()) - set(priority))
         raise ValueError(f"affordance ids {missing} are missing from the merge priority {priority}; add them")
     return np.asarray(priority, dtype=np.uint8)[top]
+
+
+def affordance_overlay(rgb: np.ndarray, affordance_map: np.ndarray, alpha: float = 0.6) -> np.ndarray:
+    """RGB with each labelled pixel blended towards its affordance colour in the paper's palette."""
+    out = rgb.astype(np.float32)
+    mask = affordance_map > 0
+    out[mask] = (1 - alpha) * out[mask] + alpha * PALETTE[affordance_map[mask]]
+    return out.astype(np.uint8)
+
+
+def draw_boxes(image: np.ndarray, boxes: np.ndarray, classes: np.ndarray,
+               scores: np.ndarray | None = None) -> np.ndarray:
+    """A copy of `image` with each (x1, y1, x2, y2) pixel box outlined and labelled with its class (and score)."""
+    out = np.ascontiguousarray(image.copy())
+    for i, (box, cls) in enumerate(zip(boxes.astype(int), classes)):
+        x1, y1, x2, y2 = box
+        cv2.rectangle(out, (x1, y1), (x2, y2), (255, 255, 255), 1)
+        text = OBJECT_CLASSES[int(cls)] + ("" if scores is None else f" {scores[i]:.2f}")
+        cv2.putText(out, text, (x1, max(10, y1 - 3)), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (255, 255, 255), 1,
+                    cv2.LINE_AA)
+    return out

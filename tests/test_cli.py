@@ -116,7 +116,8 @@ def test_the_verdict_exit_codes(capsys):
 
 
 def _subprocess_demo(env_updates: dict, *argv: str) -> subprocess.CompletedProcess:
-    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    # as a user's shell would have it: no display, and no PYOPENGL_PLATFORM (importing sim sets it for EGL)
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY", "PYOPENGL_PLATFORM")}
     env.update(env_updates)
     return subprocess.run([sys.executable, str(ROOT / "run_demo.py"), *argv], capture_output=True, text=True,
                           env=env, timeout=300, cwd=ROOT)

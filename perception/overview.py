@@ -1,6 +1,8 @@
-"""Write a labelled overview picture of a seeded scene: RGB | depth | affordance overlay with boxes.
+"""Write a labelled overview picture of a seeded scene: RGB | depth | ground-truth affordance overlay with boxes.
 
-    python -m sim.overview --seed 0 --out docs/overview.png
+    python -m perception.overview --seed 0 --out docs/overview.png
+
+Like the data generator, this tool renders with the simulator; the drawing itself is `perception.affordance_map`'s.
 """
 
 from __future__ import annotations
@@ -11,11 +13,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from scenes.iit_aff import AFFORDANCE_COLORS, OBJECT_CLASSES
+from perception.affordance_map import affordance_overlay, draw_boxes
 from sim.env import Frame, KitchenSim
-
-PALETTE = np.asarray(AFFORDANCE_COLORS, dtype=np.uint8)
-
 
 def colorize_depth(depth: np.ndarray, near: float | None = None, far: float | None = None) -> np.ndarray:
     """Depth (m) as an RGB uint8 image (turbo colormap, near = red)."""
@@ -23,26 +22,6 @@ def colorize_depth(depth: np.ndarray, near: float | None = None, far: float | No
     far = float(np.percentile(depth, 99)) if far is None else far
     scaled = np.clip((far - depth) / max(far - near, 1e-6), 0, 1)
     return cv2.applyColorMap((scaled * 255).astype(np.uint8), cv2.COLORMAP_TURBO)[..., ::-1]
-
-
-def affordance_overlay(rgb: np.ndarray, affordance_map: np.ndarray, alpha: float = 0.6) -> np.ndarray:
-    """RGB with each labelled pixel blended towards its affordance colour in the paper's palette."""
-    out = rgb.astype(np.float32)
-    mask = affordance_map > 0
-    out[mask] = (1 - alpha) * out[mask] + alpha * PALETTE[affordance_map[mask]]
-    return out.astype(np.uint8)
-
-
-def draw_boxes(image: np.ndarray, boxes: np.ndarray, classes: np.ndarray,
-               scores: np.ndarray | None = None) -> np.ndarray:
-    out = np.ascontiguousarray(image.copy())
-    for i, (box, cls) in enumerate(zip(boxes.astype(int), classes)):
-        x1, y1, x2, y2 = box
-        cv2.rectangle(out, (x1, y1), (x2, y2), (255, 255, 255), 1)
-        text = OBJECT_CLASSES[int(cls)] + ("" if scores is None else f" {scores[i]:.2f}")
-        cv2.putText(out, text, (x1, max(10, y1 - 3)), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (255, 255, 255), 1,
-                    cv2.LINE_AA)
-    return out
 
 
 def overview_image(frame: Frame) -> np.ndarray:
