@@ -16,13 +16,10 @@ Prints a table and writes JSON to benchmarks/results/data_and_training.json.
 from __future__ import annotations
 
 import argparse
-import sys
 import tempfile
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-from _common import RESULTS, load_average, machine, under_load, write_json  # noqa: E402
+from benchmarks._common import RESULTS, load_average, machine, under_load, write_json
 
 
 def main() -> dict:

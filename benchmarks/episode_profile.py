@@ -38,16 +38,13 @@ next to the JSON.
 from __future__ import annotations
 
 import argparse
-import sys
 import tempfile
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
 import mujoco  # noqa: E402
 
-from _common import RESULTS, PhaseTimer, machine, write_json  # noqa: E402
+from benchmarks._common import RESULTS, PhaseTimer, machine, write_json
 
 PHASES = ("reset", "rendering", "perception", "perception_setup", "targets", "ik_setup", "ik", "physics", "control",
           "recording")

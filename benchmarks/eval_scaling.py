@@ -16,14 +16,11 @@ Prints a table and writes JSON to benchmarks/results/eval_scaling.json.
 from __future__ import annotations
 
 import argparse
-import sys
 import tempfile
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-from _common import RESULTS, load_average, machine, under_load, write_json  # noqa: E402
+from benchmarks._common import RESULTS, load_average, machine, under_load, write_json
 
 
 def throughput(jobs, workers: int) -> dict:

@@ -31,9 +31,7 @@ from typing import Any
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-from _common import machine, write_json  # noqa: E402
+from benchmarks._common import machine, write_json
 
 REPO = Path(__file__).resolve().parents[1]
 SCORE_TOL = 1e-5

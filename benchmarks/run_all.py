@@ -24,9 +24,7 @@ import time
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
-sys.path.insert(0, str(HERE))
-
-from _common import RESULTS, cpu_model, load_average, under_load  # noqa: E402
+from benchmarks._common import RESULTS, cpu_model, load_average, under_load
 
 ROOT = HERE.parent
 DOCS = ROOT / "docs" / "benchmarks.md"

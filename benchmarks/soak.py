@@ -17,9 +17,7 @@ import time
 from collections import Counter
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-from _common import load_average, machine, write_json  # noqa: E402
+from benchmarks._common import load_average, machine, write_json
 
 
 def classify(records: list[dict]) -> dict:
