@@ -55,7 +55,8 @@ def instrument(timer: PhaseTimer, perception: str) -> dict[str, list[float]]:
     import control.sequencer as sequencer
     import pour.episode as episode
     import pour.recording as recording
-    from control.ik import DifferentialIK, IKModelBuilder
+    from control.ik import DifferentialIK
+    from control.ik_model import IKModelBuilder
     from control.servo import JointServo
     from sim import KitchenSim
 

@@ -4,7 +4,8 @@ sequencer. Works on a `mujoco.MjModel` / `MjData` through the small `RobotInterf
 """
 
 from control.franka import FrankaSpec
-from control.ik import DifferentialIK, IKReport, build_ik_model
+from control.ik import DifferentialIK, IKReport
+from control.ik_model import build_ik_model
 from control.motion import LinearMotion, PourMotion, min_jerk
 from control.outcome import FAILURE_REASONS, EpisodeOutcome
 from control.robot import RobotInterface

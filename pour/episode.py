@@ -15,7 +15,8 @@ from typing import Callable, Sequence
 import numpy as np
 
 from control import EpisodeOutcome, FrankaSpec, PickAndPour, SequencerParams
-from control.ik import DifferentialIK, ik_model_builder
+from control.ik import DifferentialIK
+from control.ik_model import ik_model_builder
 from control.servo import actuator_velocity_limits
 from perception.geometry import (
     GeometryError,

@@ -184,7 +184,7 @@ def kitchen_spec(cfg: TaskConfig) -> mujoco.MjSpec:
 
     Parsed once per process and configuration, then shared (parsing the kitchen MJCF and deleting the kettle
     cost ~0.2 s per reset). Callers must not modify it: ``build_scene`` works on a copy, and the IK model builder
-    (``control.ik.ik_model_builder``) caches its reduced model per spec object.
+    (``control.ik_model.ik_model_builder``) caches its reduced model per spec object.
     """
     key = (cfg.kitchen, cfg.physics, cfg.robot.gravity_compensation)
     cached = _KITCHEN_SPECS.get(key)

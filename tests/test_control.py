@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from control import FrankaSpec, LinearMotion, PickAndPour, min_jerk
-from control.ik import DifferentialIK, build_ik_model, ik_model_builder, pose_error
+from control.ik import DifferentialIK, pose_error
+from control.ik_model import build_ik_model, ik_model_builder
 from control.motion import PourMotion, trapezoid
 from control.servo import actuator_velocity_limits
 from pour.episode import targets_from_frame

@@ -1,0 +1,105 @@
+"""The reduced kinematic model the differential IK solves on: the simulator's scene with every free body (task
+objects, liquid) removed and every joint except the 7 arm joints frozen, so the QP has 7 variables. Perceived
+objects come back as static cylinders or boxes, and the carried bottle as a cylinder geom on the hand whose pose
+is set once the grasp is known (``DifferentialIK.set_carried_bottle``).
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import mujoco
+import numpy as np
+
+from control.franka import FrankaSpec
+from control.targets import ObstacleLike
+
+OBSTACLE_PREFIX = "ik_obstacle/"
+CARRIED_GEOM = "ik_carried_bottle"
+
+
+def _is_free_or_mocap(body: mujoco.MjsBody) -> bool:
+    return body.mocap or any(j.type == mujoco.mjtJoint.mjJNT_FREE for j in body.joints)
+
+
+class IKModelBuilder:
+    """Compiles reduced IK models of one scene: the reduction is done once, each episode adds its obstacles.
+
+    The reduction removes free and mocap bodies, equality constraints, keys, actuators, sensors and tendons, and
+    freezes every non-arm joint (fingers at ``finger_half_width`` m each, i.e. open). It works on a copy; the
+    given spec is left untouched. Deleting from an MjSpec costs ~20 ms per element, so reducing the kitchen takes
+    ~0.5 s while :meth:`build` (copy, add cylinders, compile) takes ~0.15 s.
+    """
+
+    def __init__(self, spec: mujoco.MjSpec, franka: FrankaSpec = FrankaSpec(), finger_half_width: float = 0.04):
+        self.franka = franka
+        sp = spec.copy()
+        for eq in list(sp.equalities):
+            sp.delete(eq)
+        for body in [b for b in sp.bodies if b.name and _is_free_or_mocap(b)]:
+            sp.delete(body)
+        for item in [*sp.keys, *sp.actuators, *sp.sensors, *sp.tendons]:
+            sp.delete(item)
+        keep = set(franka.arm_joints)
+        for joint in list(sp.joints):
+            if joint.name in franka.finger_joints:
+                # Fingers slide along their body's +y (left) / -y (right) axis; freeze them open.
+                body = joint.parent
+                axis = np.asarray(joint.axis, dtype=float)
+                body.pos = list(np.asarray(body.pos) + axis * finger_half_width)
+                sp.delete(joint)
+            elif joint.name not in keep:
+                sp.delete(joint)
+        self._reduced = sp
+
+    def build(self, obstacles: Sequence[ObstacleLike] = ()) -> mujoco.MjModel:
+        """The IK model: the reduced scene plus one static cylinder or box per obstacle and a (disabled-until-grasp)
+        carried-bottle cylinder on the hand."""
+        sp = self._reduced.copy()
+        for i, ob in enumerate(obstacles):
+            g = sp.worldbody.add_geom()
+            g.name = f"{OBSTACLE_PREFIX}{i}"
+            half = max((ob.top_z - ob.bottom_z) / 2, 0.005)
+            if ob.half_extents_xy is not None:
+                g.type = mujoco.mjtGeom.mjGEOM_BOX
+                g.size = [float(ob.half_extents_xy[0]), float(ob.half_extents_xy[1]), half]
+                g.quat = [float(np.cos(ob.yaw / 2)), 0.0, 0.0, float(np.sin(ob.yaw / 2))]
+            else:
+                g.type = mujoco.mjtGeom.mjGEOM_CYLINDER
+                g.size = [float(ob.radius), half, 0.0]
+            g.pos = [float(ob.centre_xy[0]), float(ob.centre_xy[1]), float(ob.bottom_z + half)]
+            g.contype, g.conaffinity = 0, 1
+        hand = sp.body(self.franka.hand_body)
+        g = hand.add_geom()
+        g.name = CARRIED_GEOM
+        g.type = mujoco.mjtGeom.mjGEOM_CYLINDER
+        g.size = [0.035, 0.1, 0.0]
+        g.contype, g.conaffinity = 1, 0
+        g.mass = 0.0
+        g.density = 0.0
+        model = sp.compile()
+        if model.nv != len(self.franka.arm_joints):
+            raise RuntimeError(f"IK model has {model.nv} dofs, expected {len(self.franka.arm_joints)}")
+        return model
+
+
+# Builders per (spec object, franka, finger width). The entry keeps its spec alive, so the id cannot be reused.
+_BUILDERS: dict[tuple[int, FrankaSpec, float], tuple[mujoco.MjSpec, IKModelBuilder]] = {}
+
+
+def ik_model_builder(spec: mujoco.MjSpec, franka: FrankaSpec = FrankaSpec(),
+                     finger_half_width: float = 0.04) -> IKModelBuilder:
+    """The cached builder of a spec that is not modified afterwards (e.g. ``sim.scene.robot_spec``, shared by
+    every reset in a process); a new spec object gets a new builder."""
+    key = (id(spec), franka, float(finger_half_width))
+    entry = _BUILDERS.get(key)
+    if entry is None or entry[0] is not spec:
+        entry = (spec, IKModelBuilder(spec, franka, finger_half_width))
+        _BUILDERS[key] = entry
+    return entry[1]
+
+
+def build_ik_model(spec: mujoco.MjSpec, franka: FrankaSpec = FrankaSpec(),
+                   obstacles: Sequence[ObstacleLike] = (), finger_half_width: float = 0.04) -> mujoco.MjModel:
+    """Compile the reduced IK model from a copy of ``spec`` (uncached; see :class:`IKModelBuilder`)."""
+    return IKModelBuilder(spec, franka, finger_half_width).build(obstacles)
