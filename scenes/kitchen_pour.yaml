@@ -84,6 +84,10 @@ metrics:
   inside_radius_margin: 1.0
   bottle_upright_max_tilt: 0.35    # rad; above this the bottle is not upright
   unstable_velocity: 50.0          # m/s or rad/s on any dof means the simulation blew up
+  # A particle outside the target and the bottle is in flight (not yet spilled) while it moves faster than this
+  # and touches nothing but other particles. The contact test matters: the particles are frictionless, and one
+  # that landed on a surface slides on for ever (seed 1: 0.026 m/s, 2.5 s after the episode's end).
+  in_flight_speed: 0.05            # m/s; a particle falling from the mouth to the rim reaches ~1 m/s
 
 objects:
   bottle:

@@ -113,6 +113,7 @@ class MetricsConfig:
     inside_radius_margin: float
     bottle_upright_max_tilt: float
     unstable_velocity: float
+    in_flight_speed: float  # m/s; a particle outside every vessel and faster than this, touching nothing, is in flight
 
 
 @dataclass(frozen=True)
@@ -182,7 +183,7 @@ class TaskConfig:
                                 tuple(lq["particle_friction"]), tuple(lq["particle_rgba"]), float(lq["spawn_gap"]),
                                 tuple(lq["solref"]), float(lq["settle_time"])),
             metrics=MetricsConfig(float(m["inside_radius_margin"]), float(m["bottle_upright_max_tilt"]),
-                                  float(m["unstable_velocity"])),
+                                  float(m["unstable_velocity"]), float(m["in_flight_speed"])),
             task=TaskSpec(t["source"], tuple(t["targets"]), tuple(t["distractors"]),
                           tuple(int(v) for v in t["distractor_count"]), _range(t["object_yaw"], "task.object_yaw"),
                           _range(t["bottle_target_distance"], "task.bottle_target_distance")),

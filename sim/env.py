@@ -95,14 +95,20 @@ class Frame:
 
 @dataclass(frozen=True)
 class LiquidMetrics:
-    """Where the liquid is now. Fractions of all particles; they add up to 1."""
+    """Where the liquid is now. Fractions of all particles; the four fractions add up to 1.
+
+    A particle outside the container and the bottle is in flight while it moves faster than
+    `metrics.in_flight_speed` and touches nothing but other particles; once it has landed (or come to rest) it is
+    spilled. At rest, and so at the end of an episode, nothing is in flight and spilled is everything outside.
+    """
 
     poured_fraction: float  # inside the target container's inner volume
-    spilled_fraction: float  # neither in the container nor in the bottle
+    spilled_fraction: float  # outside the container and the bottle, landed or at rest
     in_bottle_fraction: float
     bottle_upright: bool
     bottle_tilt: float  # rad between the bottle's axis and world up
     unstable: str | None  # why the simulation is unstable, or None
+    in_flight_fraction: float = 0.0  # outside the container and the bottle, moving and touching no surface
 
 
 class KitchenSim:
@@ -139,6 +145,8 @@ class KitchenSim:
         self._arm_act = np.array([m.actuator(a).id for a in ARM_ACTUATORS])
         self._finger_act = np.array([m.actuator(a).id for a in FINGER_ACTUATORS])
         self._particle_ids = np.array([m.body(b).id for b in self.scene.particle_bodies])
+        self._particle_linear_dofs = m.jnt_dofadr[m.body_jntadr[self._particle_ids]][:, None] + np.arange(3)
+        self._build_contact_tables()
         free = np.nonzero(m.jnt_type == mujoco.mjtJoint.mjJNT_FREE)[0]
         self._free_linear_dofs = (m.jnt_dofadr[free][:, None] + np.arange(3)).ravel()
         self._build_label_tables()
@@ -163,6 +171,16 @@ class KitchenSim:
         self._instance_classes = np.zeros(len(self.scene.objects) + 1, dtype=np.int64)
         for obj in self.scene.objects:
             self._instance_classes[obj.instance_id] = obj.geometry.class_id
+
+    def _build_contact_tables(self) -> None:
+        """Per geom: the particle it belongs to (-1 for none), and whether a particle touching it has landed
+        (every geom but the particles' and the bottle's: liquid leaving the mouth slides along the neck)."""
+        m = self.model
+        self._geom_particle = np.full(m.ngeom, -1, dtype=np.int64)
+        for k, body in enumerate(self._particle_ids):
+            self._geom_particle[m.body_geomadr[body]:m.body_geomadr[body] + m.body_geomnum[body]] = k
+        bottle = m.body(self.scene.objects[0].name).id
+        self._geom_lands = (self._geom_particle < 0) & (m.geom_bodyid != bottle)
 
     def close(self) -> None:
         for renderer in self._renderers.values():
@@ -353,6 +371,22 @@ class KitchenSim:
         self._require_reset()
         return self.data.xpos[self._particle_ids].copy()
 
+    def particle_speeds(self) -> np.ndarray:
+        """Linear speed (m/s, world frame) of each liquid particle, (N,)."""
+        self._require_reset()
+        return np.linalg.norm(self.data.qvel[self._particle_linear_dofs], axis=1)
+
+    def _particles_landed(self) -> np.ndarray:
+        """(N,) bool: the particle touches a geom that is neither a particle nor part of the bottle."""
+        landed = np.zeros(len(self._particle_ids), dtype=bool)
+        ncon = self.data.ncon
+        if ncon:
+            pairs = self.data.contact.geom[:ncon]
+            for a, b in (pairs.T, pairs[:, ::-1].T):
+                hit = (self._geom_particle[a] >= 0) & self._geom_lands[b]
+                landed[self._geom_particle[a[hit]]] = True
+        return landed
+
     def _inside(self, obj: ObjectInstance, points: np.ndarray, radius_scale: float = 1.0) -> np.ndarray:
         body = self.model.body(obj.name).id
         rot = self.data.xmat[body].reshape(3, 3)
@@ -366,7 +400,8 @@ class KitchenSim:
                 & (z <= g.rim_height))
 
     def liquid_metrics(self) -> LiquidMetrics:
-        """Poured, spilled and remaining fractions of the liquid, the bottle's tilt and the stability check."""
+        """Poured, spilled, in-flight and remaining fractions of the liquid, the bottle's tilt and the stability
+        check."""
         self._require_reset()
         points = self.particle_positions()
         n = max(len(points), 1)
@@ -377,12 +412,16 @@ class KitchenSim:
         in_target = self._inside(target, points, self.config.metrics.inside_radius_margin) & ~in_bottle
         bottle_z = self.data.xmat[self.model.body(bottle.name).id].reshape(3, 3)[:, 2]
         tilt = float(np.arccos(np.clip(bottle_z[2], -1.0, 1.0)))
-        n_poured, n_bottle = int(in_target.sum()), int(in_bottle.sum())
+        outside = ~(in_bottle | in_target)
+        in_flight = (outside & (self.particle_speeds() > self.config.metrics.in_flight_speed)
+                     & ~self._particles_landed())
+        n_poured, n_bottle, n_flight = int(in_target.sum()), int(in_bottle.sum()), int(in_flight.sum())
         return LiquidMetrics(
             poured_fraction=n_poured / n,
-            spilled_fraction=(len(points) - n_poured - n_bottle) / n,
+            spilled_fraction=(len(points) - n_poured - n_bottle - n_flight) / n,
             in_bottle_fraction=n_bottle / n,
             bottle_upright=tilt <= self.config.metrics.bottle_upright_max_tilt,
             bottle_tilt=tilt,
             unstable=self.instability(),
+            in_flight_fraction=n_flight / n,
         )
