@@ -1,39 +1,59 @@
-"""Rerun recordings of pick-and-pour episodes: one `.rrd` per episode with a default blueprint.
+"""Rerun recordings of pick-and-pour episodes: one `.rrd` per episode with a default blueprint (pour/blueprint.py).
 
-Entity layout (Rerun's world is z-up, metres; quaternions converted from MuJoCo's w,x,y,z to Rerun's x,y,z,w here,
-at the edge):
+Entity layout (Rerun's world is z-up, metres; quaternions converted from MuJoCo's w,x,y,z to Rerun's x,y,z,w at
+the edge):
 
-    world/scene/<body>/<geom>     the kitchen, robot and objects (static shapes, moving body transforms)
+    world/scene/robot/link3, world/scene/bottle/body, world/scene/kitchen/counters/...   the model, named from the
+                                  MJCF (pour/scene_entities.py): shapes static in their body's frame, each body's
+                                  pose static when welded to the world, else logged whenever it moves
     world/liquid                  the liquid particles
-    world/camera                  the scene camera (pose + pinhole, MuJoCo camera axes = RUB)
-    world/affordance_points       back-projected affordance pixels, coloured in the paper's palette
-    world/targets/...             grasp pose, pour point, container opening
+    world/camera                  the scene camera (pose + pinhole, MuJoCo camera axes = RUB) and the image it saw
+    world/affordance_points/<object>   back-projected affordance pixels of each perceived object (depth edges
+                                  dropped), coloured by affordance class
+    world/targets/...             grasp pose, bottle mouth, pour point, container opening, obstacles
     world/tool_trajectory         the tool frame's path (updated at every flush of the state buffer)
-    camera/rgb, camera/rgb/detections, camera/affordance_pred, camera/affordance_gt, camera/depth
-    metrics/*, robot/*, control/* time series;  log/phases text log
+    camera/rgb, camera/rgb/detections, camera/affordance_pred, camera/affordance_gt, camera/depth, camera/legend
+    metrics/*, robot/*, control/* time series (each names its unit);  log/phases text log
 Timeline: `sim_time` (seconds of simulated time).
+
+Perception is a snapshot: everything it produced is logged at the time of the frame it saw (again at every later
+perception) and the 3D results of an object (its points, and the targets computed from it) are cleared as soon
+as that object moves (`hide_when_moved`); a phase-log line says when. The camera images stay: they are what the
+network saw.
 
 The per-tick state (moving bodies, liquid, tool, time series) is buffered and sent as columns
 (`send_columns`, one call per entity) every `flush_period` seconds of simulated time, at every text line (phase
-starts) and at `close`: one `rr.log` per body and tick cost ~2 s per episode. A crash loses at most the last
-`flush_period` of state; everything before it is already in the file.
+starts) and at `close`: one `rr.log` per body and tick cost ~2 s per episode. A body's pose is sent only at the
+ticks where it moved (the kitchen's doors and knobs never do). A crash loses at most the last `flush_period` of
+state; everything before it is already in the file.
 """
 
 from __future__ import annotations
 
 import importlib.metadata
+from dataclasses import dataclass
 from pathlib import Path
 
 import mujoco
 import numpy as np
 import rerun as rr
-import rerun.blueprint as rrb
 
-from scenes.iit_aff import AFFORDANCE_COLORS, AFFORDANCES, OBJECT_CLASSES
+from pour.blueprint import SERIES, TIMELINE, affordance_annotations, default_blueprint
+from pour.scene_entities import SceneShapes, body_entity_names, visual_parts
+from scenes.iit_aff import AFFORDANCES, OBJECT_CLASSES
 
-TIMELINE = "sim_time"
-VISIBLE_GROUPS = (0, 1, 2)
-AFFORDANCE_PALETTE = np.asarray(AFFORDANCE_COLORS, dtype=np.uint8)
+# A body whose pose changed less than this since its last logged pose is not logged again (m, and quaternion
+# component difference, about rad / 2): far below what a viewer can show.
+POSE_TOLERANCE = 1e-4
+# Perception results of an object are cleared once it has moved this far from where it was seen (m, rad): the
+# fingers closing on the bottle shift it by about a millimetre, the lift moves it at once.
+MOVED_DISTANCE = 0.005
+MOVED_ANGLE = 0.05
+# Mask pixels whose 3x3 depth neighbourhood spans more than this (m) are dropped from the recorded affordance points
+# (object edges would land on the stove behind the bottle and outside the pan rim). The task targets keep every
+# pixel: filtering them too moved the pour point 0.4-0.8 mm away from the container's true centre on seeds 0-4.
+EDGE_DEPTH_SPAN = 0.02
+LIQUID_COLOR = (64, 140, 242)
 
 
 def _xyzw(quat_wxyz: np.ndarray) -> np.ndarray:
@@ -57,33 +77,44 @@ def package_versions() -> dict[str, str]:
     return out
 
 
-def default_blueprint() -> rrb.Blueprint:
-    return rrb.Blueprint(
-        rrb.Horizontal(
-            rrb.Vertical(
-                rrb.Spatial3DView(name="Scene", origin="world"),
-                rrb.TimeSeriesView(name="Liquid", origin="metrics"),
-                row_shares=[3, 1],
-            ),
-            rrb.Vertical(
-                rrb.Horizontal(
-                    rrb.Spatial2DView(name="Camera + detections", origin="camera/rgb"),
-                    rrb.Spatial2DView(name="Predicted affordances", origin="camera/affordance_pred"),
-                ),
-                rrb.Horizontal(
-                    rrb.Spatial2DView(name="Ground-truth affordances", origin="camera/affordance_gt"),
-                    rrb.Spatial2DView(name="Depth", origin="camera/depth"),
-                ),
-                rrb.Horizontal(
-                    rrb.TimeSeriesView(name="Robot", origin="robot"),
-                    rrb.TimeSeriesView(name="Control", origin="control"),
-                ),
-                rrb.TextLogView(name="Phases", origin="log"),
-            ),
-            column_shares=[3, 2],
-        ),
-        collapse_panels=True,
-    )
+def depth_edges(depth: np.ndarray, max_span: float = EDGE_DEPTH_SPAN) -> np.ndarray:
+    """HxW bool: the pixels whose 3x3 neighbourhood's depths (m) span more than `max_span` (m).
+
+    A mask's pixels on a depth discontinuity (a silhouette against the counter behind it, a rim against the floor
+    inside) back-project between the two surfaces or onto the far one. Image borders count their inside
+    neighbours only.
+    """
+    d = np.asarray(depth, dtype=np.float32)
+    padded = np.pad(d, 1, mode="edge")
+    h, w = d.shape
+    windows = np.stack([padded[r:r + h, c:c + w] for r in range(3) for c in range(3)])
+    return (windows.max(axis=0) - windows.min(axis=0)) > max_span
+
+
+def _pose_changed(pose: np.ndarray, last: np.ndarray) -> bool:
+    """Whether a pose (x y z qx qy qz qw) differs from `last` beyond POSE_TOLERANCE (q and -q are the same)."""
+    if np.max(np.abs(pose[:3] - last[:3])) > POSE_TOLERANCE:
+        return True
+    dq = min(np.max(np.abs(pose[3:] - last[3:])), np.max(np.abs(pose[3:] + last[3:])))
+    return dq > POSE_TOLERANCE
+
+
+@dataclass
+class _Watch:
+    """Perception entities of one body, cleared when the body leaves the pose it was seen at."""
+
+    body: int
+    label: str
+    position: np.ndarray
+    quat_wxyz: np.ndarray
+    paths: list[str]
+
+
+def _legend() -> rr.Points2D:
+    """A row of swatches, one per affordance class, coloured and labelled through the annotation context."""
+    ids = np.arange(1, len(AFFORDANCES))
+    return rr.Points2D(np.column_stack([100.0 * ids, np.zeros(len(ids))]), radii=8.0, class_ids=ids,
+                       labels=[AFFORDANCES[i] for i in ids], show_labels=True)
 
 
 class EpisodeRecorder:
@@ -101,75 +132,53 @@ class EpisodeRecorder:
         props.update(properties or {})
         self.rec.send_property("episode", rr.AnyValues(**{k: str(v) for k, v in props.items()}))
         self.rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-        self.rec.log("camera", rr.AnnotationContext(
-            [(i, AFFORDANCES[i], tuple(AFFORDANCE_COLORS[i])) for i in range(len(AFFORDANCES))]), static=True)
+        # at the root: the camera's segmentation images and the 3D affordance points share the class table
+        self.rec.log("/", affordance_annotations(), static=True)
+        self.rec.log("camera/legend", _legend(), static=True)
+        for path, (name, color) in SERIES.items():
+            self.rec.log(path, rr.SeriesLines(names=name, colors=[color]), static=True)
+        self._model: mujoco.MjModel | None = None
+        self._data: mujoco.MjData | None = None
         self._moving_bodies: list[int] = []
         self._body_paths: dict[int, str] = {}
+        self._last_sent_pose: dict[int, np.ndarray] = {}
         self._particle_bodies: np.ndarray = np.zeros(0, dtype=int)
+        self._watches: list[_Watch] = []
         self._tool_path: list[np.ndarray] = []
         # buffered ticks: times (s), body poses (T, B, 7), liquid (T, P, 3), named scalars
         self._tick_times: list[float] = []
         self._tick_poses: list[np.ndarray] = []
         self._tick_liquid: list[np.ndarray] = []
         self._tick_scalars: dict[str, list[tuple[int, float]]] = {}
+        self._time = 0.0
 
     def set_time(self, seconds: float) -> None:
-        self.rec.set_time(TIMELINE, duration=float(seconds))
+        self._time = float(seconds)
+        self.rec.set_time(TIMELINE, duration=self._time)
 
     # ------------------------------------------------------------------ 3D scene
     def log_model(self, model: mujoco.MjModel, data: mujoco.MjData, particle_bodies: list[int]) -> None:
-        """Log every visible geom once (static, in its body's frame) and the static bodies' poses."""
+        """Log every visible part once (static, in its body's frame) and the welded bodies' poses (static)."""
+        self._model, self._data = model, data
         self._particle_bodies = np.asarray(particle_bodies, dtype=int)
-        skip = set(self._particle_bodies.tolist())
-        for body in range(1, model.nbody):
-            if body in skip:
-                continue
-            name = model.body(body).name or f"body_{body}"
-            path = f"world/scene/{name.replace('/', '_').replace(' ', '_')}"
-            self._body_paths[body] = path
-            geoms = [g for g in range(model.body_geomadr[body], model.body_geomadr[body] + model.body_geomnum[body])
-                     if model.geom_group[g] in VISIBLE_GROUPS and model.geom_rgba[g, 3] > 0]
-            for g in geoms:
-                self._log_geom(model, g, f"{path}/g{g}")
+        shapes = SceneShapes(model)
+        self._body_paths = body_entity_names(model, set(self._particle_bodies.tolist()))
+        for body, path in self._body_paths.items():
+            parts = visual_parts(model, body)
+            for part, geoms in parts.items():
+                entity = path if len(parts) == 1 else f"{path}/{part}"
+                self.rec.log(entity, *shapes.part_archetypes(geoms), static=True)
             if model.body_weldid[body] == 0:  # welded to the world: its pose never changes
-                self._log_body_pose(data, body, static=True)
+                self.rec.log(path, rr.Transform3D(translation=data.xpos[body], quaternion=_xyzw(data.xquat[body])),
+                             static=True)
             else:
                 self._moving_bodies.append(body)
-
-    def _log_geom(self, model: mujoco.MjModel, g: int, path: str) -> None:
-        rgba = (np.clip(model.geom_rgba[g], 0, 1) * 255).astype(np.uint8)
-        if model.geom_matid[g] >= 0:
-            rgba = (np.clip(model.mat_rgba[model.geom_matid[g]], 0, 1) * 255).astype(np.uint8)
-        size, gtype = model.geom_size[g], model.geom_type[g]
-        self.rec.log(path, rr.Transform3D(translation=model.geom_pos[g], quaternion=_xyzw(model.geom_quat[g])),
-                     static=True)
-        if gtype == mujoco.mjtGeom.mjGEOM_BOX:
-            shape = rr.Boxes3D(half_sizes=[size], colors=[rgba])
-        elif gtype == mujoco.mjtGeom.mjGEOM_SPHERE:
-            shape = rr.Ellipsoids3D(half_sizes=[[size[0]] * 3], colors=[rgba], fill_mode="solid")
-        elif gtype == mujoco.mjtGeom.mjGEOM_CYLINDER:
-            shape = rr.Cylinders3D(lengths=[2 * size[1]], radii=[size[0]], colors=[rgba], fill_mode="solid")
-        elif gtype == mujoco.mjtGeom.mjGEOM_CAPSULE:
-            shape = rr.Capsules3D(lengths=[2 * size[1]], radii=[size[0]], translations=[[0, 0, -size[1]]],
-                                  colors=[rgba])
-        elif gtype == mujoco.mjtGeom.mjGEOM_MESH:
-            mesh = model.geom_dataid[g]
-            v0, nv = model.mesh_vertadr[mesh], model.mesh_vertnum[mesh]
-            f0, nf = model.mesh_faceadr[mesh], model.mesh_facenum[mesh]
-            shape = rr.Mesh3D(vertex_positions=model.mesh_vert[v0:v0 + nv],
-                              triangle_indices=model.mesh_face[f0:f0 + nf], albedo_factor=rgba)
-        else:  # planes and height fields are not drawn
-            return
-        self.rec.log(path, shape, static=True)
-
-    def _log_body_pose(self, data: mujoco.MjData, body: int, static: bool = False) -> None:
-        self.rec.log(self._body_paths[body],
-                     rr.Transform3D(translation=data.xpos[body], quaternion=_xyzw(data.xquat[body])), static=static)
 
     def log_state(self, data: mujoco.MjData, tool_position: np.ndarray | None = None,
                   scalars: dict[str, float] | None = None) -> None:
         """Buffer the moving bodies' poses, the liquid, the tool path and ``scalars`` (entity path -> value) at
-        ``data.time``; sent at the next flush (see the module docstring)."""
+        ``data.time``; sent at the next flush (see the module docstring). Clears the perception of any watched
+        body that has moved."""
         self._tick_times.append(float(data.time))
         if self._moving_bodies:
             self._tick_poses.append(np.concatenate([data.xpos[self._moving_bodies],
@@ -181,8 +190,20 @@ class EpisodeRecorder:
             self._tick_scalars.setdefault(path, []).append((tick, float(value)))
         if tool_position is not None:
             self._tool_path.append(np.asarray(tool_position, dtype=float).copy())
-        if self._tick_times[-1] - self._tick_times[0] >= self.flush_period:
+        self._clear_moved(data)
+        if self._tick_times and self._tick_times[-1] - self._tick_times[0] >= self.flush_period:
             self.flush_state()
+
+    def _changed_ticks(self, body: int, poses: np.ndarray) -> list[int]:
+        """Indices of the buffered ticks at which `body` (poses (T, 7)) moved since its last sent pose."""
+        keep, last = [], self._last_sent_pose.get(body)
+        for t, pose in enumerate(poses):
+            if last is None or _pose_changed(pose, last):
+                keep.append(t)
+                last = pose
+        if keep:
+            self._last_sent_pose[body] = poses[keep[-1]].copy()
+        return keep
 
     def flush_state(self) -> None:
         """Send the buffered ticks as columns on the ``sim_time`` timeline, then the tool path so far."""
@@ -193,14 +214,18 @@ class EpisodeRecorder:
         if self._tick_poses:
             poses = np.stack(self._tick_poses)  # (T, B, 7): x y z, qx qy qz qw
             for j, body in enumerate(self._moving_bodies):
-                self.rec.send_columns(self._body_paths[body], indexes=index, columns=rr.Transform3D.columns(
-                    translation=poses[:, j, :3], quaternion=poses[:, j, 3:]))
+                ticks = self._changed_ticks(body, poses[:, j])
+                if ticks:
+                    self.rec.send_columns(
+                        self._body_paths[body], indexes=[rr.TimeColumn(TIMELINE, duration=_sim_times(times[ticks]))],
+                        columns=rr.Transform3D.columns(translation=poses[ticks, j, :3],
+                                                       quaternion=poses[ticks, j, 3:]))
         if self._tick_liquid:
             liquid = np.stack(self._tick_liquid)  # (T, P, 3)
             n = liquid.shape[1]
             self.rec.send_columns("world/liquid", indexes=index, columns=[
                 *rr.Points3D.columns(positions=liquid.reshape(-1, 3)).partition([n] * len(times)),
-                *rr.Points3D.columns(radii=[0.005] * len(times), colors=[(64, 140, 242)] * len(times))])
+                *rr.Points3D.columns(radii=[0.005] * len(times), colors=[LIQUID_COLOR] * len(times))])
         for path, rows in self._tick_scalars.items():
             ticks = [t for t, _ in rows]
             self.rec.send_columns(path, indexes=[rr.TimeColumn(TIMELINE, duration=_sim_times(times[ticks]))],
@@ -212,9 +237,45 @@ class EpisodeRecorder:
                                            *rr.LineStrips3D.columns(radii=[0.002], colors=[(255, 200, 0)])])
         self._tick_times, self._tick_poses, self._tick_liquid, self._tick_scalars = [], [], [], {}
 
+    # ------------------------------------------------------------------ perception snapshots
+    def body_named(self, name: str) -> int | None:
+        """The model's body id of `name`, or None (before `log_model`, or when the model has no such body)."""
+        if self._model is None:
+            return None
+        body = mujoco.mj_name2id(self._model, mujoco.mjtObj.mjOBJ_BODY, name)
+        return body if body >= 0 else None
+
+    def hide_when_moved(self, body_name: str, paths: list[str]) -> None:
+        """Clear `paths` (perception results about body `body_name`) once the body leaves its present pose by
+        MOVED_DISTANCE or MOVED_ANGLE; a body the model lacks is ignored (nothing to watch)."""
+        body = self.body_named(body_name)
+        if body is None or self._data is None:
+            return
+        for watch in self._watches:
+            if watch.body == body:
+                watch.paths.extend(p for p in paths if p not in watch.paths)
+                return
+        self._watches.append(_Watch(body, body_name, self._data.xpos[body].copy(), self._data.xquat[body].copy(),
+                                    list(paths)))
+
+    def _clear_moved(self, data: mujoco.MjData) -> None:
+        still = []
+        for w in self._watches:
+            angle = 2 * np.arccos(min(1.0, abs(float(np.dot(data.xquat[w.body], w.quat_wxyz)))))
+            if np.linalg.norm(data.xpos[w.body] - w.position) <= MOVED_DISTANCE and angle <= MOVED_ANGLE:
+                still.append(w)
+                continue
+            self.set_time(float(data.time))
+            for path in w.paths:
+                self.rec.log(path, rr.Clear(recursive=True))
+            self.log_text(f"{data.time:6.2f} s  {w.label} moved: its 3D perception hidden")
+        self._watches = still
+
     # ------------------------------------------------------------------ camera and perception
     def log_camera(self, frame, affordance_gt: np.ndarray | None = None) -> None:
-        """The scene camera in 3D (pose + pinhole) and its images in 2D."""
+        """The scene camera in 3D (pose + pinhole) and its images in 2D, at the frame's time; the default
+        blueprint is sent again with that time in the camera views' names."""
+        self.rec.send_blueprint(default_blueprint(perception_time=float(frame.time)))
         k = frame.intrinsics
         pose = frame.world_from_camera
         self.rec.log("world/camera", rr.Transform3D(translation=pose[:3, 3], mat3x3=pose[:3, :3]))
@@ -237,27 +298,37 @@ class EpisodeRecorder:
         if affordance_map is not None:
             self.rec.log("camera/affordance_pred", rr.SegmentationImage(affordance_map))
 
-    def log_affordance_points(self, points_world: np.ndarray, affordance_ids: np.ndarray) -> None:
-        self.rec.log("world/affordance_points", rr.Points3D(points_world, radii=0.003,
-                                                            colors=AFFORDANCE_PALETTE[affordance_ids]))
+    def log_affordance_points(self, name: str, points_world: np.ndarray, affordance_ids: np.ndarray) -> str:
+        """One perceived object's back-projected points (m, world), coloured by affordance id; returns the path."""
+        path = f"world/affordance_points/{name}"
+        self.rec.log(path, rr.Points3D(points_world, radii=0.003, class_ids=np.asarray(affordance_ids)))
+        return path
 
-    def log_pose(self, name: str, position: np.ndarray, rotation: np.ndarray, axis_length: float = 0.08) -> None:
-        """A target frame (position m, rotation 3x3 world_from_frame) drawn as RGB axes."""
-        self.rec.log(f"world/targets/{name}", rr.Arrows3D(
-            origins=[position] * 3, vectors=(rotation * axis_length).T,
-            colors=[(255, 0, 0), (0, 255, 0), (0, 0, 255)], labels=[name, "", ""]))
+    def log_pose(self, name: str, position: np.ndarray, rotation: np.ndarray, axis_length: float = 0.08,
+                 show_label: bool = True) -> str:
+        """A target frame (position m, rotation 3x3 world_from_frame) drawn as RGB axes; returns the path."""
+        path = f"world/targets/{name}"
+        self.rec.log(path, rr.Arrows3D(origins=[position] * 3, vectors=(rotation * axis_length).T,
+                                       colors=[(255, 0, 0), (0, 255, 0), (0, 0, 255)], labels=[name, "", ""],
+                                       show_labels=show_label))
+        return path
 
-    def log_point(self, name: str, position: np.ndarray, radius: float = 0.01) -> None:
-        self.rec.log(f"world/targets/{name}", rr.Points3D([position], radii=radius, colors=[(255, 0, 255)],
-                                                          labels=[name]))
+    def log_point(self, name: str, position: np.ndarray, radius: float = 0.01, show_label: bool = True) -> str:
+        path = f"world/targets/{name}"
+        self.rec.log(path, rr.Points3D([position], radii=radius, colors=[(255, 0, 255)], labels=[name],
+                                       show_labels=show_label))
+        return path
 
-    def log_circle(self, name: str, centre: np.ndarray, radius: float, n: int = 48) -> None:
+    def log_circle(self, name: str, centre: np.ndarray, radius: float, n: int = 48) -> str:
         a = np.linspace(0, 2 * np.pi, n + 1)
         ring = np.stack([centre[0] + radius * np.cos(a), centre[1] + radius * np.sin(a), np.full_like(a, centre[2])], 1)
-        self.rec.log(f"world/targets/{name}", rr.LineStrips3D([ring], radii=0.002, colors=[(205, 0, 0)]))
+        path = f"world/targets/{name}"
+        self.rec.log(path, rr.LineStrips3D([ring], radii=0.002, colors=[(205, 0, 0)]))
+        return path
 
     def log_obstacles(self, obstacles) -> None:
-        """The IK's obstacles (``perception.geometry.Obstacle``): boxes and cylinders, wireframe, labelled."""
+        """The IK's obstacles (``perception.geometry.Obstacle``): boxes and cylinders, wireframe. Their labels
+        show on hover only (at the default zoom they overlap the targets' labels)."""
         boxes = [o for o in obstacles if o.half_extents_xy is not None]
         cylinders = [o for o in obstacles if o.half_extents_xy is None]
 
@@ -272,12 +343,12 @@ class EpisodeRecorder:
                 centers=[centre(o) for o in boxes],
                 half_sizes=[[*map(float, o.half_extents_xy), (o.top_z - o.bottom_z) / 2] for o in boxes],
                 rotation_axis_angles=[rr.RotationAxisAngle(axis=[0, 0, 1], radians=float(o.yaw)) for o in boxes],
-                colors=[(255, 140, 0)], labels=[label(o) for o in boxes]))
+                colors=[(255, 140, 0)], labels=[label(o) for o in boxes], show_labels=False))
         if cylinders:
             self.rec.log("world/targets/obstacles/cylinders", rr.Cylinders3D(
                 centers=[centre(o) for o in cylinders], radii=[float(o.radius) for o in cylinders],
                 lengths=[o.top_z - o.bottom_z for o in cylinders], colors=[(255, 140, 0)],
-                labels=[label(o) for o in cylinders]))
+                labels=[label(o) for o in cylinders], show_labels=False))
 
     # ------------------------------------------------------------------ time series and text
     def log_text(self, text: str, level: str = "INFO") -> None:
@@ -285,10 +356,16 @@ class EpisodeRecorder:
         self.rec.log("log/phases", rr.TextLog(text, level=level))
 
     def log_outcome(self, outcome: dict[str, object]) -> None:
-        """The episode's outcome, as a recording property and a final text line."""
+        """The episode's outcome, as a recording property and a final text line with the liquid fractions."""
         self.rec.send_property("outcome", rr.AnyValues(**{k: str(v) for k, v in outcome.items()}))
         success = bool(outcome.get("success"))
-        self.log_text(f"outcome: {'success' if success else outcome.get('failure_reason')}",
+        verdict = "SUCCESS" if success else f"FAILED: {outcome.get('failure_reason')}"
+
+        def fraction(key: str) -> str:
+            return f"{float(outcome.get(key) or 0.0):.2f}"
+
+        self.log_text(f"{self._time:6.2f} s  outcome: {verdict}, poured {fraction('poured_fraction')}, spilled "
+                      f"{fraction('spilled_fraction')}, in bottle {fraction('in_bottle_fraction')}",
                       level="INFO" if success else "WARN")
 
     def close(self) -> None:
@@ -324,7 +401,7 @@ class RecordedRobot:
 
     def on_phase(self, name: str) -> None:
         self.recorder.set_time(self.data.time)
-        self.recorder.log_text(f"phase {name} starts at t = {self.data.time:.2f} s")
+        self.recorder.log_text(f"{self.data.time:6.2f} s  phase {name}")
 
     def step(self, n_steps: int = 1) -> None:
         for _ in range(int(n_steps)):
@@ -339,6 +416,7 @@ class RecordedRobot:
         scalars = {"metrics/poured_fraction": metrics.poured_fraction,
                    "metrics/spilled_fraction": metrics.spilled_fraction,
                    "metrics/in_bottle_fraction": metrics.in_bottle_fraction,
+                   "metrics/in_flight_fraction": metrics.in_flight_fraction,
                    "robot/gripper_width": self._sim.gripper_width()}
         for i, q in enumerate(self._sim.arm_qpos()):
             scalars[f"robot/joints/q{i + 1}"] = q

@@ -10,6 +10,7 @@ the file in the viewer: `rerun FILE.rrd`.
 from __future__ import annotations
 
 import argparse
+import re
 from pathlib import Path
 
 import matplotlib
@@ -19,7 +20,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import rerun.chunk as rc  # noqa: E402
 
-from scenes.iit_aff import AFFORDANCE_COLORS, AFFORDANCES  # noqa: E402
+from pour.blueprint import affordance_display_colors  # noqa: E402
+from scenes.iit_aff import AFFORDANCES  # noqa: E402
 
 
 def _image(batch, prefix: str) -> np.ndarray:
@@ -30,13 +32,23 @@ def _image(batch, prefix: str) -> np.ndarray:
 
 
 def _series(batches) -> tuple[np.ndarray, np.ndarray]:
+    """Times (s) and values of a scalar entity's temporal rows (its static series style has none)."""
     pts = []
     for b in batches:
+        if "Scalars:scalars" not in b.schema.names or "sim_time" not in b.schema.names:
+            continue
         times = [t.total_seconds() for t in b.column("sim_time").to_pylist()]
         pts += [(t, v[0]) for t, v in zip(times, b.column("Scalars:scalars").to_pylist())]
     pts.sort()
     arr = np.asarray(pts, dtype=float).reshape(-1, 2)
     return arr[:, 0], arr[:, 1]
+
+
+def _phase_name(line: str) -> str | None:
+    """The phase a phase-log line starts ("  0.30 s  phase approach"; older recordings: "phase approach starts
+    at ..."), or None for other lines."""
+    match = re.match(r"\s*(?:[\d.]+ s\s+)?phase (\S+)", line)
+    return match.group(1) if match else None
 
 
 def read_recording(path: Path) -> dict[str, list]:
@@ -63,7 +75,7 @@ def snapshot(path: Path, out: Path) -> Path:
     ax.set_title("camera/rgb + detections")
     ax = axes[0, 1]
     aff = _image(chunks["/camera/affordance_pred"][0], "SegmentationImage")
-    palette = np.asarray(AFFORDANCE_COLORS, dtype=np.float32)
+    palette = np.asarray(affordance_display_colors(), dtype=np.float32)  # as the viewer draws them
     overlay = rgb.astype(np.float32)
     mask = aff > 0
     overlay[mask] = 0.4 * overlay[mask] + 0.6 * palette[aff[mask]]
@@ -75,17 +87,17 @@ def snapshot(path: Path, out: Path) -> Path:
     for a in axes[0]:
         a.axis("off")
     ax = axes[1, 0]
-    for name in ("poured_fraction", "spilled_fraction", "in_bottle_fraction"):
+    for name in ("poured_fraction", "spilled_fraction", "in_bottle_fraction", "in_flight_fraction"):
         if f"/metrics/{name}" in chunks:
             t, v = _series(chunks[f"/metrics/{name}"])
             ax.plot(t, v, label=name)
     phases = [(b.column("sim_time").to_pylist(), b.column("TextLog:text").to_pylist()) for b in chunks["/log/phases"]]
     for times, texts in phases:
         for t, text in zip(times, texts):
-            text = text[0] if isinstance(text, list) else text
-            if text.startswith("phase"):
+            phase = _phase_name(text[0] if isinstance(text, list) else text)
+            if phase is not None:
                 ax.axvline(t.total_seconds(), color="grey", lw=0.5)
-                ax.text(t.total_seconds(), 1.02, text.split()[1], rotation=90, fontsize=7, va="bottom")
+                ax.text(t.total_seconds(), 1.02, phase, rotation=90, fontsize=7, va="bottom")
     ax.set_xlabel("simulated time (s)")
     ax.set_ylim(-0.02, 1.25)
     ax.legend(loc="center left", fontsize=8)
