@@ -1,0 +1,150 @@
+"""What the Rerun viewer relies on in a recorded episode, read back with Rerun's own reader: shaded meshes, solid
+boxes, MJCF entity names, the default blueprint's views and origins, the time series and their units, the legend
+colours, and perception results hidden in 3D once their object moves. Also the depth-edge filter of the recorded
+affordance points."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+import rerun.chunk as rc
+
+from pour.blueprint import CAMERA_VIEW, KITCHEN_VIEW, SERIES, WORKSPACE_EYE, WORKSPACE_VIEW
+from pour.episode import run_episode
+from pour.recording import depth_edges
+from scenes.iit_aff import AFFORDANCES
+
+SOLID = 3  # rerun FillMode.Solid
+
+
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory) -> Path:
+    path = tmp_path_factory.mktemp("viewer") / "episode_seed2.rrd"
+    assert run_episode(2, perception="oracle", record_path=path).success
+    return path
+
+
+@pytest.fixture(scope="module")
+def entities(recording) -> dict[str, list]:
+    """Entity path -> its record batches (static and temporal) in the recording store."""
+    out: dict[str, list] = {}
+    for chunk in rc.RrdReader(recording).store().stream():
+        out.setdefault(chunk.entity_path, []).append(chunk.to_record_batch())
+    return out
+
+
+def _column(batches: list, name: str) -> list:
+    """Every row's value of component column `name` over `batches` (rows without it skipped)."""
+    return [v for b in batches if name in b.schema.names for v in b.column(name).to_pylist() if v is not None]
+
+
+def _times(batches: list, name: str) -> list[float]:
+    """Simulated times (s) of the rows that carry component column `name`."""
+    return [t.total_seconds() for b in batches if name in b.schema.names and "sim_time" in b.schema.names
+            for t, v in zip(b.column("sim_time").to_pylist(), b.column(name).to_pylist()) if v is not None]
+
+
+def test_every_mesh_has_a_normal_per_vertex(entities):
+    meshes = {p: b for p, b in entities.items() if _column(b, "Mesh3D:vertex_positions")}
+    assert "/world/scene/robot/link3" in meshes and len(meshes) >= 20
+    for path, batches in meshes.items():
+        positions, normals = _column(batches, "Mesh3D:vertex_positions"), _column(batches, "Mesh3D:vertex_normals")
+        assert len(normals) == len(positions), path
+        for p, n in zip(positions, normals):
+            assert len(n) == len(p), path
+            assert np.allclose(np.linalg.norm(np.asarray(n), axis=1), 1.0, atol=1e-3), path
+
+
+def test_boxes_cylinders_and_capsules_are_solid(entities):
+    for kind, size in (("Boxes3D", "half_sizes"), ("Cylinders3D", "lengths"), ("Capsules3D", "lengths")):
+        modes = {p: _column(b, f"{kind}:fill_mode") for p, b in entities.items()
+                 if p.startswith("/world/scene") and _column(b, f"{kind}:{size}")}
+        assert modes, kind
+        assert all(m and all(v == [SOLID] or v == SOLID for v in m) for m in modes.values()), (kind, modes)
+
+
+def test_entities_are_named_from_the_mjcf(entities):
+    paths = set(entities)
+    for expected in ("/world/scene/robot/pedestal", "/world/scene/robot/link0", "/world/scene/robot/link7",
+                     "/world/scene/robot/leftfinger", "/world/scene/bottle/body", "/world/scene/bottle/neck",
+                     "/world/scene/kitchen/counters"):
+        assert expected in paths, expected
+    assert not [p for p in paths if re.search(r"/(g\d+|body_\d+)(/|$)", p)]  # no geom or body index names
+    assert not [p for p in paths if "mocap" in p]  # no transform without geometry
+    # the kitchen's welded parts are static data; the bottle's pose moves over time
+    assert all(b.num_rows and "sim_time" not in b.schema.names for b in entities["/world/scene/kitchen/counters"])
+    assert len(_times(entities["/world/scene/bottle"], "Transform3D:translation")) > 10
+
+
+def test_the_blueprint_names_its_views_and_origins(recording):
+    reader = rc.RrdReader(recording)
+    views, eyes = {}, []
+    for chunk in reader.store(store=reader.blueprints()[-1]).stream():  # the last one sent is the active one
+        batch = chunk.to_record_batch()
+        if "ViewBlueprint:display_name" in batch.schema.names:
+            name = batch.column("ViewBlueprint:display_name")[0].as_py()[0]
+            views[name] = (batch.column("ViewBlueprint:class_identifier")[0].as_py()[0],
+                           batch.column("ViewBlueprint:space_origin")[0].as_py()[0])
+        if "EyeControls3D:position" in batch.schema.names:
+            eyes.append(batch.column("EyeControls3D:position")[0].as_py()[0])
+    assert views[WORKSPACE_VIEW] == ("3D", "world") and views[KITCHEN_VIEW] == ("3D", "world")
+    assert np.allclose(eyes, [WORKSPACE_EYE], atol=1e-6)  # only the workspace view has its eye set
+    camera = [v for n, v in views.items() if n.startswith(CAMERA_VIEW)]
+    assert camera == [("2D", "camera")] and any("t = 0.30 s" in n for n in views)  # says when it was seen
+    assert views["Predicted affordances"] == ("2D", "camera/affordance_pred")
+    assert views["Ground-truth affordances"] == ("2D", "camera/affordance_gt")
+    assert views["Affordance colours"] == ("2D", "camera/legend")
+    assert views["Phases"] == ("TextLog", "log/phases")
+    plots = {origin for kind, origin in views.values() if kind == "TimeSeries"}
+    assert plots == {"metrics", "robot/joints", "robot/gripper_width", "control/tool_position_error_mm",
+                     "control/tool_rotation_error_deg"}
+    units = {n: re.search(r"\((rad|m|mm|deg|fraction of particles)\)$", n) for n, (k, _) in views.items()
+             if k == "TimeSeries"}
+    assert all(units.values()), units  # one unit per plot, in its title
+
+
+def test_the_time_series_exist_with_their_units(entities):
+    for path, (name, _) in SERIES.items():
+        batches = entities["/" + path]
+        assert len(_column(batches, "Scalars:scalars")) > 100, path
+        assert _column(batches, "SeriesLines:names") == [[name]], path
+        assert re.search(r"\((fraction|m|mm|deg|rad)\)$", name), name
+    in_flight = [v[0] for v in _column(entities["/metrics/in_flight_fraction"], "Scalars:scalars")]
+    spilled = [v[0] for v in _column(entities["/metrics/spilled_fraction"], "Scalars:scalars")]
+    assert max(in_flight) > 0.05 and max(spilled) < 0.1  # the stream counts as in flight, not as spilled
+
+
+def test_the_legend_tells_every_affordance_apart(entities):
+    context = _column(entities["/"], "AnnotationContext:context")[0][0]
+    infos = {c["class_id"]: c["class_description"]["info"] for c in context}
+    assert infos[0]["color"] & 0xFF == 0  # background transparent: masks only
+    colors = {infos[i]["label"]: np.array([(infos[i]["color"] >> s) & 0xFF for s in (24, 16, 8)])
+              for i in range(1, len(AFFORDANCES))}
+    assert set(colors) == set(AFFORDANCES[1:])
+    assert np.abs(colors["support"] - colors["w-grasp"]).sum() > 100  # the paper's two olives, told apart
+    legend = _column(entities["/camera/legend"], "Points2D:class_ids")[0]
+    assert sorted(legend) == list(range(1, len(AFFORDANCES)))
+
+
+def test_perception_is_hidden_in_3d_once_its_object_moves(entities):
+    seen = _times(entities["/camera/rgb"], "Image:buffer")
+    assert seen == [pytest.approx(0.3)]  # the image the network saw stays
+    for path in ("/world/affordance_points/bottle", "/world/targets/grasp_pose"):
+        cleared = _times(entities[path], "Clear:is_recursive")
+        assert len(cleared) == 1 and cleared[0] > 11.0, path  # cleared when the bottle leaves, after the grasp
+    assert not _times(entities["/world/targets/pour_point"], "Clear:is_recursive")  # the pan stays put
+
+
+def test_depth_edges_drop_a_mask_that_spills_onto_the_background():
+    depth = np.full((20, 20), 1.5, dtype=np.float32)  # the counter
+    depth[5:15, 5:10] = 1.2  # an object 30 cm in front of it
+    edges = depth_edges(depth, max_span=0.02)
+    assert edges[5:15, 4].all() and edges[5:15, 5].all() and edges[5:15, 9].all() and edges[5:15, 10].all()
+    assert not edges[7:13, 6:9].any() and not edges[:, 14:].any()  # flat surfaces keep every pixel
+    too_wide = np.zeros_like(edges)
+    too_wide[5:15, 4:11] = True  # a mask one pixel too wide on each side
+    kept = too_wide & ~edges
+    assert kept.any() and np.all(depth[kept] == pytest.approx(1.2))  # nothing left on the counter
