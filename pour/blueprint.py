@@ -115,11 +115,12 @@ def _perception_views(perception_time: float | None) -> list[rrb.Container | rrb
 
 
 def _phase_log() -> rrb.TextLogView:
-    """Phase starts, perception and outcome lines; the times are in the text, so no timeline column is needed."""
+    """Phase starts, perception and outcome lines, body only: the times are in the text (the timeline column cut
+    them short), a failure says so in its outcome line, and the entity path is always the same."""
     return rrb.TextLogView(
         name="Phases", origin="log/phases",
         columns=rrb.TextLogColumns(timeline_columns=[TimelineColumn(TIMELINE, visible=False)],
-                                   text_log_columns=[TextLogColumn(TextLogColumnKind.LogLevel),
+                                   text_log_columns=[TextLogColumn(TextLogColumnKind.LogLevel, visible=False),
                                                      TextLogColumn(TextLogColumnKind.Body),
                                                      TextLogColumn(TextLogColumnKind.EntityPath, visible=False)]),
         format_options=rrb.TextLogFormat(monospace_body=True))

@@ -356,7 +356,8 @@ class EpisodeRecorder:
         self.rec.log("log/phases", rr.TextLog(text, level=level))
 
     def log_outcome(self, outcome: dict[str, object]) -> None:
-        """The episode's outcome, as a recording property and a final text line with the liquid fractions."""
+        """The episode's outcome, as a recording property (every field) and a final text line short enough for
+        the phase log's width (verdict, poured and spilled fractions)."""
         self.rec.send_property("outcome", rr.AnyValues(**{k: str(v) for k, v in outcome.items()}))
         success = bool(outcome.get("success"))
         verdict = "SUCCESS" if success else f"FAILED: {outcome.get('failure_reason')}"
@@ -365,7 +366,7 @@ class EpisodeRecorder:
             return f"{float(outcome.get(key) or 0.0):.2f}"
 
         self.log_text(f"{self._time:6.2f} s  outcome: {verdict}, poured {fraction('poured_fraction')}, spilled "
-                      f"{fraction('spilled_fraction')}, in bottle {fraction('in_bottle_fraction')}",
+                      f"{fraction('spilled_fraction')}",
                       level="INFO" if success else "WARN")
 
     def close(self) -> None:

@@ -159,7 +159,8 @@ class SceneShapes:
                                       fill_mode=SOLID))
         if batch.spheres:
             s = batch.spheres
-            half = np.where(m.geom_type[s, None] == int(mujoco.mjtGeom.mjGEOM_SPHERE), m.geom_size[s, :1], m.geom_size[s])
+            is_sphere = m.geom_type[s, None] == int(mujoco.mjtGeom.mjGEOM_SPHERE)
+            half = np.where(is_sphere, m.geom_size[s, :1], m.geom_size[s])
             out.append(rr.Ellipsoids3D(centers=m.geom_pos[s], half_sizes=half, quaternions=_xyzw(m.geom_quat[s]),
                                        colors=[self.color(g) for g in s], fill_mode=SOLID))
         if batch.capsules:

@@ -148,3 +148,31 @@ def test_depth_edges_drop_a_mask_that_spills_onto_the_background():
     too_wide[5:15, 4:11] = True  # a mask one pixel too wide on each side
     kept = too_wide & ~edges
     assert kept.any() and np.all(depth[kept] == pytest.approx(1.2))  # nothing left on the counter
+
+
+def test_every_geom_kind_becomes_a_solid_shape_in_its_body_frame():
+    import mujoco
+
+    from pour.scene_entities import SceneShapes, visual_parts
+
+    model = mujoco.MjModel.from_xml_string("""
+    <mujoco><asset><mesh name="tet" vertex="0 0 0  1 0 0  0 1 0  0 0 1"/></asset><worldbody><body name="thing">
+      <geom name="thing/a/0" type="sphere" size="0.1" pos="1 0 0"/>
+      <geom name="thing/a/1" type="ellipsoid" size="0.1 0.2 0.3"/>
+      <geom name="thing/b/2" type="capsule" size="0.05 0.2" pos="0 0 1"/>
+      <geom name="thing/b/3" type="mesh" mesh="tet" pos="0 2 0" euler="0 0 90"/>
+    </body></worldbody></mujoco>""")
+    body = model.body("thing").id
+    parts = visual_parts(model, body)
+    assert set(parts) == {"a", "b"}
+    shapes = SceneShapes(model)
+    sphere_and_ellipsoid = shapes.part_archetypes(parts["a"])
+    assert [type(a).__name__ for a in sphere_and_ellipsoid] == ["Ellipsoids3D"]
+    half = sphere_and_ellipsoid[0].half_sizes.as_arrow_array().to_pylist()
+    assert np.allclose(half, [[0.1, 0.1, 0.1], [0.1, 0.2, 0.3]])
+    capsule, mesh = shapes.part_archetypes(parts["b"])
+    assert np.allclose(capsule.translations.as_arrow_array().to_pylist(), [[0.0, 0.0, 0.8]])  # its -z end
+    positions = np.asarray(mesh.vertex_positions.as_arrow_array().to_pylist())
+    normals = np.asarray(mesh.vertex_normals.as_arrow_array().to_pylist())
+    assert positions.shape == normals.shape and np.allclose(np.linalg.norm(normals, axis=1), 1.0, atol=1e-5)
+    assert positions[:, 1].min() >= 2.0 - 1e-6  # moved into the body frame by the geom's pose
