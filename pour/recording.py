@@ -357,7 +357,7 @@ class EpisodeRecorder:
 
     def log_outcome(self, outcome: dict[str, object]) -> None:
         """The episode's outcome, as a recording property (every field) and a final text line short enough for
-        the phase log's width (verdict, poured and spilled fractions)."""
+        the phase log's width (verdict, poured and spilled fractions); it starts with `outcome:` to stand out."""
         self.rec.send_property("outcome", rr.AnyValues(**{k: str(v) for k, v in outcome.items()}))
         success = bool(outcome.get("success"))
         verdict = "SUCCESS" if success else f"FAILED: {outcome.get('failure_reason')}"
@@ -365,7 +365,7 @@ class EpisodeRecorder:
         def fraction(key: str) -> str:
             return f"{float(outcome.get(key) or 0.0):.2f}"
 
-        self.log_text(f"{self._time:6.2f} s  outcome: {verdict}, poured {fraction('poured_fraction')}, spilled "
+        self.log_text(f"outcome: {verdict} at {self._time:.2f} s, poured {fraction('poured_fraction')}, spilled "
                       f"{fraction('spilled_fraction')}",
                       level="INFO" if success else "WARN")
 
