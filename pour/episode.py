@@ -164,6 +164,7 @@ def _record_perception(recorder, frame: Frame, objects: Sequence[PerceivedObject
     """The frame the perception saw, its detections and affordance maps, and each object's back-projected
     affordance points (depth edges dropped), hidden in 3D once that object moves."""
     from perception.affordancenet.inference import merge_by_priority
+    from pour.recording import affordance_points, depth_edges, entity_names_by_class, scene_body_of_class
     from scenes.iit_aff import OBJECT_CLASSES
 
     recorder.log_camera(frame, frame.labels.affordance_map if frame.labels is not None else None)
@@ -182,53 +183,14 @@ def _record_perception(recorder, frame: Frame, objects: Sequence[PerceivedObject
     recorder.log_detections(boxes, classes, scores, affordance_map)
     seen = ", ".join(OBJECT_CLASSES[int(c)] for c in classes) or "nothing"
     recorder.log_text(f"{frame.time:6.2f} s  perceived: {seen}")
-    for name, obj in _named_by_class(objects).items():
-        points, ids = _affordance_points(frame, obj)
+    on_surface = ~depth_edges(frame.depth)
+    for name, obj in entity_names_by_class(objects).items():
+        points, ids = affordance_points(frame, obj, on_surface)
         if len(points):
             path = recorder.log_affordance_points(name, points, ids)
-            body = _scene_body(frame, obj.class_id)
+            body = scene_body_of_class(frame, obj.class_id)
             if body is not None:
                 recorder.hide_when_moved(body, [path])
-
-
-def _named_by_class(objects: Sequence[PerceivedObject]) -> dict[str, PerceivedObject]:
-    """Entity names for perceived objects: the class name, numbered from the second object of a class on."""
-    from scenes.iit_aff import OBJECT_CLASSES
-
-    out: dict[str, PerceivedObject] = {}
-    for obj in objects:
-        base = OBJECT_CLASSES[obj.class_id]
-        name, k = base, 1
-        while name in out:
-            name, k = f"{base}_{k}", k + 1
-        out[name] = obj
-    return out
-
-
-def _affordance_points(frame: Frame, obj: PerceivedObject) -> tuple[np.ndarray, np.ndarray]:
-    """World points (N, 3, m) of an object's affordance pixels off depth edges, and their affordance ids (N,)."""
-    from perception.geometry import backproject
-    from pour.recording import depth_edges
-
-    on_surface = ~depth_edges(frame.depth)
-    points, ids = [np.zeros((0, 3))], [np.zeros(0, dtype=np.int64)]
-    for aff in np.unique(obj.affordance[obj.mask]):
-        if aff == 0:
-            continue
-        pts = backproject(obj.region(int(aff)) & on_surface, frame.depth, frame.intrinsics, frame.world_from_camera)
-        points.append(pts)
-        ids.append(np.full(len(pts), aff, dtype=np.int64))
-    return np.concatenate(points), np.concatenate(ids)
-
-
-def _scene_body(frame: Frame, class_id: int) -> str | None:
-    """The scene body of the first ground-truth instance of `class_id` (to tell when a perceived object moves)."""
-    if frame.labels is None:
-        return None
-    for iid, name in enumerate(frame.labels.instance_names, start=1):
-        if int(frame.labels.instance_classes[iid]) == class_id:
-            return name
-    return None
 
 
 def _record_targets(recorder, targets: TaskTargets) -> None:

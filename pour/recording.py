@@ -31,16 +31,22 @@ state; everything before it is already in the file.
 from __future__ import annotations
 
 import importlib.metadata
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import mujoco
 import numpy as np
 import rerun as rr
 
+from perception.geometry import PerceivedObject, backproject
 from pour.blueprint import SERIES, TIMELINE, affordance_annotations, default_blueprint
 from pour.scene_entities import SceneShapes, body_entity_names, visual_parts
 from scenes.iit_aff import AFFORDANCES, OBJECT_CLASSES
+
+if TYPE_CHECKING:
+    from sim import Frame
 
 # A body whose pose changed less than this since its last logged pose is not logged again (m, and quaternion
 # component difference, about rad / 2): far below what a viewer can show.
@@ -89,6 +95,41 @@ def depth_edges(depth: np.ndarray, max_span: float = EDGE_DEPTH_SPAN) -> np.ndar
     h, w = d.shape
     windows = np.stack([padded[r:r + h, c:c + w] for r in range(3) for c in range(3)])
     return (windows.max(axis=0) - windows.min(axis=0)) > max_span
+
+
+def entity_names_by_class(objects: Sequence[PerceivedObject]) -> dict[str, PerceivedObject]:
+    """Entity names for perceived objects: the class name, numbered from the second object of a class on."""
+    out: dict[str, PerceivedObject] = {}
+    for obj in objects:
+        base = OBJECT_CLASSES[obj.class_id]
+        name, k = base, 1
+        while name in out:
+            name, k = f"{base}_{k}", k + 1
+        out[name] = obj
+    return out
+
+
+def affordance_points(frame: Frame, obj: PerceivedObject, on_surface: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """World points (N, 3, m) of a perceived object's affordance pixels where `on_surface` (HxW bool, off depth
+    edges), and their affordance ids (N,)."""
+    points, ids = [np.zeros((0, 3))], [np.zeros(0, dtype=np.int64)]
+    for aff in np.unique(obj.affordance[obj.mask]):
+        if aff == 0:
+            continue
+        pts = backproject(obj.region(int(aff)) & on_surface, frame.depth, frame.intrinsics, frame.world_from_camera)
+        points.append(pts)
+        ids.append(np.full(len(pts), aff, dtype=np.int64))
+    return np.concatenate(points), np.concatenate(ids)
+
+
+def scene_body_of_class(frame: Frame, class_id: int) -> str | None:
+    """The scene body of the first ground-truth instance of `class_id` (to tell when a perceived object moves)."""
+    if frame.labels is None:
+        return None
+    for iid, name in enumerate(frame.labels.instance_names, start=1):
+        if int(frame.labels.instance_classes[iid]) == class_id:
+            return name
+    return None
 
 
 def _pose_changed(pose: np.ndarray, last: np.ndarray) -> bool:

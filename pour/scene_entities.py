@@ -18,8 +18,6 @@ get no entity.
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass, field
-
 import mujoco
 import numpy as np
 import rerun as rr
@@ -109,17 +107,7 @@ def visual_parts(model: mujoco.MjModel, body: int) -> dict[str, list[int]]:
     return parts
 
 
-@dataclass
-class _Batch:
-    """The shapes of one part, by kind, in the body frame."""
-
-    boxes: list[int] = field(default_factory=list)
-    cylinders: list[int] = field(default_factory=list)
-    spheres: list[int] = field(default_factory=list)
-    capsules: list[int] = field(default_factory=list)
-    meshes: list[int] = field(default_factory=list)
-
-
+# MuJoCo geom type -> the Rerun shape batch it joins (an ellipsoid is drawn like a sphere, with its own radii)
 _KIND = {int(mujoco.mjtGeom.mjGEOM_BOX): "boxes", int(mujoco.mjtGeom.mjGEOM_CYLINDER): "cylinders",
          int(mujoco.mjtGeom.mjGEOM_SPHERE): "spheres", int(mujoco.mjtGeom.mjGEOM_CAPSULE): "capsules",
          int(mujoco.mjtGeom.mjGEOM_MESH): "meshes", int(mujoco.mjtGeom.mjGEOM_ELLIPSOID): "spheres"}
@@ -141,32 +129,32 @@ class SceneShapes:
 
     def part_archetypes(self, geoms: list[int]) -> list[object]:
         """One archetype per shape kind present in `geoms` (other kinds, height fields, are not drawn)."""
-        batch = _Batch()
+        by_kind: dict[str, list[int]] = {}
         for g in geoms:
             kind = _KIND.get(int(self.model.geom_type[g]))
             if kind is not None:
-                getattr(batch, kind).append(g)
+                by_kind.setdefault(kind, []).append(g)
         out: list[object] = []
         m = self.model
-        if batch.boxes:
-            b = batch.boxes
+        if "boxes" in by_kind:
+            b = by_kind["boxes"]
             out.append(rr.Boxes3D(centers=m.geom_pos[b], half_sizes=m.geom_size[b], quaternions=_xyzw(m.geom_quat[b]),
                                   colors=[self.color(g) for g in b], fill_mode=SOLID))
-        if batch.cylinders:
-            c = batch.cylinders
+        if "cylinders" in by_kind:
+            c = by_kind["cylinders"]
             out.append(rr.Cylinders3D(centers=m.geom_pos[c], radii=m.geom_size[c, 0], lengths=2 * m.geom_size[c, 1],
                                       quaternions=_xyzw(m.geom_quat[c]), colors=[self.color(g) for g in c],
                                       fill_mode=SOLID))
-        if batch.spheres:
-            s = batch.spheres
+        if "spheres" in by_kind:
+            s = by_kind["spheres"]
             is_sphere = m.geom_type[s, None] == int(mujoco.mjtGeom.mjGEOM_SPHERE)
             half = np.where(is_sphere, m.geom_size[s, :1], m.geom_size[s])
             out.append(rr.Ellipsoids3D(centers=m.geom_pos[s], half_sizes=half, quaternions=_xyzw(m.geom_quat[s]),
                                        colors=[self.color(g) for g in s], fill_mode=SOLID))
-        if batch.capsules:
-            out.append(self._capsules(batch.capsules))
-        if batch.meshes:
-            out.append(self._merged_mesh(batch.meshes))
+        if "capsules" in by_kind:
+            out.append(self._capsules(by_kind["capsules"]))
+        if "meshes" in by_kind:
+            out.append(self._merged_mesh(by_kind["meshes"]))
         return out
 
     def _capsules(self, geoms: list[int]) -> rr.Capsules3D:

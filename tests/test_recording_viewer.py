@@ -9,6 +9,7 @@ import re
 from pathlib import Path
 
 import numpy as np
+import pyarrow as pa
 import pytest
 import rerun.chunk as rc
 
@@ -79,11 +80,22 @@ def test_entities_are_named_from_the_mjcf(entities):
     assert len(_times(entities["/world/scene/bottle"], "Transform3D:translation")) > 10
 
 
-def test_the_blueprint_names_its_views_and_origins(recording):
+def _latest_blueprint(recording: Path) -> list:
+    """Record batches of the blueprint sent last (the viewer's default): the one with the latest log time."""
     reader = rc.RrdReader(recording)
+    stores = [[c.to_record_batch() for c in reader.store(store=s).stream()] for s in reader.blueprints()]
+    assert len(stores) == 2  # one when the recording starts, one naming the perception time
+
+    def sent(batches: list) -> int:
+        return max(b.column("log_time").cast(pa.int64()).to_numpy().max() for b in batches
+                   if "log_time" in b.schema.names)
+
+    return max(stores, key=sent)
+
+
+def test_the_blueprint_names_its_views_and_origins(recording):
     views, eyes = {}, []
-    for chunk in reader.store(store=reader.blueprints()[-1]).stream():  # the last one sent is the active one
-        batch = chunk.to_record_batch()
+    for batch in _latest_blueprint(recording):
         if "ViewBlueprint:display_name" in batch.schema.names:
             name = batch.column("ViewBlueprint:display_name")[0].as_py()[0]
             views[name] = (batch.column("ViewBlueprint:class_identifier")[0].as_py()[0],
