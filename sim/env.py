@@ -99,7 +99,8 @@ class LiquidMetrics:
 
     A particle outside the container and the bottle is in flight while it moves faster than
     `metrics.in_flight_speed` and touches nothing but other particles; once it has landed (or come to rest) it is
-    spilled. At rest, and so at the end of an episode, nothing is in flight and spilled is everything outside.
+    spilled. At rest nothing is in flight and spilled is everything outside: so at the end of an episode, when the
+    liquid has landed (oracle seeds 0-4: outcomes and fractions as before the split), the fields mean what they meant.
     """
 
     poured_fraction: float  # inside the target container's inner volume
@@ -377,7 +378,8 @@ class KitchenSim:
         return np.linalg.norm(self.data.qvel[self._particle_linear_dofs], axis=1)
 
     def _particles_landed(self) -> np.ndarray:
-        """(N,) bool: the particle touches a geom that is neither a particle nor part of the bottle."""
+        """(N,) bool: the particle touches a geom that is neither a particle nor part of the bottle (the contacts of
+        the last step)."""
         landed = np.zeros(len(self._particle_ids), dtype=bool)
         ncon = self.data.ncon
         if ncon:
