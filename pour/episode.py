@@ -162,8 +162,11 @@ def _start_recording(path, seed: int, perception: str, sim: KitchenSim):
 
 def _record_perception(recorder, frame: Frame, objects: Sequence[PerceivedObject], detector,
                        detections: list[dict]) -> None:
+    """The frame the perception saw, its detections and affordance maps, and each object's back-projected
+    affordance points (depth edges dropped), hidden in 3D once that object moves."""
     from perception.affordance_map import merge_by_priority
-    from perception.geometry import backproject
+    from pour.recording import affordance_points, depth_edges, entity_names_by_class, scene_body_of_class
+    from scenes.iit_aff import OBJECT_CLASSES
 
     recorder.log_camera(frame, frame.labels.affordance_map if frame.labels is not None else None)
     prediction = getattr(detector, "last_prediction", None)
@@ -179,23 +182,29 @@ def _record_perception(recorder, frame: Frame, objects: Sequence[PerceivedObject
         affordance_map = merge_by_priority(np.array([o.affordance for o in objects], dtype=np.uint8).reshape(
             -1, *frame.depth.shape), frame.depth.shape)
     recorder.log_detections(boxes, classes, scores, affordance_map)
-    points, ids = [], []
-    for obj in objects:
-        for aff in np.unique(obj.affordance[obj.mask]):
-            if aff == 0:
-                continue
-            pts = backproject(obj.region(int(aff)), frame.depth, frame.intrinsics, frame.world_from_camera)
-            points.append(pts)
-            ids.append(np.full(len(pts), aff, dtype=np.int64))
-    if points:
-        recorder.log_affordance_points(np.concatenate(points), np.concatenate(ids))
+    seen = ", ".join(OBJECT_CLASSES[int(c)] for c in classes) or "nothing"
+    recorder.log_text(f"{frame.time:6.2f} s  perceived: {seen}")
+    on_surface = ~depth_edges(frame.depth)
+    for name, obj in entity_names_by_class(objects).items():
+        points, ids = affordance_points(frame, obj, on_surface)
+        if len(points):
+            path = recorder.log_affordance_points(name, points, ids)
+            body = scene_body_of_class(frame, obj.class_id)
+            if body is not None:
+                recorder.hide_when_moved(body, [path])
 
 
 def _record_targets(recorder, targets: TaskTargets) -> None:
+    """The task targets; the bottle's (grasp pose, mouth) are hidden once the bottle moves, the container's
+    (pour point, opening) once it moves (the scene names the bottle and the target body after their class)."""
+    from scenes.iit_aff import OBJECT_CLASSES
+
     g = targets.grasp
     rotation = np.column_stack([g.closing, np.cross(g.approach, g.closing), g.approach])
-    recorder.log_pose("grasp_pose", g.position, rotation)
-    recorder.log_point("bottle_mouth", targets.bottle.mouth)
-    recorder.log_point("pour_point", targets.pour.mouth_point)
-    recorder.log_circle("container_opening", targets.pour.centre, targets.pour.radius)
+    bottle = [recorder.log_pose("grasp_pose", g.position, rotation),
+              recorder.log_point("bottle_mouth", targets.bottle.mouth, show_label=False)]
+    container = [recorder.log_point("pour_point", targets.pour.mouth_point),
+                 recorder.log_circle("container_opening", targets.pour.centre, targets.pour.radius)]
     recorder.log_obstacles(targets.obstacles)
+    recorder.hide_when_moved("bottle", bottle)
+    recorder.hide_when_moved(OBJECT_CLASSES[targets.pour.class_id], container)
