@@ -14,6 +14,9 @@ class EpisodeOutcome:
     """What happened: success, where the liquid went, how long each phase took (s of simulated time), why it
     failed (one of FAILURE_REASONS, or None), and how closely the tool tracked its targets (m, rad).
 
+    `success` is False exactly when `failure_reason` is set. A dropped bottle (`bottle_dropped`) is always a
+    failure, reported as `grasp_slipped` (the bottle left the hand) unless an earlier cause was named.
+
     On a success `failure_detail` may hold non-fatal warnings (e.g. a retreat the IK could not complete after
     the bottle stood released). `ik_time_ms` summarises the wall-clock cost of one IK step.
     """

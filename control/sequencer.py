@@ -292,13 +292,16 @@ class PickAndPour:
         bad = self.robot.instability()
         if reason is None and bad is not None:
             reason, detail = "sim_unstable", bad
+        if reason is None and dropped:
+            # the bottle left the hand: that is the failure even when the liquid happened to land in the container
+            reason, detail = "grasp_slipped", "the bottle left the hand" + (f" ({detail})" if detail else "")
         if reason is None and lm.poured_fraction < self.params.success_poured_fraction:
             reason = "spilled" if lm.spilled_fraction > self.params.spill_fraction_limit or \
                 lm.spilled_fraction >= lm.in_bottle_fraction else "timeout"
             detail = (f"poured {lm.poured_fraction:.2f}, spilled {lm.spilled_fraction:.2f}, "
                       f"left in bottle {lm.in_bottle_fraction:.2f}")
         return EpisodeOutcome(
-            success=reason is None and not dropped,
+            success=reason is None,
             poured_fraction=float(lm.poured_fraction), spilled_fraction=float(lm.spilled_fraction),
             in_bottle_fraction=float(lm.in_bottle_fraction), failure_reason=reason, failure_detail=detail,
             phase_times=dict(self.phase_times), tracking=self.skills.tracking.summary(),
