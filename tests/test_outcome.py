@@ -1,0 +1,210 @@
+"""control.sequencer: how a pick-and-pour ends, on a fake robot.
+
+The robot is the kitchen's MuJoCo model (for the joint and body names the skills look up) behind a fake whose
+liquid reading and stability check the test sets; the phases are scripted: each returns the `SkillResult` the
+test names. So every failure reason, the spilled / timeout boundary and a dropped bottle are reached in
+milliseconds, and a property check over many random endings shows that no episode can end without a reason.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+
+from control import FAILURE_REASONS, PickAndPour, SequencerParams, SkillResult
+from control.ik import IKTimer
+from sim import KitchenSim
+
+PHASES = ("approach", "grasp", "lift", "transport", "tilt", "hold", "untilt", "return", "place", "retreat")
+STEP_REASONS = ("ik_infeasible", "grasp_failed", "grasp_slipped", "sim_unstable", "timeout")  # what skills return
+PARTICLES = 40
+PARAMS = SequencerParams()
+
+
+@dataclass
+class Liquid:
+    """A liquid reading: fractions of all particles."""
+
+    poured_fraction: float
+    spilled_fraction: float
+    in_bottle_fraction: float
+
+
+def liquid(poured: int, spilled: int) -> Liquid:
+    """The reading for `poured` and `spilled` of the 40 particles; the rest are in the bottle."""
+    return Liquid(poured / PARTICLES, spilled / PARTICLES, (PARTICLES - poured - spilled) / PARTICLES)
+
+
+class FakeRobot:
+    """The kitchen model's names and state, with the liquid reading and the instability set by the test."""
+
+    def __init__(self, sim: KitchenSim):
+        self.model, self.data = sim.model, sim.data
+        self._q = sim.arm_qpos()
+        self.liquid = liquid(PARTICLES, 0)
+        self.unstable: str | None = None
+
+    def arm_qpos(self) -> np.ndarray:
+        return self._q.copy()
+
+    def liquid_metrics(self) -> Liquid:
+        return self.liquid
+
+    def instability(self) -> str | None:
+        return self.unstable
+
+
+class StubIK:
+    """What the sequencer's outcome reads of the IK (its timer) and what the skills call at construction."""
+
+    def __init__(self):
+        self.timer = IKTimer()
+
+    def reset(self, q: np.ndarray) -> None:
+        self.q = np.asarray(q, dtype=float)
+
+
+@pytest.fixture(scope="module")
+def kitchen() -> KitchenSim:
+    sim = KitchenSim(target="cup", distractor_count=0)
+    sim.reset(0)
+    return sim
+
+
+def scripted(kitchen: KitchenSim, results: dict[str, SkillResult] | None = None,
+             plan_error: str | None = None) -> tuple[PickAndPour, FakeRobot, list[str]]:
+    """A sequencer whose plan succeeds (or raises `plan_error`) and whose phases return `results` (default ok);
+    the list it returns fills with the phases as they run."""
+    robot = FakeRobot(kitchen)
+    seq = PickAndPour(robot, StubIK(), targets=None, robot_base=np.zeros(3))
+    ran: list[str] = []
+
+    def plan() -> dict:
+        if plan_error is not None:
+            raise ValueError(plan_error)
+        return {}
+
+    def phase(name: str, _fn) -> SkillResult:
+        ran.append(name)
+        return (results or {}).get(name, SkillResult.success())
+
+    seq.plan, seq._phase = plan, phase
+    return seq, robot, ran
+
+
+def test_a_full_pour_succeeds_without_a_reason(kitchen):
+    seq, robot, ran = scripted(kitchen)
+    robot.liquid = liquid(38, 1)
+    out = seq.run()
+    assert ran == list(PHASES)
+    assert out.success and out.failure_reason is None and not out.bottle_dropped
+    assert (out.poured_fraction, out.spilled_fraction, out.in_bottle_fraction) == (38 / 40, 1 / 40, 1 / 40)
+
+
+@pytest.mark.parametrize("phase, reason", [("approach", "ik_infeasible"), ("grasp", "grasp_failed"),
+                                           ("tilt", "sim_unstable"), ("hold", "timeout"),
+                                           ("place", "ik_infeasible")])
+def test_a_failing_phase_ends_the_episode_with_its_reason(kitchen, phase, reason):
+    seq, robot, ran = scripted(kitchen, {phase: SkillResult.failure(reason, "what went wrong")})
+    robot.liquid = liquid(36, 0)  # even with the liquid poured: the first failure is the outcome
+    out = seq.run()
+    assert ran == list(PHASES[:PHASES.index(phase) + 1])  # nothing runs after the failing phase
+    assert not out.success and out.failure_reason == reason
+    assert out.failure_detail == f"{phase}: what went wrong" and not out.bottle_dropped
+
+
+def test_an_infeasible_plan_fails_before_moving(kitchen):
+    seq, robot, ran = scripted(kitchen, plan_error="ik_infeasible: grasp pose unreachable (40 mm, 3 deg)")
+    robot.liquid = liquid(0, 0)
+    out = seq.run()
+    assert ran == [] and not out.success
+    assert (out.failure_reason, out.failure_detail) == ("ik_infeasible", "grasp pose unreachable (40 mm, 3 deg)")
+    assert out.in_bottle_fraction == 1.0
+
+
+def test_a_grasp_that_slips_in_transport_drops_the_bottle(kitchen):
+    seq, robot, ran = scripted(kitchen, {"transport": SkillResult.failure("grasp_slipped", "finger gap 2 mm")})
+    robot.liquid = liquid(0, 40)
+    out = seq.run()
+    assert ran[-1] == "transport" and not out.success
+    assert out.failure_reason == "grasp_slipped" and out.bottle_dropped
+
+
+def test_a_dropped_bottle_is_a_failure_even_when_the_liquid_landed_in_the_container(kitchen):
+    seq, robot, _ = scripted(kitchen)
+    robot.liquid = liquid(40, 0)
+    out = seq._outcome(None, "", 0.0, dropped=True)
+    assert not out.success and out.bottle_dropped
+    assert out.failure_reason == "grasp_slipped" and "left the hand" in out.failure_detail
+
+
+def test_a_retreat_the_ik_cannot_finish_is_a_warning_not_a_failure(kitchen):
+    seq, robot, ran = scripted(kitchen, {"retreat": SkillResult.failure("ik_infeasible", "IK residual 12 mm")})
+    robot.liquid = liquid(35, 2)
+    out = seq.run()
+    assert ran == list(PHASES) and out.success and out.failure_reason is None
+    assert out.failure_detail == "retreat: IK residual 12 mm"
+
+
+def test_an_unstable_simulation_at_the_end_fails_even_with_the_liquid_poured(kitchen):
+    seq, robot, _ = scripted(kitchen)
+    robot.liquid, robot.unstable = liquid(40, 0), "non-finite state (NaN or inf in qpos/qvel)"
+    out = seq.run()
+    assert not out.success and out.failure_reason == "sim_unstable"
+    assert out.failure_detail == "non-finite state (NaN or inf in qpos/qvel)"
+
+
+@pytest.mark.parametrize("poured, spilled, reason", [
+    (32, 0, None),  # exactly success_poured_fraction (0.8) poured: success
+    (31, 9, "spilled"), (31, 5, "spilled"),  # spilled at least as much as is left in the bottle
+    (30, 5, "spilled"),  # spilled == left in the bottle: spilled
+    (30, 4, "timeout"),  # less spilled than left in the bottle: the pour did not finish
+    (4, 9, "spilled"),  # more than spill_fraction_limit (0.2) spilled, though more is left in the bottle
+    (4, 8, "timeout"),  # exactly spill_fraction_limit spilled, more left in the bottle
+    (0, 0, "timeout"),  # nothing left the bottle
+])
+def test_the_final_liquid_decides_between_success_spilled_and_timeout(kitchen, poured, spilled, reason):
+    assert PARAMS.success_poured_fraction == 0.8 and PARAMS.spill_fraction_limit == 0.2  # the cases' premise
+    seq, robot, _ = scripted(kitchen)
+    robot.liquid = liquid(poured, spilled)
+    out = seq.run()
+    assert out.failure_reason == reason and out.success == (reason is None)
+    if reason is not None:
+        assert out.failure_detail == (f"poured {poured / 40:.2f}, spilled {spilled / 40:.2f}, "
+                                      f"left in bottle {(40 - poured - spilled) / 40:.2f}")
+
+
+def test_no_random_ending_is_a_failure_without_a_reason_or_a_success_with_one(kitchen):
+    """Property over 3000 random endings (seeded): random liquid fractions, stability, a dropped bottle or not,
+    and a random step failure (or none) handed to the outcome; then 300 random scripted runs."""
+    rng = np.random.default_rng(20)
+    seq, robot, _ = scripted(kitchen)
+    for _ in range(3000):
+        poured, spilled, in_bottle = rng.dirichlet(rng.uniform(0.2, 3.0, 3))
+        robot.liquid = Liquid(float(poured), float(spilled), float(in_bottle))
+        robot.unstable = "exploded" if rng.random() < 0.2 else None
+        dropped = bool(rng.random() < 0.2)
+        given = None if rng.random() < 0.5 else str(rng.choice(STEP_REASONS))
+        out = seq._outcome(given, "", 0.0, dropped)
+        assert out.success == (out.failure_reason is None)
+        assert out.success or out.failure_reason in FAILURE_REASONS, out.failure_reason
+        if given is not None:
+            assert out.failure_reason == given  # the first cause is the one reported
+        if out.success:
+            assert poured >= PARAMS.success_poured_fraction and robot.unstable is None and not dropped
+        else:
+            assert given is not None or dropped or robot.unstable is not None or \
+                poured < PARAMS.success_poured_fraction
+    for _ in range(300):
+        phase = str(rng.choice(PHASES))
+        results = {phase: SkillResult.failure(str(rng.choice(STEP_REASONS)), "x")} if rng.random() < 0.7 else {}
+        seq, robot, _ = scripted(kitchen, results)
+        poured = int(rng.integers(0, PARTICLES + 1))
+        robot.liquid = liquid(poured, int(rng.integers(0, PARTICLES - poured + 1)))
+        out = seq.run()
+        assert out.success == (out.failure_reason is None)
+        assert out.success or out.failure_reason in FAILURE_REASONS
+        if out.success:  # only a retreat the IK could not finish may fail without failing the episode
+            assert poured >= 32 and (not results or (phase, results[phase].reason) == ("retreat", "ik_infeasible"))
