@@ -20,13 +20,19 @@ from pour.oracle import oracle_objects
 from scenes.iit_aff import OBJECT_ID
 from sim import KitchenSim
 
-# Tolerances (m) of targets from a single oracle view against the simulator's ground truth.
-AXIS_TOL = 0.01
-MOUTH_TOL = 0.01
-BASE_TOL = 0.01
-CONTAINER_CENTRE_TOL = 0.015
-RIM_TOL = 0.01
-RADIUS_TOL = 0.01
+# Tolerances (m) of targets from a single oracle view against the simulator's ground truth, each a little above
+# the largest error measured on the four scenes of `scenes` and on seeds 10-12 of every container kind (mm):
+# bottle axis 0.06, mouth 0.01, base +1.3..+5.2 (the lowest body pixels sit above the hidden base edge), body
+# radius 0.26, grasp width 0.52; opening centre 1.5-2.6, rim 0.5, opening radius -0.7..-1.0 for cups and pans
+# and -2.5..-2.8 for bowls (the top band of a sloped wall reaches inside the rim).
+AXIS_TOL = 0.001
+MOUTH_TOL = 0.001
+BASE_TOL = 0.007
+BOTTLE_RADIUS_TOL = 0.001
+GRASP_WIDTH_TOL = 0.0015
+CONTAINER_CENTRE_TOL = 0.0035
+RIM_TOL = 0.0015
+RADIUS_TOL = {"bowl": 0.0035, "cup": 0.002, "pan": 0.002}
 
 
 @dataclass
@@ -117,7 +123,7 @@ def test_bottle_axis_mouth_and_grasp_match_ground_truth(scenes):
         assert abs(tt.bottle.top_z - (bpos[2] + bg.height)) < MOUTH_TOL
         assert abs(tt.bottle.bottom_z - bpos[2]) < BASE_TOL
         outer_radius = bg.inner_rim_radius + float(sim.config.objects["bottle"]["wall_thickness"])
-        assert abs(tt.bottle.radius - outer_radius) < 0.004
+        assert abs(tt.bottle.radius - outer_radius) < BOTTLE_RADIUS_TOL
         g = tt.grasp
         # The grasp point lies on the true axis, on the body (below the shoulder), above the finger clearance.
         assert np.linalg.norm(g.position[:2] - bpos[:2]) < AXIS_TOL
@@ -128,14 +134,14 @@ def test_bottle_axis_mouth_and_grasp_match_ground_truth(scenes):
         assert abs(g.approach[2]) < 1e-9 and abs(np.linalg.norm(g.approach) - 1) < 1e-9
         assert np.dot(g.approach[:2], to_bottle / np.linalg.norm(to_bottle)) > 0.999
         assert abs(np.dot(g.closing, g.approach)) < 1e-9 and abs(g.closing[2]) < 1e-9
-        assert abs(g.width - 2 * outer_radius) < 0.008
+        assert abs(g.width - 2 * outer_radius) < GRASP_WIDTH_TOL
 
 
 def test_container_opening_matches_ground_truth(scenes):
     for tt, _, _, cg, cpos, _, _, _ in scenes:
         assert np.linalg.norm(tt.pour.centre[:2] - cpos[:2]) < CONTAINER_CENTRE_TOL
         assert abs(tt.pour.rim_z - (cpos[2] + cg.rim_height)) < RIM_TOL
-        assert abs(tt.pour.radius - cg.inner_rim_radius) < RADIUS_TOL
+        assert abs(tt.pour.radius - cg.inner_rim_radius) < RADIUS_TOL[cg.kind], cg.kind
         assert tt.pour.mouth_point[2] > tt.pour.rim_z
         assert np.allclose(tt.pour.mouth_point[:2], tt.pour.centre[:2])
 
@@ -239,3 +245,43 @@ def test_a_tool_beside_the_bottle_is_bounded_by_its_own_footprint(scenes):
     assert 4 * np.prod(ob.half_extents_xy) < 0.5 * np.pi * ob.radius**2  # and is far smaller than a cylinder
     bottle_local = np.abs((tt.bottle.axis_xy - ob.centre_xy) @ rot) - ob.half_extents_xy
     assert bottle_local.max() > tt.bottle.radius  # the bottle stands clear of it
+
+
+
+def test_a_known_sphere_renders_where_backprojection_puts_it():
+    """One liquid sphere (5 mm) put in front of the scene camera at four places (on the optical axis, off it by
+    a fraction of a pixel, and towards two corners): the silhouette predicted from `backproject`'s pinhole model
+    (rays through pixel centres, principal point ((w-1)/2, (h-1)/2), the frame's world_from_camera) matches the
+    rendered one. Their centroids agree within 0.15 px (measured: 0.05 px at most); a principal point at
+    (w/2, h/2), half a pixel off, moves them 0.5 px apart."""
+    import mujoco
+
+    sim = KitchenSim(distractor_count=0)
+    sim.reset(0)
+    m, d = sim.model, sim.data
+    body = m.body(sim.scene.particle_bodies[0]).id
+    geom = int(m.body_geomadr[body])
+    radius, adr = float(m.geom_size[geom, 0]), int(m.jnt_qposadr[m.body_jntadr[body]])
+    k, pose = sim.camera_intrinsics(sim.config.camera.name), sim.camera_pose(sim.config.camera.name)
+    for (du, dv), distance in (((0.0, 0.0), 0.12), ((0.3, 0.7), 0.10), ((200.0, 150.0), 0.15),
+                               ((-250.0, -180.0), 0.20)):
+        # the sphere's centre, `distance` m along the optical axis, seen at pixel (cx + du, cy + dv)
+        centre_camera = np.array([du / k.fx * distance, -dv / k.fy * distance, -distance])
+        centre = pose[:3, :3] @ centre_camera + pose[:3, 3]
+        d.qpos[adr:adr + 7] = [*centre, 1.0, 0.0, 0.0, 0.0]
+        mujoco.mj_forward(m, d)
+        rendered = sim.render(rgb=False, depth=False).labels.geom_id_map == geom
+        # predicted: the pixels near it whose ray (through the pixel centre, unit depth) passes within `radius`
+        window = np.zeros_like(rendered)
+        u, v = int(round(k.cx + du)), int(round(k.cy + dv))
+        window[v - 60:v + 61, u - 60:u + 61] = True
+        rays = backproject(window, np.ones(window.shape), k, pose) - pose[:3, 3]
+        rays /= np.linalg.norm(rays, axis=1, keepdims=True)
+        to_centre = centre - pose[:3, 3]
+        miss = np.linalg.norm(to_centre - (rays @ to_centre)[:, None] * rays, axis=1)
+        rows_p, cols_p = (idx[miss < radius] for idx in np.nonzero(window))
+        rows_r, cols_r = np.nonzero(rendered)
+        assert not (rendered & ~window).any()  # the whole silhouette lies in the window
+        assert len(rows_p) > 500 and abs(len(rows_r) / len(rows_p) - 1) < 0.03  # the same size: fx, fy
+        offset = (cols_r.mean() - cols_p.mean(), rows_r.mean() - rows_p.mean())
+        assert np.all(np.abs(offset) < 0.15), (du, dv, offset)
