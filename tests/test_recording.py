@@ -1,4 +1,5 @@
-"""A recorded episode read back with Rerun's own reader agrees with the episode's outcome record."""
+"""A recorded episode read back with Rerun's own reader agrees with what the episode knew: its outcome record,
+its camera, its back-projected affordance points and its liquid fractions."""
 
 from __future__ import annotations
 
@@ -6,16 +7,45 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 import rerun.chunk as rc
+from scipy.spatial import cKDTree
 
+from perception.geometry import backproject
 from pour.episode import run_episode
+from pour.oracle import oracle_objects
+from pour.recording import AFFORDANCE_PALETTE
+from sim import KitchenSim
+
+# The recording runs a whole episode; logging the detections loads torchvision after the first render.
+pytestmark = [pytest.mark.slow, pytest.mark.needs_torchvision]
+
+SEED = 2
+# Entity paths and columns this test reads (pour/recording.py names them; update here when they move).
+CAMERA = "/world/camera"
+AFFORDANCE_POINTS = "/world/affordance_points"
+POURED, SPILLED, IN_BOTTLE = "/metrics/poured_fraction", "/metrics/spilled_fraction", "/metrics/in_bottle_fraction"
+OUTCOME_PROPERTIES = "/__properties/outcome"
+PHASE_LOG = "/log/phases"
+EXPECTED_ENTITIES = (
+    "/world/liquid", CAMERA, AFFORDANCE_POINTS, "/world/targets/grasp_pose", "/world/targets/pour_point",
+    "/world/targets/container_opening", "/world/tool_trajectory",
+    "/world/targets/obstacles/cylinders",  # the container, always
+    "/camera/rgb", "/camera/rgb/detections", "/camera/affordance_pred", "/camera/affordance_gt", "/camera/depth",
+    POURED, SPILLED, IN_BOTTLE, "/robot/gripper_width", "/robot/joints/q1", "/control/tool_position_error_mm",
+    PHASE_LOG, "/world/scene/panda0_link7", "/world/scene/bottle")
+TIMELINE = "sim_time"
+SCALARS = "Scalars:scalars"
+TRANSLATION, MAT3X3 = "Transform3D:translation", "Transform3D:mat3x3"  # Mat3x3 is stored column-major
+IMAGE_FROM_CAMERA, RESOLUTION = "Pinhole:image_from_camera", "Pinhole:resolution"
+POSITIONS, COLORS = "Points3D:positions", "Points3D:colors"  # colours packed as 0xRRGGBBAA
 
 
 @pytest.fixture(scope="module")
 def recorded(tmp_path_factory):
-    path = tmp_path_factory.mktemp("rec") / "episode_seed2.rrd"
-    outcome = run_episode(2, perception="oracle", record_path=path)
+    path = tmp_path_factory.mktemp("rec") / f"episode_seed{SEED}.rrd"
+    outcome = run_episode(SEED, perception="oracle", record_path=path)
     return path, outcome
 
 
@@ -31,32 +61,88 @@ def _read(path: Path):
 def test_recording_has_the_entities_and_the_sim_timeline(recorded):
     path, outcome = recorded
     chunks, timelines = _read(path)
-    assert "sim_time" in timelines
-    for entity in ("/world/liquid", "/world/camera", "/world/affordance_points", "/world/targets/grasp_pose",
-                   "/world/targets/pour_point", "/world/targets/container_opening", "/world/tool_trajectory",
-                   "/world/targets/obstacles/cylinders",  # the container, always
-                   "/camera/rgb", "/camera/rgb/detections", "/camera/affordance_pred", "/camera/affordance_gt",
-                   "/camera/depth", "/metrics/poured_fraction", "/metrics/spilled_fraction", "/robot/gripper_width",
-                   "/robot/joints/q1", "/control/tool_position_error_mm", "/log/phases",
-                   "/world/scene/panda0_link7", "/world/scene/bottle"):
+    assert TIMELINE in timelines
+    for entity in EXPECTED_ENTITIES:
         assert entity in chunks, entity
     assert subprocess.run([str(Path(sys.executable).parent / "rerun"), "rrd", "verify", str(path)],
                           capture_output=True).returncode == 0
 
 
-def test_logged_outcome_and_liquid_series_agree_with_the_outcome_record(recorded):
+def test_logged_outcome_and_phases_agree_with_the_outcome_record(recorded):
     path, outcome = recorded
     chunks, _ = _read(path)
-    props = chunks["/__properties/outcome"][-1]
+    props = chunks[OUTCOME_PROPERTIES][-1]
     assert props.column("success").to_pylist()[0][0] == str(outcome.success)
     assert props.column("poured_fraction").to_pylist()[0][0] == str(outcome.poured_fraction)
-    # The last logged poured fraction is the episode's final one (logged every 50 ms of simulated time).
-    series = [(t, v[0]) for rb in chunks["/metrics/poured_fraction"]
-              for t, v in zip(rb.column("sim_time").to_pylist(), rb.column("Scalars:scalars").to_pylist())]
-    series.sort()
-    assert series[-1][1] == pytest.approx(outcome.poured_fraction, abs=0.051)
-    assert series[0][1] == 0.0  # nothing poured at the start
-    phases = [t for rb in chunks["/log/phases"] for t in rb.column("TextLog:text").to_pylist()]
+    phases = [t for rb in chunks[PHASE_LOG] for t in rb.column("TextLog:text").to_pylist()]
     phases = [p[0] if isinstance(p, list) else p for p in phases]
     assert any("phase tilt" in p for p in phases) and any(p.startswith("outcome:") for p in phases)
     assert outcome.success
+
+
+def _column(batches: list, name: str) -> list:
+    """The values of column `name` over every record batch (of one entity) that has it."""
+    return [v for rb in batches if name in rb.schema.names for v in rb.column(name).to_pylist()]
+
+
+def _series(batches: list) -> list[tuple[float, float]]:
+    """A scalar entity's (sim time s, value) rows, in time order."""
+    rows = [(t.total_seconds(), v[0]) for rb in batches
+            for t, v in zip(rb.column(TIMELINE).to_pylist(), rb.column(SCALARS).to_pylist())]
+    return sorted(rows)
+
+
+@pytest.fixture(scope="module")
+def first_frame():
+    """The frame the episode looked at, rendered again: the same seed gives the same scene and camera."""
+    sim = KitchenSim()
+    sim.reset(SEED)
+    return sim.render(rgb=True, depth=True, labels=True)
+
+
+def test_logged_camera_is_the_frames_pose_and_intrinsics(recorded, first_frame):
+    chunks, _ = _read(recorded[0])
+    (translation,), (mat,) = _column(chunks[CAMERA], TRANSLATION), _column(chunks[CAMERA], MAT3X3)
+    pose = first_frame.world_from_camera
+    assert np.allclose(np.ravel(translation), pose[:3, 3], atol=1e-6)
+    assert np.allclose(np.reshape(mat, (3, 3)).T, pose[:3, :3], atol=1e-6)
+    (k,), (resolution,) = _column(chunks[CAMERA], IMAGE_FROM_CAMERA), _column(chunks[CAMERA], RESOLUTION)
+    assert np.allclose(np.reshape(k, (3, 3)).T, first_frame.intrinsics.matrix(), atol=1e-4)
+    assert np.ravel(resolution).tolist() == [first_frame.intrinsics.width, first_frame.intrinsics.height]
+
+
+def test_logged_affordance_points_are_the_back_projected_affordance_pixels(recorded, first_frame):
+    """Every logged point is the back-projection of one labelled object pixel, coloured by its affordance, and
+    every such pixel was logged (float32 in the file: 1e-5 m)."""
+    chunks, _ = _read(recorded[0])
+    (logged,), (colors,) = _column(chunks[AFFORDANCE_POINTS], POSITIONS), _column(chunks[AFFORDANCE_POINTS], COLORS)
+    logged, colors = np.asarray(logged), np.asarray(colors, dtype=np.uint64)
+    f = first_frame
+    points, affordances = [], []
+    for obj in oracle_objects(f.labels):
+        for aff in np.unique(obj.affordance[obj.mask]):
+            if aff:
+                pts = backproject(obj.region(int(aff)), f.depth, f.intrinsics, f.world_from_camera)
+                points.append(pts)
+                affordances.append(np.full(len(pts), aff))
+    expected, affordance = np.concatenate(points), np.concatenate(affordances)
+    assert len(logged) == len(expected) > 1000
+    distance, nearest = cKDTree(expected).query(logged)
+    assert distance.max() < 1e-5
+    assert len(np.unique(nearest)) == len(expected)  # one logged point per pixel, none left out
+    rgba = AFFORDANCE_PALETTE[affordance[nearest]].astype(np.uint64)
+    assert np.array_equal(colors, (rgba[:, 0] << 24) | (rgba[:, 1] << 16) | (rgba[:, 2] << 8) | 255)
+
+
+def test_logged_liquid_fractions_start_in_the_bottle_and_end_at_the_records(recorded):
+    """At every logged tick the three fractions add up to 1; the first has all the liquid in the bottle and the
+    last is exactly the outcome's (the liquid is at rest during the retreat, after the last 50 ms tick)."""
+    path, outcome = recorded
+    chunks, _ = _read(path)
+    poured, spilled, in_bottle = (_series(chunks[e]) for e in (POURED, SPILLED, IN_BOTTLE))
+    assert [t for t, _ in poured] == [t for t, _ in spilled] == [t for t, _ in in_bottle] and len(poured) > 100
+    for (_, p), (_, s), (_, b) in zip(poured, spilled, in_bottle):
+        assert p + s + b == pytest.approx(1.0, abs=1e-9)
+    assert (poured[0][1], spilled[0][1], in_bottle[0][1]) == (0.0, 0.0, 1.0)
+    assert (poured[-1][1], spilled[-1][1], in_bottle[-1][1]) == (
+        outcome.poured_fraction, outcome.spilled_fraction, outcome.in_bottle_fraction)
