@@ -5,8 +5,8 @@ will use it must load it before any test renders. Test modules that import torch
 load it while being collected, before anything runs; tests that load it later, inside the test (a recorded
 episode logs its detections through `perception.affordancenet`), are marked `needs_torchvision`, and this hook
 loads it once for a session that selected any of them. Sessions without either (`pytest tests/test_sim.py`)
-skip the ~2 s import. A test that needs torchvision late and lacks the mark fails with `pour.learned`'s
-ImportError naming the fix.
+skip the ~2 s import. A test that needs torchvision late and lacks the mark fails: with `pour.learned`'s
+ImportError naming the fix, or with a segfault where it imports `perception.affordancenet` directly.
 """
 
 import os

@@ -338,6 +338,7 @@ def test_hflip_keeps_boxes_on_their_pixels():
 
 
 # ------------------------------------------------------------------------------------------ training
+@pytest.mark.slow
 def test_loss_falls_and_training_artifacts(tmp_path):
     torch.manual_seed(0)
     model = AffordanceNet(tiny_config())

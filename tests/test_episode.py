@@ -16,6 +16,7 @@ def seed0():
     return run_episode(0, perception="oracle")
 
 
+@pytest.mark.slow
 def test_seeded_oracle_episodes_succeed(seed0):
     for outcome in (seed0, run_episode(1, perception="oracle")):
         assert outcome.success, (outcome.failure_reason, outcome.failure_detail)
@@ -30,11 +31,13 @@ def test_seeded_oracle_episodes_succeed(seed0):
         assert outcome.ik_time_ms["count"] > 100
 
 
+@pytest.mark.slow
 def test_same_seed_gives_the_same_outcome(seed0):
     again = run_episode(0, perception="oracle")
     assert again.key() == seed0.key()
 
 
+@pytest.mark.slow
 def test_unreachable_target_fails_with_ik_infeasible():
     def far_away(targets):
         pour = dataclasses.replace(targets.pour, centre=np.array([0.0, 1.6, targets.pour.rim_z]),

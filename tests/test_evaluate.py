@@ -192,7 +192,7 @@ def test_cli_bad_input_as_a_process_has_no_traceback(data_root, tmp_path):
 
 
 def test_cli_end_to_end_with_a_random_lite_checkpoint(data_root, tmp_path, capsys):
-    torch = pytest.importorskip("torch")
+    import torch  # a required dependency: its absence is an error, not a skip
     from perception.affordancenet import AffordanceNet, get_config, save_checkpoint
 
     torch.manual_seed(0)
@@ -217,7 +217,7 @@ def test_cli_end_to_end_with_a_random_lite_checkpoint(data_root, tmp_path, capsy
 
 # ---------------------------------------------------------------------------------------------- predictor option
 def test_predictor_ranked_detections_are_a_superset_and_default_is_unchanged():
-    torch = pytest.importorskip("torch")
+    import torch  # a required dependency: its absence is an error, not a skip
     from perception.affordancenet import AffordanceNet, AffordancePredictor, get_config
 
     torch.manual_seed(0)

@@ -21,7 +21,10 @@ EPS = np.spacing(1.0)
 
 
 def reference_wfm(pred: np.ndarray, gt: np.ndarray, beta2: float = 1.0) -> float:
-    sod = pytest.importorskip("py_sod_metrics")
+    try:
+        import py_sod_metrics as sod
+    except ImportError as err:  # in the [test] extra: the reference is required, its absence fails the test
+        pytest.fail(f"py_sod_metrics (pysodmetrics) is a test dependency: pip install -e '.[test]' ({err})")
     m = sod.WeightedFmeasure(beta=beta2)  # py_sod_metrics' `beta` is used as beta squared
     m.step(pred.astype(np.float64), gt.astype(bool), normalize=False)
     return float(m.get_results()["wfm"])

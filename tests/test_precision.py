@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import torch
@@ -9,7 +11,8 @@ from torch import nn
 
 from perception.affordancenet import AffordanceNet, AffordancePredictor, get_config
 from perception.affordancenet.heads import AffordanceHead
-from perception.affordancenet.precision import enable_bf16_compute, resolve_precision
+from perception.affordancenet import precision
+from perception.affordancenet.precision import cpu_has_native_bf16, enable_bf16_compute, resolve_precision
 from pour.learned import DEFAULT_WEIGHTS
 
 torch.set_num_threads(2)
@@ -37,9 +40,28 @@ def test_fused_last_deconvolution_equals_deconvolution_then_score():
         assert torch.allclose(fused, reference, atol=1e-4 * reference.abs().max())
 
 
-def test_precision_names_and_devices():
+def _cpu_flags() -> set[str]:
+    """The CPU feature flags the Linux kernel reports (empty where /proc/cpuinfo does not exist)."""
+    cpuinfo = Path("/proc/cpuinfo")
+    if not cpuinfo.is_file():
+        return set()
+    return {flag for line in cpuinfo.read_text().splitlines() if line.startswith("flags")
+            for flag in line.partition(":")[2].split()}
+
+
+def test_precision_names_and_devices(monkeypatch):
     assert resolve_precision("fp32", "cpu") == "fp32" and resolve_precision("bf16", "cpu") == "bf16"
-    assert resolve_precision("auto", "cpu") in ("fp32", "bf16")
+    # "auto" follows the hardware: bf16 exactly where the CPU computes bfloat16 natively
+    for native, expected in ((True, "bf16"), (False, "fp32")):
+        monkeypatch.setattr(precision, "cpu_has_native_bf16", lambda native=native: native)
+        assert resolve_precision("auto", "cpu") == expected
+        assert resolve_precision("auto", "cuda") == "fp32"
+    monkeypatch.undo()
+    flags = _cpu_flags()
+    if flags:  # the probe agrees with what the kernel says this CPU has (AMX tiles or AVX-512 BF16)
+        assert cpu_has_native_bf16() == bool(flags & {"amx_tile", "avx512_bf16"}), sorted(flags & {
+            "amx_tile", "amx_bf16", "avx512_bf16"})
+    assert resolve_precision("auto", "cpu") == ("bf16" if cpu_has_native_bf16() else "fp32")
     assert resolve_precision("auto", "cuda") == "fp32"
     with pytest.raises(ValueError, match="unknown inference precision 'fp16'"):
         resolve_precision("fp16", "cpu")
@@ -85,10 +107,19 @@ def test_bf16_runs_the_maths_in_bf16_but_the_stem_and_the_outputs_in_fp32():
     assert torch.equal(again["boxes"], reference["boxes"]) and torch.equal(again["scores"], reference["scores"])
 
 
-@pytest.mark.skipif(not DEFAULT_WEIGHTS.is_file(), reason="needs the shipped weights")
+def _require_shipped_weights() -> Path:
+    """The shipped checkpoint; the test fails (it does not skip) when it is missing: it is part of the repo."""
+    if not DEFAULT_WEIGHTS.is_file():
+        pytest.fail(f"the shipped weights {DEFAULT_WEIGHTS} are missing (perception/weights/ is part of the "
+                    "repository; restore it with git, or retrain: README, 'What you can run')")
+    return DEFAULT_WEIGHTS
+
+
+@pytest.mark.slow
 def test_shipped_weights_detect_the_same_objects_in_bf16_as_in_fp32():
     from sim import KitchenSim
 
+    _require_shipped_weights()
     fp32 = AffordancePredictor.from_checkpoint(DEFAULT_WEIGHTS, precision="fp32")
     bf16 = AffordancePredictor.from_checkpoint(DEFAULT_WEIGHTS, precision="bf16")
     sim = KitchenSim()
@@ -112,8 +143,7 @@ def test_precision_reaches_the_episode_detector_and_the_demo_cli():
 
     action = next(a for a in run_demo.build_parser()._actions if a.dest == "precision")
     assert tuple(action.choices) == PRECISIONS and action.default == "auto"
-    if not DEFAULT_WEIGHTS.is_file():
-        pytest.skip("needs the shipped weights")
+    _require_shipped_weights()
     fp32 = AffordanceNetDetector(DEFAULT_WEIGHTS, precision="fp32")
     bf16 = AffordanceNetDetector(DEFAULT_WEIGHTS, precision="bf16")
     assert (fp32.predictor.precision, bf16.predictor.precision) == ("fp32", "bf16")
