@@ -165,6 +165,7 @@ def test_class_film_conditions_the_branch_and_starts_as_the_identity(tmp_path):
                               atol=1e-6)
 
 
+@pytest.mark.slow
 def test_paper_head_and_backbone():
     cfg = get_config("paper")
     assert (cfg.backbone, cfg.fc_dim, cfg.mask_conv_channels, cfg.mask_convs_per_stage) == ("vgg16", 4096, 512, 2)
@@ -365,6 +366,7 @@ def test_loss_falls_and_training_artifacts(tmp_path):
 
 
 # ------------------------------------------------------------------------------------------ inference
+@pytest.mark.slow
 def test_inference_top1_fallback_and_full_resolution_masks():
     torch.manual_seed(0)
     model = AffordanceNet(tiny_config()).eval()
@@ -390,6 +392,7 @@ def test_inference_top1_fallback_and_full_resolution_masks():
         AffordancePredictor(model)(rgb.astype(np.float32))
 
 
+@pytest.mark.slow
 def test_channels_last_inference_matches_contiguous():
     torch.manual_seed(3)
     state = AffordanceNet(tiny_config(keep_score=0.0)).state_dict()

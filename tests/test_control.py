@@ -27,6 +27,7 @@ def ik_model():
     return build_ik_model(sim.scene.spec)
 
 
+@pytest.mark.slow
 def test_cached_ik_builder_matches_a_fresh_reduction_and_adds_each_episodes_obstacles(ik_model):
     sim = KitchenSim()
     sim.reset(0)

@@ -191,6 +191,7 @@ def test_cli_bad_input_as_a_process_has_no_traceback(data_root, tmp_path):
     assert r.returncode == 2 and str(data_root / "val") in r.stderr and "Traceback" not in r.stderr
 
 
+@pytest.mark.slow
 def test_cli_end_to_end_with_a_random_lite_checkpoint(data_root, tmp_path, capsys):
     import torch  # a required dependency: its absence is an error, not a skip
     from perception.affordancenet import AffordanceNet, get_config, save_checkpoint

@@ -75,6 +75,7 @@ def _tiny_lite() -> AffordanceNet:
                                     mask_deconv_channels=16, rpn_pre_nms_test=200, rpn_post_nms_test=30)).eval()
 
 
+@pytest.mark.slow
 def test_bf16_runs_the_maths_in_bf16_but_the_stem_and_the_outputs_in_fp32():
     model = _tiny_lite().to(memory_format=torch.channels_last)
     dtypes: dict[str, torch.dtype] = {}

@@ -27,6 +27,7 @@ def backproject(frame, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
     return cam @ pose[:3, :3].T + pose[:3, 3]
 
 
+@pytest.mark.slow
 def test_same_seed_same_scene_different_seed_different_scene():
     a, b, c = KitchenSim(), KitchenSim(), KitchenSim()
     a.reset(11)
@@ -112,6 +113,7 @@ def test_intrinsics_follow_fovy(sim0):
     assert frame.depth.dtype == np.float32 and frame.depth.shape == (480, 640)
 
 
+@pytest.mark.slow
 def test_upright_bottle_keeps_every_particle_for_10_s():
     sim = KitchenSim(target="cup", distractor_count=0)
     sim.reset(2)
@@ -125,6 +127,7 @@ def _smoothstep(a: float) -> float:
     return a * a * (3 - 2 * a)
 
 
+@pytest.mark.slow
 def test_scripted_tilt_pours_most_of_the_liquid_into_the_bowl():
     sim = KitchenSim(target="bowl", distractor_count=0)
     sim.reset(3)
