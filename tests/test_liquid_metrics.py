@@ -151,9 +151,9 @@ def test_liquid_in_the_bottle_stays_in_the_bottle_while_the_bottle_stands_in_the
     in_bottle = np.column_stack([_ring(0.4 * bg.inner_floor_radius, 0.0, 15)[:, :2],
                                  np.linspace(bg.floor_height + 2 * r_p, tg.rim_height - tg.floor_height - 2 * r_p,
                                              15)])
-    # around the bottle: half way between its inner wall and the container's, clear of both by 2 mm or more
+    # around the bottle: half way between its inner wall and the container's, clear of both by a particle radius
     r_container = min(tg.inner_floor_radius, tg.inner_rim_radius)
-    assert r_container - bg.inner_rim_radius > 0.004, (r_container, bg.inner_rim_radius)
+    assert (r_container - bg.inner_rim_radius) / 2 >= r_p, (r_container, bg.inner_rim_radius)
     around = _container_interior(sim, 13, radius=(bg.inner_rim_radius + r_container) / 2)
     counter = t_pos * [1, 1, 0] + _ring(_reach(target) + 0.04, sim.config.workspace.surface_height + r_p, 12)
     points = np.vstack([_to_world(sim, bottle, in_bottle), _to_world(sim, target, around), counter])
