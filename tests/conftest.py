@@ -1,3 +1,16 @@
 import os
 
+import pytest
+
 os.environ.setdefault("MUJOCO_GL", "egl")
+
+RECORDED_SEED = 2  # tests/test_recording.py re-renders this seed's first frame
+
+
+@pytest.fixture(scope="session")
+def recorded_oracle_episode(tmp_path_factory):
+    """(path, outcome) of one recorded oracle episode (seed 2), shared by the recording tests: ~15 s once."""
+    from pour.episode import run_episode
+
+    path = tmp_path_factory.mktemp("recording") / f"episode_seed{RECORDED_SEED}.rrd"
+    return path, run_episode(RECORDED_SEED, perception="oracle", record_path=path)

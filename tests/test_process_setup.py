@@ -23,6 +23,7 @@ def _fresh_python(script: str, timeout: float = 300) -> subprocess.CompletedProc
                           timeout=timeout, cwd=ROOT)
 
 
+@pytest.mark.slow
 def test_rendering_first_then_affordancenet_works_and_oracle_work_never_loads_torch():
     proc = _fresh_python("""
         import sys

@@ -14,7 +14,6 @@ from scipy.ndimage import maximum_filter, minimum_filter
 from scipy.spatial import cKDTree
 
 from perception.geometry import backproject
-from pour.episode import run_episode
 from pour.oracle import oracle_objects
 from pour.recording import EDGE_DEPTH_SPAN
 from sim import KitchenSim
@@ -22,7 +21,7 @@ from sim import KitchenSim
 # The recording runs a whole episode.
 pytestmark = pytest.mark.slow
 
-SEED = 2
+SEED = 2  # the seed of conftest.recorded_oracle_episode
 # Entity paths and columns this test reads (pour/recording.py names them; update here when they move).
 CAMERA = "/world/camera"
 AFFORDANCE_POINTS = "/world/affordance_points/"  # + the object's entity name (bottle, bowl, knife_2, ...)
@@ -45,10 +44,8 @@ POSITIONS, CLASS_IDS = "Points3D:positions", "Points3D:class_ids"  # class id = 
 
 
 @pytest.fixture(scope="module")
-def recorded(tmp_path_factory):
-    path = tmp_path_factory.mktemp("rec") / f"episode_seed{SEED}.rrd"
-    outcome = run_episode(SEED, perception="oracle", record_path=path)
-    return path, outcome
+def recorded(recorded_oracle_episode):
+    return recorded_oracle_episode
 
 
 def _read(path: Path):

@@ -14,7 +14,6 @@ import pytest
 import rerun.chunk as rc
 
 from pour.blueprint import CAMERA_VIEW, KITCHEN_VIEW, SERIES, WORKSPACE_EYE, WORKSPACE_VIEW
-from pour.episode import run_episode
 from pour.recording import depth_edges
 from scenes.iit_aff import AFFORDANCES
 
@@ -22,9 +21,9 @@ SOLID = 3  # rerun FillMode.Solid
 
 
 @pytest.fixture(scope="module")
-def recording(tmp_path_factory) -> Path:
-    path = tmp_path_factory.mktemp("viewer") / "episode_seed2.rrd"
-    assert run_episode(2, perception="oracle", record_path=path).success
+def recording(recorded_oracle_episode) -> Path:
+    path, outcome = recorded_oracle_episode
+    assert outcome.success
     return path
 
 
@@ -48,6 +47,7 @@ def _times(batches: list, name: str) -> list[float]:
             for t, v in zip(b.column("sim_time").to_pylist(), b.column(name).to_pylist()) if v is not None]
 
 
+@pytest.mark.slow
 def test_every_mesh_has_a_normal_per_vertex(entities):
     meshes = {p: b for p, b in entities.items() if _column(b, "Mesh3D:vertex_positions")}
     assert "/world/scene/robot/link3" in meshes and len(meshes) >= 20
@@ -59,6 +59,7 @@ def test_every_mesh_has_a_normal_per_vertex(entities):
             assert np.allclose(np.linalg.norm(np.asarray(n), axis=1), 1.0, atol=1e-3), path
 
 
+@pytest.mark.slow
 def test_boxes_cylinders_and_capsules_are_solid(entities):
     for kind, size in (("Boxes3D", "half_sizes"), ("Cylinders3D", "lengths"), ("Capsules3D", "lengths")):
         modes = {p: _column(b, f"{kind}:fill_mode") for p, b in entities.items()
@@ -67,6 +68,7 @@ def test_boxes_cylinders_and_capsules_are_solid(entities):
         assert all(m and all(v == [SOLID] or v == SOLID for v in m) for m in modes.values()), (kind, modes)
 
 
+@pytest.mark.slow
 def test_entities_are_named_from_the_mjcf(entities):
     paths = set(entities)
     for expected in ("/world/scene/robot/pedestal", "/world/scene/robot/link0", "/world/scene/robot/link7",
@@ -93,6 +95,7 @@ def _latest_blueprint(recording: Path) -> list:
     return max(stores, key=sent)
 
 
+@pytest.mark.slow
 def test_the_blueprint_names_its_views_and_origins(recording):
     views, eyes = {}, []
     for batch in _latest_blueprint(recording):
@@ -118,6 +121,7 @@ def test_the_blueprint_names_its_views_and_origins(recording):
     assert all(units.values()), units  # one unit per plot, in its title
 
 
+@pytest.mark.slow
 def test_the_time_series_exist_with_their_units(entities):
     for path, (name, _) in SERIES.items():
         batches = entities["/" + path]
@@ -129,6 +133,7 @@ def test_the_time_series_exist_with_their_units(entities):
     assert max(in_flight) > 0.05 and max(spilled) < 0.1  # the stream counts as in flight, not as spilled
 
 
+@pytest.mark.slow
 def test_the_legend_tells_every_affordance_apart(entities):
     context = _column(entities["/"], "AnnotationContext:context")[0][0]
     infos = {c["class_id"]: c["class_description"]["info"] for c in context}
@@ -141,6 +146,7 @@ def test_the_legend_tells_every_affordance_apart(entities):
     assert sorted(legend) == list(range(1, len(AFFORDANCES)))
 
 
+@pytest.mark.slow
 def test_perception_is_hidden_in_3d_once_its_object_moves(entities):
     seen = _times(entities["/camera/rgb"], "Image:buffer")
     assert seen == [pytest.approx(0.3)]  # the image the network saw stays
