@@ -80,6 +80,12 @@ def compare(record: dict[str, Any], prediction: Any, report_row: dict[str, Any],
     return problems
 
 
+def _shown(path: Path) -> str:
+    """A path as the results file shows it: relative to the repository when inside it (no machine's folders)."""
+    path = path.resolve()
+    return str(path.relative_to(REPO)) if path.is_relative_to(REPO) else str(path)
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--data", type=Path, default=Path("data/predict_check"), help="dataset root (IIT-AFF layout)")
@@ -139,7 +145,7 @@ def main(argv: list[str] | None = None) -> int:
           f"bottle and container found in {found_both}/{n}; largest differences: score {max_score_diff:.1e}, "
           f"box {max_box_diff:.1e} px")
     write_json("predict_agreement.json", {
-        "machine": machine(), "data": str(args.data), "split": args.split, "weights": str(args.weights),
+        "machine": machine(), "data": str(args.data), "split": args.split, "weights": _shown(args.weights),
         "precision": predictor.precision, "images": n, "agree": agree, "bottle_and_container_found": found_both,
         "max_score_difference": max_score_diff, "max_box_difference_px": max_box_diff,
         "evaluate_summary": report.summary(), "per_image": rows,
