@@ -28,7 +28,14 @@ from pour.evaluate import (
 )
 from pour.evaluate.jobs import LEARNED_MODES
 from pour.exit_codes import EnvironmentProblem, ExitCode, UsageError
-from pour.preflight import check_rendering, check_weights, check_writable_file, check_writable_folder, report_paths
+from pour.preflight import (
+    check_backend,
+    check_rendering,
+    check_weights,
+    check_writable_file,
+    check_writable_folder,
+    report_paths,
+)
 
 DEFAULT_REPORT = Path("reports/eval.json")
 
@@ -97,6 +104,7 @@ def _run_evaluation(args: argparse.Namespace, weights: Path, argv: list[str]) ->
     report, results, markdown = report_paths(args.report or DEFAULT_REPORT)
     for path in (report, results, markdown):
         check_writable_file(path, "--report")
+    check_backend(args.backend)
     _preflight(modes, weights, args.precision, args.recordings if args.record else None)
     record_dir = str(args.recordings) if args.record else None
     jobs = [EpisodeJob(seed, mode, args.target, record_dir, str(weights), args.precision)

@@ -78,6 +78,16 @@ def check_weights(weights: Path, precision: str) -> None:
         raise UsageError(f"--precision {precision}: {err}") from None
 
 
+def check_backend(backend: str) -> None:
+    """The evaluation backend can be used here (Ray is an optional extra)."""
+    if backend == "ray":
+        import importlib.util
+
+        if importlib.util.find_spec("ray") is None:
+            raise EnvironmentProblem("--backend ray needs Ray, an optional extra: pip install -e '.[ray]' (or use "
+                                     "--backend local)")
+
+
 def check_rendering() -> None:
     """One tiny offscreen frame renders (see `sim.gl.check_rendering`)."""
     try:

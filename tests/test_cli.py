@@ -66,6 +66,16 @@ def test_unusable_weights_are_a_checkpoint_error_with_the_fix(capsys, tmp_path, 
     assert not (tmp_path / "r" / "eval.jsonl").exists()  # no episode ran, no error was stored as a result
 
 
+def test_the_ray_backend_without_ray_says_how_to_install_it(capsys, tmp_path):
+    import importlib.util
+
+    if importlib.util.find_spec("ray") is not None:
+        pytest.skip("Ray is installed here")
+    code, err = _run(capsys, "--episodes", "2", "--perception", "oracle", "--backend", "ray",
+                     "--report", str(tmp_path / "eval.json"))
+    assert code == ExitCode.ENVIRONMENT and "pip install -e '.[ray]'" in _one_line(err)
+
+
 def test_argument_errors_name_the_value(capsys):
     with pytest.raises(SystemExit) as exit_info:
         run_demo.main(["--seed", "abc"])
