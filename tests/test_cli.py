@@ -134,7 +134,8 @@ def _subprocess_demo(env_updates: dict, *argv: str) -> subprocess.CompletedProce
 
 
 @pytest.mark.parametrize("backend, says", [("glx", "offscreen rendering with MUJOCO_GL=glx failed"),
-                                           ("osmesa", "cannot load its OpenGL backend MUJOCO_GL=osmesa")])
+                                           # osmesa fails at import or at the first context, by PyOpenGL's mood
+                                           ("osmesa", "MUJOCO_GL=osmesa")])
 def test_a_renderer_that_cannot_work_is_an_environment_error_before_any_episode(tmp_path, backend, says):
     if backend == "osmesa":
         try:
