@@ -75,7 +75,7 @@ class ResultsStore:
         same perception mode produced by a run of another identity."""
         records, torn = self.read()
         jobs = list(jobs)
-        wanted = {job.key(): identities[job] for job in jobs}
+        wanted = {job.key() for job in jobs}
         identity_of_mode = {job.perception: identities[job] for job in jobs}
         reusable: dict[tuple, dict[str, Any]] = {}
         errors: set[tuple] = set()
