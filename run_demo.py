@@ -3,6 +3,7 @@
     python run_demo.py                                  # one episode, seed 0, shipped AffordanceNet weights
     python run_demo.py --perception oracle --seed 3     # ground-truth masks instead of the network
     python run_demo.py --episodes 100 --workers 2 --report reports/eval.json   # success rates, both modes
+    python run_demo.py --objects novel --episodes 100 --workers 2 --report reports/novel.json   # unseen shapes
 
 One episode prints a summary (detections, targets, phases, poured and spilled fractions, outcome) and writes a
 Rerun recording under recordings/ (open it with `rerun FILE.rrd`). Several episodes run as an evaluation:
@@ -56,6 +57,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "the simulator's ground truth ('oracle'), or 'both' side by side (default for several)")
     p.add_argument("--target", choices=TARGETS, default=None,
                    help="container to pour into (default: chosen by each seed)")
+    p.add_argument("--objects", choices=("train", "novel", "primitives"), default="train",
+                   help="object family set: train (the detector's training families, default), novel (families it "
+                        "never saw), primitives (the first sessions' hand-built shapes)")
     p.add_argument("--weights", type=Path, default=None,
                    help="AffordanceNet checkpoint (default: perception/weights/affordancenet_lite.pt)")
     # the names of perception.affordancenet.precision.PRECISIONS, written out: the parser imports no torch

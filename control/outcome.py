@@ -38,6 +38,8 @@ class EpisodeOutcome:
     perception_precision: str | None = None  # the network's compute precision ("fp32" / "bf16"); None for oracle
     detections: list[dict[str, Any]] = field(default_factory=list)  # class_name, score, box (pixels)
     targets: dict[str, Any] = field(default_factory=dict)  # grasp / mouth / pour point, opening (m, world)
+    objects: str | None = None  # the object family set the scene drew from ("train", "novel", "primitives")
+    families: dict[str, str] = field(default_factory=dict)  # scene object name -> its shape family
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)

@@ -1,11 +1,13 @@
 """Render a labelled synthetic dataset from randomised kitchen scenes, in the public IIT-AFF layout.
 
-    python -m perception.generate --out data/kitchen_aff --train 1200 --val 100 --test 200 --workers 2
+    python -m perception.generate --out data/kitchen_aff --train 1200 --val 100 --test 200 --test-novel 150 \
+        --workers 2
 
 Each sample is one seeded scene seen from the scene camera: RGB, per-pixel affordance labels, object boxes and
 instance masks, all from the simulator's ground-truth segmentation. Splits come from disjoint seed ranges
 (`SPLIT_SEED_BASE`), far from the seeds that episodes use (0 .. 99 999), so no test scene is a training scene.
-The network trained on this data only ever sees the RGB image.
+`train`, `val` and `test` show the `train` object families; `test_novel` shows only the `novel` families, which
+no training image contains. The network trained on this data only ever sees the RGB image.
 """
 
 from __future__ import annotations
@@ -19,10 +21,13 @@ import numpy as np
 from tqdm import tqdm
 
 from perception.dataset import Sample, write_meta, write_sample
+from sim.families import FamilySet
 
-SPLIT_SEED_BASE = {"train": 1_000_000, "val": 2_000_000, "test": 3_000_000}
+SPLIT_SEED_BASE = {"train": 1_000_000, "val": 2_000_000, "test": 3_000_000, "test_novel": 4_000_000}
+SPLIT_FAMILY_SET = {"train": FamilySet.TRAIN, "val": FamilySet.TRAIN, "test": FamilySet.TRAIN,
+                    "test_novel": FamilySet.NOVEL}
 
-_worker_sim = None
+_worker_sims: dict = {}
 
 
 def sample_from_sim(sim, sample_id: str) -> Sample:
@@ -46,13 +51,14 @@ def sample_from_sim(sim, sample_id: str) -> Sample:
 
 def _render_one(job: tuple[str, int, str]) -> tuple[str, int]:
     split, seed, root = job
-    global _worker_sim
-    if _worker_sim is None:
+    family_set = SPLIT_FAMILY_SET[split]
+    if family_set not in _worker_sims:
         from sim import KitchenSim
 
-        _worker_sim = KitchenSim()
-    _worker_sim.reset(seed)
-    sample = sample_from_sim(_worker_sim, f"{seed:08d}")
+        _worker_sims[family_set] = KitchenSim(family_set=family_set)
+    sim = _worker_sims[family_set]
+    sim.reset(seed)
+    sample = sample_from_sim(sim, f"{seed:08d}")
     write_sample(Path(root), split, sample)
     return split, len(sample.labels)
 
@@ -89,7 +95,8 @@ def generate(out: Path, counts: dict[str, int], workers: int = 1,
     for split, n in counts.items():
         if n > 0:  # a split asked for zero images gets no folder
             write_meta(out, split, {"generator": "perception.generate", "seed_base": bases[split],
-                                    "count": n, "camera": "scene_camera"})
+                                    "count": n, "camera": "scene_camera",
+                                    "object_families": SPLIT_FAMILY_SET[split].value})
     print(f"wrote {done} new images in {elapsed:.1f} s ({rate:.2f} images/s with {workers} worker(s)) to {out}")
     return {"images": done, "seconds": elapsed, "images_per_second": rate}
 
@@ -100,15 +107,17 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--train", type=int, default=1200, help="number of training images")
     parser.add_argument("--val", type=int, default=100, help="number of validation images")
     parser.add_argument("--test", type=int, default=200, help="number of test images")
+    parser.add_argument("--test-novel", type=int, default=0,
+                        help="number of test images of the novel object families (split test_novel)")
     parser.add_argument("--workers", type=int, default=1, help="rendering processes")
     parser.add_argument("--seed-base", action="append", default=[], metavar="SPLIT=SEED",
                         help="first seed of a split instead of the default "
                              f"({', '.join(f'{k} {v}' for k, v in SPLIT_SEED_BASE.items())}); repeatable. "
                              "Pick a range no model was trained or validated on, e.g. test=5000000")
     args = parser.parse_args(argv)
-    for name in ("train", "val", "test", "workers"):
+    for name in ("train", "val", "test", "test_novel", "workers"):
         if getattr(args, name) < (1 if name == "workers" else 0):
-            parser.error(f"--{name} must be {'>= 1' if name == 'workers' else '>= 0'}")
+            parser.error(f"--{name.replace('_', '-')} must be {'>= 1' if name == 'workers' else '>= 0'}")
     seed_base = {}
     for item in args.seed_base:
         split, _, seed = item.partition("=")
@@ -116,7 +125,8 @@ def main(argv: list[str] | None = None) -> None:
             parser.error(f"--seed-base {item!r}: write SPLIT=SEED with SPLIT one of {list(SPLIT_SEED_BASE)} and "
                          "SEED a non-negative integer, e.g. --seed-base test=5000000")
         seed_base[split] = int(seed)
-    generate(args.out, {"train": args.train, "val": args.val, "test": args.test}, workers=args.workers,
+    generate(args.out, {"train": args.train, "val": args.val, "test": args.test, "test_novel": args.test_novel},
+             workers=args.workers,
              seed_base=seed_base)
 
 

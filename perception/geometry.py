@@ -161,8 +161,12 @@ class BottleEstimate:
     axis_xy: np.ndarray  # (2,) body axis in the horizontal plane
     bottom_z: float  # base of the bottle (the supporting surface)
     top_z: float  # mouth height (top of the neck)
-    radius: float  # outer body radius
+    radius: float  # outer body radius at its widest
     shoulder_z: float  # top of the wrap-grasp region (body + shoulder)
+    # The measured outer radius along the body: slice heights (world z) and radii, bottom up (m). Empty when the
+    # body was seen too sparsely to slice.
+    profile_z: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    profile_radius: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     @property
     def height(self) -> float:
@@ -239,12 +243,20 @@ class TaskTargets:
 class GeometryParams:
     """Tunable constants of target estimation (m unless said)."""
 
-    grasp_height_fraction: float = 0.5  # of the body (bottom to shoulder top)
+    grasp_height_fraction: float = 0.5  # preferred grasp height, of the body (bottom to shoulder top)
     min_grasp_height: float = 0.05  # finger clearance above the counter
+    grasp_top_margin: float = 0.02  # the fingers stay this far below the top of the wrap-grasp region
+    gripper_max_width: float = 0.07  # widest body the open fingers (8 cm) close on with clearance to spare
+    profile_slice: float = 0.005  # height of one slice of the measured body profile
+    profile_min_points: int = 12  # points a slice needs to give a radius
+    finger_pad_half_height: float = 0.01  # the finger pads touch this far above and below the grasp height
+    grasp_straightness_tolerance: float = 0.0005  # radius spread (m) over the pads within this of the best counts
     neck_height_prior: float = 0.035  # mouth above the wrap-grasp top when the neck is not seen
     pour_mouth_clearance: float = 0.05  # mouth above the rim while pouring
     wall_thickness_prior: float = 0.005  # container wall: fitted mid-wall radius minus half of it
     rim_band: float = 0.012  # top band of a container used for the opening fit
+    rim_profile_band: float = 0.004  # top of the rim band whose radius profile gives the opening's axis and radius
+    rim_slice: float = 0.002  # height of one slice of that profile
     bottle_axis_margin: float = 0.01  # points farther than radius + this from the fitted bottle axis are not the
     #                                   bottle's (for its base and shoulder, and for its neighbours' obstacles)
     container_axis_margin: float = 0.01  # a neighbour's points within the container's outer radius + this of its
@@ -271,28 +283,98 @@ def estimate_bottle(grasp_points: np.ndarray, neck_points: np.ndarray | None,
     if on_body.sum() >= MIN_POINTS and not on_body.all():
         z = pts[on_body, 2]
         bottom, shoulder = float(np.percentile(z, 0.5)), float(np.percentile(z, 99.5))
+    near = _near_axis_xy(pts, centre, radius + params.bottle_axis_margin)
+    centre, profile_z, profile_r = _radius_profile(pts[near], centre, bottom, shoulder, params)
+    if len(profile_r):
+        radius = float(profile_r.max())
     top = shoulder + params.neck_height_prior
     if neck_points is not None and len(neck_points) >= 10:
         neck = reject_outliers(neck_points)
         near = np.linalg.norm(neck[:, :2] - centre, axis=1) < radius
         if near.sum() >= 10:
             top = float(np.percentile(neck[near, 2], 99.0))
-    return BottleEstimate(centre, bottom, top, radius, shoulder)
+    return BottleEstimate(centre, bottom, top, radius, shoulder, profile_z, profile_r)
+
+
+def _radius_profile(points: np.ndarray, axis_xy: np.ndarray, bottom: float, top: float, params: GeometryParams,
+                    slice_height: float | None = None, iterations: int = 8
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The body's axis and outer radius by height, fitted together: (axis_xy, slice heights, radii), m.
+
+    One view sees the near half of the body, and every visible point of a height slice lies at that slice's
+    radius from the axis, whatever the profile's shape. A single circle fitted to a bulging body is pulled
+    towards the camera (it averages several radii); alternating between the slices' radii (median distances)
+    and a Gauss-Newton step of the axis on all slices' residuals removes that bias.
+    """
+    step = slice_height or params.profile_slice
+    edges = np.arange(bottom, top + step, step)
+    which = np.digitize(points[:, 2], edges) - 1
+    counts = np.bincount(np.clip(which, 0, len(edges)), minlength=len(edges) + 1)
+    good = [k for k in range(len(edges) - 1) if counts[k] >= params.profile_min_points]
+    if not good:
+        return np.asarray(axis_xy, float), np.zeros(0), np.zeros(0)
+    keep = np.isin(which, good)
+    pts, slice_of = points[keep], which[keep]
+    centre = np.asarray(axis_xy, dtype=np.float64)[:2].copy()
+    radii = np.zeros(len(edges))
+    for _ in range(iterations):
+        diff = pts[:, :2] - centre
+        dist = np.maximum(np.linalg.norm(diff, axis=1), 1e-9)
+        for k in good:
+            radii[k] = float(np.median(dist[slice_of == k]))
+        residual = dist - radii[slice_of]
+        sigma = max(1.4826 * float(np.median(np.abs(residual))), 5e-4)
+        inlier = np.abs(residual) <= 3 * sigma
+        J = -diff[inlier] / dist[inlier, None]  # d residual / d centre (the radii are re-estimated above)
+        step, *_ = np.linalg.lstsq(J, -residual[inlier], rcond=None)
+        centre += step
+        if np.linalg.norm(step) < 1e-6:
+            break
+    dist = np.linalg.norm(pts[:, :2] - centre, axis=1)
+    for k in good:
+        radii[k] = float(np.median(dist[slice_of == k]))
+    heights = (edges[:-1] + edges[1:]) / 2
+    return centre, heights[good], radii[good]
+
+
+def grasp_height(bottle: BottleEstimate, params: GeometryParams = GeometryParams()) -> float:
+    """Height (m above the base) of a side grasp, chosen from the measured body profile.
+
+    Candidates are the profile's slices between the finger clearance above the counter and the margin below the
+    wrap-grasp top, narrow enough for the gripper. The fingers go where the wall is straightest over the pads'
+    height (a pad pressed on a bulge touches at one point, and the bottle pivots about the two fingers when it
+    tilts), and of those slices the nearest the preferred height; without a usable profile, at the preferred
+    height.
+    """
+    body = bottle.shoulder_z - bottle.bottom_z
+    preferred = max(params.grasp_height_fraction * body, params.min_grasp_height)
+    z, r = bottle.profile_z - bottle.bottom_z, bottle.profile_radius
+    usable = (z >= params.min_grasp_height) & (z <= body - params.grasp_top_margin) \
+        & (2 * r <= params.gripper_max_width)
+    if not usable.any():
+        return preferred
+    spread = np.array([np.ptp(r[np.abs(z - zi) <= params.finger_pad_half_height]) for zi in z])
+    straightest = usable & (spread <= spread[usable].min() + params.grasp_straightness_tolerance)
+    idx = np.nonzero(straightest)[0]
+    return float(z[idx[np.argmin(np.abs(z[idx] - preferred))]])
 
 
 def grasp_from_bottle(bottle: BottleEstimate, robot_base_xy: Sequence[float],
                       params: GeometryParams = GeometryParams()) -> GraspTarget:
-    """Side grasp at a height on the body, approached horizontally from the robot base towards the bottle."""
+    """Side grasp on the body (height from `grasp_height`), approached horizontally from the robot base towards
+    the bottle; its width is the measured body width there."""
     d = bottle.axis_xy - np.asarray(robot_base_xy, dtype=np.float64)[:2]
     n = float(np.linalg.norm(d))
     if n < 1e-6:
         raise GeometryError("the bottle axis coincides with the robot base; no approach direction")
     approach = np.array([d[0] / n, d[1] / n, 0.0])
     closing = np.cross([0.0, 0.0, 1.0], approach)
-    body = bottle.shoulder_z - bottle.bottom_z
-    h = max(params.grasp_height_fraction * body, params.min_grasp_height)
+    h = grasp_height(bottle, params)
+    width = 2 * bottle.radius
+    if len(bottle.profile_z):
+        width = 2 * float(np.interp(bottle.bottom_z + h, bottle.profile_z, bottle.profile_radius))
     position = np.array([bottle.axis_xy[0], bottle.axis_xy[1], bottle.bottom_z + h])
-    return GraspTarget(position, approach, closing, h, 2 * bottle.radius)
+    return GraspTarget(position, approach, closing, h, width)
 
 
 def estimate_pour(contain_points: np.ndarray, object_points: np.ndarray | None, class_id: int,
@@ -309,6 +391,16 @@ def estimate_pour(contain_points: np.ndarray, object_points: np.ndarray | None, 
     if len(band) < MIN_POINTS:
         raise GeometryError(f"container rim band has {len(band)} points (< {MIN_POINTS})")
     centre_xy, r_mid = fit_circle_xy(band)
+    # The band's lower part shows one face of the wall on each side (the inside of the far side, the outside of
+    # the near one), whose circle sits half a wall towards the camera; the top of the rim shows the wall's mid
+    # all round, and a sloped wall (a conical bowl) spans several radii: so the axis and the radius come from a
+    # thin top band, its radius measured by height and taken at the rim.
+    axis, heights, radii = _radius_profile(band, centre_xy, rim - params.rim_profile_band, rim, params,
+                                           slice_height=params.rim_slice)
+    if len(heights) >= 2:
+        slope, intercept = np.polyfit(heights, radii, 1)
+        r_mid = float(slope * rim + intercept)
+        centre_xy = axis
     radius = r_mid - params.wall_thickness_prior / 2
     centre = np.array([centre_xy[0], centre_xy[1], rim])
     mouth = centre + np.array([0.0, 0.0, params.pour_mouth_clearance])

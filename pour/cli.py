@@ -44,7 +44,9 @@ def format_summary(outcome: dict) -> str:
     """A one-screen summary of one episode's outcome record."""
     precision = f" ({outcome['perception_precision']})" if outcome.get("perception_precision") else ""
     lines = [f"episode seed {outcome.get('seed')}  perception {outcome.get('perception')}{precision}  "
-             f"target {outcome.get('target')}"]
+             f"target {outcome.get('target')}  objects {outcome.get('objects')}"]
+    if outcome.get("families"):
+        lines.append("  families " + ", ".join(f"{name} {family}" for name, family in outcome["families"].items()))
     for det in outcome.get("detections") or []:
         lines.append(f"  detected {det['class_name']:<8s} score {det['score']:.2f}  box {det['box']}")
     targets = outcome.get("targets") or {}
@@ -88,9 +90,10 @@ def _run_single(args: argparse.Namespace, weights: Path) -> int:
     _preflight([perception], weights, args.precision, args.recordings if record else None)
     from pour.episode import run_episode
 
-    record_path = recording_path(args.recordings, args.seed, perception) if record else None
+    record_path = recording_path(args.recordings, args.seed, perception, args.objects) if record else None
     outcome = run_episode(args.seed, perception=perception, target=args.target, weights=weights,
-                          precision=args.precision, record_path=record_path, verbose=args.verbose).to_dict()
+                          precision=args.precision, record_path=record_path, verbose=args.verbose,
+                          objects=args.objects).to_dict()
     outcome["perception"] = perception
     print(format_summary(outcome) if not args.quiet else
           f"seed {args.seed}: {'success' if outcome['success'] else outcome['failure_reason']}")
@@ -107,7 +110,7 @@ def _run_evaluation(args: argparse.Namespace, weights: Path, argv: list[str]) ->
     check_backend(args.backend)
     _preflight(modes, weights, args.precision, args.recordings if args.record else None)
     record_dir = str(args.recordings) if args.record else None
-    jobs = [EpisodeJob(seed, mode, args.target, record_dir, str(weights), args.precision)
+    jobs = [EpisodeJob(seed, mode, args.target, record_dir, str(weights), args.precision, objects=args.objects)
             for mode in modes for seed in range(args.seed, args.seed + args.episodes)]
     try:
         records = run_evaluation(jobs, results, workers=args.workers, backend=args.backend,

@@ -28,6 +28,7 @@ from perception.geometry import (
 from pour.oracle import oracle_objects
 from scenes.iit_aff import OBJECT_ID
 from sim import Frame, KitchenSim
+from sim.families import FamilySet
 
 Detector = Callable[[Frame], Sequence[PerceivedObject]]
 
@@ -55,21 +56,23 @@ def run_episode(seed: int, perception: str = "oracle", target: str | None = None
                 geometry_params: GeometryParams = GeometryParams(),
                 object_filter: Callable[[list[PerceivedObject]], list[PerceivedObject]] | None = None,
                 targets_override: Callable[[TaskTargets], TaskTargets] | None = None,
-                weights=None, precision: str = "auto", record_path=None, verbose: bool = False) -> EpisodeOutcome:
+                weights=None, precision: str = "auto", record_path=None, verbose: bool = False,
+                objects: FamilySet | str = FamilySet.TRAIN) -> EpisodeOutcome:
     """Run one episode and return its outcome; task failures become a failure reason, never an exception.
 
     perception: 'oracle' (ground-truth masks) or 'affordancenet' / 'learned' (AffordanceNet with `weights`,
     unless a `detector` is given; `precision` "auto", "fp32" or "bf16" is its compute precision).
     `object_filter` and `targets_override` let tests inject perception failures (a missing mask) or impossible
     targets (an unreachable container). `record_path`: a Rerun recording of the
-    whole episode, streamed to the file as it runs.
+    whole episode, streamed to the file as it runs. `objects`: the object family set the scene draws from
+    (ignored when a `sim` is given: its own set is used).
     """
     wall0 = time.perf_counter()
     if perception != "oracle" and detector is None:
         from pour.learned import DEFAULT_WEIGHTS, AffordanceNetDetector
 
         detector = AffordanceNetDetector(weights or DEFAULT_WEIGHTS, precision=precision)
-    sim = sim or KitchenSim()
+    sim = sim or KitchenSim(family_set=objects)
     sim.reset(seed, target=target)
     kind = sim.scene.target
     recorder = _start_recording(record_path, seed, perception, sim) if record_path is not None else None
@@ -86,6 +89,8 @@ def run_episode(seed: int, perception: str = "oracle", target: str | None = None
 
     def finish(outcome: EpisodeOutcome) -> EpisodeOutcome:
         outcome.seed, outcome.target, outcome.perception = seed, kind, perception
+        outcome.objects = sim.family_set.value
+        outcome.families = {o.name: o.family for o in sim.scene.objects}
         outcome.detections = detections
         outcome.perception_precision = getattr(getattr(detector, "predictor", None), "precision", None)
         outcome.wall_time = time.perf_counter() - wall0

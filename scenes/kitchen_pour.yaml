@@ -78,10 +78,9 @@ liquid:
   solref: [0.004, 1.0]
   settle_time: 0.3                 # s of physics run by reset() so that the scene starts at rest
 
-# Liquid is "inside" a container when it lies within its inner radius (scaled by this factor) and between its
-# floor and its rim.
+# Liquid is "inside" a container (or the bottle) when its centre lies inside that object's inner volume: the
+# polygon its collision wall encloses at the particle's height, between the floor and the rim.
 metrics:
-  inside_radius_margin: 1.0
   bottle_upright_max_tilt: 0.35    # rad; above this the bottle is not upright
   unstable_velocity: 50.0          # m/s or rad/s on any dof means the simulation blew up
   # A particle outside the target and the bottle is in flight (not yet spilled) while it moves faster than this
@@ -89,61 +88,176 @@ metrics:
   # that landed on a surface slides on for ever (seed 1: 0.026 m/s, 2.5 s after the episode's end).
   in_flight_speed: 0.05            # m/s; a particle falling from the mouth to the rim reaches ~1 m/s
 
+# Every task object class: what all its families share (mass, friction, colours, which part carries which
+# affordance), then its shape families. A family names a `shape` (sim/objects.py `primitive`, or the mesh
+# shapes `bottle`, `vessel`, `tool` of sim/mesh_objects.py) and the ranges of that shape's parameters, and its
+# `split`: `train` families appear in the training data, `novel` families never do (they measure how the detector
+# and the geometry carry over to shapes they were not built on), `primitives` are the hand-built shapes of the
+# first sessions, kept to compare with their figures. `run_demo.py --objects SPLIT` picks a family set.
+# A list of words (handle_section) is a choice, drawn uniformly.
 objects:
   bottle:
     class: bottle
-    sides: 16
-    radius: [0.029, 0.033]        # outer radius of the body (the gripper opens to 8 cm)
-    body_height: [0.12, 0.14]
-    shoulder_height: 0.03
-    neck_height: 0.035
-    opening_radius: 0.014         # inner radius of the neck
-    wall_thickness: 0.004
     mass: 0.15
     friction: [1.2, 0.01, 0.0001]
     color_hue: [0.25, 0.45]       # greens and teal glass
     color_saturation: [0.4, 0.8]
     color_value: [0.45, 0.8]
+    band_probability: 0.6         # a paper label around the body
     affordances: {body: w-grasp, shoulder: w-grasp, neck: contain, bottom: w-grasp}
+    families:
+      primitive:
+        split: primitives
+        shape: primitive
+        sides: 16
+        radius: [0.029, 0.033]        # outer radius of the body (the gripper opens to 8 cm)
+        body_height: [0.12, 0.14]
+        shoulder_height: 0.03
+        neck_height: 0.035
+        opening_radius: 0.014         # inner radius of the neck
+        wall_thickness: 0.004
+      straight:
+        split: train
+        shape: bottle
+        sides: 16                     # collision boxes around the wall
+        body_radius: [0.028, 0.033]   # outer radius at the widest (the gripper opens to 8 cm)
+        body_height: [0.11, 0.14]
+        belly: 0.0                    # 0: a cylinder; > 0: the body's ends this much narrower than its widest
+        shoulder_height: [0.02, 0.035]
+        neck_radius: [0.013, 0.016]   # inner radius of the neck (the opening)
+        neck_height: [0.025, 0.04]
+        wall_thickness: 0.004
+      wine:
+        split: train
+        shape: bottle
+        sides: 16
+        body_radius: [0.029, 0.033]
+        body_height: [0.10, 0.12]
+        belly: 0.0
+        shoulder_height: [0.04, 0.055]
+        neck_radius: [0.012, 0.014]
+        neck_height: [0.045, 0.06]
+        wall_thickness: 0.004
+      jar:
+        split: train
+        shape: bottle
+        sides: 16
+        body_radius: [0.03, 0.033]
+        body_height: [0.075, 0.095]
+        belly: [0.0, 0.05]
+        shoulder_height: [0.01, 0.018]
+        neck_radius: [0.018, 0.022]
+        neck_height: [0.012, 0.02]
+        wall_thickness: 0.004
+      flask:
+        split: novel
+        shape: bottle
+        sides: 16
+        body_radius: [0.03, 0.034]
+        body_height: [0.09, 0.11]
+        belly: [0.15, 0.25]
+        shoulder_height: [0.03, 0.045]
+        neck_radius: [0.012, 0.015]
+        neck_height: [0.04, 0.055]
+        wall_thickness: 0.004
 
   bowl:
     class: bowl
-    sides: 20
-    radius: [0.075, 0.09]         # inner radius at the rim
-    floor_radius_ratio: 0.7
-    height: [0.05, 0.065]
-    wall_thickness: 0.005
     mass: 0.3
     friction: [0.8, 0.01, 0.0001]
     color_hue: [0.0, 1.0]
     color_saturation: [0.2, 0.7]
     color_value: [0.55, 0.95]
+    band_probability: 0.3
     affordances: {inner: contain, outer: w-grasp, floor: contain}
+    families:
+      primitive:
+        split: primitives
+        shape: primitive
+        sides: 20
+        radius: [0.075, 0.09]         # inner radius at the rim
+        floor_radius_ratio: 0.7
+        height: [0.05, 0.065]
+        wall_thickness: 0.005
+      hemisphere:
+        split: train
+        shape: vessel
+        wall: hemisphere
+        sides: 20
+        radius: [0.075, 0.09]
+        floor_radius_ratio: [0.3, 0.4]
+        height: [0.05, 0.065]
+        wall_thickness: 0.005
+      conical:
+        split: train
+        shape: vessel
+        wall: straight
+        sides: 20
+        radius: [0.075, 0.09]
+        floor_radius_ratio: [0.35, 0.5]
+        height: [0.045, 0.06]
+        wall_thickness: 0.005
+      flared:
+        split: novel
+        shape: vessel
+        wall: flared
+        sides: 20
+        radius: [0.075, 0.09]
+        floor_radius_ratio: [0.55, 0.7]
+        height: [0.045, 0.06]
+        wall_thickness: 0.005
 
   cup:
     class: cup
-    sides: 16
-    radius: [0.042, 0.05]
-    floor_radius_ratio: 0.9
-    height: [0.085, 0.1]
-    wall_thickness: 0.004
     mass: 0.25
     friction: [0.8, 0.01, 0.0001]
     color_hue: [0.0, 1.0]
     color_saturation: [0.3, 0.8]
     color_value: [0.5, 0.95]
-    affordances: {inner: contain, outer: w-grasp, floor: contain}
+    band_probability: 0.3
+    affordances: {inner: contain, outer: w-grasp, floor: contain, handle: grasp}
+    families:
+      primitive:
+        split: primitives
+        shape: primitive
+        sides: 16
+        radius: [0.042, 0.05]
+        floor_radius_ratio: 0.9
+        height: [0.085, 0.1]
+        wall_thickness: 0.004
+      straight:
+        split: train
+        shape: vessel
+        wall: straight
+        sides: 16
+        radius: [0.04, 0.05]
+        floor_radius_ratio: [0.9, 0.97]
+        height: [0.08, 0.1]
+        wall_thickness: 0.004
+      mug:
+        split: train
+        shape: vessel
+        wall: straight
+        sides: 16
+        radius: [0.04, 0.048]
+        floor_radius_ratio: [0.92, 1.0]
+        height: [0.08, 0.095]
+        wall_thickness: 0.004
+        handle: mug
+        handle_radius: [0.005, 0.007]
+        handle_reach: [0.025, 0.035]
+      tapered:
+        split: novel
+        shape: vessel
+        wall: straight
+        sides: 16
+        radius: [0.045, 0.052]
+        floor_radius_ratio: [0.6, 0.72]
+        height: [0.085, 0.1]
+        wall_thickness: 0.004
 
   pan:
     class: pan
-    sides: 24
-    radius: [0.1, 0.115]
-    floor_radius_ratio: 0.92
-    height: [0.04, 0.05]
-    wall_thickness: 0.005
-    handle_length: [0.13, 0.16]
-    handle_width: 0.025
-    handle_thickness: 0.012
     mass: 0.8
     friction: [0.8, 0.01, 0.0001]
     color_hue: [0.0, 0.12]
@@ -151,42 +265,159 @@ objects:
     color_value: [0.15, 0.4]
     handle_color_value: [0.05, 0.2]
     affordances: {inner: contain, outer: contain, floor: contain, handle: grasp}
+    families:
+      primitive:
+        split: primitives
+        shape: primitive
+        sides: 24
+        radius: [0.1, 0.115]
+        floor_radius_ratio: 0.92
+        height: [0.04, 0.05]
+        wall_thickness: 0.005
+        handle_length: [0.13, 0.16]
+        handle_width: 0.025
+        handle_thickness: 0.012
+      straight:
+        split: train
+        shape: vessel
+        wall: straight
+        sides: 24
+        radius: [0.1, 0.115]
+        floor_radius_ratio: [0.92, 0.97]
+        height: [0.04, 0.05]
+        wall_thickness: 0.005
+        handle: pan
+        handle_length: [0.13, 0.16]
+        handle_radius: [0.008, 0.011]
+        handle_angle: [0.0, 0.15]     # rad above the horizontal
+      flared:
+        split: novel
+        shape: vessel
+        wall: straight
+        sides: 24
+        radius: [0.1, 0.115]
+        floor_radius_ratio: [0.78, 0.86]
+        height: [0.04, 0.05]
+        wall_thickness: 0.005
+        handle: pan
+        handle_length: [0.12, 0.15]
+        handle_radius: [0.009, 0.012]
+        handle_angle: [0.15, 0.35]
 
   knife:
     class: knife
-    blade_length: [0.11, 0.14]
-    blade_width: 0.022
-    handle_length: [0.09, 0.11]
-    handle_width: 0.02
-    thickness: 0.012
     mass: 0.08
     friction: [0.8, 0.01, 0.0001]
     color_value: [0.05, 0.5]
     affordances: {blade: cut, handle: grasp}
+    families:
+      primitive:
+        split: primitives
+        shape: primitive
+        blade_length: [0.11, 0.14]
+        blade_width: 0.022
+        handle_length: [0.09, 0.11]
+        handle_width: 0.02
+        thickness: 0.012
+      chef:
+        split: train
+        shape: tool
+        head: blade
+        head_length: [0.11, 0.15]
+        head_width: [0.022, 0.035]
+        head_thickness: 0.003
+        tip_drop: [0.3, 0.6]          # the tip this fraction of the blade's width below the spine
+        handle_section: [round, square]
+        handle_length: [0.09, 0.12]
+        handle_width: [0.018, 0.024]
+        handle_thickness: [0.014, 0.02]
+      cleaver:
+        split: novel
+        shape: tool
+        head: cleaver
+        head_length: [0.1, 0.13]
+        head_width: [0.045, 0.06]
+        head_thickness: 0.004
+        handle_section: [oval]
+        handle_length: [0.09, 0.11]
+        handle_width: [0.02, 0.026]
+        handle_thickness: [0.016, 0.02]
 
   spatula:
     class: spatula
-    head_length: [0.07, 0.09]
-    head_width: [0.055, 0.07]
-    handle_length: [0.15, 0.18]
-    handle_width: 0.02
-    thickness: 0.01
     mass: 0.06
     friction: [0.8, 0.01, 0.0001]
     color_value: [0.1, 0.9]
     affordances: {head: support, handle: grasp}
+    families:
+      primitive:
+        split: primitives
+        shape: primitive
+        head_length: [0.07, 0.09]
+        head_width: [0.055, 0.07]
+        handle_length: [0.15, 0.18]
+        handle_width: 0.02
+        thickness: 0.01
+      turner:
+        split: train
+        shape: tool
+        head: turner
+        head_length: [0.07, 0.09]
+        head_width: [0.055, 0.07]
+        head_thickness: 0.004
+        handle_section: [round, square]
+        handle_length: [0.15, 0.18]
+        handle_width: [0.018, 0.022]
+        handle_thickness: [0.01, 0.016]
+      round:
+        split: novel
+        shape: tool
+        head: oval
+        head_length: [0.06, 0.08]
+        head_width: [0.05, 0.065]
+        head_thickness: 0.004
+        handle_section: [oval]
+        handle_length: [0.15, 0.18]
+        handle_width: [0.018, 0.022]
+        handle_thickness: [0.012, 0.016]
 
   hammer:
     class: hammer
-    head_length: [0.08, 0.1]
-    head_width: 0.028
-    handle_length: [0.2, 0.24]
-    handle_width: 0.022
-    thickness: 0.022
     mass: 0.35
     friction: [0.8, 0.01, 0.0001]
     color_value: [0.15, 0.6]
     affordances: {head: pound, handle: grasp}
+    families:
+      primitive:
+        split: primitives
+        shape: primitive
+        head_length: [0.08, 0.1]
+        head_width: 0.028
+        handle_length: [0.2, 0.24]
+        handle_width: 0.022
+        thickness: 0.022
+      block:
+        split: train
+        shape: tool
+        head: block
+        head_length: [0.08, 0.1]
+        head_width: [0.025, 0.03]
+        head_thickness: [0.022, 0.028]
+        handle_section: [square, round]
+        handle_length: [0.2, 0.24]
+        handle_width: [0.02, 0.024]
+        handle_thickness: [0.02, 0.024]
+      mallet:
+        split: novel
+        shape: tool
+        head: mallet
+        head_length: [0.08, 0.1]
+        head_width: [0.035, 0.045]
+        head_thickness: [0.035, 0.045]  # the mallet's diameter
+        handle_section: [oval]
+        handle_length: [0.2, 0.24]
+        handle_width: [0.02, 0.024]
+        handle_thickness: [0.018, 0.022]
 
 task:
   source: bottle

@@ -13,10 +13,8 @@ from typing import Any
 import yaml
 
 from scenes import DEFAULT_TASK_CONFIG
-
-
-class SceneConfigError(ValueError):
-    """The task configuration (or a name asked of it) is invalid; the message names the key and the fix."""
+from sim.errors import SceneConfigError
+from sim.families import FamilySet, ObjectFamily, families_in, parse_families
 
 
 Range = tuple[float, float]
@@ -110,7 +108,6 @@ class LiquidConfig:
 
 @dataclass(frozen=True)
 class MetricsConfig:
-    inside_radius_margin: float
     bottle_upright_max_tilt: float
     unstable_velocity: float
     in_flight_speed: float  # m/s; a particle outside every vessel and faster than this, touching nothing, is in flight
@@ -137,7 +134,8 @@ class TaskConfig:
     liquid: LiquidConfig
     metrics: MetricsConfig
     task: TaskSpec
-    objects: dict[str, dict[str, Any]] = field(default_factory=dict)
+    objects: dict[str, dict[str, Any]] = field(default_factory=dict)  # the YAML's blocks, as written
+    families: dict[str, tuple[ObjectFamily, ...]] = field(default_factory=dict)  # class -> its shape families
     source_path: Path | None = None
 
     @staticmethod
@@ -182,21 +180,39 @@ class TaskConfig:
                                 int(lq["particle_condim"]),
                                 tuple(lq["particle_friction"]), tuple(lq["particle_rgba"]), float(lq["spawn_gap"]),
                                 tuple(lq["solref"]), float(lq["settle_time"])),
-            metrics=MetricsConfig(float(m["inside_radius_margin"]), float(m["bottle_upright_max_tilt"]),
+            metrics=MetricsConfig(float(m["bottle_upright_max_tilt"]),
                                   float(m["unstable_velocity"]), float(m["in_flight_speed"])),
             task=TaskSpec(t["source"], tuple(t["targets"]), tuple(t["distractors"]),
                           tuple(int(v) for v in t["distractor_count"]), _range(t["object_yaw"], "task.object_yaw"),
                           _range(t["bottle_target_distance"], "task.bottle_target_distance")),
             objects=dict(raw["objects"]),
+            families=parse_families(raw["objects"], path, float(r["finger_open_width"])),
             source_path=path,
         )
         for name in (cfg.task.source, *cfg.task.targets, *cfg.task.distractors):
             if name not in cfg.objects:
                 raise SceneConfigError(f"{path}: task names object '{name}' but 'objects' defines only "
                                        f"{sorted(cfg.objects)}; add its parameter block")
+        for family_set in FamilySet:  # every set must be able to build every object the task names
+            for name in (cfg.task.source, *cfg.task.targets, *cfg.task.distractors):
+                families_in(cfg.families, name, family_set, path)
         if len(cfg.robot.home_qpos) != 9:
             raise SceneConfigError(f"{path}: robot.home_qpos needs 9 values (7 arm joints, 2 fingers)")
         return cfg
+
+    def families_of(self, cls: str, family_set: FamilySet | str) -> tuple[ObjectFamily, ...]:
+        """The shape families of object class ``cls`` in a family set."""
+        return families_in(self.families, cls, FamilySet.parse(family_set), self.source_path)
+
+    def family(self, cls: str, name: str) -> ObjectFamily:
+        """The family ``name`` of object class ``cls``, whatever its split."""
+        if cls not in self.families:
+            raise SceneConfigError(f"unknown object class '{cls}'; choose one of {sorted(self.families)}")
+        for family in self.families[cls]:
+            if family.name == name:
+                return family
+        raise SceneConfigError(f"{self.source_path}: objects.{cls}.families has no family '{name}'; choose one of "
+                               f"{[f.name for f in self.families[cls]]}")
 
     def check_target(self, target: str) -> str:
         if target not in self.task.targets:

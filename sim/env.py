@@ -10,12 +10,14 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Mapping
 
 import mujoco
 import numpy as np
 
 from sim import gl
 from sim.config import SceneConfigError, TaskConfig
+from sim.families import FamilySet
 from sim.kitchen import (
     ARM_ACTUATORS,
     ARM_JOINTS,
@@ -106,8 +108,13 @@ class KitchenSim:
     """The pick-and-pour kitchen. Call `reset(seed)` before anything else; every reset rebuilds the scene."""
 
     def __init__(self, config: TaskConfig | Path | str | None = None, target: str | None = None,
-                 distractor_count: int | None = None):
+                 distractor_count: int | None = None, family_set: FamilySet | str = FamilySet.TRAIN,
+                 families: Mapping[str, str] | None = None):
         self.config = config if isinstance(config, TaskConfig) else TaskConfig.load(config)
+        self.family_set = FamilySet.parse(family_set)
+        self.families = dict(families or {})  # class -> family name, pinned whatever the set
+        for cls, name in self.families.items():
+            self.config.family(cls, name)
         if target is not None:
             self.config.check_target(target)
         self._default_target = target
@@ -125,7 +132,8 @@ class KitchenSim:
         rng = np.random.default_rng(seed)
         target = target if target is not None else self._default_target
         n = distractor_count if distractor_count is not None else self._default_distractors
-        self.scene = build_scene(self.config, rng, target=target, distractor_count=n)
+        self.scene = build_scene(self.config, rng, target=target, distractor_count=n, family_set=self.family_set,
+                                 families=self.families)
         self.seed = seed
         self.model = self.scene.model
         self.data = mujoco.MjData(self.model)
@@ -370,17 +378,13 @@ class KitchenSim:
                 landed[self._geom_particle[a[hit]]] = True
         return landed
 
-    def _inside(self, obj: ObjectInstance, points: np.ndarray, radius_scale: float = 1.0) -> np.ndarray:
+    def _inside(self, obj: ObjectInstance, points: np.ndarray) -> np.ndarray:
+        """(N,) bool: the world points lie inside the object's inner volume (its wall's polygon at their height,
+        between its floor, less a particle radius, and its rim)."""
         body = self.model.body(obj.name).id
         rot = self.data.xmat[body].reshape(3, 3)
         local = (points - self.data.xpos[body]) @ rot
-        g = obj.geometry
-        z = local[:, 2]
-        frac = np.clip((z - g.floor_height) / max(g.rim_height - g.floor_height, 1e-6), 0.0, 1.0)
-        r_allowed = (g.inner_floor_radius + frac * (g.inner_rim_radius - g.inner_floor_radius)) * radius_scale
-        r_p = self.config.liquid.particle_radius
-        return ((np.hypot(local[:, 0], local[:, 1]) <= r_allowed) & (z >= g.floor_height - r_p)
-                & (z <= g.rim_height))
+        return obj.geometry.inner.contains(local, below_floor=self.config.liquid.particle_radius)
 
     def liquid_metrics(self) -> LiquidMetrics:
         """Poured, spilled, in-flight and remaining fractions of the liquid, the bottle's tilt and the stability
@@ -392,7 +396,7 @@ class KitchenSim:
         bottle = self.scene.objects[0]
         # A particle still in the bottle is not poured, even while the bottle is above (or in) the container.
         in_bottle = self._inside(bottle, points)
-        in_target = self._inside(target, points, self.config.metrics.inside_radius_margin) & ~in_bottle
+        in_target = self._inside(target, points) & ~in_bottle
         bottle_z = self.data.xmat[self.model.body(bottle.name).id].reshape(3, 3)[:, 2]
         tilt = float(np.arccos(np.clip(bottle_z[2], -1.0, 1.0)))
         outside = ~(in_bottle | in_target)

@@ -8,12 +8,16 @@ import importlib.util
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Mapping
 
 import mujoco
 import numpy as np
 
 from sim.config import SceneConfigError, TaskConfig
+from sim.families import FamilySet, ObjectFamily, draw_family
+from sim.mesh_objects import MESH_BUILDERS
 from sim.objects import BUILDERS, ObjectGeometry, set_body_inertia
+from sim.shapes import ShapeError
 
 ARM_JOINTS = tuple(f"robot:panda0_joint{i}" for i in range(1, 8))
 FINGER_JOINTS = ("robot:panda0_finger_joint1", "robot:panda0_finger_joint2")
@@ -50,6 +54,11 @@ class ObjectInstance:
     placement: Placement
     role: str  # "source", "target" or "distractor"
 
+    @property
+    def family(self) -> str:
+        """The shape family it was built from (``objects.<class>.families.<family>`` in the task YAML)."""
+        return self.geometry.family
+
 
 @dataclass
 class BuiltScene:
@@ -60,6 +69,7 @@ class BuiltScene:
     target: str
     cameras: list[str] = field(default_factory=list)
     robot_spec: mujoco.MjSpec | None = None  # kitchen_spec(cfg): the scene without task objects (do not modify)
+    family_set: FamilySet = FamilySet.TRAIN
 
 
 def kitchen_model_path(cfg: TaskConfig) -> Path:
@@ -159,21 +169,42 @@ def _look_at_xyaxes(position: np.ndarray, target: np.ndarray) -> list[float]:
 
 
 def _particle_offsets(geometry: ObjectGeometry, radius: float, gap: float, count: int) -> np.ndarray:
-    """Non-overlapping sphere centres (bottle frame) on a square grid inside the bottle's body, bottom up."""
+    """Non-overlapping sphere centres (bottle frame) on a square grid inside the bottle's body, bottom up.
+
+    Each layer's grid keeps every sphere inside the bottle's inner polygon over the sphere's own height span, so
+    a bellied or shouldered body is filled as far as its narrowest point around that layer allows.
+    """
+    inner = geometry.inner
     pitch = 2 * radius + gap
-    max_r = geometry.inner_floor_radius - radius - gap
-    n = int(max_r // pitch)
-    layer = [(i * pitch, j * pitch) for i in range(-n, n + 1) for j in range(-n, n + 1)
-             if math.hypot(i * pitch, j * pitch) <= max_r]
-    offsets = []
+    offsets: list[tuple[float, float, float]] = []
     z = geometry.floor_height + radius + gap
     while len(offsets) < count:
         if z > geometry.rim_height * 0.7:  # keep the liquid below the shoulder
-            raise SceneConfigError(f"{count} particles of radius {radius} m do not fit in the bottle; lower "
-                                   "liquid.particle_count or raise objects.bottle.body_height")
-        offsets += [(x, y, z) for x, y in layer]
+            raise SceneConfigError(f"{count} particles of radius {radius} m do not fit in the {geometry.family} "
+                                   "bottle; lower liquid.particle_count or enlarge that bottle family's body")
+        span = np.linspace(z - radius, z + radius, 5)
+        max_r = float(inner.apothem(span).min()) - radius - gap
+        n = int(max(max_r, 0.0) // pitch)
+        offsets += [(i * pitch, j * pitch, z) for i in range(-n, n + 1) for j in range(-n, n + 1)
+                    if math.hypot(i * pitch, j * pitch) <= max_r]
         z += pitch
     return np.asarray(offsets[:count])
+
+
+def build_object(spec: mujoco.MjSpec, body: mujoco.MjsBody, family: ObjectFamily, cfg: TaskConfig,
+                 rng: np.random.Generator) -> ObjectGeometry:
+    """Add one object of ``family`` to ``body`` (a fresh free body of ``spec``), its parameters drawn from ``rng``."""
+    params = {**family.params, "solref": cfg.liquid.solref}
+    try:
+        if family.shape == "primitive":
+            geometry = BUILDERS[family.object_class](body, body.name, params, rng)
+        else:
+            geometry = MESH_BUILDERS[family.shape](spec, body, body.name, params, rng)
+    except ShapeError as err:
+        raise SceneConfigError(f"{cfg.source_path}: objects.{family.object_class}.families.{family.name}: {err}; "
+                               "adjust that family's ranges") from None
+    geometry.family = family.name
+    return geometry
 
 
 _KITCHEN_SPECS: dict[tuple, mujoco.MjSpec] = {}
@@ -218,8 +249,12 @@ def kitchen_spec(cfg: TaskConfig) -> mujoco.MjSpec:
 
 
 def build_scene(cfg: TaskConfig, rng: np.random.Generator, target: str | None = None,
-                distractor_count: int | None = None) -> BuiltScene:
-    """Build and compile one randomised task scene. All random choices come from `rng`."""
+                distractor_count: int | None = None, family_set: FamilySet | str = FamilySet.TRAIN,
+                families: Mapping[str, str] | None = None) -> BuiltScene:
+    """Build and compile one randomised task scene of objects from ``family_set``. All random choices come from
+    `rng`. ``families`` pins classes to named families (``{"bottle": "flask"}``), whatever their split."""
+    family_set = FamilySet.parse(family_set)
+    pinned = {cls: cfg.family(cls, name) for cls, name in (families or {}).items()}
     robot_spec = kitchen_spec(cfg)
     spec = robot_spec.copy()
 
@@ -241,7 +276,8 @@ def build_scene(cfg: TaskConfig, rng: np.random.Generator, target: str | None = 
         body = spec.worldbody.add_body()
         body.name = name
         body.add_freejoint().name = f"{name}/free"
-        geometries.append(BUILDERS[kind](body, name, {**cfg.objects[kind], "solref": cfg.liquid.solref}, rng))
+        family = pinned.get(kind) or draw_family(cfg.families_of(kind, family_set), rng)
+        geometries.append(build_object(spec, body, family, cfg, rng))
         bodies.append(body)
     placements = sample_layout(cfg, rng, geometries, roles)
     z0 = cfg.workspace.surface_height + 0.0005
@@ -315,4 +351,4 @@ def build_scene(cfg: TaskConfig, rng: np.random.Generator, target: str | None = 
         model = spec.compile()
     except ValueError as err:
         raise SceneConfigError(f"the task scene does not compile: {err}") from err
-    return BuiltScene(spec, model, objects, particle_bodies, tgt, cameras, robot_spec)
+    return BuiltScene(spec, model, objects, particle_bodies, tgt, cameras, robot_spec, family_set)

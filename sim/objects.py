@@ -20,6 +20,7 @@ import mujoco
 import numpy as np
 
 from scenes.iit_aff import AFFORDANCE_ID, OBJECT_ID
+from sim.shapes import InnerVolume, TriangleMesh, quat_z_then_y
 
 VISUAL_GROUP = 2
 COLLISION_GROUP = 3
@@ -41,13 +42,38 @@ class ObjectGeometry:
     footprint: Footprint
     height: float
     geom_affordance: dict[str, int] = field(default_factory=dict)  # geom name -> affordance id
-    # Containers (and the bottle): the inner volume, a frustum from floor_height to rim_height.
-    inner_floor_radius: float = 0.0
-    inner_rim_radius: float = 0.0
-    floor_height: float = 0.0
-    rim_height: float = 0.0
+    # Containers and the bottle: the volume that holds liquid (None for tools).
+    inner: InnerVolume | None = None
+    outer_radius: float = 0.0  # widest outer radius of a vessel's wall about its axis
     opening_radius: float = 0.0  # bottle only: inner radius of the neck
+    wrap_grasp_top: float = 0.0  # bottle only: height of the top of its wrap-grasp region (the neck's foot)
+    # The outer surface's radius by height (knots, linear between): for checking what perception measures.
+    outer_heights: np.ndarray | None = None
+    outer_radii: np.ndarray | None = None
     mass: float = 0.0
+    family: str = ""
+
+    def outer_radius_at(self, z: float) -> float:
+        """Outer radius (m) of a vessel's wall at height z (m, object frame)."""
+        return float(np.interp(z, self.outer_heights, self.outer_radii))
+
+    @property
+    def floor_height(self) -> float:
+        return self.inner.floor_z if self.inner is not None else 0.0
+
+    @property
+    def rim_height(self) -> float:
+        return self.inner.rim_z if self.inner is not None else 0.0
+
+    @property
+    def inner_floor_radius(self) -> float:
+        """Apothem of the inside at the floor (m)."""
+        return float(self.inner.apothems[0]) if self.inner is not None else 0.0
+
+    @property
+    def inner_rim_radius(self) -> float:
+        """Apothem of the inside at the rim (m)."""
+        return float(self.inner.apothems[-1]) if self.inner is not None else 0.0
 
 
 def sample_range(rng: np.random.Generator, value) -> float:
@@ -58,6 +84,13 @@ def sample_range(rng: np.random.Generator, value) -> float:
     return float(value)
 
 
+def sample_choice(rng: np.random.Generator, value) -> str:
+    """A YAML list of words is a choice drawn uniformly; a single word is itself."""
+    if isinstance(value, (list, tuple)):
+        return str(value[int(rng.integers(len(value)))])
+    return str(value)
+
+
 def sample_rgba(rng: np.random.Generator, params: dict, value_key: str = "color_value") -> list[float]:
     hue = sample_range(rng, params.get("color_hue", [0.0, 1.0]))
     sat = sample_range(rng, params.get("color_saturation", [0.0, 0.15]))
@@ -66,20 +99,13 @@ def sample_rgba(rng: np.random.Generator, params: dict, value_key: str = "color_
     return [r, g, b, 1.0]
 
 
-def _quat_z_then_y(yaw: float, tilt: float) -> np.ndarray:
-    """Rotation Rz(yaw) * Ry(tilt) as a MuJoCo (w, x, y, z) quaternion."""
-    qz = np.array([math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)])
-    qy = np.array([math.cos(tilt / 2), 0.0, math.sin(tilt / 2), 0.0])
-    out = np.zeros(4)
-    mujoco.mju_mulQuat(out, qz, qy)
-    return out
-
-
 class _PartBuilder:
     """Adds named, labelled geoms to one body and remembers each geom's affordance."""
 
-    def __init__(self, body: mujoco.MjsBody, prefix: str, params: dict, geometry: ObjectGeometry):
+    def __init__(self, body: mujoco.MjsBody, prefix: str, params: dict, geometry: ObjectGeometry,
+                 spec: mujoco.MjSpec | None = None):
         self.body = body
+        self.spec = spec
         self.prefix = prefix
         self.friction = params["friction"]
         self.solref = params.get("solref")
@@ -122,6 +148,23 @@ class _PartBuilder:
             self.geometry.geom_affordance[name] = AFFORDANCE_ID[affordance]
         return geom
 
+    def mesh(self, part: str, affordance: str | None, mesh: TriangleMesh, rgba: list[float],
+             collide: bool = False) -> mujoco.MjsGeom:
+        """A triangle-mesh geom (object frame). Visual meshes may be open surfaces; a colliding one must be convex
+        (MuJoCo collides a mesh as its convex hull)."""
+        if self.spec is None:
+            raise TypeError("mesh parts need the MjSpec: build the _PartBuilder with spec=")
+        asset = self.spec.add_mesh()
+        asset.name = f"{self.prefix}/{part}/mesh{self._count}"
+        asset.uservert = mesh.vertices.astype(np.float64).ravel().tolist()
+        asset.userface = mesh.faces.astype(np.int32).ravel().tolist()
+        if not collide:  # an open surface has no volume: its (unused) inertia is that of a shell
+            asset.inertia = mujoco.mjtMeshInertia.mjMESH_INERTIA_SHELL
+        geom = self.add(part, affordance, mujoco.mjtGeom.mjGEOM_MESH, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], rgba=rgba,
+                        collide=collide)
+        geom.meshname = asset.name
+        return geom
+
     def ring(
         self,
         part: str,
@@ -154,7 +197,7 @@ class _PartBuilder:
                 mujoco.mjtGeom.mjGEOM_BOX,
                 [thickness / 2, half_width, length / 2],
                 [rc * math.cos(yaw), rc * math.sin(yaw), zc],
-                _quat_z_then_y(yaw, tilt),
+                quat_z_then_y(yaw, tilt),
                 rgba,
                 collide=collide,
                 visible=visible,
@@ -199,8 +242,13 @@ def build_bottle(body: mujoco.MjsBody, prefix: str, p: dict, rng: np.random.Gene
     parts.ring("neck", aff["neck"], 12, neck_mid, neck_mid, body_height + shoulder - t, g.height, t, rgba)
     g.mass = float(p["mass"])
     set_body_inertia(body, g.mass, (0.0, 0.0, g.height * 0.4), (2 * radius, 2 * radius, g.height))
-    g.inner_floor_radius = g.inner_rim_radius = radius - t
-    g.floor_height, g.rim_height, g.opening_radius = t, g.height, opening
+    # The inside: the body's polygon (the shoulder and neck rings are walls of the same kind).
+    z_neck = body_height + shoulder
+    g.inner = InnerVolume(np.array([t, body_height, z_neck, g.height]),
+                          np.array([radius - t, radius - t, opening, opening]), sides)
+    g.outer_radius, g.opening_radius, g.wrap_grasp_top = radius, opening, z_neck
+    g.outer_heights = np.array([0.0, body_height, z_neck, g.height])
+    g.outer_radii = np.array([radius, radius, opening + t, opening + t])
     return g
 
 
@@ -234,8 +282,10 @@ def build_open_container(body: mujoco.MjsBody, prefix: str, p: dict, rng: np.ran
         g.footprint.circles += _circle_chain(x0, x0 + length, width)
     g.mass = float(p["mass"])
     set_body_inertia(body, g.mass, (0.0, 0.0, height * 0.35), (2 * rim_radius, 2 * rim_radius, height))
-    g.inner_floor_radius, g.inner_rim_radius = floor_radius, rim_radius
-    g.floor_height, g.rim_height = t, height
+    # The ring's inner slabs face the axis at floor_radius .. rim_radius: the inside is that polygon.
+    g.inner = InnerVolume(np.array([t, height]), np.array([floor_radius, rim_radius]), sides)
+    g.outer_radius = rim_radius + t
+    g.outer_heights, g.outer_radii = np.array([0.0, height]), np.array([floor_radius + t, rim_radius + t])
     return g
 
 

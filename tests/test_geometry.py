@@ -33,6 +33,9 @@ GRASP_WIDTH_TOL = 0.0015
 CONTAINER_CENTRE_TOL = 0.0035
 RIM_TOL = 0.0015
 RADIUS_TOL = {"bowl": 0.0035, "cup": 0.002, "pan": 0.002}
+# (family set, seed, target): every family set, each container kind at least once per set
+SCENES = tuple((family_set, seed, target) for family_set in ("train", "novel", "primitives")
+               for seed, target in ((0, "bowl"), (1, "cup"), (2, "pan"), (3, "cup")))
 
 
 @dataclass
@@ -104,8 +107,8 @@ def test_reject_outliers_drops_far_points_and_keeps_the_cloud():
 def scenes():
     """(targets, sim state) for one scene of each container kind."""
     out = []
-    for seed, target in ((0, "bowl"), (1, "cup"), (2, "pan"), (3, "cup")):
-        sim = KitchenSim()
+    for family_set, seed, target in SCENES:
+        sim = KitchenSim(family_set=family_set)
         sim.reset(seed, target=target)
         frame = sim.render(rgb=False)
         objs = oracle_objects(frame.labels)
@@ -122,19 +125,19 @@ def test_bottle_axis_mouth_and_grasp_match_ground_truth(scenes):
         assert np.linalg.norm(tt.bottle.axis_xy - bpos[:2]) < AXIS_TOL
         assert abs(tt.bottle.top_z - (bpos[2] + bg.height)) < MOUTH_TOL
         assert abs(tt.bottle.bottom_z - bpos[2]) < BASE_TOL
-        outer_radius = bg.inner_rim_radius + float(sim.config.objects["bottle"]["wall_thickness"])
-        assert abs(tt.bottle.radius - outer_radius) < BOTTLE_RADIUS_TOL
+        assert abs(tt.bottle.radius - bg.outer_radius) < BOTTLE_RADIUS_TOL, bg.family
         g = tt.grasp
-        # The grasp point lies on the true axis, on the body (below the shoulder), above the finger clearance.
+        # The grasp point lies on the true axis, on the wrap-grasp region (below the neck with the fingers' half
+        # height to spare), above the finger clearance.
         assert np.linalg.norm(g.position[:2] - bpos[:2]) < AXIS_TOL
-        body_top = bpos[2] + bg.height - 0.035 - 0.03
-        assert bpos[2] + 0.04 < g.position[2] < body_top
+        assert bpos[2] + 0.04 < g.position[2] < bpos[2] + bg.wrap_grasp_top - 0.015, bg.family
         # Horizontal approach from the robot base towards the bottle; closing axis horizontal and across it.
         to_bottle = bpos[:2] - np.asarray(sim.config.robot.base_position[:2])
         assert abs(g.approach[2]) < 1e-9 and abs(np.linalg.norm(g.approach) - 1) < 1e-9
         assert np.dot(g.approach[:2], to_bottle / np.linalg.norm(to_bottle)) > 0.999
         assert abs(np.dot(g.closing, g.approach)) < 1e-9 and abs(g.closing[2]) < 1e-9
-        assert abs(g.width - 2 * outer_radius) < GRASP_WIDTH_TOL
+        true_width = 2 * bg.outer_radius_at(g.position[2] - bpos[2])
+        assert abs(g.width - true_width) < GRASP_WIDTH_TOL, bg.family
 
 
 def test_container_opening_matches_ground_truth(scenes):
@@ -177,8 +180,8 @@ def test_a_neighbour_mask_bleeding_onto_the_bottle_does_not_wall_it_in(scenes):
     got = [ob for ob in tt_bled.obstacles if ob.class_id == tool.class_id]
     assert len(clean) == len(got) == 1
     assert np.allclose(got[0].centre_xy, clean[0].centre_xy) and got[0].radius == clean[0].radius
-    # the tool lies flat: its cylinder stays far below the grasp, so the gripper can reach over it
-    assert got[0].top_z == clean[0].top_z < tt_bled.grasp.position[2] - 0.05
+    # the tool lies flat: its prism stays as low as the tool (not the bottle's height), below the fingers
+    assert got[0].top_z == clean[0].top_z < min(tt_bled.surface_z + 0.03, tt_bled.grasp.position[2] - 0.03)
 
 
 def test_container_rim_pixels_in_a_neighbours_mask_do_not_raise_its_obstacle(scenes):

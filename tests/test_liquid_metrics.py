@@ -118,7 +118,7 @@ def test_each_place_counts_where_the_particle_is(scene):
     counter = (t_pos + away * (_reach(target) + 0.03 + 0.015 * np.arange(5))[:, None]) * [1, 1, 0] \
         + [0, 0, sim.config.workspace.surface_height + r_p]
     rim_r = tg.inner_rim_radius
-    outer = tg.inner_rim_radius + float(sim.config.objects[target.kind]["wall_thickness"])
+    outer = tg.outer_radius  # the wall at its widest
     mouth_z = b_pos[2] + bg.rim_height
     rim_z = t_pos[2] + tg.rim_height
     in_flight = b_pos + (t_pos - b_pos) * np.linspace(0.3, 0.7, 4)[:, None] * [1, 1, 0] \

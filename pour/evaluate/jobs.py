@@ -28,6 +28,7 @@ class EpisodeJob:
     weights: str | None = None  # AffordanceNet checkpoint for perception="affordancenet"
     precision: str = "auto"  # AffordanceNet compute precision (perception/affordancenet/precision.py)
     runner: str = "pour.episode:run_episode"  # "module:function" that runs one episode (tests plug in fakes)
+    objects: str = "train"  # the object family set (sim.families.FamilySet) the scenes draw from
 
     def key(self) -> tuple[int, str, str | None]:
         return (self.seed, self.perception, self.target)
@@ -45,14 +46,15 @@ def record_key(record: dict[str, Any]) -> tuple[int, str, str | None]:
 @dataclass(frozen=True)
 class RunIdentity:
     """What produced a result. A stored result is reused only by a run of the same identity: the same
-    perception mode, weights file (by content), resolved compute precision, scene YAML (by content) and
-    package version. `weights_sha256` and `precision` are None for modes that run no network."""
+    perception mode, weights file (by content), resolved compute precision, scene YAML (by content), object
+    family set and package version. `weights_sha256` and `precision` are None for modes that run no network."""
 
     perception: str
     weights_sha256: str | None
     precision: str | None
     scene_sha256: str
     version: str
+    objects: str = "train"
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -111,12 +113,15 @@ def identity_of(job: EpisodeJob) -> RunIdentity:
 
         weights_sha = file_sha256(job.weights or DEFAULT_WEIGHTS)
         precision = resolve_precision(job.precision, "cpu")
-    return RunIdentity(job.perception, weights_sha, precision, file_sha256(DEFAULT_TASK_CONFIG), package_version())
+    return RunIdentity(job.perception, weights_sha, precision, file_sha256(DEFAULT_TASK_CONFIG), package_version(),
+                       job.objects)
 
 
-def recording_path(folder: Path | str, seed: int, perception: str) -> Path:
-    """Where an episode's Rerun recording goes inside `folder`."""
-    return Path(folder) / f"episode_seed{seed}_{perception}.rrd"
+def recording_path(folder: Path | str, seed: int, perception: str, objects: str = "train") -> Path:
+    """Where an episode's Rerun recording goes inside `folder` (scenes of the default `train` families carry no
+    family-set suffix)."""
+    suffix = "" if objects == "train" else f"_{objects}"
+    return Path(folder) / f"episode_seed{seed}_{perception}{suffix}.rrd"
 
 
 def error_record(job: EpisodeJob, detail: str) -> dict[str, Any]:
@@ -134,11 +139,12 @@ def run_job(job: EpisodeJob) -> dict[str, Any]:
     try:
         module_name, function_name = job.runner.split(":")
         run_episode = getattr(importlib.import_module(module_name), function_name)
-        kwargs: dict[str, Any] = {"perception": job.perception, "target": job.target, "precision": job.precision}
+        kwargs: dict[str, Any] = {"perception": job.perception, "target": job.target, "precision": job.precision,
+                                  "objects": job.objects}
         if job.weights is not None:
             kwargs["weights"] = Path(job.weights)
         if job.record_dir is not None:
-            kwargs["record_path"] = recording_path(job.record_dir, job.seed, job.perception)
+            kwargs["record_path"] = recording_path(job.record_dir, job.seed, job.perception, job.objects)
         outcome = run_episode(job.seed, **kwargs).to_dict()
     except Exception as err:
         outcome = error_record(job, f"{type(err).__name__}: {err}\n{traceback.format_exc(limit=5)}")

@@ -47,6 +47,27 @@ class ModeSummary:
     failures: list[dict[str, Any]] = field(default_factory=list)
     errored: int = 0
     identity: dict[str, Any] | None = None
+    # "class/family" (the bottle's and the target's) and "target class" -> [successes, episodes]
+    by_family: dict[str, list[int]] = field(default_factory=dict)
+    by_target_class: dict[str, list[int]] = field(default_factory=dict)
+
+
+def _tally(records: list[dict[str, Any]], keys_of) -> dict[str, list[int]]:
+    """[successes, episodes] per key; `keys_of(record)` names the keys one record counts towards."""
+    out: dict[str, list[int]] = {}
+    for r in records:
+        for key in keys_of(r):
+            entry = out.setdefault(key, [0, 0])
+            entry[0] += bool(r.get("success"))
+            entry[1] += 1
+    return dict(sorted(out.items()))
+
+
+def _family_keys(record: dict[str, Any]) -> list[str]:
+    """The bottle's and the target's 'class/family' (records written before families existed have none)."""
+    families = record.get("families") or {}
+    target = record.get("target")
+    return [f"{name}/{families[name]}" for name in ("bottle", target) if name in families]
 
 
 def summarise(records: list[dict[str, Any]]) -> dict[str, ModeSummary]:
@@ -73,6 +94,8 @@ def summarise(records: list[dict[str, Any]]) -> dict[str, ModeSummary]:
                        "detail": str(r.get("failure_detail", ""))[:200]} for r in rs + errored if not r.get("success")],
             errored=len(errored),
             identity=next((r["identity"] for r in records if r["perception"] == mode and r.get("identity")), None),
+            by_family=_tally(rs, _family_keys),
+            by_target_class=_tally(rs, lambda r: [r["target"]] if r.get("target") else []),
         )
     return out
 
@@ -93,6 +116,17 @@ def markdown_report(summaries: dict[str, ModeSummary]) -> str:
     rows += [(f"phase {p} (s sim)", lambda s, p=p: f"{s.mean_phase_times.get(p, float('nan')):.2f}") for p in phases]
     lines = ["| | " + " | ".join(modes) + " |", "| --- |" + " --- |" * len(modes)]
     lines += [f"| {name} | " + " | ".join(fn(summaries[m]) for m in modes) + " |" for name, fn in rows]
+    breakdown = sorted({k for s in summaries.values() for k in (*s.by_target_class, *s.by_family)},
+                       key=lambda k: ("/" in k, k))
+    if breakdown:
+        lines += ["", "Success by target class and by family (successes / episodes):", "",
+                  "| class or class/family | " + " | ".join(modes) + " |", "| --- |" + " --- |" * len(modes)]
+        for key in breakdown:
+            cells = []
+            for m in modes:
+                s, n = {**summaries[m].by_target_class, **summaries[m].by_family}.get(key, (0, 0))
+                cells.append(f"{s}/{n}" if n else "")
+            lines.append(f"| {key} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
 
