@@ -3,7 +3,8 @@ approach -> grasp -> lift -> transport -> pour (tilt, hold until the flow stops,
 
 Pour geometry: the bottle is carried upright to a pose whose mouth lies above the opening centre at rim + bottle
 height + `pour_start_clearance`; it then tilts about the horizontal axis through the mouth that is parallel to the
-tool's approach axis (mostly a wrist roll), to `pour_angle`, while the mouth descends to rim + `mouth_clearance`.
+tool's approach axis (mostly a wrist roll), to `pour_angle`, while the mouth descends to the target's pour point
+(`targets.pour.mouth_point`, above the opening's centre).
 """
 
 from __future__ import annotations
@@ -34,7 +35,6 @@ class SequencerParams:
     pregrasp_lift: float = 0.07  # m above the grasp height (the last approach leg is diagonal)
     lift_clearance: float = 0.05  # m of bottle-bottom clearance above the tallest obstacle while carrying
     pour_start_clearance: float = 0.03  # m between the bottle bottom and the rim at the start of the tilt
-    mouth_clearance: float = 0.05  # m between the mouth and the rim at full tilt
     pour_angle: float = math.radians(140.0)  # 130 leaves a few particles in the shoulder
     # Approach pitch candidates (rad, tool axis below horizontal), tried in order: a close bottle needs a pitched
     # approach so that the wrist stays clear of the robot's own base.
@@ -117,7 +117,7 @@ class PickAndPour:
         r_pour = yaw_rotation(signed_yaw(a0, a1)) @ r_grasp
         mouth0 = np.array([pour.centre[0], pour.centre[1], max(pour.rim_z + b.height + p.pour_start_clearance,
                                                                  carry_bottom + b.height)])
-        mouth1 = np.array([pour.centre[0], pour.centre[1], pour.rim_z + p.mouth_clearance])
+        mouth1 = np.asarray(pour.mouth_point, dtype=float)  # where the mouth sits at full tilt
         start = mink.SE3.from_rotation_and_translation(r_pour, mouth0 - r_pour.apply(mouth_tool))
         over = mink.SE3.from_rotation_and_translation(r_pour, np.array([*start.translation()[:2],
                                                                          lift.translation()[2]]))
@@ -200,9 +200,6 @@ class PickAndPour:
             reason, _, detail = str(err).partition(": ")
             return self._outcome(reason, detail, wall0, dropped)
 
-        def do(name, fn) -> SkillResult:
-            return self._phase(name, fn)
-
         steps = [
             ("approach", lambda: self._approach(plan)),
             ("grasp", lambda: self._grasp(plan)),
@@ -217,7 +214,7 @@ class PickAndPour:
         ]
         self.warnings = []
         for name, fn in steps:
-            res = do(name, fn)
+            res = self._phase(name, fn)
             if not res.ok:
                 if name == "retreat" and res.reason == "ik_infeasible":
                     # The bottle already stands released: a shortfall of the retreat is not a task failure.

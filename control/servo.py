@@ -28,7 +28,7 @@ def actuator_velocity_limits(model, franka: FrankaSpec = FrankaSpec(), headroom:
 class JointServo:
     """Streams interpolated, feed-forward-corrected arm targets and a gripper target to the robot."""
 
-    def __init__(self, robot: RobotInterface, franka: FrankaSpec = FrankaSpec(), integral_gain: float = 0.0):
+    def __init__(self, robot: RobotInterface, franka: FrankaSpec = FrankaSpec()):
         m = robot.model
         self.robot = robot
         self.dof = np.array([m.jnt_dofadr[m.joint(j).id] for j in franka.arm_joints])
@@ -38,8 +38,6 @@ class JointServo:
         self.damping = m.dof_damping[self.dof].copy()
         self.timestep = float(m.opt.timestep)
         self.gripper_width = franka.finger_open_width
-        self.integral_gain = integral_gain
-        self._integral = np.zeros(len(self.dof))
 
     def feedforward(self, qd_des: np.ndarray) -> np.ndarray:
         """Joint torque (N m) the position loop must add: damping at qd_des plus uncompensated bias forces."""
@@ -57,9 +55,6 @@ class JointServo:
 
     def send(self, q_des: np.ndarray, qd_des: np.ndarray) -> None:
         """Write one actuator command for the desired joint state (rad, rad/s)."""
-        if self.integral_gain > 0:
-            err = q_des - self.robot.arm_qpos()
-            self._integral = np.clip(self._integral + self.integral_gain * err * self.timestep, -0.02, 0.02)
-        ctrl = q_des + self.feedforward(qd_des) / self.kp + self._integral
+        ctrl = q_des + self.feedforward(qd_des) / self.kp
         ctrl = np.clip(ctrl, self.ctrl_range[:, 0], self.ctrl_range[:, 1])
         self.robot.set_control(ctrl, self.gripper_width)

@@ -50,4 +50,3 @@ class TargetsLike(Protocol):
     grasp: GraspLike
     pour: PourLike
     obstacles: Sequence[ObstacleLike]
-    surface_z: float

@@ -7,7 +7,8 @@ Each sample is one seeded scene seen from the scene camera: RGB, per-pixel affor
 instance masks, all from the simulator's ground-truth segmentation. Splits come from disjoint seed ranges
 (`SPLIT_SEED_BASE`), far from the seeds that episodes use (0 .. 99 999), so no test scene is a training scene.
 `train`, `val` and `test` show the `train` object families; `test_novel` shows only the `novel` families, which
-no training image contains. The network trained on this data only ever sees the RGB image.
+no training image contains; `test_primitives` the first sessions' primitive shapes (the same scenes as their test
+split). The network trained on this data only ever sees the RGB image.
 """
 
 from __future__ import annotations
@@ -23,9 +24,11 @@ from tqdm import tqdm
 from perception.dataset import Sample, write_meta, write_sample
 from sim.families import FamilySet
 
-SPLIT_SEED_BASE = {"train": 1_000_000, "val": 2_000_000, "test": 3_000_000, "test_novel": 4_000_000}
+# test_primitives shares the first sessions' test seeds: its images are exactly their test split's.
+SPLIT_SEED_BASE = {"train": 1_000_000, "val": 2_000_000, "test": 3_000_000, "test_novel": 4_000_000,
+                   "test_primitives": 3_000_000}
 SPLIT_FAMILY_SET = {"train": FamilySet.TRAIN, "val": FamilySet.TRAIN, "test": FamilySet.TRAIN,
-                    "test_novel": FamilySet.NOVEL}
+                    "test_novel": FamilySet.NOVEL, "test_primitives": FamilySet.PRIMITIVES}
 
 _worker_sims: dict = {}
 
@@ -109,13 +112,15 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--test", type=int, default=200, help="number of test images")
     parser.add_argument("--test-novel", type=int, default=0,
                         help="number of test images of the novel object families (split test_novel)")
+    parser.add_argument("--test-primitives", type=int, default=0,
+                        help="number of test images of the primitive shapes (split test_primitives)")
     parser.add_argument("--workers", type=int, default=1, help="rendering processes")
     parser.add_argument("--seed-base", action="append", default=[], metavar="SPLIT=SEED",
                         help="first seed of a split instead of the default "
                              f"({', '.join(f'{k} {v}' for k, v in SPLIT_SEED_BASE.items())}); repeatable. "
                              "Pick a range no model was trained or validated on, e.g. test=5000000")
     args = parser.parse_args(argv)
-    for name in ("train", "val", "test", "test_novel", "workers"):
+    for name in ("train", "val", "test", "test_novel", "test_primitives", "workers"):
         if getattr(args, name) < (1 if name == "workers" else 0):
             parser.error(f"--{name.replace('_', '-')} must be {'>= 1' if name == 'workers' else '>= 0'}")
     seed_base = {}
@@ -125,7 +130,8 @@ def main(argv: list[str] | None = None) -> None:
             parser.error(f"--seed-base {item!r}: write SPLIT=SEED with SPLIT one of {list(SPLIT_SEED_BASE)} and "
                          "SEED a non-negative integer, e.g. --seed-base test=5000000")
         seed_base[split] = int(seed)
-    generate(args.out, {"train": args.train, "val": args.val, "test": args.test, "test_novel": args.test_novel},
+    generate(args.out, {"train": args.train, "val": args.val, "test": args.test, "test_novel": args.test_novel,
+                        "test_primitives": args.test_primitives},
              workers=args.workers,
              seed_base=seed_base)
 

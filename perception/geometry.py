@@ -32,6 +32,14 @@ class GeometryError(ValueError):
     """The masks do not support a target (too few valid points, degenerate fit); the message says which."""
 
 
+class NoGraspTarget(GeometryError):
+    """What was perceived of the bottle does not give a grasp (no bottle, too few points, a degenerate fit)."""
+
+
+class NoPourTarget(GeometryError):
+    """What was perceived of the target container does not give a pour point."""
+
+
 class Intrinsics(Protocol):
     """Pinhole intrinsics in pixels (sim.CameraIntrinsics satisfies this)."""
 
@@ -252,7 +260,10 @@ class GeometryParams:
     finger_pad_half_height: float = 0.01  # the finger pads touch this far above and below the grasp height
     grasp_straightness_tolerance: float = 0.0005  # radius spread (m) over the pads within this of the best counts
     neck_height_prior: float = 0.035  # mouth above the wrap-grasp top when the neck is not seen
-    pour_mouth_clearance: float = 0.05  # mouth above the rim while pouring
+    # The mouth's height above the rim at full tilt (the pour point). The stream leaves the mouth with the speed
+    # it gained along the neck and drifts sideways as it falls: from 5 cm a long-necked flask overshot cups in 4
+    # of 5 oracle episodes, from 3 cm in none.
+    pour_mouth_clearance: float = 0.03
     wall_thickness_prior: float = 0.005  # container wall: fitted mid-wall radius minus half of it
     rim_band: float = 0.012  # top band of a container used for the opening fit
     rim_profile_band: float = 0.004  # top of the rim band whose radius profile gives the opening's axis and radius
@@ -442,8 +453,8 @@ def compute_task_targets(objects: Sequence[PerceivedObject], depth: np.ndarray, 
                          params: GeometryParams = GeometryParams()) -> TaskTargets:
     """TaskTargets from perceived objects: the best-scoring bottle and container of `target_class`.
 
-    Raises GeometryError naming what is missing (no bottle, no target, too few points) so that the episode can
-    report `no_grasp_target` / `no_pour_target`.
+    Raises NoGraspTarget or NoPourTarget (GeometryErrors) naming what is missing (no bottle, no target, too few
+    points, a degenerate fit), so that the episode can report `no_grasp_target` / `no_pour_target`.
     """
     def cloud(mask: np.ndarray) -> np.ndarray:
         return backproject(mask, depth, intrinsics, world_from_camera)
@@ -451,19 +462,29 @@ def compute_task_targets(objects: Sequence[PerceivedObject], depth: np.ndarray, 
     bottles = sorted((o for o in objects if o.class_id == CLASS_BOTTLE), key=lambda o: -o.score)
     containers = sorted((o for o in objects if o.class_id == target_class), key=lambda o: -o.score)
     if not bottles:
-        raise GeometryError("no bottle among the perceived objects")
+        raise NoGraspTarget("no bottle among the perceived objects")
     if not containers:
-        raise GeometryError(f"no container of class {target_class} among the perceived objects")
+        raise NoPourTarget(f"no container of class {target_class} among the perceived objects")
     b, c = bottles[0], containers[0]
-    grasp_pts = cloud(b.region(AFF_WRAP_GRASP))
-    if len(grasp_pts) < MIN_POINTS:
-        raise GeometryError(f"bottle wrap-grasp region has {len(grasp_pts)} valid points (< {MIN_POINTS})")
-    bottle = estimate_bottle(grasp_pts, cloud(b.region(AFF_CONTAIN)), params)
-    grasp = grasp_from_bottle(bottle, robot_base_xy, params)
-    contain_pts = cloud(c.region(AFF_CONTAIN))
-    if len(contain_pts) < MIN_POINTS:
-        raise GeometryError(f"container contain region has {len(contain_pts)} valid points (< {MIN_POINTS})")
-    pour = estimate_pour(contain_pts, cloud(c.mask & (c.affordance != AFF_GRASP)), c.class_id, params)
+    try:
+        grasp_pts = cloud(b.region(AFF_WRAP_GRASP))
+        if len(grasp_pts) < MIN_POINTS:
+            raise NoGraspTarget(f"bottle wrap-grasp region has {len(grasp_pts)} valid points (< {MIN_POINTS})")
+        bottle = estimate_bottle(grasp_pts, cloud(b.region(AFF_CONTAIN)), params)
+        grasp = grasp_from_bottle(bottle, robot_base_xy, params)
+    except NoGraspTarget:
+        raise
+    except GeometryError as err:
+        raise NoGraspTarget(f"bottle: {err}") from err
+    try:
+        contain_pts = cloud(c.region(AFF_CONTAIN))
+        if len(contain_pts) < MIN_POINTS:
+            raise NoPourTarget(f"container contain region has {len(contain_pts)} valid points (< {MIN_POINTS})")
+        pour = estimate_pour(contain_pts, cloud(c.mask & (c.affordance != AFF_GRASP)), c.class_id, params)
+    except NoPourTarget:
+        raise
+    except GeometryError as err:
+        raise NoPourTarget(f"container: {err}") from err
     obstacles = [Obstacle(pour.centre[:2].copy(), pour.radius + params.wall_thickness_prior, bottle.bottom_z,
                           pour.rim_z, c.class_id)]
     # a pixel belongs to one object: the bottle and the target claim theirs first, so a neighbour's mask that

@@ -1,6 +1,7 @@
 """Write a labelled overview picture of a seeded scene: RGB | depth | ground-truth affordance overlay with boxes.
 
     python -m perception.overview --seed 0 --out docs/overview.png
+    python -m perception.overview --families --out docs/families.png   # a grid of train and novel families
 
 Like the data generator, this tool renders with the simulator; the drawing itself is `perception.affordance_map`'s.
 """
@@ -31,17 +32,48 @@ def overview_image(frame: Frame) -> np.ndarray:
     return np.hstack([frame.rgb, colorize_depth(frame.depth), overlay])
 
 
+FAMILY_SEEDS = (1, 5, 6, 11, 14)  # two cups, a pan, two bowls, and every bottle family between them
+
+
+def families_image(sets: list[str], seeds: list[int], scale: float = 0.5) -> np.ndarray:
+    """A grid of scene-camera RGB images, one row per family set and one column per seed, each tile titled
+    with its set and the bottle's and the container's families (RGB uint8)."""
+    rows = []
+    for family_set in sets:
+        sim = KitchenSim(family_set=family_set)
+        tiles = []
+        for seed in seeds:
+            sim.reset(seed)
+            rgb = np.ascontiguousarray(sim.render(depth=False, labels=False).rgb)
+            rgb = cv2.resize(rgb, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
+            target = sim.object(sim.scene.target)
+            title = f"{family_set}: bottle {sim.object('bottle').family}, {target.kind} {target.family}"
+            cv2.rectangle(rgb, (0, 0), (rgb.shape[1], 22), (0, 0, 0), -1)
+            cv2.putText(rgb, title, (6, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 255), 1, cv2.LINE_AA)
+            tiles.append(rgb)
+        rows.append(np.hstack(tiles))
+    return np.vstack(rows)
+
+
 def main(argv: list[str] | None = None) -> Path:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--seed", type=int, default=0, help="scene seed (default 0)")
     parser.add_argument("--target", default=None, help="target container (bowl, cup, pan); default: from the seed")
     parser.add_argument("--camera", default=None, help="camera name (default: the scene camera)")
+    parser.add_argument("--objects", choices=("train", "novel", "primitives"), default="train",
+                        help="object family set (default train)")
+    parser.add_argument("--families", action="store_true",
+                        help=f"instead: a grid of the train and novel families on seeds {list(FAMILY_SEEDS)}")
     parser.add_argument("--out", type=Path, default=Path("docs/overview.png"), help="output PNG path")
     args = parser.parse_args(argv)
-    sim = KitchenSim(target=args.target)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    if args.families:
+        cv2.imwrite(str(args.out), families_image(["train", "novel"], list(FAMILY_SEEDS))[..., ::-1])
+        print(f"wrote {args.out}")
+        return args.out
+    sim = KitchenSim(target=args.target, family_set=args.objects)
     sim.reset(args.seed)
     image = overview_image(sim.render(args.camera))
-    args.out.parent.mkdir(parents=True, exist_ok=True)
     cv2.imwrite(str(args.out), image[..., ::-1])
     print(f"wrote {args.out} (seed {args.seed}, target {sim.scene.target})")
     return args.out

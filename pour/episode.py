@@ -21,6 +21,7 @@ from control.servo import actuator_velocity_limits
 from perception.geometry import (
     GeometryError,
     GeometryParams,
+    NoGraspTarget,
     PerceivedObject,
     TaskTargets,
     compute_task_targets,
@@ -106,7 +107,7 @@ def run_episode(seed: int, perception: str = "oracle", target: str | None = None
     try:
         targets = targets_from_frame(frame, objects, kind, base, geometry_params)
     except GeometryError as err:
-        reason = "no_grasp_target" if "bottle" in str(err) else "no_pour_target"
+        reason = "no_grasp_target" if isinstance(err, NoGraspTarget) else "no_pour_target"
         lm = sim.liquid_metrics()
         return finish(EpisodeOutcome(False, lm.poured_fraction, lm.spilled_fraction, lm.in_bottle_fraction, reason,
                                      str(err)))

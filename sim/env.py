@@ -279,10 +279,6 @@ class KitchenSim:
         self.data.mocap_quat[mid] = quat_wxyz
 
     # ------------------------------------------------------------------ rendering
-    def camera_names(self) -> list[str]:
-        self._require_reset()
-        return list(self.scene.cameras)
-
     def _renderer(self, width: int, height: int) -> mujoco.Renderer:
         key = (width, height)
         if key not in self._renderers:

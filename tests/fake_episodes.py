@@ -12,20 +12,27 @@ class FakeOutcome:
     spilled_fraction: float = 0.0
     failure_reason: str | None = None
     phase_times: dict = field(default_factory=dict)
+    target: str | None = None
+    objects: str | None = None
+    families: dict = field(default_factory=dict)
 
     def to_dict(self) -> dict:
         return dict(self.__dict__)
 
 
-def run(seed: int, perception: str = "oracle", target=None, **_):
+def run(seed: int, perception: str = "oracle", target=None, objects: str = "train", **_):
     """Succeeds except on seeds divisible by 4 (which spill); seed 7 with perception 'crash' kills its worker,
-    seed 5 with 'raise' and every seed with 'broken' raise, and 'slow' takes 0.5 s per episode."""
+    seed 5 with 'raise' and every seed with 'broken' raise, and 'slow' takes 0.5 s per episode. Even seeds pour
+    from a 'wine' bottle into a 'mug' cup, odd seeds from a 'jar' into a 'straight' bowl."""
     if seed == 7 and perception == "crash":
         os._exit(3)  # a hard crash: no exception, the process just dies
     if (seed == 5 and perception == "raise") or perception == "broken":
         raise RuntimeError(f"boom at seed {seed}")
     if perception == "slow":
         time.sleep(0.5)
+    kind = "cup" if seed % 2 == 0 else "bowl"
+    families = {"bottle": "wine", "cup": "mug"} if seed % 2 == 0 else {"bottle": "jar", "bowl": "straight"}
+    scene = {"target": kind, "objects": objects, "families": {**families, "knife_2": "chef"}}
     if seed % 4 == 0:
-        return FakeOutcome(False, 0.3, 0.6, "spilled", {"pour": 3.0})
-    return FakeOutcome(True, 0.9 + 0.01 * (seed % 3), 0.02, None, {"pour": 2.0})
+        return FakeOutcome(False, 0.3, 0.6, "spilled", {"pour": 3.0}, **scene)
+    return FakeOutcome(True, 0.9 + 0.01 * (seed % 3), 0.02, None, {"pour": 2.0}, **scene)

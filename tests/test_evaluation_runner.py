@@ -47,6 +47,22 @@ def test_results_are_appended_and_a_rerun_skips_finished_seeds(tmp_path):
     assert "66.7%" in markdown_report(summarise(records))
 
 
+def test_the_report_breaks_success_down_by_target_class_and_family(tmp_path):
+    """Seeds 0-7: even seeds pour a wine bottle into a mug (seeds 0 and 4 spill), odd ones a jar into a bowl."""
+    jobs = [EpisodeJob(s, "oracle", runner=FAKE, objects="novel") for s in range(8)]
+    records = run_evaluation(jobs, tmp_path / "eval.jsonl", progress=False)
+    assert {r["objects"] for r in records} == {"novel"}
+    summary = summarise(records)["oracle"]
+    assert summary.by_target_class == {"bowl": [4, 4], "cup": [2, 4]}
+    assert summary.by_family == {"bottle/jar": [4, 4], "bottle/wine": [2, 4], "bowl/straight": [4, 4],
+                                 "cup/mug": [2, 4]}  # distractors' families are not the task's
+    md = markdown_report(summarise(records))
+    assert "| cup | 2/4 |" in md and "| bottle/wine | 2/4 |" in md and "| bowl/straight | 4/4 |" in md
+    # results of another family set are another run: refused, not merged
+    with pytest.raises(ResultsConflict, match="objects novel there, train here"):
+        run_evaluation([EpisodeJob(0, "oracle", runner=FAKE)], tmp_path / "eval.jsonl", progress=False)
+
+
 def test_a_crashing_worker_becomes_an_error_outcome_and_loses_nothing(tmp_path):
     path = tmp_path / "eval.jsonl"
     jobs = [EpisodeJob(s, "crash", runner=FAKE) for s in range(5, 10)]

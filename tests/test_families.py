@@ -213,3 +213,30 @@ def test_few_sided_primitive_containers_keep_and_count_all_their_liquid(tmp_path
     assert sim.liquid_metrics().poured_fraction == 1.0
     beyond = np.hypot(local[:, 0], local[:, 1]) > inner.apothem(local[:, 2])
     assert beyond.any() or cls == "pan"  # 40 particles cover only the middle of a pan's floor
+
+
+@pytest.mark.slow
+def test_the_generator_renders_each_split_from_its_family_set(tmp_path):
+    """train shows train families, test_novel only novel ones: each written image is exactly the render of its
+    seed in that split's set (and no other), and each split's meta names its set."""
+    import json
+
+    import cv2
+
+    from perception.generate import SPLIT_SEED_BASE, generate
+
+    generate(tmp_path, {"train": 1, "test_novel": 1})
+    for split, family_set in (("train", "train"), ("test_novel", "novel")):
+        seed = SPLIT_SEED_BASE[split]
+        meta = json.loads((tmp_path / split / "meta.json").read_text())
+        assert meta["object_families"] == family_set
+        written = cv2.imread(str(tmp_path / split / "rgb" / f"{seed:08d}.png"))[..., ::-1]
+        renders = {}
+        for other in ("train", "novel"):
+            sim = KitchenSim(family_set=other)
+            sim.reset(seed)
+            renders[other] = sim.render(depth=False, labels=False).rgb
+            families = {f.name for cls in CONFIG.families for f in CONFIG.families_of(cls, other)}
+            assert {o.family for o in sim.scene.objects} <= families
+        assert np.array_equal(written, renders[family_set])
+        assert not np.array_equal(written, renders["novel" if family_set == "train" else "train"])

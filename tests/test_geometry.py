@@ -9,6 +9,8 @@ import pytest
 
 from perception.geometry import (
     GeometryError,
+    NoGraspTarget,
+    NoPourTarget,
     PerceivedObject,
     backproject,
     compute_task_targets,
@@ -152,16 +154,16 @@ def test_container_opening_matches_ground_truth(scenes):
 def test_missing_bottle_or_target_mask_raises_geometry_error(scenes):
     tt, _, _, _, _, frame, objs, sim = scenes[0]
     no_bottle = [o for o in objs if o.class_id != OBJECT_ID["bottle"]]
-    with pytest.raises(GeometryError, match="bottle"):
+    with pytest.raises(NoGraspTarget, match="bottle"):
         compute_task_targets(no_bottle, frame.depth, frame.intrinsics, frame.world_from_camera, OBJECT_ID["bowl"],
                              (0, 0))
-    with pytest.raises(GeometryError, match="container"):
+    with pytest.raises(NoPourTarget, match="container"):
         compute_task_targets(objs, frame.depth, frame.intrinsics, frame.world_from_camera, OBJECT_ID["cup"], (0, 0))
     # A bottle mask with no depth behind it (all invalid) is "not seen", not a bogus target.
     empty = [PerceivedObject(o.class_id, o.mask, o.affordance) for o in objs]
     depth = frame.depth.copy()
     depth[empty[0].mask] = np.nan
-    with pytest.raises(GeometryError, match="bottle"):
+    with pytest.raises(NoGraspTarget, match="bottle"):
         compute_task_targets(empty, depth, frame.intrinsics, frame.world_from_camera, OBJECT_ID["bowl"], (0, 0))
 
 
