@@ -7,7 +7,7 @@ from control.franka import FrankaSpec
 from control.ik import DifferentialIK, IKReport
 from control.ik_model import build_ik_model
 from control.motion import LinearMotion, PourMotion, min_jerk
-from control.outcome import FAILURE_REASONS, EpisodeOutcome
+from control.outcome import FAILURE_REASONS, EpisodeOutcome, FailureReason, PlanInfeasible
 from control.robot import RobotInterface
 from control.sequencer import PickAndPour, SequencerParams
 from control.servo import JointServo
@@ -17,11 +17,13 @@ __all__ = [
     "DifferentialIK",
     "EpisodeOutcome",
     "FAILURE_REASONS",
+    "FailureReason",
     "FrankaSpec",
     "IKReport",
     "JointServo",
     "LinearMotion",
     "PickAndPour",
+    "PlanInfeasible",
     "PourMotion",
     "RobotInterface",
     "SequencerParams",

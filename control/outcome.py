@@ -2,11 +2,42 @@
 
 from __future__ import annotations
 
+import enum
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
-FAILURE_REASONS = ("no_grasp_target", "no_pour_target", "ik_infeasible", "grasp_failed", "grasp_slipped",
-                   "spilled", "sim_unstable", "timeout")
+
+class FailureReason(str, enum.Enum):
+    """Why an episode did not succeed. Its value is the string records and reports carry."""
+
+    NO_GRASP_TARGET = "no_grasp_target"  # perception gave no usable bottle
+    NO_POUR_TARGET = "no_pour_target"  # perception gave no usable target container
+    IK_INFEASIBLE = "ik_infeasible"  # no plan, or a motion the arm could not follow
+    GRASP_FAILED = "grasp_failed"  # the fingers closed on nothing or on something else
+    GRASP_SLIPPED = "grasp_slipped"  # the bottle left the hand
+    SPILLED = "spilled"
+    SIM_UNSTABLE = "sim_unstable"
+    TIMEOUT = "timeout"
+    ERROR = "error"  # the episode crashed instead of ending (an evaluation's record, never a result)
+
+    def __str__(self) -> str:
+        return self.value
+
+    def __format__(self, spec: str) -> str:
+        return format(self.value, spec)
+
+
+FAILURE_REASONS = tuple(r.value for r in FailureReason)
+
+
+class PlanInfeasible(Exception):
+    """No plan reaches the targets; `detail` says which poses failed. Its reason is `ik_infeasible`."""
+
+    reason = FailureReason.IK_INFEASIBLE
+
+    def __init__(self, detail: str):
+        super().__init__(detail)
+        self.detail = detail
 
 
 @dataclass
@@ -25,7 +56,7 @@ class EpisodeOutcome:
     poured_fraction: float = 0.0
     spilled_fraction: float = 0.0
     in_bottle_fraction: float = 1.0
-    failure_reason: str | None = None
+    failure_reason: FailureReason | None = None
     failure_detail: str = ""
     phase_times: dict[str, float] = field(default_factory=dict)
     tracking: dict[str, float] = field(default_factory=dict)
@@ -42,7 +73,11 @@ class EpisodeOutcome:
     families: dict[str, str] = field(default_factory=dict)  # scene object name -> its shape family
 
     def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
+        """JSON-ready: the failure reason as its string."""
+        out = asdict(self)
+        if self.failure_reason is not None:
+            out["failure_reason"] = FailureReason(self.failure_reason).value
+        return out
 
     def key(self) -> tuple:
         """The deterministic part of the outcome (no wall-clock figures), for same-seed comparisons."""

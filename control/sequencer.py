@@ -19,7 +19,7 @@ import numpy as np
 from control.franka import FrankaSpec
 from control.ik import DifferentialIK
 from control.motion import PourMotion, horizontal, signed_yaw, yaw_rotation
-from control.outcome import EpisodeOutcome
+from control.outcome import EpisodeOutcome, FailureReason, PlanInfeasible
 from control.robot import RobotInterface
 from control.skills import SkillParams, SkillResult, Skills
 from control.targets import TargetsLike
@@ -82,16 +82,15 @@ class PickAndPour:
         return q
 
     def plan(self) -> dict[str, object]:
-        """Key tool poses for the first feasible approach pitch; raises ValueError('ik_infeasible: ...')."""
+        """Key tool poses for the first feasible approach pitch; raises PlanInfeasible naming the first failures."""
         errors = []
         for pitch in self.params.approach_pitches:
             for yaw in self.params.approach_yaws:
                 try:
                     return self._plan(pitch, yaw)
-                except ValueError as err:
-                    errors.append(f"pitch {math.degrees(pitch):.0f} yaw {math.degrees(yaw):.0f} deg: "
-                                  f"{str(err).partition(': ')[2]}")
-        raise ValueError("ik_infeasible: " + "; ".join(errors[:3]) + f" (and {max(len(errors) - 3, 0)} more)")
+                except PlanInfeasible as err:
+                    errors.append(f"pitch {math.degrees(pitch):.0f} yaw {math.degrees(yaw):.0f} deg: {err.detail}")
+        raise PlanInfeasible("; ".join(errors[:3]) + f" (and {max(len(errors) - 3, 0)} more)")
 
     def _plan(self, pitch: float, yaw: float = 0.0) -> dict[str, object]:
         t, p = self.targets, self.params
@@ -134,8 +133,8 @@ class PickAndPour:
             rep = ik.solve(pose, max_iterations=400, collision=True)
             if not rep.converged:
                 ik.reset(q_saved)
-                raise ValueError(f"ik_infeasible: {name} pose unreachable ({rep.position_error * 1000:.0f} mm, "
-                                 f"{math.degrees(rep.rotation_error):.0f} deg)")
+                raise PlanInfeasible(f"{name} pose unreachable ({rep.position_error * 1000:.0f} mm, "
+                                     f"{math.degrees(rep.rotation_error):.0f} deg)")
             qs[name] = rep.q
         q_lift = ik.q
         best = None
@@ -154,7 +153,7 @@ class PickAndPour:
                 best = (margin, motion)
         ik.reset(q_saved)
         if best is None:
-            raise ValueError("ik_infeasible: no tilt direction keeps the pour reachable")
+            raise PlanInfeasible("no tilt direction keeps the pour reachable")
         return dict(pre_high=pre_high, pre=pre, grasp=grasp, lift=lift, over=over, start=start, pour=best[1],
                     place=place, retreat=retreat, seed=qs["pregrasp_high"], mouth_tool=mouth_tool,
                     base_tool=base_tool)
@@ -196,9 +195,8 @@ class PickAndPour:
         dropped = False
         try:
             plan = self.plan()
-        except ValueError as err:
-            reason, _, detail = str(err).partition(": ")
-            return self._outcome(reason, detail, wall0, dropped)
+        except PlanInfeasible as err:
+            return self._outcome(err.reason, err.detail, wall0, dropped)
 
         steps = [
             ("approach", lambda: self._approach(plan)),
@@ -216,11 +214,11 @@ class PickAndPour:
         for name, fn in steps:
             res = self._phase(name, fn)
             if not res.ok:
-                if name == "retreat" and res.reason == "ik_infeasible":
+                if name == "retreat" and res.reason is FailureReason.IK_INFEASIBLE:
                     # The bottle already stands released: a shortfall of the retreat is not a task failure.
                     self.warnings.append(f"{name}: {res.detail}")
                     break
-                if res.reason == "grasp_slipped":
+                if res.reason is FailureReason.GRASP_SLIPPED:
                     dropped = True
                 return self._outcome(res.reason, f"{name}: {res.detail}", wall0, dropped)
         return self._outcome(None, "; ".join(self.warnings), wall0, dropped)
@@ -272,7 +270,7 @@ class PickAndPour:
         sk = self.skills
         self.ik.release_bottle()  # the bottle must reach the counter now
         res = sk.move_to(plan["place"], max_speed=0.1, settle=0.3)
-        if not res.ok and res.reason != "ik_infeasible":
+        if not res.ok and res.reason is not FailureReason.IK_INFEASIBLE:
             return res  # an IK shortfall of a few mm above the counter still lets the bottle be released
         sk.monitor = None
         sk.holding = False
@@ -284,17 +282,17 @@ class PickAndPour:
                                                     plan["place"].translation() + [0.0, 0.0, 0.10])
         return sk.move_to(up, max_speed=0.15)
 
-    def _outcome(self, reason: str | None, detail: str, wall0: float, dropped: bool) -> EpisodeOutcome:
+    def _outcome(self, reason: FailureReason | None, detail: str, wall0: float, dropped: bool) -> EpisodeOutcome:
         lm = self.robot.liquid_metrics()
         bad = self.robot.instability()
         if reason is None and bad is not None:
-            reason, detail = "sim_unstable", bad
+            reason, detail = FailureReason.SIM_UNSTABLE, bad
         if reason is None and dropped:
             # the bottle left the hand: that is the failure even when the liquid happened to land in the container
-            reason, detail = "grasp_slipped", "the bottle left the hand" + (f" ({detail})" if detail else "")
+            reason, detail = FailureReason.GRASP_SLIPPED, "the bottle left the hand" + (f" ({detail})" if detail else "")
         if reason is None and lm.poured_fraction < self.params.success_poured_fraction:
-            reason = "spilled" if lm.spilled_fraction > self.params.spill_fraction_limit or \
-                lm.spilled_fraction >= lm.in_bottle_fraction else "timeout"
+            reason = FailureReason.SPILLED if lm.spilled_fraction > self.params.spill_fraction_limit or \
+                lm.spilled_fraction >= lm.in_bottle_fraction else FailureReason.TIMEOUT
             detail = (f"poured {lm.poured_fraction:.2f}, spilled {lm.spilled_fraction:.2f}, "
                       f"left in bottle {lm.in_bottle_fraction:.2f}")
         return EpisodeOutcome(

@@ -1,5 +1,5 @@
 """Composable manipulation skills. Each runs the closed control loop (IK at the control rate, joint servo at the
-physics rate) and returns a `SkillResult`: ok, or a named failure reason from `control.outcome.FAILURE_REASONS`.
+physics rate) and returns a `SkillResult`: ok, or a named `control.outcome.FailureReason`.
 """
 
 from __future__ import annotations
@@ -14,6 +14,7 @@ import numpy as np
 from control.franka import FrankaSpec
 from control.ik import DifferentialIK, pose_error
 from control.motion import HoldMotion, LinearMotion
+from control.outcome import FailureReason
 from control.robot import RobotInterface
 from control.servo import JointServo
 
@@ -27,7 +28,7 @@ class Motion(Protocol):
 @dataclass
 class SkillResult:
     ok: bool
-    reason: str | None = None
+    reason: FailureReason | None = None
     detail: str = ""
 
     @staticmethod
@@ -35,8 +36,9 @@ class SkillResult:
         return SkillResult(True)
 
     @staticmethod
-    def failure(reason: str, detail: str = "") -> "SkillResult":
-        return SkillResult(False, reason, detail)
+    def failure(reason: FailureReason | str, detail: str = "") -> "SkillResult":
+        """A failed skill; `reason` must name a FailureReason (its value is accepted), anything else raises."""
+        return SkillResult(False, FailureReason(reason), detail)
 
 
 @dataclass
@@ -124,10 +126,10 @@ class Skills:
         lo = self.params.grasp_min_width_ratio * self.expected_width
         hi = self.params.grasp_max_width_ratio * self.expected_width
         if not lo <= w <= hi:
-            return SkillResult.failure("grasp_failed", f"finger gap {w * 1000:.1f} mm outside "
+            return SkillResult.failure(FailureReason.GRASP_FAILED, f"finger gap {w * 1000:.1f} mm outside "
                                        f"[{lo * 1000:.1f}, {hi * 1000:.1f}] mm")
         if self.held_body() is None:
-            return SkillResult.failure("grasp_failed", "the fingers do not both touch one object")
+            return SkillResult.failure(FailureReason.GRASP_FAILED, "the fingers do not both touch one object")
         return SkillResult.success()
 
     # ------------------------------------------------------------------ control loop
@@ -140,9 +142,9 @@ class Skills:
         self.q_cmd = q_next
         bad = self.robot.instability()
         if bad is not None:
-            return SkillResult.failure("sim_unstable", bad)
+            return SkillResult.failure(FailureReason.SIM_UNSTABLE, bad)
         if self.robot.data.time > self.deadline:
-            return SkillResult.failure("timeout", f"simulated time {self.robot.data.time:.1f} s past the deadline")
+            return SkillResult.failure(FailureReason.TIMEOUT, f"simulated time {self.robot.data.time:.1f} s past the deadline")
         if moving is not None:
             dp, dr = pose_error(self.measured_tool_pose(), target)
             (self.tracking.moving_position if moving else self.tracking.rest_position).append(dp)
@@ -177,7 +179,7 @@ class Skills:
                 return res
         dp, dr = pose_error(self.ik.tool_pose(), goal)
         if dp > self.params.ik_position_tolerance or dr > self.params.ik_rotation_tolerance:
-            return SkillResult.failure("ik_infeasible", f"IK residual {dp * 1000:.1f} mm / {np.degrees(dr):.1f} deg "
+            return SkillResult.failure(FailureReason.IK_INFEASIBLE, f"IK residual {dp * 1000:.1f} mm / {np.degrees(dr):.1f} deg "
                                        "at the end of a motion")
         return SkillResult.success()
 
@@ -201,7 +203,7 @@ class Skills:
             self.q_cmd = q_next
             bad = self.robot.instability()
             if bad is not None:
-                return SkillResult.failure("sim_unstable", bad)
+                return SkillResult.failure(FailureReason.SIM_UNSTABLE, bad)
         self.ik.reset(self.q_cmd)
         return self.hold(self.params.settle_time)
 
@@ -230,4 +232,4 @@ class Skills:
     def slip_monitor(self) -> SkillResult | None:
         """While carrying: fail with grasp_slipped when the grasp check stops passing."""
         res = self.grasp_check()
-        return None if res.ok else SkillResult.failure("grasp_slipped", res.detail)
+        return None if res.ok else SkillResult.failure(FailureReason.GRASP_SLIPPED, res.detail)

@@ -14,7 +14,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from control import EpisodeOutcome, FrankaSpec, PickAndPour, SequencerParams
+from control import EpisodeOutcome, FailureReason, FrankaSpec, PickAndPour, SequencerParams
 from control.ik import DifferentialIK
 from control.ik_model import ik_model_builder
 from control.servo import actuator_velocity_limits
@@ -107,7 +107,7 @@ def run_episode(seed: int, perception: str = "oracle", target: str | None = None
     try:
         targets = targets_from_frame(frame, objects, kind, base, geometry_params)
     except GeometryError as err:
-        reason = "no_grasp_target" if isinstance(err, NoGraspTarget) else "no_pour_target"
+        reason = FailureReason.NO_GRASP_TARGET if isinstance(err, NoGraspTarget) else FailureReason.NO_POUR_TARGET
         lm = sim.liquid_metrics()
         return finish(EpisodeOutcome(False, lm.poured_fraction, lm.spilled_fraction, lm.in_bottle_fraction, reason,
                                      str(err)))

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
-from control import FAILURE_REASONS, PickAndPour, SequencerParams, SkillResult
+from control import FAILURE_REASONS, FailureReason, PickAndPour, PlanInfeasible, SequencerParams, SkillResult
 from control.ik import IKTimer
 from sim import KitchenSim
 
@@ -83,7 +83,7 @@ def scripted(kitchen: KitchenSim, results: dict[str, SkillResult] | None = None,
 
     def plan() -> dict:
         if plan_error is not None:
-            raise ValueError(plan_error)
+            raise PlanInfeasible(plan_error)
         return {}
 
     def phase(name: str, _fn) -> SkillResult:
@@ -116,7 +116,7 @@ def test_a_failing_phase_ends_the_episode_with_its_reason(kitchen, phase, reason
 
 
 def test_an_infeasible_plan_fails_before_moving(kitchen):
-    seq, robot, ran = scripted(kitchen, plan_error="ik_infeasible: grasp pose unreachable (40 mm, 3 deg)")
+    seq, robot, ran = scripted(kitchen, plan_error="grasp pose unreachable (40 mm, 3 deg)")
     robot.liquid = liquid(0, 0)
     out = seq.run()
     assert ran == [] and not out.success
@@ -189,7 +189,7 @@ def test_no_random_ending_is_a_failure_without_a_reason_or_a_success_with_one(ki
         given = None if rng.random() < 0.5 else str(rng.choice(STEP_REASONS))
         out = seq._outcome(given, "", 0.0, dropped)
         assert out.success == (out.failure_reason is None)
-        assert out.success or out.failure_reason in FAILURE_REASONS, out.failure_reason
+        assert out.success or out.failure_reason in set(FAILURE_REASONS) - {"error"}, out.failure_reason
         if given is not None:
             assert out.failure_reason == given  # the first cause is the one reported
         if out.success:
@@ -205,6 +205,21 @@ def test_no_random_ending_is_a_failure_without_a_reason_or_a_success_with_one(ki
         robot.liquid = liquid(poured, int(rng.integers(0, PARTICLES - poured + 1)))
         out = seq.run()
         assert out.success == (out.failure_reason is None)
-        assert out.success or out.failure_reason in FAILURE_REASONS
+        assert out.success or out.failure_reason in set(FAILURE_REASONS) - {"error"}
         if out.success:  # only a retreat the IK could not finish may fail without failing the episode
             assert poured >= 32 and (not results or (phase, results[phase].reason) == ("retreat", "ik_infeasible"))
+
+
+def test_failure_reasons_are_one_enum_and_records_carry_their_strings():
+    from pour.evaluate.jobs import ERROR
+
+    assert ERROR == FailureReason.ERROR.value  # the runner's crash records use the enum's value
+    assert FAILURE_REASONS == tuple(r.value for r in FailureReason) and "error" in FAILURE_REASONS
+    assert f"{FailureReason.SPILLED}" == str(FailureReason.SPILLED) == "spilled"
+    assert SkillResult.failure("grasp_failed").reason is FailureReason.GRASP_FAILED
+    with pytest.raises(ValueError):
+        SkillResult.failure("grasp_faild")  # a misspelt reason is an error, not a new reason
+    from control import EpisodeOutcome
+
+    record = EpisodeOutcome(False, failure_reason=FailureReason.IK_INFEASIBLE).to_dict()
+    assert type(record["failure_reason"]) is str and record["failure_reason"] == "ik_infeasible"

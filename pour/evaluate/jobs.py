@@ -14,7 +14,10 @@ from pathlib import Path
 from typing import Any
 
 LEARNED_MODES = ("affordancenet", "learned")
-ERROR = "error"  # the failure reason of an episode that crashed instead of ending: never a result
+# The failure reason of an episode that crashed instead of ending (never a result): control.FailureReason.ERROR's
+# value, written out because importing `control` loads MuJoCo, which must wait until `sim` has chosen the GL
+# backend (tests/test_outcome.py checks that the two agree).
+ERROR = "error"
 
 
 @dataclass(frozen=True)
