@@ -18,7 +18,7 @@ import mujoco
 import numpy as np
 
 from scenes.iit_aff import OBJECT_ID
-from sim.objects import (Footprint, ObjectGeometry, _circle_chain, _PartBuilder, sample_choice, sample_range,
+from sim.objects import (Footprint, ObjectGeometry, circle_chain, PartBuilder, sample_choice, sample_range,
                          sample_rgba, set_body_inertia)
 from sim.shapes import (InnerVolume, Profile, ShapeError, TriangleMesh, annulus, blade_outline, ellipse_outline,
                         extrude, merge, refine, revolve, rounded_rect_outline, wall_pieces)
@@ -27,7 +27,7 @@ MESH_STEP = 0.006  # m: the longest profile segment of a visual mesh (smooth at 
 SEGMENTS = 48  # angular segments of a revolved visual mesh
 
 
-def _revolved_part(parts: _PartBuilder, name: str, affordance: str, profile: Profile, z0: float, z1: float,
+def _revolved_part(parts: PartBuilder, name: str, affordance: str, profile: Profile, z0: float, z1: float,
                    rgba: list[float], sides: tuple[str, ...] = ("outer",)) -> None:
     """The visual surfaces of ``profile`` between heights z0 and z1 (m): its outer and/or inner wall."""
     for side in sides:
@@ -38,18 +38,32 @@ def _revolved_part(parts: _PartBuilder, name: str, affordance: str, profile: Pro
         parts.mesh(name, affordance, revolve(rr, zz, SEGMENTS, facing=+1.0 if side == "outer" else -1.0), rgba)
 
 
-def _collision_wall(parts: _PartBuilder, profile: Profile, sides: int) -> None:
+def _collision_wall(parts: PartBuilder, profile: Profile, sides: int) -> None:
     for piece in wall_pieces(profile, sides):
         parts.add("wall", None, mujoco.mjtGeom.mjGEOM_BOX, list(piece.half_size), piece.centre, piece.quat,
                   collide=True, visible=False)
 
 
-def _floor(parts: _PartBuilder, affordance: str, profile: Profile, rgba: list[float]) -> float:
+def _floor(parts: PartBuilder, affordance: str, profile: Profile, rgba: list[float]) -> float:
     """A visible floor disc under the wall, from the counter (z = 0) to the wall's foot; returns its radius."""
     radius = float(profile.offset(+1.0)[0][0])
     parts.add("floor", affordance, mujoco.mjtGeom.mjGEOM_CYLINDER, [radius, profile.height[0] / 2],
               [0.0, 0.0, profile.height[0] / 2], rgba=rgba)
     return radius
+
+
+def _start_vessel(spec: mujoco.MjSpec, body: mujoco.MjsBody, prefix: str, p: dict, rng: np.random.Generator,
+                  kind: str, profile: Profile, floor_affordance: str
+                  ) -> tuple[ObjectGeometry, PartBuilder, list[float]]:
+    """What every revolved vessel starts with: its geometry record, its colour, the hidden collision wall and
+    the visible floor."""
+    g = ObjectGeometry(kind, OBJECT_ID[kind], Footprint([(0.0, 0.0, profile.max_outer_radius)]),
+                       float(profile.height[-1]))
+    rgba = sample_rgba(rng, p)
+    parts = PartBuilder(body, prefix, p, g, spec)
+    _collision_wall(parts, profile, int(p["sides"]))
+    _floor(parts, floor_affordance, profile, rgba)
+    return g, parts, rgba
 
 
 def _band_colour(rng: np.random.Generator, p: dict, rgba: list[float]) -> list[float]:
@@ -65,7 +79,7 @@ def bottle_profile(p: dict, rng: np.random.Generator) -> tuple[Profile, float, f
     """A bottle's mid-wall profile from its sampled parameters; also returns (body top, neck bottom, opening).
 
     Body: outer radius ``body_radius`` (at its widest) up to ``body_height``, bulging by ``belly`` (0: a straight
-    cylinder; 0.2: the ends 20% narrower than the widest point at 40% of the height); a cosine shoulder of
+    cylinder; 0.2: the ends 20% narrower than the widest point at 45% of the height); a cosine shoulder of
     ``shoulder_height`` narrowing to the neck; a straight neck of inner radius ``neck_radius``. The bulge is
     quartic: the middle of the body stays nearly straight, its ends round off (a barrel, a flask).
     """
@@ -98,14 +112,8 @@ def build_mesh_bottle(spec: mujoco.MjSpec, body: mujoco.MjsBody, prefix: str, p:
                       rng: np.random.Generator) -> ObjectGeometry:
     profile, body_top, neck_bottom, opening = bottle_profile(p, rng)
     aff = p["affordances"]
-    height = float(profile.height[-1])
-    outer = profile.max_outer_radius
-    g = ObjectGeometry("bottle", OBJECT_ID["bottle"], Footprint([(0.0, 0.0, outer)]), height)
-    rgba = sample_rgba(rng, p)
-    parts = _PartBuilder(body, prefix, p, g, spec)
-    sides = int(p["sides"])
-    _collision_wall(parts, profile, sides)
-    _floor(parts, aff["bottom"], profile, rgba)
+    height, outer = float(profile.height[-1]), profile.max_outer_radius
+    g, parts, rgba = _start_vessel(spec, body, prefix, p, rng, "bottle", profile, aff["bottom"])
     # body with an optional label band, shoulder, neck (outside, inside and the lip)
     band = _band_colour(rng, p, rgba)
     z_lo, z_hi = sorted(rng.uniform(0.25, 0.8, 2) * body_top)
@@ -121,7 +129,7 @@ def build_mesh_bottle(spec: mujoco.MjSpec, body: mujoco.MjsBody, prefix: str, p:
     parts.mesh("neck", aff["neck"], annulus(float(r_in[-1]), float(r_out[-1]), height, SEGMENTS), rgba)
     g.mass = sample_range(rng, p["mass"])
     set_body_inertia(body, g.mass, (0.0, 0.0, height * 0.4), (2 * outer, 2 * outer, height))
-    g.inner = InnerVolume.of_profile(profile, sides)
+    g.inner = InnerVolume.of_profile(profile, int(p["sides"]))
     g.outer_radius, g.opening_radius, g.wrap_grasp_top = outer, opening, neck_bottom
     g.outer_radii, g.outer_heights = profile.offset(+1.0)
     return g
@@ -158,7 +166,7 @@ def vessel_profile(p: dict, rng: np.random.Generator) -> Profile:
     return Profile(np.asarray(r), np.asarray(z), t)
 
 
-def _mug_handle(parts: _PartBuilder, affordance: str, profile: Profile, p: dict, rng: np.random.Generator,
+def _mug_handle(parts: PartBuilder, affordance: str, profile: Profile, p: dict, rng: np.random.Generator,
                 rgba: list[float]) -> list[tuple[float, float, float]]:
     """A C-shaped handle on the +x side: capsules along a half ellipse from near the rim down the wall."""
     radius = sample_range(rng, p["handle_radius"])
@@ -181,7 +189,7 @@ def _mug_handle(parts: _PartBuilder, affordance: str, profile: Profile, p: dict,
     return [(x_far - radius * 1.5, 0.0, radius * 2.5)]
 
 
-def _pan_handle(parts: _PartBuilder, affordance: str, profile: Profile, p: dict, rng: np.random.Generator,
+def _pan_handle(parts: PartBuilder, affordance: str, profile: Profile, p: dict, rng: np.random.Generator,
                 rgba: list[float]) -> list[tuple[float, float, float]]:
     """A straight handle along +x from below the rim, raised by ``handle_angle`` (rad) above the horizontal."""
     radius = sample_range(rng, p["handle_radius"])
@@ -196,7 +204,7 @@ def _pan_handle(parts: _PartBuilder, affordance: str, profile: Profile, p: dict,
     parts.add("handle", affordance, mujoco.mjtGeom.mjGEOM_CAPSULE, [radius, length / 2], centre,
               [math.cos(tilt / 2), 0.0, math.sin(tilt / 2), 0.0], rgba=rgba)
     x1 = x0 + length * math.cos(angle)
-    return _circle_chain(x0, x1, radius * 1.3)
+    return circle_chain(x0, x1, radius * 1.3)
 
 
 def build_mesh_vessel(spec: mujoco.MjSpec, body: mujoco.MjsBody, prefix: str, p: dict,
@@ -205,14 +213,8 @@ def build_mesh_vessel(spec: mujoco.MjSpec, body: mujoco.MjsBody, prefix: str, p:
     kind = p["class"]
     profile = vessel_profile(p, rng)
     aff = p["affordances"]
-    height = float(profile.height[-1])
-    outer = profile.max_outer_radius
-    g = ObjectGeometry(kind, OBJECT_ID[kind], Footprint([(0.0, 0.0, outer)]), height)
-    rgba = sample_rgba(rng, p)
-    parts = _PartBuilder(body, prefix, p, g, spec)
-    sides = int(p["sides"])
-    _collision_wall(parts, profile, sides)
-    _floor(parts, aff["floor"], profile, rgba)
+    height, outer = float(profile.height[-1]), profile.max_outer_radius
+    g, parts, rgba = _start_vessel(spec, body, prefix, p, rng, kind, profile, aff["floor"])
     band = _band_colour(rng, p, rgba)
     z_band = height - (height - profile.height[0]) * float(rng.uniform(0.15, 0.35))
     if band is not rgba:
@@ -232,7 +234,7 @@ def build_mesh_vessel(spec: mujoco.MjSpec, body: mujoco.MjsBody, prefix: str, p:
         g.footprint.circles += add_handle(parts, aff["handle"], profile, p, rng, handle_rgba)
     g.mass = sample_range(rng, p["mass"])
     set_body_inertia(body, g.mass, (0.0, 0.0, height * 0.35), (2 * outer, 2 * outer, height))
-    g.inner = InnerVolume.of_profile(profile, sides)
+    g.inner = InnerVolume.of_profile(profile, int(p["sides"]))
     g.outer_radius = outer
     g.outer_radii, g.outer_heights = profile.offset(+1.0)
     return g
@@ -243,7 +245,7 @@ HEADS = ("blade", "cleaver", "turner", "oval", "block", "mallet")
 HANDLE_SECTIONS = ("round", "square", "oval")
 
 
-def _handle(parts: _PartBuilder, affordance: str, section: str, length: float, width: float, thick: float,
+def _handle(parts: PartBuilder, affordance: str, section: str, length: float, width: float, thick: float,
             rgba: list[float]) -> None:
     """A handle along -x from x = 0, lying on the counter, with a round, square or oval cross-section."""
     if section == "round":
@@ -276,7 +278,7 @@ def build_mesh_tool(spec: mujoco.MjSpec, body: mujoco.MjsBody, prefix: str, p: d
     head_w = sample_range(rng, p["head_width"])
     head_t = sample_range(rng, p["head_thickness"])
     g = ObjectGeometry(kind, OBJECT_ID[kind], Footprint([]), max(handle_t, head_t))
-    parts = _PartBuilder(body, prefix, p, g, spec)
+    parts = PartBuilder(body, prefix, p, g, spec)
     handle_rgba = sample_rgba(rng, {"color_value": p["color_value"], "color_saturation": [0.3, 0.8]})
     head_rgba = sample_rgba(rng, {"color_value": [0.55, 0.85], "color_saturation": [0.0, 0.1]})
     _handle(parts, aff["handle"], sample_choice(rng, p["handle_section"]), handle_len, handle_w, handle_t, handle_rgba)
@@ -293,7 +295,7 @@ def build_mesh_tool(spec: mujoco.MjSpec, body: mujoco.MjsBody, prefix: str, p: d
         else:
             outline = ellipse_outline(head_len / 2, head_w / 2, centre_x=head_len / 2)
         parts.mesh(part, aff[part], extrude(outline, 0.0, head_t), head_rgba, collide=True)
-        g.footprint.circles = _circle_chain(-handle_len, 0.0, handle_w) + _circle_chain(0.0, head_len, head_w / 2)
+        g.footprint.circles = circle_chain(-handle_len, 0.0, handle_w) + circle_chain(0.0, head_len, head_w / 2)
         extent = (handle_len + head_len, max(head_w, handle_w), g.height)
         com_x = (head_len - handle_len) / 2
     elif head in ("block", "mallet"):
@@ -305,7 +307,7 @@ def build_mesh_tool(spec: mujoco.MjSpec, body: mujoco.MjsBody, prefix: str, p: d
             parts.add(part, aff[part], mujoco.mjtGeom.mjGEOM_CYLINDER, [head_t / 2, head_len / 2],
                       [head_t / 2, 0.0, head_t / 2], [math.cos(math.pi / 4), math.sin(math.pi / 4), 0.0, 0.0],
                       rgba=head_rgba)
-        g.footprint.circles = (_circle_chain(-handle_len, 0.0, handle_w)
+        g.footprint.circles = (circle_chain(-handle_len, 0.0, handle_w)
                                + [(head_w / 2, 0.0, head_len / 2 * 1.1)])
         extent = (handle_len + head_w, head_len, g.height)
         com_x = 0.0

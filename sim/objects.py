@@ -99,7 +99,7 @@ def sample_rgba(rng: np.random.Generator, params: dict, value_key: str = "color_
     return [r, g, b, 1.0]
 
 
-class _PartBuilder:
+class PartBuilder:
     """Adds named, labelled geoms to one body and remembers each geom's affordance."""
 
     def __init__(self, body: mujoco.MjsBody, prefix: str, params: dict, geometry: ObjectGeometry,
@@ -153,7 +153,7 @@ class _PartBuilder:
         """A triangle-mesh geom (object frame). Visual meshes may be open surfaces; a colliding one must be convex
         (MuJoCo collides a mesh as its convex hull)."""
         if self.spec is None:
-            raise TypeError("mesh parts need the MjSpec: build the _PartBuilder with spec=")
+            raise TypeError("mesh parts need the MjSpec: build the PartBuilder with spec=")
         asset = self.spec.add_mesh()
         asset.name = f"{self.prefix}/{part}/mesh{self._count}"
         asset.uservert = mesh.vertices.astype(np.float64).ravel().tolist()
@@ -218,7 +218,7 @@ def set_body_inertia(body: mujoco.MjsBody, mass: float, com: tuple[float, float,
     body.inertia = [mass * (ey**2 + ez**2) / 12, mass * (ex**2 + ez**2) / 12, mass * (ex**2 + ey**2) / 12]
 
 
-def _circle_chain(x0: float, x1: float, radius: float) -> list[tuple[float, float, float]]:
+def circle_chain(x0: float, x1: float, radius: float) -> list[tuple[float, float, float]]:
     """Circles of `radius` covering the segment [x0, x1] on the object's x axis."""
     n = max(1, math.ceil((x1 - x0) / radius))
     return [(x0 + (x1 - x0) * (i + 0.5) / n, 0.0, radius * 1.15) for i in range(n)]
@@ -232,7 +232,7 @@ def build_bottle(body: mujoco.MjsBody, prefix: str, p: dict, rng: np.random.Gene
     aff = p["affordances"]
     g = ObjectGeometry("bottle", OBJECT_ID[p["class"]], Footprint([(0.0, 0.0, radius)]), body_height + shoulder + neck)
     rgba = sample_rgba(rng, p)
-    parts = _PartBuilder(body, prefix, p, g)
+    parts = PartBuilder(body, prefix, p, g)
     sides = int(p["sides"])
     wall_mid = radius - t / 2
     neck_mid = opening + t / 2
@@ -262,7 +262,7 @@ def build_open_container(body: mujoco.MjsBody, prefix: str, p: dict, rng: np.ran
     aff = p["affordances"]
     g = ObjectGeometry(kind, OBJECT_ID[kind], Footprint([(0.0, 0.0, rim_radius + t)]), height)
     rgba = sample_rgba(rng, p)
-    parts = _PartBuilder(body, prefix, p, g)
+    parts = PartBuilder(body, prefix, p, g)
     sides = int(p["sides"])
     # Hidden collision wall, then two visual slabs so that the inside and the outside carry their own labels.
     # Walls stand on the floor disk (z = t), so that only the floor touches the counter (fewer contacts).
@@ -279,7 +279,7 @@ def build_open_container(body: mujoco.MjsBody, prefix: str, p: dict, rng: np.ran
         x0 = rim_radius + t - 0.01
         parts.add("handle", aff["handle"], mujoco.mjtGeom.mjGEOM_BOX, [length / 2, width / 2, thick / 2],
                   [x0 + length / 2, 0.0, height * 0.75], rgba=handle_rgba)
-        g.footprint.circles += _circle_chain(x0, x0 + length, width)
+        g.footprint.circles += circle_chain(x0, x0 + length, width)
     g.mass = float(p["mass"])
     set_body_inertia(body, g.mass, (0.0, 0.0, height * 0.35), (2 * rim_radius, 2 * rim_radius, height))
     # The ring's inner slabs face the axis at floor_radius .. rim_radius: the inside is that polygon.
@@ -300,7 +300,7 @@ def build_flat_tool(body: mujoco.MjsBody, prefix: str, p: dict, rng: np.random.G
     head_len = sample_range(rng, p.get("blade_length", p.get("head_length")))
     head_w = sample_range(rng, p.get("blade_width", p.get("head_width")))
     g = ObjectGeometry(kind, OBJECT_ID[kind], Footprint([]), thick)
-    parts = _PartBuilder(body, prefix, p, g)
+    parts = PartBuilder(body, prefix, p, g)
     handle_rgba = sample_rgba(rng, {"color_value": p["color_value"], "color_saturation": [0.3, 0.8]})
     head_rgba = sample_rgba(rng, {"color_value": [0.55, 0.85], "color_saturation": [0.0, 0.1]})
     parts.add("handle", aff["handle"], mujoco.mjtGeom.mjGEOM_BOX, [handle_len / 2, handle_w / 2, thick / 2],
@@ -310,12 +310,12 @@ def build_flat_tool(body: mujoco.MjsBody, prefix: str, p: dict, rng: np.random.G
         head_t = float(p["head_width"])
         parts.add(head_part, aff[head_part], mujoco.mjtGeom.mjGEOM_BOX, [head_t / 2, head_len / 2, thick / 2],
                   [head_t / 2, 0.0, thick / 2], rgba=head_rgba)
-        g.footprint.circles = _circle_chain(-handle_len, 0.0, handle_w) + [(head_t / 2, 0.0, head_len / 2 * 1.1)]
+        g.footprint.circles = circle_chain(-handle_len, 0.0, handle_w) + [(head_t / 2, 0.0, head_len / 2 * 1.1)]
     else:
         head_thick = thick * (0.35 if kind == "knife" else 0.4)
         parts.add(head_part, aff[head_part], mujoco.mjtGeom.mjGEOM_BOX, [head_len / 2, head_w / 2, head_thick / 2],
                   [head_len / 2, 0.0, head_thick / 2], rgba=head_rgba)
-        g.footprint.circles = _circle_chain(-handle_len, 0.0, handle_w) + _circle_chain(0.0, head_len, head_w / 2)
+        g.footprint.circles = circle_chain(-handle_len, 0.0, handle_w) + circle_chain(0.0, head_len, head_w / 2)
     g.mass = float(p["mass"])
     length = handle_len + (float(p["head_width"]) if kind == "hammer" else head_len)
     width = head_len if kind == "hammer" else max(head_w, handle_w)

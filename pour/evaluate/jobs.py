@@ -129,8 +129,8 @@ def recording_path(folder: Path | str, seed: int, perception: str, objects: str 
 
 def error_record(job: EpisodeJob, detail: str) -> dict[str, Any]:
     """The stored line of an episode that crashed: kept for the report, retried by the next run."""
-    return {"seed": job.seed, "perception": job.perception, "requested_target": job.target, "success": False,
-            "failure_reason": ERROR, "failure_detail": detail}
+    return {"seed": job.seed, "perception": job.perception, "requested_target": job.target, "objects": job.objects,
+            "success": False, "failure_reason": ERROR, "failure_detail": detail}
 
 
 def run_job(job: EpisodeJob) -> dict[str, Any]:
@@ -151,6 +151,6 @@ def run_job(job: EpisodeJob) -> dict[str, Any]:
         outcome = run_episode(job.seed, **kwargs).to_dict()
     except Exception as err:
         outcome = error_record(job, f"{type(err).__name__}: {err}\n{traceback.format_exc(limit=5)}")
-    outcome.update(seed=job.seed, perception=job.perception, requested_target=job.target,
+    outcome.update(seed=job.seed, perception=job.perception, requested_target=job.target, objects=job.objects,
                    wall_time=outcome.get("wall_time") or time.perf_counter() - start)
     return outcome
