@@ -252,7 +252,9 @@ class GeometryParams:
     """Tunable constants of target estimation (m unless said)."""
 
     grasp_height_fraction: float = 0.5  # preferred grasp height, of the body (bottom to shoulder top)
-    min_grasp_height: float = 0.05  # finger clearance above the counter
+    # The fingers' height above the counter (the base): below about 5.2 cm the hand's underside comes within the
+    # IK's collision margin of the counter, and a learned base 3 mm low made 14 of 31 jar grasps infeasible.
+    min_grasp_height: float = 0.06
     grasp_top_margin: float = 0.02  # the fingers stay this far below the top of the wrap-grasp region
     gripper_max_width: float = 0.07  # widest body the open fingers (8 cm) close on with clearance to spare
     profile_slice: float = 0.005  # height of one slice of the measured body profile
