@@ -296,8 +296,7 @@ def estimate_bottle(grasp_points: np.ndarray, neck_points: np.ndarray | None,
     if on_body.sum() >= MIN_POINTS and not on_body.all():
         z = pts[on_body, 2]
         bottom, shoulder = float(np.percentile(z, 0.5)), float(np.percentile(z, 99.5))
-    near = _near_axis_xy(pts, centre, radius + params.bottle_axis_margin)
-    centre, profile_z, profile_r = _radius_profile(pts[near], centre, bottom, shoulder, params)
+    centre, profile_z, profile_r = _radius_profile(pts[on_body], centre, bottom, shoulder, params)
     if len(profile_r):
         radius = float(profile_r.max())
     top = shoulder + params.neck_height_prior
