@@ -8,10 +8,12 @@ motion of length L under a peak speed v lasts at least 1.875 L / v.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import mink
 import numpy as np
+
+from control.pour_path import MouthHeights
 
 MIN_JERK_PEAK = 1.875  # peak / mean speed of the quintic minimum-jerk profile
 
@@ -74,11 +76,14 @@ class LinearMotion:
 
 @dataclass
 class PourMotion:
-    """Tilt a held bottle about a horizontal world axis through its mouth while the mouth moves along a line.
+    """Tilt a held bottle about a horizontal world axis through its mouth while the mouth moves down over the
+    opening.
 
     start_tool: tool pose with the bottle upright; mouth_in_tool: the bottle mouth in the tool frame (m);
     axis: horizontal unit tilt axis (world); angle: final tilt (rad, signed about `axis`); mouth_start /
-    mouth_end: world mouth positions at tilt 0 and at the final tilt. Minimum-jerk in time.
+    mouth_end: world mouth positions at tilt 0 and at the final tilt, between which the mouth moves linearly in
+    the horizontal plane; mouth_heights: its height along the way (default: linear from start to end).
+    Trapezoidal in time.
     """
 
     start_tool: mink.SE3
@@ -89,20 +94,26 @@ class PourMotion:
     mouth_end: np.ndarray
     duration: float
     reverse: bool = False
+    mouth_heights: MouthHeights | None = None
+
+    def mouth_at(self, s: float) -> np.ndarray:
+        """World mouth position at path parameter s in [0, 1]."""
+        mouth = (1 - s) * np.asarray(self.mouth_start, dtype=float) + s * np.asarray(self.mouth_end, dtype=float)
+        if self.mouth_heights is not None:
+            mouth[2] = self.mouth_heights.at(s)
+        return mouth
 
     def pose_at(self, s: float) -> mink.SE3:
         """Tool pose at path parameter s in [0, 1] (0 upright, 1 fully tilted)."""
         rot = rotation_about(self.axis, s * self.angle) @ self.start_tool.rotation()
-        mouth = (1 - s) * np.asarray(self.mouth_start) + s * np.asarray(self.mouth_end)
-        return mink.SE3.from_rotation_and_translation(rot, mouth - rot.apply(self.mouth_in_tool))
+        return mink.SE3.from_rotation_and_translation(rot, self.mouth_at(s) - rot.apply(self.mouth_in_tool))
 
     def pose(self, t: float) -> mink.SE3:
         s = trapezoid(t / self.duration if self.duration > 0 else 1.0)
         return self.pose_at(1.0 - s if self.reverse else s)
 
     def reversed(self, duration: float | None = None) -> "PourMotion":
-        return PourMotion(self.start_tool, self.mouth_in_tool, self.axis, self.angle, self.mouth_start,
-                          self.mouth_end, self.duration if duration is None else duration, not self.reverse)
+        return replace(self, duration=self.duration if duration is None else duration, reverse=not self.reverse)
 
 
 @dataclass

@@ -4,22 +4,24 @@ approach -> grasp -> lift -> transport -> pour (tilt, hold until the flow stops,
 Pour geometry: the bottle is carried upright to a pose whose mouth lies above the opening centre at rim + bottle
 height + `pour_start_clearance`; it then tilts about the horizontal axis through the mouth that is parallel to the
 tool's approach axis (mostly a wrist roll), to `pour_angle`, while the mouth descends to the target's pour point
-(`targets.pour.mouth_point`, above the opening's centre).
+(`targets.pour.mouth_point`, above the opening's centre) as fast as the bottle's clearance from the rim and the
+counter allows (`control.pour_path`): the liquid starts to flow past about 100 degrees, by then the mouth is low.
 """
 
 from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import mink
 import numpy as np
 
 from control.franka import FrankaSpec
-from control.ik import DifferentialIK
+from control.ik import DifferentialIK, pose_error
 from control.motion import PourMotion, horizontal, signed_yaw, yaw_rotation
 from control.outcome import EpisodeOutcome, FailureReason, PlanInfeasible
+from control.pour_path import MouthHeights, bottle_outline, clear_mouth_heights
 from control.robot import RobotInterface
 from control.skills import SkillParams, SkillResult, Skills
 from control.targets import TargetsLike
@@ -36,6 +38,14 @@ class SequencerParams:
     lift_clearance: float = 0.05  # m of bottle-bottom clearance above the tallest obstacle while carrying
     pour_start_clearance: float = 0.03  # m between the bottle bottom and the rim at the start of the tilt
     pour_angle: float = math.radians(140.0)  # 130 leaves a few particles in the shoulder
+    # The tilting bottle: parts beyond the opening stay this far above the rim and any object near the container
+    # (m); parts within `pour_rim_margin` of the opening's edge (m, horizontally) count as beyond it; its
+    # measured radii are padded by `pour_radius_margin` (m).
+    pour_tilt_clearance: float = 0.02
+    pour_rim_margin: float = 0.01
+    pour_radius_margin: float = 0.005
+    # Raises of the pour point (m) tried in order when the full tilt at the lowest is unreachable or not clear.
+    pour_raise_steps: tuple[float, ...] = (0.0, 0.02, 0.04, 0.06)
     # Approach pitch candidates (rad, tool axis below horizontal), tried in order: a close bottle needs a pitched
     # approach so that the wrist stays clear of the robot's own base.
     approach_pitches: tuple[float, ...] = (0.0, math.radians(20), math.radians(35))
@@ -92,6 +102,65 @@ class PickAndPour:
                     errors.append(f"pitch {math.degrees(pitch):.0f} yaw {math.degrees(yaw):.0f} deg: {err.detail}")
         raise PlanInfeasible("; ".join(errors[:3]) + f" (and {max(len(errors) - 3, 0)} more)")
 
+    def _tilt_floor(self) -> float:
+        """Height (m) the parts of the tilting bottle beyond the opening stay above: the rim and every object the
+        bottle could swing over (within its length of the opening's centre), plus the clearance."""
+        t, p = self.targets, self.params
+        reach = t.bottle.height + t.bottle.radius
+        near = [o.top_z for o in t.obstacles
+                if np.linalg.norm(np.asarray(o.centre_xy) - np.asarray(t.pour.centre)[:2]) - o.radius < reach]
+        return max([t.pour.rim_z] + near) + p.pour_tilt_clearance
+
+    def _mouth_heights(self, end_z: float, start_z: float | None = None) -> MouthHeights:
+        """The mouth's heights along the tilt (clear of the rim and its neighbours), ending at `end_z`; starting at
+        `start_z` when given (the carry height can be above what the clearance needs)."""
+        t, p = self.targets, self.params
+        heights = clear_mouth_heights(p.pour_angle, bottle_outline(t.bottle).padded(p.pour_radius_margin),
+                                      self._tilt_floor(), t.pour.rim_z, t.pour.radius, end_z, p.pour_rim_margin)
+        if start_z is not None:
+            heights = replace(heights, z=np.concatenate([[max(start_z, heights.z[0])], heights.z[1:]]))
+        return heights
+
+    def _choose_pour(self, start: mink.SE3, mouth_tool: np.ndarray, axis: np.ndarray, mouth0: np.ndarray,
+                     mouth1: np.ndarray, q_lift: np.ndarray) -> PourMotion:
+        """The pour to run: the lowest pour point (raised by `pour_raise_steps`) from which a tilt direction's
+        rehearsal reaches its end (a short bottle poured into a wide pan brings the wrist down over the pan, and
+        a wrist roll may run into its limit); of the two directions, the one with more joint margin."""
+        p = self.params
+        for raise_z in p.pour_raise_steps:
+            end = np.asarray(mouth1, dtype=float) + [0.0, 0.0, raise_z]
+            heights = self._mouth_heights(float(end[2]), float(mouth0[2]))
+            best = None
+            for sign in (1.0, -1.0):
+                motion = PourMotion(start, mouth_tool, axis, sign * p.pour_angle, mouth0, end, p.tilt_time,
+                                    mouth_heights=heights)
+                margin = self._rehearse(motion, q_lift)
+                if margin is not None and (best is None or margin > best[0]):
+                    best = (margin, motion)
+            if best is not None:
+                return best[1]
+        raise PlanInfeasible("no tilt direction keeps the pour reachable and clear")
+
+    def _rehearse(self, motion: PourMotion, q_from: np.ndarray) -> float | None:
+        """Run the differential IK through `motion` as the tilt will (at the control rate, with the hand's
+        collision limits) from the configuration that reaches its start; the smallest joint-limit margin (rad)
+        along the way, or None when the start or the end is not reached within the skills' tolerance."""
+        ik, sp = self.ik, self.skills.params
+        lo, hi = ik.model.jnt_range[:, 0], ik.model.jnt_range[:, 1]
+        ik.reset(q_from)
+        if not ik.solve(motion.pose_at(0.0), max_iterations=400, collision=True).converged:
+            return None
+        margin = np.inf
+        steps = int(np.ceil(motion.duration / sp.control_dt))
+        for k in range(1, steps + 1):
+            q = ik.step(motion.pose(k * sp.control_dt), sp.control_dt)
+            margin = min(margin, float(np.min(np.minimum(q - lo, hi - q))))
+        goal = motion.pose(motion.duration)
+        for _ in range(int(round(0.5 / sp.control_dt))):
+            ik.step(goal, sp.control_dt)
+        dp, dr = pose_error(ik.tool_pose(), goal)
+        return margin if dp <= sp.ik_position_tolerance and dr <= sp.ik_rotation_tolerance else None
+
     def _plan(self, pitch: float, yaw: float = 0.0) -> dict[str, object]:
         t, p = self.targets, self.params
         g, b, pour = t.grasp, t.bottle, t.pour
@@ -114,9 +183,10 @@ class PickAndPour:
         # Pour start: upright, approach turned to the radial direction of the container.
         a1 = horizontal(np.asarray(pour.centre) - self.base)
         r_pour = yaw_rotation(signed_yaw(a0, a1)) @ r_grasp
-        mouth0 = np.array([pour.centre[0], pour.centre[1], max(pour.rim_z + b.height + p.pour_start_clearance,
-                                                                 carry_bottom + b.height)])
         mouth1 = np.asarray(pour.mouth_point, dtype=float)  # where the mouth sits at full tilt
+        heights = self._mouth_heights(float(mouth1[2]))
+        mouth0 = np.array([pour.centre[0], pour.centre[1], max(pour.rim_z + b.height + p.pour_start_clearance,
+                                                                 carry_bottom + b.height, heights.z[0])])
         start = mink.SE3.from_rotation_and_translation(r_pour, mouth0 - r_pour.apply(mouth_tool))
         over = mink.SE3.from_rotation_and_translation(r_pour, np.array([*start.translation()[:2],
                                                                          lift.translation()[2]]))
@@ -136,25 +206,15 @@ class PickAndPour:
                 raise PlanInfeasible(f"{name} pose unreachable ({rep.position_error * 1000:.0f} mm, "
                                      f"{math.degrees(rep.rotation_error):.0f} deg)")
             qs[name] = rep.q
-        q_lift = ik.q
-        best = None
-        for sign in (1.0, -1.0):
-            motion = PourMotion(start, mouth_tool, a1, sign * p.pour_angle, mouth0, mouth1, p.tilt_time)
-            ik.reset(q_lift)
-            ok, margin = True, np.inf
-            for s in (0.0, 0.25, 0.5, 0.75, 1.0):
-                rep = ik.solve(motion.pose_at(s), max_iterations=400, collision=False)
-                if not rep.converged:
-                    ok = False
-                    break
-                lo, hi = ik.model.jnt_range[:, 0], ik.model.jnt_range[:, 1]
-                margin = min(margin, float(np.min(np.minimum(rep.q - lo, hi - rep.q))))
-            if ok and (best is None or margin > best[0]):
-                best = (margin, motion)
-        ik.reset(q_saved)
-        if best is None:
-            raise PlanInfeasible("no tilt direction keeps the pour reachable")
-        return dict(pre_high=pre_high, pre=pre, grasp=grasp, lift=lift, over=over, start=start, pour=best[1],
+        posture_saved = ik.posture_task.target_q
+        ik.set_posture(qs["pregrasp_high"])  # the posture the approach sets (`_approach`) for the rehearsal
+        try:
+            pour_motion = self._choose_pour(start, mouth_tool, a1, mouth0, mouth1, ik.q)
+        finally:
+            ik.reset(q_saved)
+            if posture_saved is not None:
+                ik.set_posture(posture_saved)
+        return dict(pre_high=pre_high, pre=pre, grasp=grasp, lift=lift, over=over, start=start, pour=pour_motion,
                     place=place, retreat=retreat, seed=qs["pregrasp_high"], mouth_tool=mouth_tool,
                     base_tool=base_tool)
 

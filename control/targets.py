@@ -15,7 +15,11 @@ class BottleLike(Protocol):
     axis_xy: np.ndarray  # (2,)
     bottom_z: float
     top_z: float
-    radius: float
+    radius: float  # widest body radius
+    shoulder_z: float  # top of the body (below it the profile, above it the neck)
+    profile_z: np.ndarray  # measured outer radius by height (world z), bottom up; may be empty
+    profile_radius: np.ndarray
+    neck_radius: float | None  # the neck's outer radius, None when not seen
 
     @property
     def height(self) -> float: ...

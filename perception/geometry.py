@@ -175,6 +175,7 @@ class BottleEstimate:
     # body was seen too sparsely to slice.
     profile_z: np.ndarray = field(default_factory=lambda: np.zeros(0))
     profile_radius: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    neck_radius: float | None = None  # outer radius of the neck (contain region) when it was seen, m
 
     @property
     def height(self) -> float:
@@ -253,8 +254,9 @@ class GeometryParams:
 
     grasp_height_fraction: float = 0.5  # preferred grasp height, of the body (bottom to shoulder top)
     # The fingers' height above the counter (the base): below about 5.2 cm the hand's underside comes within the
-    # IK's collision margin of the counter, and a learned base 3 mm low made 14 of 31 jar grasps infeasible.
-    min_grasp_height: float = 0.06
+    # IK's collision margin of the counter, and a learned base a few mm low takes a grasp there (at 6 cm, 4 of 32
+    # learned jar grasps on seeds 2000-2099 were refused by 3-6 mm).
+    min_grasp_height: float = 0.065
     grasp_top_margin: float = 0.02  # the fingers stay this far below the top of the wrap-grasp region
     gripper_max_width: float = 0.07  # widest body the open fingers (8 cm) close on with clearance to spare
     profile_slice: float = 0.005  # height of one slice of the measured body profile
@@ -299,13 +301,17 @@ def estimate_bottle(grasp_points: np.ndarray, neck_points: np.ndarray | None,
     centre, profile_z, profile_r = _radius_profile(pts[on_body], centre, bottom, shoulder, params)
     if len(profile_r):
         radius = float(profile_r.max())
-    top = shoulder + params.neck_height_prior
+    top, neck_radius = shoulder + params.neck_height_prior, None
     if neck_points is not None and len(neck_points) >= 10:
         neck = reject_outliers(neck_points)
-        near = np.linalg.norm(neck[:, :2] - centre, axis=1) < radius
+        off_axis = np.linalg.norm(neck[:, :2] - centre, axis=1)
+        near = off_axis < radius
         if near.sum() >= 10:
             top = float(np.percentile(neck[near, 2], 99.0))
-    return BottleEstimate(centre, bottom, top, radius, shoulder, profile_z, profile_r)
+            # the visible half of the neck's outside lies at its radius from the axis (the inside of the lip
+            # nearer): its upper percentile
+            neck_radius = float(np.percentile(off_axis[near], 90.0))
+    return BottleEstimate(centre, bottom, top, radius, shoulder, profile_z, profile_r, neck_radius)
 
 
 def _radius_profile(points: np.ndarray, axis_xy: np.ndarray, bottom: float, top: float, params: GeometryParams,

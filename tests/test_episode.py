@@ -56,3 +56,15 @@ def test_missing_bottle_mask_fails_with_no_grasp_target():
     assert not outcome.success
     assert outcome.failure_reason == "no_grasp_target"
     assert outcome.in_bottle_fraction == pytest.approx(1.0)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed, bottle, target", [(2014, "wine", "cup"), (2022, "jar", "pan")])
+def test_long_necked_and_squat_bottles_pour(seed, bottle, target):
+    """Two train-family scenes that failed before the pour's descent followed the bottle's clearance: the wine
+    bottle's stream, tipped out high, overshot the cup (poured 0.50, spilled 0.50); the squat jar's full tilt over
+    the wide pan brought the wrist onto it (ik_infeasible in the tilt)."""
+    outcome = run_episode(seed, perception="oracle", objects="train")
+    assert (outcome.families["bottle"], outcome.target) == (bottle, target)
+    assert outcome.success, (outcome.failure_reason, outcome.failure_detail)
+    assert outcome.spilled_fraction <= 0.1
