@@ -27,6 +27,11 @@ physics:
   # spilled 3 others (learned 41, 199; oracle 70) and poured less on average: it too needs the pour retuned.
   cone: pyramidal
   impratio: 1.0
+  # Islands of bodies that stay slower than this (m/s) fall asleep until an awake body touches them: the bottle
+  # and its liquid while the arm approaches, the poured liquid once it rests, spilled spheres that would slide on
+  # the frictionless counter for ever. The arm (actuated) never sleeps, nor anything it holds. 0.01 m/s is a fifth
+  # of the speed below which the liquid metrics count a sphere as landed. null keeps everything awake.
+  sleep_tolerance: 0.01
 
 robot:
   base_position: [0.0, 0.0, 1.8]   # panda0_link0 in the world frame (from the kitchen MJCF)

@@ -28,6 +28,15 @@ def _range(value: Any, key: str) -> Range:
     raise SceneConfigError(f"'{key}' must be a number or a [low, high] range with low <= high, got {value!r}")
 
 
+def _sleep_tolerance(value: Any, path: Path) -> float | None:
+    if value is None:
+        return None
+    if isinstance(value, (int, float)) and not isinstance(value, bool) and value > 0:
+        return float(value)
+    raise SceneConfigError(f"{path}: physics.sleep_tolerance must be a positive speed in m/s, or null to keep every "
+                           f"body awake; got {value!r}")
+
+
 @dataclass(frozen=True)
 class KitchenConfig:
     package: str
@@ -52,6 +61,7 @@ class PhysicsConfig:
     ls_iterations: int
     cone: str  # friction cone, one of CONES
     impratio: float  # frictional / normal constraint impedance ratio (> 1: stiffer friction, less creep)
+    sleep_tolerance: float | None = None  # m/s; set: islands at rest below it sleep (MuJoCo's mjENBL_SLEEP)
 
 
 @dataclass(frozen=True)
@@ -163,7 +173,8 @@ class TaskConfig:
             kitchen=KitchenConfig(k["package"], k["model"], tuple(k.get("remove_bodies", [])), int(k["shadowsize"]),
                                   int(k["offsamples"]), tuple(k["offscreen_size"])),
             physics=PhysicsConfig(ph["solver"], int(ph["iterations"]), float(ph["tolerance"]),
-                                  int(ph["ls_iterations"]), ph["cone"], float(ph["impratio"])),
+                                  int(ph["ls_iterations"]), ph["cone"], float(ph["impratio"]),
+                                  _sleep_tolerance(ph.get("sleep_tolerance"), path)),
             robot=RobotConfig(tuple(r["base_position"]), tuple(float(q) for q in r["home_qpos"]),
                               bool(r["gravity_compensation"]), r["tool_site"], float(r["finger_open_width"])),
             workspace=WorkspaceConfig(float(w["surface_height"]), _range(w["x_range"], "workspace.x_range"),

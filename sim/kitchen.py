@@ -235,6 +235,9 @@ def kitchen_spec(cfg: TaskConfig) -> mujoco.MjSpec:
     spec.option.ls_iterations = cfg.physics.ls_iterations
     spec.option.cone = getattr(mujoco.mjtCone, f"mjCONE_{cfg.physics.cone.upper()}")
     spec.option.impratio = cfg.physics.impratio
+    if cfg.physics.sleep_tolerance is not None:
+        spec.option.enableflags |= int(mujoco.mjtEnableBit.mjENBL_SLEEP)
+        spec.option.sleep_tolerance = cfg.physics.sleep_tolerance
     spec.visual.quality.shadowsize = cfg.kitchen.shadowsize
     spec.visual.quality.offsamples = cfg.kitchen.offsamples
     spec.visual.global_.offwidth, spec.visual.global_.offheight = cfg.kitchen.offscreen_size

@@ -196,6 +196,9 @@ def test_few_sided_primitive_containers_keep_and_count_all_their_liquid(tmp_path
     sides), where a round-container rule lost them."""
     raw = yaml.safe_load(DEFAULT_TASK_CONFIG.read_text())
     raw["objects"][cls]["families"]["primitive"]["sides"] = sides
+    # awake, the frictionless spheres slide on into the corners (asleep they stop where they first slow down):
+    # the corners are where a round rule would miscount them
+    raw["physics"]["sleep_tolerance"] = None
     path = tmp_path / "few_sides.yaml"
     path.write_text(yaml.safe_dump(raw))
     sim = KitchenSim(path, target=cls, distractor_count=0, family_set="primitives")

@@ -225,3 +225,33 @@ def test_solver_options_come_from_the_yaml_and_the_kitchen_is_parsed_once(tmp_pa
     newton = KitchenSim(path, target="cup")
     newton.reset(1)
     assert newton.model.opt.solver == mujoco.mjtSolver.mjSOL_NEWTON and newton.scene.robot_spec is not shared
+
+
+def test_resting_bodies_sleep_and_the_arm_never_does(tmp_path):
+    """With `physics.sleep_tolerance` set, the bottle and its liquid settle asleep while the arm (actuated) stays
+    awake; with null nothing sleeps; a bad value is one clear error naming the key and the file."""
+    import yaml
+
+    from scenes import DEFAULT_TASK_CONFIG
+
+    sim = KitchenSim(target="cup", distractor_count=0)
+    sim.reset(1)
+    sim.step(250)
+    m, d = sim.model, sim.data
+    asleep, awake = int(mujoco.mjtSleepState.mjS_ASLEEP), int(mujoco.mjtSleepState.mjS_AWAKE)
+    assert m.opt.sleep_tolerance == sim.config.physics.sleep_tolerance > 0
+    assert d.body_awake[m.body(sim.object("bottle").name).id] == asleep
+    assert all(d.body_awake[m.body(f"liquid/{i}").id] == asleep for i in range(sim.config.liquid.particle_count))
+    assert d.body_awake[m.body("panda0_link7").id] == awake
+    raw = yaml.safe_load(DEFAULT_TASK_CONFIG.read_text())
+    raw["physics"]["sleep_tolerance"] = None
+    path = tmp_path / "awake.yaml"
+    path.write_text(yaml.safe_dump(raw))
+    always = KitchenSim(path, target="cup", distractor_count=0)
+    always.reset(1)
+    always.step(250)
+    assert always.data.ntree_awake == always.model.ntree
+    raw["physics"]["sleep_tolerance"] = -1
+    path.write_text(yaml.safe_dump(raw))
+    with pytest.raises(SceneConfigError, match=r"awake\.yaml: physics\.sleep_tolerance must be a positive speed"):
+        KitchenSim(path)
