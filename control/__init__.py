@@ -7,7 +7,9 @@ from control.franka import FrankaSpec
 from control.ik import DifferentialIK, IKReport
 from control.ik_model import build_ik_model
 from control.motion import LinearMotion, PourMotion, min_jerk
+from control.observer import EpisodeObserver, NullObserver
 from control.outcome import FAILURE_REASONS, EpisodeOutcome, FailureReason, PlanInfeasible
+from control.plan import PourPlan
 from control.robot import RobotInterface
 from control.sequencer import PickAndPour, SequencerParams
 from control.servo import JointServo
@@ -15,6 +17,7 @@ from control.skills import SkillResult, Skills
 
 __all__ = [
     "DifferentialIK",
+    "EpisodeObserver",
     "EpisodeOutcome",
     "FAILURE_REASONS",
     "FailureReason",
@@ -23,8 +26,10 @@ __all__ = [
     "JointServo",
     "LinearMotion",
     "PickAndPour",
+    "NullObserver",
     "PlanInfeasible",
     "PourMotion",
+    "PourPlan",
     "RobotInterface",
     "SequencerParams",
     "SkillResult",

@@ -20,7 +20,9 @@ import numpy as np
 from control.franka import FrankaSpec
 from control.ik import DifferentialIK, pose_error
 from control.motion import PourMotion, horizontal, signed_yaw, yaw_rotation
+from control.observer import EpisodeObserver, NullObserver
 from control.outcome import EpisodeOutcome, FailureReason, PlanInfeasible
+from control.plan import PourPlan
 from control.pour_path import MouthHeights, bottle_outline, clear_mouth_heights
 from control.robot import RobotInterface
 from control.skills import SkillParams, SkillResult, Skills
@@ -78,10 +80,12 @@ class PickAndPour:
 
     def __init__(self, robot: RobotInterface, ik: DifferentialIK, targets: TargetsLike,
                  robot_base: np.ndarray, franka: FrankaSpec = FrankaSpec(),
-                 params: SequencerParams = SequencerParams(), skill_params: SkillParams = SkillParams()):
+                 params: SequencerParams = SequencerParams(), skill_params: SkillParams = SkillParams(),
+                 observer: EpisodeObserver = NullObserver()):
         self.robot, self.ik, self.targets, self.franka, self.params = robot, ik, targets, franka, params
         self.base = np.asarray(robot_base, dtype=float)
-        self.skills = Skills(robot, ik, franka, skill_params)
+        self.observer = observer
+        self.skills = Skills(robot, ik, franka, skill_params, observer)
         self.phase_times: dict[str, float] = {}
         self.warnings: list[str] = []
 
@@ -91,7 +95,7 @@ class PickAndPour:
         q[0] += signed_yaw(np.array([0.0, 1.0, 0.0]), direction)
         return q
 
-    def plan(self) -> dict[str, object]:
+    def plan(self) -> PourPlan:
         """Key tool poses for the first feasible approach pitch; raises PlanInfeasible naming the first failures."""
         errors = []
         for pitch in self.params.approach_pitches:
@@ -161,7 +165,7 @@ class PickAndPour:
         dp, dr = pose_error(ik.tool_pose(), goal)
         return margin if dp <= sp.ik_position_tolerance and dr <= sp.ik_rotation_tolerance else None
 
-    def _plan(self, pitch: float, yaw: float = 0.0) -> dict[str, object]:
+    def _plan(self, pitch: float, yaw: float = 0.0) -> PourPlan:
         t, p = self.targets, self.params
         g, b, pour = t.grasp, t.bottle, t.pour
         a0 = yaw_rotation(yaw).apply(horizontal(np.asarray(g.approach)))
@@ -214,28 +218,26 @@ class PickAndPour:
             ik.reset(q_saved)
             if posture_saved is not None:
                 ik.set_posture(posture_saved)
-        return dict(pre_high=pre_high, pre=pre, grasp=grasp, lift=lift, over=over, start=start, pour=pour_motion,
-                    place=place, retreat=retreat, seed=qs["pregrasp_high"], mouth_tool=mouth_tool,
-                    base_tool=base_tool)
+        return PourPlan(pregrasp_high=pre_high, pregrasp=pre, grasp=grasp, lift=lift, over=over, pour_start=start,
+                        pour=pour_motion, place=place, retreat=retreat, approach_q=qs["pregrasp_high"],
+                        mouth_in_tool=mouth_tool, base_in_tool=base_tool)
 
     # ------------------------------------------------------------------ execution
     def _phase(self, name: str, fn) -> SkillResult:
         t0 = float(self.robot.data.time)
-        on_phase = getattr(self.robot, "on_phase", None)  # optional observer hook (the episode recorder)
-        if on_phase is not None:
-            on_phase(name)
+        self.observer.on_phase(name)
         res = fn()
         self.phase_times[name] = float(self.robot.data.time) - t0
         return res
 
-    def _carried_geom(self, plan: dict) -> None:
+    def _carried_geom(self, plan: PourPlan) -> None:
         """Tell the IK model where the bottle sits in the hand (a cylinder along the bottle axis)."""
         b = self.targets.bottle
         cfg = self.ik.configuration
         site = cfg.get_transform_frame_to_world(self.franka.tool_site, "site")
         hand = cfg.get_transform_frame_to_world(self.franka.hand_body, "body")
-        mouth_w = site.apply(plan["mouth_tool"])
-        base_w = site.apply(plan["base_tool"])
+        mouth_w = site.apply(plan.mouth_in_tool)
+        base_w = site.apply(plan.base_in_tool)
         centre_w = (mouth_w + base_w) / 2 + (mouth_w - base_w) / np.linalg.norm(mouth_w - base_w) * 0.005
         axis_w = (mouth_w - base_w) / np.linalg.norm(mouth_w - base_w)
         # A rotation taking z to axis_w, expressed in the hand frame.
@@ -261,14 +263,14 @@ class PickAndPour:
         steps = [
             ("approach", lambda: self._approach(plan)),
             ("grasp", lambda: self._grasp(plan)),
-            ("lift", lambda: sk.move_to(plan["lift"], max_speed=0.15)),
+            ("lift", lambda: sk.move_to(plan.lift, max_speed=0.15)),
             ("transport", lambda: self._transport(plan)),
-            ("tilt", lambda: sk.follow(plan["pour"], settle=0.5)),
+            ("tilt", lambda: sk.follow(plan.pour, settle=0.5)),
             ("hold", lambda: self._hold_until_flow_stops()),
-            ("untilt", lambda: sk.follow(plan["pour"].reversed(p.untilt_time), settle=0.2)),
+            ("untilt", lambda: sk.follow(plan.pour.reversed(p.untilt_time), settle=0.2)),
             ("return", lambda: self._return(plan)),
             ("place", lambda: self._place(plan)),
-            ("retreat", lambda: sk.move_to(plan["retreat"])),
+            ("retreat", lambda: sk.move_to(plan.retreat)),
         ]
         self.warnings = []
         for name, fn in steps:
@@ -283,19 +285,19 @@ class PickAndPour:
                 return self._outcome(res.reason, f"{name}: {res.detail}", wall0, dropped)
         return self._outcome(None, "; ".join(self.warnings), wall0, dropped)
 
-    def _approach(self, plan: dict) -> SkillResult:
+    def _approach(self, plan: PourPlan) -> SkillResult:
         sk = self.skills
-        res = sk.move_joints(plan["seed"])
+        res = sk.move_joints(plan.approach_q)
         if not res.ok:
             return res
-        sk.ik.set_posture(plan["seed"])
-        res = sk.move_to(plan["pre_high"])
+        sk.ik.set_posture(plan.approach_q)
+        res = sk.move_to(plan.pregrasp_high)
         if not res.ok:
             return res
-        res = sk.move_to(plan["pre"], max_speed=0.15)
-        return res if not res.ok else sk.move_to(plan["grasp"], max_speed=0.08, settle=0.4)
+        res = sk.move_to(plan.pregrasp, max_speed=0.15)
+        return res if not res.ok else sk.move_to(plan.grasp, max_speed=0.08, settle=0.4)
 
-    def _grasp(self, plan: dict) -> SkillResult:
+    def _grasp(self, plan: PourPlan) -> SkillResult:
         sk = self.skills
         res = sk.close_gripper(self.targets.grasp.width)
         if not res.ok:
@@ -304,10 +306,10 @@ class PickAndPour:
         sk.monitor = sk.slip_monitor
         return SkillResult.success()
 
-    def _transport(self, plan: dict) -> SkillResult:
+    def _transport(self, plan: PourPlan) -> SkillResult:
         sk = self.skills
-        res = sk.move_to(plan["over"])
-        return res if not res.ok else sk.move_to(plan["start"], max_speed=0.15, settle=0.5)
+        res = sk.move_to(plan.over)
+        return res if not res.ok else sk.move_to(plan.pour_start, max_speed=0.15, settle=0.5)
 
     def _hold_until_flow_stops(self) -> SkillResult:
         p = self.params
@@ -321,15 +323,15 @@ class PickAndPour:
 
         return self.skills.hold(p.max_hold_time, until=quiet)
 
-    def _return(self, plan: dict) -> SkillResult:
+    def _return(self, plan: PourPlan) -> SkillResult:
         sk = self.skills
-        res = sk.move_to(plan["over"])
-        return res if not res.ok else sk.move_to(plan["lift"])
+        res = sk.move_to(plan.over)
+        return res if not res.ok else sk.move_to(plan.lift)
 
-    def _place(self, plan: dict) -> SkillResult:
+    def _place(self, plan: PourPlan) -> SkillResult:
         sk = self.skills
         self.ik.release_bottle()  # the bottle must reach the counter now
-        res = sk.move_to(plan["place"], max_speed=0.1, settle=0.3)
+        res = sk.move_to(plan.place, max_speed=0.1, settle=0.3)
         if not res.ok and res.reason is not FailureReason.IK_INFEASIBLE:
             return res  # an IK shortfall of a few mm above the counter still lets the bottle be released
         sk.monitor = None
@@ -338,8 +340,8 @@ class PickAndPour:
         if not res.ok:
             return res
         # Straight up first: the open fingers slide off the bottle without dragging it towards the robot.
-        up = mink.SE3.from_rotation_and_translation(plan["place"].rotation(),
-                                                    plan["place"].translation() + [0.0, 0.0, 0.10])
+        up = mink.SE3.from_rotation_and_translation(plan.place.rotation(),
+                                                    plan.place.translation() + [0.0, 0.0, 0.10])
         return sk.move_to(up, max_speed=0.15)
 
     def _outcome(self, reason: FailureReason | None, detail: str, wall0: float, dropped: bool) -> EpisodeOutcome:

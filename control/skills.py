@@ -14,6 +14,7 @@ import numpy as np
 from control.franka import FrankaSpec
 from control.ik import DifferentialIK, pose_error
 from control.motion import HoldMotion, LinearMotion
+from control.observer import EpisodeObserver, NullObserver
 from control.outcome import FailureReason
 from control.robot import RobotInterface
 from control.servo import JointServo
@@ -82,8 +83,9 @@ class Skills:
     """Skills over one robot: move along motions, open / close the gripper, check the grasp."""
 
     def __init__(self, robot: RobotInterface, ik: DifferentialIK, franka: FrankaSpec = FrankaSpec(),
-                 params: SkillParams = SkillParams()):
+                 params: SkillParams = SkillParams(), observer: EpisodeObserver = NullObserver()):
         self.robot, self.ik, self.franka, self.params = robot, ik, franka, params
+        self.observer = observer
         self.servo = JointServo(robot, franka)
         m = robot.model
         self._site = m.site(franka.tool_site).id
@@ -149,9 +151,7 @@ class Skills:
             dp, dr = pose_error(self.measured_tool_pose(), target)
             (self.tracking.moving_position if moving else self.tracking.rest_position).append(dp)
             (self.tracking.moving_rotation if moving else self.tracking.rest_rotation).append(dr)
-            on_tracking = getattr(self.robot, "on_tracking", None)  # optional observer hook (the recorder)
-            if on_tracking is not None:
-                on_tracking(dp, dr)
+            self.observer.on_tracking(dp, dr)
         if self.holding and self.monitor is not None:
             return self.monitor()
         return None

@@ -3,8 +3,9 @@
     from pour.episode import run_episode
     outcome = run_episode(seed=0, perception="oracle")
 
-The perception step returns a list of `PerceivedObject` (class + instance mask + affordance map); the oracle
-builds it from the rendered ground truth, a learned detector plugs in at the same point (`detector=`).
+The perception step (a `pour.perception.Perception`) returns a `PerceptionResult`: the `PerceivedObject`s (class +
+instance mask + affordance map) and their detections; the oracle builds it from the rendered ground truth, the
+learned detector from AffordanceNet, and any other plugs in at the same point (`detector=`).
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from control import EpisodeOutcome, FailureReason, FrankaSpec, PickAndPour, SequencerParams
+from control import EpisodeOutcome, FailureReason, FrankaSpec, NullObserver, PickAndPour, SequencerParams
 from control.ik import DifferentialIK
 from control.ik_model import ik_model_builder
 from control.servo import actuator_velocity_limits
@@ -26,22 +27,24 @@ from perception.geometry import (
     TaskTargets,
     compute_task_targets,
 )
-from pour.oracle import oracle_objects
+from pour.perception import OraclePerception, Perception, PerceptionResult
 from scenes.iit_aff import OBJECT_ID
 from sim import Frame, KitchenSim
 from sim.families import FamilySet
 
-Detector = Callable[[Frame], Sequence[PerceivedObject]]
-
-
-def perceive(frame: Frame, perception: str = "oracle", detector: Detector | None = None) -> list[PerceivedObject]:
-    """Per-object masks for one frame: from ground truth ('oracle') or from `detector` (any other mode)."""
+def make_perception(perception: str = "oracle", weights=None, precision: str = "auto") -> Perception:
+    """The perception of a mode: 'oracle' (ground-truth masks), or 'affordancenet' / 'learned' (AffordanceNet with
+    `weights`, default the shipped ones, at compute precision `precision`: "auto", "fp32" or "bf16")."""
     if perception == "oracle":
-        return oracle_objects(frame.labels)
-    if detector is None:
-        raise ValueError(f"perception='{perception}' needs a detector (a callable Frame -> [PerceivedObject]); "
-                         "use perception='oracle' for ground-truth masks")
-    return list(detector(frame))
+        return OraclePerception()
+    from pour.learned import DEFAULT_WEIGHTS, AffordanceNetDetector
+
+    return AffordanceNetDetector(weights or DEFAULT_WEIGHTS, precision=precision)
+
+
+def perceive(perceiver: Perception, frame: Frame, required_classes: Sequence[int]) -> PerceptionResult:
+    """One look: what `perceiver` makes of `frame` (kept as a function so that profiles can time it)."""
+    return perceiver.perceive(frame, tuple(required_classes))
 
 
 def targets_from_frame(frame: Frame, objects: Sequence[PerceivedObject], target_kind: str,
@@ -52,7 +55,7 @@ def targets_from_frame(frame: Frame, objects: Sequence[PerceivedObject], target_
 
 
 def run_episode(seed: int, perception: str = "oracle", target: str | None = None,
-                detector: Detector | None = None, sim: KitchenSim | None = None,
+                detector: Perception | None = None, sim: KitchenSim | None = None,
                 sequencer_params: SequencerParams = SequencerParams(),
                 geometry_params: GeometryParams = GeometryParams(),
                 object_filter: Callable[[list[PerceivedObject]], list[PerceivedObject]] | None = None,
@@ -62,30 +65,29 @@ def run_episode(seed: int, perception: str = "oracle", target: str | None = None
     """Run one episode and return its outcome; task failures become a failure reason, never an exception.
 
     perception: 'oracle' (ground-truth masks) or 'affordancenet' / 'learned' (AffordanceNet with `weights`,
-    unless a `detector` is given; `precision` "auto", "fp32" or "bf16" is its compute precision).
+    unless a `detector`, any `Perception`, is given; `precision` "auto", "fp32" or "bf16" is its compute
+    precision).
     `object_filter` and `targets_override` let tests inject perception failures (a missing mask) or impossible
     targets (an unreachable container). `record_path`: a Rerun recording of the
     whole episode, streamed to the file as it runs. `objects`: the object family set the scene draws from
     (ignored when a `sim` is given: its own set is used).
     """
     wall0 = time.perf_counter()
-    if perception != "oracle" and detector is None:
-        from pour.learned import DEFAULT_WEIGHTS, AffordanceNetDetector
-
-        detector = AffordanceNetDetector(weights or DEFAULT_WEIGHTS, precision=precision)
+    perceiver = OraclePerception() if perception == "oracle" else \
+        detector or make_perception(perception, weights, precision)
     sim = sim or KitchenSim(family_set=objects)
     sim.reset(seed, target=target)
     kind = sim.scene.target
     recorder = _start_recording(record_path, seed, perception, sim) if record_path is not None else None
-    frame = sim.render(rgb=perception != "oracle" or recorder is not None, depth=True, labels=True)
-    if hasattr(detector, "required_classes"):  # the task names what it needs: the bottle and this container
-        detector.required_classes = (OBJECT_ID["bottle"], OBJECT_ID[kind])
-    objects = perceive(frame, perception, detector)
+    frame = sim.render(rgb=perceiver.needs_rgb or recorder is not None, depth=True, labels=True)
+    # the task names what it needs: the bottle and this container
+    seen = perceive(perceiver, frame, (OBJECT_ID["bottle"], OBJECT_ID[kind]))
+    objects = list(seen.objects)
     if object_filter is not None:
         objects = object_filter(objects)
-    detections = _detections(objects, detector)
+    detections = [d.to_dict() for d in seen.detections]
     if recorder is not None:
-        _record_perception(recorder, frame, objects, detector, detections)
+        _record_perception(recorder, frame, objects, seen)
     base = np.asarray(sim.config.robot.base_position, dtype=float)
 
     def finish(outcome: EpisodeOutcome) -> EpisodeOutcome:
@@ -93,7 +95,7 @@ def run_episode(seed: int, perception: str = "oracle", target: str | None = None
         outcome.objects = sim.family_set.value
         outcome.families = {o.name: o.family for o in sim.scene.objects}
         outcome.detections = detections
-        outcome.perception_precision = getattr(getattr(detector, "predictor", None), "precision", None)
+        outcome.perception_precision = seen.precision
         outcome.wall_time = time.perf_counter() - wall0
         if verbose:
             print(f"seed {seed} {kind}: {'success' if outcome.success else outcome.failure_reason} "
@@ -121,30 +123,14 @@ def run_episode(seed: int, perception: str = "oracle", target: str | None = None
     ik_model = ik_model_builder(sim.scene.robot_spec, franka).build(targets.obstacles)
     ik = DifferentialIK(ik_model, franka, q0=sim.arm_qpos(),
                         velocity_limits=actuator_velocity_limits(sim.model, franka))
-    robot = sim
+    robot, observer = sim, NullObserver()
     if recorder is not None:
         from pour.recording import RecordedRobot
 
-        robot = RecordedRobot(sim, recorder, franka.tool_site)
-    outcome = PickAndPour(robot, ik, targets, base, franka, sequencer_params).run()
+        robot = observer = RecordedRobot(sim, recorder, franka.tool_site)
+    outcome = PickAndPour(robot, ik, targets, base, franka, sequencer_params, observer=observer).run()
     outcome.targets = target_summary
     return finish(outcome)
-
-
-def _detections(objects: Sequence[PerceivedObject], detector) -> list[dict]:
-    """JSON-ready detections: the network's boxes and scores, or the oracle's mask bounds (score 1)."""
-    from scenes.iit_aff import OBJECT_CLASSES
-
-    prediction = getattr(detector, "last_prediction", None)
-    if prediction is not None:
-        return [{"class_name": d.class_name, "score": round(float(d.score), 3),
-                 "box": [int(round(v)) for v in d.box_xyxy]} for d in prediction.detections]
-    out = []
-    for obj in objects:
-        rows, cols = np.nonzero(obj.mask)
-        out.append({"class_name": OBJECT_CLASSES[obj.class_id], "score": round(float(obj.score), 3),
-                    "box": [int(cols.min()), int(rows.min()), int(cols.max()), int(rows.max())]})
-    return out
 
 
 def _targets_summary(targets: TaskTargets) -> dict:
@@ -166,27 +152,17 @@ def _start_recording(path, seed: int, perception: str, sim: KitchenSim):
     return recorder
 
 
-def _record_perception(recorder, frame: Frame, objects: Sequence[PerceivedObject], detector,
-                       detections: list[dict]) -> None:
+def _record_perception(recorder, frame: Frame, objects: Sequence[PerceivedObject], seen: PerceptionResult) -> None:
     """The frame the perception saw, its detections and affordance maps, and each object's back-projected
     affordance points (depth edges dropped), hidden in 3D once that object moves."""
-    from perception.affordance_map import merge_by_priority
     from pour.recording import affordance_points, depth_edges, entity_names_by_class, scene_body_of_class
     from scenes.iit_aff import OBJECT_CLASSES
 
     recorder.log_camera(frame, frame.labels.affordance_map if frame.labels is not None else None)
-    prediction = getattr(detector, "last_prediction", None)
-    if prediction is not None:
-        boxes = np.array([d.box_xyxy for d in prediction.detections], dtype=np.float32).reshape(-1, 4)
-        classes = np.array([d.object_class for d in prediction.detections])
-        scores = np.array([d.score for d in prediction.detections])
-        affordance_map = prediction.affordance_map
-    else:
-        boxes = np.array([d["box"] for d in detections], dtype=np.float32).reshape(-1, 4)
-        classes = np.array([o.class_id for o in objects])
-        scores = np.array([o.score for o in objects])
-        affordance_map = merge_by_priority(np.array([o.affordance for o in objects], dtype=np.uint8).reshape(
-            -1, *frame.depth.shape), frame.depth.shape)
+    boxes = np.array([d.box_xyxy for d in seen.detections], dtype=np.float32).reshape(-1, 4)
+    classes = np.array([d.class_id for d in seen.detections])
+    scores = np.array([d.score for d in seen.detections])
+    affordance_map = seen.affordance_map
     recorder.log_detections(boxes, classes, scores, affordance_map)
     seen = ", ".join(OBJECT_CLASSES[int(c)] for c in classes) or "nothing"
     recorder.log_text(f"{frame.time:6.2f} s  perceived: {seen}")

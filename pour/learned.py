@@ -6,12 +6,14 @@ Only the RGB image goes into the network; depth is used afterwards, by the same 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Sequence
 
 import numpy as np
 
 from perception.affordancenet.predict import AffordancePredictor, Prediction
 from perception.geometry import PerceivedObject
 from perception.shipped import DEFAULT_WEIGHTS
+from pour.perception import Detection, PerceptionResult
 
 # Loaded predictors per (file, modification time, device, precision): an evaluation worker loads its weights
 # once, not once per episode. The predictor holds no per-image state, so episodes can share it.
@@ -29,11 +31,16 @@ def load_predictor(weights: Path | str, device: str = "cpu", precision: str = "a
 
 
 class AffordanceNetDetector:
-    """Callable `Frame -> list[PerceivedObject]`; keeps the last `Prediction` for logging.
+    """The learned `Perception` (`perceive`), also a callable `Frame -> list[PerceivedObject]`; keeps the last
+    `Prediction`.
 
-    `required_classes`: object ids the task needs (the bottle and the named container). Their best detection is
-    kept even below the paper's 0.9 score threshold when nothing of that class passes it; the episode sets them.
+    `required_classes`: object ids the task needs (the bottle and the named container) when it is called; their
+    best detection is kept even below the paper's 0.9 score threshold when nothing of that class passes it.
+    `perceive` takes them per call instead.
     """
+
+    name = "affordancenet"
+    needs_rgb = True
 
     def __init__(self, weights: Path | str = DEFAULT_WEIGHTS, device: str = "cpu",
                  required_classes: tuple[int, ...] = (), precision: str = "auto"):
@@ -43,13 +50,18 @@ class AffordanceNetDetector:
         self.last_prediction: Prediction | None = None
 
     def __call__(self, frame) -> list[PerceivedObject]:
+        return list(self.perceive(frame, self.required_classes).objects)
+
+    def perceive(self, frame, required_classes: Sequence[int] = ()) -> PerceptionResult:
         if frame.rgb is None:
             raise ValueError("AffordanceNetDetector needs the frame's RGB image; render with rgb=True")
-        prediction = self.predictor(frame.rgb, ensure_classes=self.required_classes)
+        prediction = self.predictor(frame.rgb, ensure_classes=tuple(required_classes))
         self.last_prediction = prediction
         objects = []
         for det in prediction.detections:
             mask = det.affordance_mask > 0
             objects.append(PerceivedObject(det.object_class, mask, det.affordance_mask.astype(np.uint8),
                                            float(det.score), f"{det.class_name}_{len(objects)}"))
-        return objects
+        detections = tuple(Detection(int(d.object_class), float(d.score), tuple(float(v) for v in d.box_xyxy))
+                           for d in prediction.detections)
+        return PerceptionResult(tuple(objects), detections, prediction.affordance_map, self.predictor.precision)

@@ -141,14 +141,14 @@ def test_servo_tracks_within_5mm_at_rest_grasp_holds_through_transport_and_pour_
     assert seq._approach(plan).ok
     # At rest before the grasp: the measured tool is within 5 mm of the commanded pose.
     assert sk.hold(0.5).ok
-    dp, _ = pose_error(sk.measured_tool_pose(), plan["grasp"])
+    dp, _ = pose_error(sk.measured_tool_pose(), plan.grasp)
     assert dp < 0.005
     assert seq._grasp(plan).ok
-    assert sk.move_to(plan["lift"], max_speed=0.15).ok
+    assert sk.move_to(plan.lift, max_speed=0.15).ok
     z_lifted = sim.object_pose("bottle")[0][2]
     assert z_lifted > sim.config.workspace.surface_height + 0.03
     # 0.5 m of transport: 0.25 m sideways and back.
-    lift = plan["lift"]
+    lift = plan.lift
     side = np.cross([0.0, 0.0, 1.0], lift.rotation().as_matrix()[:, 2])
     side = side / np.linalg.norm(side) * 0.25
     away = mink.SE3.from_rotation_and_translation(lift.rotation(), lift.translation() + side)
@@ -160,7 +160,7 @@ def test_servo_tracks_within_5mm_at_rest_grasp_holds_through_transport_and_pour_
     assert np.linalg.norm(sim.object_pose("bottle")[0][:2] - hand[:2]) < 0.08
     # Pour over the container: most particles end up in it.
     assert seq._transport(plan).ok
-    assert sk.follow(plan["pour"], settle=0.5).ok
+    assert sk.follow(plan.pour, settle=0.5).ok
     assert seq._hold_until_flow_stops().ok
     lm = sim.liquid_metrics()
     assert lm.poured_fraction >= 0.8, lm
