@@ -8,7 +8,7 @@ from control.ik import DifferentialIK, IKReport
 from control.ik_model import build_ik_model
 from control.motion import LinearMotion, PourMotion, min_jerk
 from control.observer import EpisodeObserver, NullObserver
-from control.outcome import FAILURE_REASONS, EpisodeOutcome, FailureReason, PlanInfeasible
+from control.outcome import FAILURE_REASONS, FailureReason, PlanInfeasible, PourResult
 from control.plan import PourPlan
 from control.robot import RobotInterface
 from control.sequencer import PickAndPour, SequencerParams
@@ -18,7 +18,6 @@ from control.skills import SkillResult, Skills
 __all__ = [
     "DifferentialIK",
     "EpisodeObserver",
-    "EpisodeOutcome",
     "FAILURE_REASONS",
     "FailureReason",
     "FrankaSpec",
@@ -30,6 +29,7 @@ __all__ = [
     "PlanInfeasible",
     "PourMotion",
     "PourPlan",
+    "PourResult",
     "RobotInterface",
     "SequencerParams",
     "SkillResult",

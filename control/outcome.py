@@ -1,4 +1,4 @@
-"""The outcome record of one pick-and-pour episode."""
+"""What one pick-and-pour run of the controller did, and the reasons it can fail for."""
 
 from __future__ import annotations
 
@@ -40,16 +40,17 @@ class PlanInfeasible(Exception):
         self.detail = detail
 
 
-@dataclass
-class EpisodeOutcome:
-    """What happened: success, where the liquid went, how long each phase took (s of simulated time), why it
-    failed (one of FAILURE_REASONS, or None), and how closely the tool tracked its targets (m, rad).
+@dataclass(frozen=True)
+class PourResult:
+    """What the controller's run did: success, where the liquid went, how long each phase took (s of simulated
+    time), why it failed (a FailureReason, or None), and how closely the tool tracked its targets (m, rad).
 
     `success` is False exactly when `failure_reason` is set. A dropped bottle (`bottle_dropped`) is always a
     failure, reported as `grasp_slipped` (the bottle left the hand) unless an earlier cause was named.
 
     On a success `failure_detail` may hold non-fatal warnings (e.g. a retreat the IK could not complete after
-    the bottle stood released). `ik_time_ms` summarises the wall-clock cost of one IK step.
+    the bottle stood released). `ik_time_ms` summarises the wall-clock cost of one IK step; `wall_time` is the
+    run's (s).
     """
 
     success: bool
@@ -62,24 +63,23 @@ class EpisodeOutcome:
     tracking: dict[str, float] = field(default_factory=dict)
     ik_time_ms: dict[str, float] = field(default_factory=dict)
     bottle_dropped: bool = False
-    seed: int | None = None
-    target: str | None = None
     wall_time: float = 0.0
-    perception: str | None = None
-    perception_precision: str | None = None  # the network's compute precision ("fp32" / "bf16"); None for oracle
-    detections: list[dict[str, Any]] = field(default_factory=list)  # class_name, score, box (pixels)
-    targets: dict[str, Any] = field(default_factory=dict)  # grasp / mouth / pour point, opening (m, world)
-    objects: str | None = None  # the object family set the scene drew from ("train", "novel", "primitives")
-    families: dict[str, str] = field(default_factory=dict)  # scene object name -> its shape family
+
+    def __post_init__(self):
+        if self.success != (self.failure_reason is None):
+            raise ValueError(f"a result is a success exactly when it names no failure reason, got success "
+                             f"{self.success} with reason {self.failure_reason!r}")
+        if self.failure_reason is not None:
+            object.__setattr__(self, "failure_reason", FailureReason(self.failure_reason))
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready: the failure reason as its string."""
         out = asdict(self)
         if self.failure_reason is not None:
-            out["failure_reason"] = FailureReason(self.failure_reason).value
+            out["failure_reason"] = self.failure_reason.value
         return out
 
     def key(self) -> tuple:
-        """The deterministic part of the outcome (no wall-clock figures), for same-seed comparisons."""
+        """The deterministic part of the result (no wall-clock figures), for same-seed comparisons."""
         return (self.success, round(self.poured_fraction, 6), round(self.spilled_fraction, 6), self.failure_reason,
                 tuple(sorted((k, round(v, 6)) for k, v in self.phase_times.items())))

@@ -21,7 +21,7 @@ from control.franka import FrankaSpec
 from control.ik import DifferentialIK, pose_error
 from control.motion import PourMotion, horizontal, signed_yaw, yaw_rotation
 from control.observer import EpisodeObserver, NullObserver
-from control.outcome import EpisodeOutcome, FailureReason, PlanInfeasible
+from control.outcome import FailureReason, PlanInfeasible, PourResult
 from control.plan import PourPlan
 from control.pour_path import MouthHeights, bottle_outline, clear_mouth_heights
 from control.robot import RobotInterface
@@ -76,7 +76,7 @@ def tool_rotation(approach: np.ndarray, closing: np.ndarray, pitch: float = 0.0)
 
 
 class PickAndPour:
-    """Runs one pick-and-pour from `TaskTargets` on a robot; `run()` returns an `EpisodeOutcome`."""
+    """Runs one pick-and-pour from `TaskTargets` on a robot; `run()` returns a `PourResult`."""
 
     def __init__(self, robot: RobotInterface, ik: DifferentialIK, targets: TargetsLike,
                  robot_base: np.ndarray, franka: FrankaSpec = FrankaSpec(),
@@ -250,7 +250,7 @@ class PickAndPour:
         self.ik.set_carried_bottle(hand.inverse().apply(centre_w), rot.wxyz, b.radius,
                                    max(b.height / 2 - 0.01, 0.02))
 
-    def run(self) -> EpisodeOutcome:
+    def run(self) -> PourResult:
         wall0 = time.perf_counter()
         p, sk = self.params, self.skills
         sk.deadline = float(self.robot.data.time) + p.episode_time_limit
@@ -344,7 +344,7 @@ class PickAndPour:
                                                     plan.place.translation() + [0.0, 0.0, 0.10])
         return sk.move_to(up, max_speed=0.15)
 
-    def _outcome(self, reason: FailureReason | None, detail: str, wall0: float, dropped: bool) -> EpisodeOutcome:
+    def _outcome(self, reason: FailureReason | None, detail: str, wall0: float, dropped: bool) -> PourResult:
         lm = self.robot.liquid_metrics()
         bad = self.robot.instability()
         if reason is None and bad is not None:
@@ -357,7 +357,7 @@ class PickAndPour:
                 lm.spilled_fraction >= lm.in_bottle_fraction else FailureReason.TIMEOUT
             detail = (f"poured {lm.poured_fraction:.2f}, spilled {lm.spilled_fraction:.2f}, "
                       f"left in bottle {lm.in_bottle_fraction:.2f}")
-        return EpisodeOutcome(
+        return PourResult(
             success=reason is None,
             poured_fraction=float(lm.poured_fraction), spilled_fraction=float(lm.spilled_fraction),
             in_bottle_fraction=float(lm.in_bottle_fraction), failure_reason=reason, failure_detail=detail,

@@ -94,7 +94,6 @@ def _run_single(args: argparse.Namespace, weights: Path) -> int:
     outcome = run_episode(args.seed, perception=perception, target=args.target, weights=weights,
                           precision=args.precision, record_path=record_path, verbose=args.verbose,
                           objects=args.objects).to_dict()
-    outcome["perception"] = perception
     print(format_summary(outcome) if not args.quiet else
           f"seed {args.seed}: {'success' if outcome['success'] else outcome['failure_reason']}")
     if record_path is not None:

@@ -15,7 +15,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from control import EpisodeOutcome, FailureReason, FrankaSpec, NullObserver, PickAndPour, SequencerParams
+from control import FailureReason, FrankaSpec, NullObserver, PickAndPour, PourResult, SequencerParams
 from control.ik import DifferentialIK
 from control.ik_model import ik_model_builder
 from control.servo import actuator_velocity_limits
@@ -28,6 +28,7 @@ from perception.geometry import (
     compute_task_targets,
 )
 from pour.perception import OraclePerception, Perception, PerceptionResult
+from pour.record import EpisodeRecord
 from scenes.iit_aff import OBJECT_ID
 from sim import Frame, KitchenSim
 from sim.families import FamilySet
@@ -61,8 +62,8 @@ def run_episode(seed: int, perception: str = "oracle", target: str | None = None
                 object_filter: Callable[[list[PerceivedObject]], list[PerceivedObject]] | None = None,
                 targets_override: Callable[[TaskTargets], TaskTargets] | None = None,
                 weights=None, precision: str = "auto", record_path=None, verbose: bool = False,
-                objects: FamilySet | str = FamilySet.TRAIN) -> EpisodeOutcome:
-    """Run one episode and return its outcome; task failures become a failure reason, never an exception.
+                objects: FamilySet | str = FamilySet.TRAIN) -> EpisodeRecord:
+    """Run one episode and return its record; task failures become a failure reason, never an exception.
 
     perception: 'oracle' (ground-truth masks) or 'affordancenet' / 'learned' (AffordanceNet with `weights`,
     unless a `detector`, any `Perception`, is given; `precision` "auto", "fp32" or "bf16" is its compute
@@ -90,29 +91,27 @@ def run_episode(seed: int, perception: str = "oracle", target: str | None = None
         _record_perception(recorder, frame, objects, seen)
     base = np.asarray(sim.config.robot.base_position, dtype=float)
 
-    def finish(outcome: EpisodeOutcome) -> EpisodeOutcome:
-        outcome.seed, outcome.target, outcome.perception = seed, kind, perception
-        outcome.objects = sim.family_set.value
-        outcome.families = {o.name: o.family for o in sim.scene.objects}
-        outcome.detections = detections
-        outcome.perception_precision = seen.precision
-        outcome.wall_time = time.perf_counter() - wall0
+    def finish(result: PourResult, target_summary: dict | None = None) -> EpisodeRecord:
+        record = EpisodeRecord(seed=seed, target=kind, perception=perception, objects=sim.family_set.value,
+                               result=result, families={o.name: o.family for o in sim.scene.objects},
+                               detections=tuple(detections), targets=target_summary or {},
+                               perception_precision=seen.precision, wall_time=time.perf_counter() - wall0)
         if verbose:
-            print(f"seed {seed} {kind}: {'success' if outcome.success else outcome.failure_reason} "
-                  f"poured {outcome.poured_fraction:.2f} {outcome.failure_detail}")
+            print(f"seed {seed} {kind}: {'success' if record.success else record.failure_reason} "
+                  f"poured {record.poured_fraction:.2f} {record.failure_detail}")
         if recorder is not None:
             recorder.set_time(float(sim.data.time))
-            recorder.log_outcome(outcome.to_dict())
+            recorder.log_outcome(record.to_dict())
             recorder.close()
-        return outcome
+        return record
 
     try:
         targets = targets_from_frame(frame, objects, kind, base, geometry_params)
     except GeometryError as err:
         reason = FailureReason.NO_GRASP_TARGET if isinstance(err, NoGraspTarget) else FailureReason.NO_POUR_TARGET
         lm = sim.liquid_metrics()
-        return finish(EpisodeOutcome(False, lm.poured_fraction, lm.spilled_fraction, lm.in_bottle_fraction, reason,
-                                     str(err)))
+        return finish(PourResult(False, lm.poured_fraction, lm.spilled_fraction, lm.in_bottle_fraction, reason,
+                                 str(err)))
     if targets_override is not None:
         targets = targets_override(targets)
     target_summary = _targets_summary(targets)
@@ -128,9 +127,8 @@ def run_episode(seed: int, perception: str = "oracle", target: str | None = None
         from pour.recording import RecordedRobot
 
         robot = observer = RecordedRobot(sim, recorder, franka.tool_site)
-    outcome = PickAndPour(robot, ik, targets, base, franka, sequencer_params, observer=observer).run()
-    outcome.targets = target_summary
-    return finish(outcome)
+    result = PickAndPour(robot, ik, targets, base, franka, sequencer_params, observer=observer).run()
+    return finish(result, target_summary)
 
 
 def _targets_summary(targets: TaskTargets) -> dict:

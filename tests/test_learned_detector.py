@@ -115,5 +115,5 @@ def test_the_episode_names_the_bottle_and_its_container_and_fails_without_a_bott
     assert rgb.shape == (480, 640, 3) and rgb.dtype == np.uint8
     assert classes == (BOTTLE, OBJECT_ID["pan"])
     assert not out.success and out.failure_reason == "no_grasp_target"
-    assert out.detections == [{"class_name": "cup", "score": 0.99, "box": [30, 20, 50, 40]}]
+    assert list(out.detections) == [{"class_name": "cup", "score": 0.99, "box": [30, 20, 50, 40]}]
     assert out.perception_precision == "fp32"

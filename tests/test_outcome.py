@@ -219,7 +219,29 @@ def test_failure_reasons_are_one_enum_and_records_carry_their_strings():
     assert SkillResult.failure("grasp_failed").reason is FailureReason.GRASP_FAILED
     with pytest.raises(ValueError):
         SkillResult.failure("grasp_faild")  # a misspelt reason is an error, not a new reason
-    from control import EpisodeOutcome
+    from control import PourResult
 
-    record = EpisodeOutcome(False, failure_reason=FailureReason.IK_INFEASIBLE).to_dict()
+    record = PourResult(False, failure_reason=FailureReason.IK_INFEASIBLE).to_dict()
     assert type(record["failure_reason"]) is str and record["failure_reason"] == "ik_infeasible"
+    assert PourResult(False, failure_reason="spilled").failure_reason is FailureReason.SPILLED
+    with pytest.raises(ValueError, match="a success exactly when it names no failure reason"):
+        PourResult(True, failure_reason=FailureReason.SPILLED)
+    with pytest.raises(ValueError, match="a success exactly when it names no failure reason"):
+        PourResult(False)
+
+
+def test_an_episode_record_is_frozen_and_flattens_its_result():
+    import dataclasses
+
+    from control import PourResult
+    from pour.record import EpisodeRecord
+
+    result = PourResult(False, 0.5, 0.4, 0.1, FailureReason.SPILLED, "poured 0.50", {"tilt": 3.5}, wall_time=2.0)
+    record = EpisodeRecord(7, "cup", "oracle", "train", result, {"bottle": "wine"}, wall_time=9.0)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        record.seed = 8
+    assert (record.success, record.failure_reason, record.poured_fraction) == (False, FailureReason.SPILLED, 0.5)
+    flat = record.to_dict()
+    assert flat["failure_reason"] == "spilled" and flat["seed"] == 7 and flat["families"] == {"bottle": "wine"}
+    assert flat["wall_time"] == 9.0  # the whole episode's, not the controller's
+    assert set(flat) >= {"phase_times", "tracking", "ik_time_ms", "detections", "targets", "objects"}
