@@ -12,7 +12,8 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
+from typing import Any, Mapping
 
 import mink
 import numpy as np
@@ -28,42 +29,72 @@ from control.robot import RobotInterface
 from control.skills import SkillParams, SkillResult, Skills
 from control.targets import TargetsLike
 
-# A nominal joint configuration (rad) with the tool horizontal, pointing along +y, fingers closing along x, at
-# about (0, 0.45, 1.85) m: the posture target and the IK seed (rotated about joint 1 towards the bottle).
-READY_Q = np.array([1.08, 1.5, -0.54, -2.19, -2.3, 0.12, 0.73])
-
-
 @dataclass(frozen=True)
 class SequencerParams:
-    pregrasp_distance: float = 0.07  # m behind the grasp along the approach
-    pregrasp_lift: float = 0.07  # m above the grasp height (the last approach leg is diagonal)
-    lift_clearance: float = 0.05  # m of bottle-bottom clearance above the tallest obstacle while carrying
-    pour_start_clearance: float = 0.03  # m between the bottle bottom and the rim at the start of the tilt
-    pour_angle: float = math.radians(140.0)  # 130 leaves a few particles in the shoulder
-    # The tilting bottle: parts beyond the opening stay this far above the rim and any object near the container
-    # (m); parts within `pour_rim_margin` of the opening's edge (m, horizontally) count as beyond it; its
-    # measured radii are padded by `pour_radius_margin` (m).
-    pour_tilt_clearance: float = 0.02
-    pour_rim_margin: float = 0.01
-    pour_radius_margin: float = 0.005
-    # Raises of the pour point (m) tried in order when the full tilt at the lowest is unreachable or not clear.
-    pour_raise_steps: tuple[float, ...] = (0.0, 0.02, 0.04, 0.06)
-    # Approach pitch candidates (rad, tool axis below horizontal), tried in order: a close bottle needs a pitched
-    # approach so that the wrist stays clear of the robot's own base.
-    approach_pitches: tuple[float, ...] = (0.0, math.radians(20), math.radians(35))
-    # Approach yaw offsets (rad) from the radial base -> bottle direction, tried for each pitch: swinging the
-    # approach sideways moves the wrist away from the robot's base for bottles close to it.
-    approach_yaws: tuple[float, ...] = (0.0, 0.5, -0.5, 0.8, -0.8)
-    tilt_time: float = 3.0  # s
-    untilt_time: float = 3.0  # s
-    flow_quiet_time: float = 1.0  # s without any particle leaving the bottle ends the hold
-    max_hold_time: float = 4.0  # s
-    min_hold_time: float = 1.0  # s
-    place_height: float = 0.006  # m of the bottle base above the surface when released
-    retreat_distance: float = 0.05  # m back (horizontally) after lifting the open hand off the bottle
-    episode_time_limit: float = 45.0  # s of simulated time
-    success_poured_fraction: float = 0.8
-    spill_fraction_limit: float = 0.2
+    """The pick-and-pour's tuning: distances (m), speeds (m/s), times (s) and angles (rad). Its one owner is the
+    scene YAML's `sequencer:` section (each value explained there), read with `from_mapping`."""
+
+    ready_q: tuple[float, ...]  # the posture target and IK seed before the approach (rotated about joint 1)
+    pregrasp_distance: float
+    pregrasp_lift: float
+    pregrasp_high_lift: float
+    approach_speed: float
+    grasp_speed: float
+    grasp_settle: float
+    lift_clearance: float
+    lift_speed: float
+    pour_start_clearance: float
+    pour_start_speed: float
+    pour_start_settle: float
+    pour_angle: float
+    pour_tilt_clearance: float
+    pour_rim_margin: float
+    pour_radius_margin: float
+    pour_raise_steps: tuple[float, ...]
+    approach_pitches: tuple[float, ...]
+    approach_yaws: tuple[float, ...]
+    tilt_time: float
+    tilt_settle: float
+    untilt_time: float
+    untilt_settle: float
+    flow_quiet_time: float
+    max_hold_time: float
+    min_hold_time: float
+    place_height: float
+    place_speed: float
+    place_settle: float
+    release_lift: float
+    release_speed: float
+    retreat_distance: float
+    retreat_lift: float
+    episode_time_limit: float
+    success_poured_fraction: float
+    spill_fraction_limit: float
+
+    @staticmethod
+    def from_mapping(raw: Mapping[str, Any]) -> "SequencerParams":
+        """From the YAML section: every field once, numbers or lists of numbers; raises ValueError naming the
+        missing or unknown keys, or a value that is not a number."""
+        names = [f.name for f in fields(SequencerParams)]
+        missing, unknown = sorted(set(names) - set(raw)), sorted(set(raw) - set(names))
+        if missing or unknown:
+            raise ValueError("sequencer: " + "; ".join(
+                ([f"missing {', '.join(missing)}"] if missing else [])
+                + ([f"unknown {', '.join(unknown)} (the keys are {', '.join(names)})"] if unknown else [])))
+        values = {}
+        for name in names:
+            value = raw[name]
+            try:
+                values[name] = tuple(float(v) for v in value) if isinstance(value, (list, tuple)) else float(value)
+            except (TypeError, ValueError):
+                raise ValueError(f"sequencer.{name} must be a number or a list of numbers, got {value!r}") from None
+            if isinstance(value, bool) or (isinstance(values[name], tuple)) != (name in _LIST_FIELDS):
+                raise ValueError(f"sequencer.{name} must be {'a list of numbers' if name in _LIST_FIELDS else 'a number'}"
+                                 f", got {value!r}")
+        return SequencerParams(**values)
+
+
+_LIST_FIELDS = {"ready_q", "pour_raise_steps", "approach_pitches", "approach_yaws"}
 
 
 def tool_rotation(approach: np.ndarray, closing: np.ndarray, pitch: float = 0.0) -> mink.SO3:
@@ -79,8 +110,8 @@ class PickAndPour:
     """Runs one pick-and-pour from `TaskTargets` on a robot; `run()` returns a `PourResult`."""
 
     def __init__(self, robot: RobotInterface, ik: DifferentialIK, targets: TargetsLike,
-                 robot_base: np.ndarray, franka: FrankaSpec = FrankaSpec(),
-                 params: SequencerParams = SequencerParams(), skill_params: SkillParams = SkillParams(),
+                 robot_base: np.ndarray, params: SequencerParams, franka: FrankaSpec = FrankaSpec(),
+                 skill_params: SkillParams = SkillParams(),
                  observer: EpisodeObserver = NullObserver()):
         self.robot, self.ik, self.targets, self.franka, self.params = robot, ik, targets, franka, params
         self.base = np.asarray(robot_base, dtype=float)
@@ -91,7 +122,7 @@ class PickAndPour:
 
     # ------------------------------------------------------------------ planning
     def _seed(self, direction: np.ndarray) -> np.ndarray:
-        q = READY_Q.copy()
+        q = np.array(self.params.ready_q)
         q[0] += signed_yaw(np.array([0.0, 1.0, 0.0]), direction)
         return q
 
@@ -160,7 +191,7 @@ class PickAndPour:
             q = ik.step(motion.pose(k * sp.control_dt), sp.control_dt)
             margin = min(margin, float(np.min(np.minimum(q - lo, hi - q))))
         goal = motion.pose(motion.duration)
-        for _ in range(int(round(0.5 / sp.control_dt))):
+        for _ in range(int(round(self.params.tilt_settle / sp.control_dt))):
             ik.step(goal, sp.control_dt)
         dp, dr = pose_error(ik.tool_pose(), goal)
         return margin if dp <= sp.ik_position_tolerance and dr <= sp.ik_rotation_tolerance else None
@@ -175,7 +206,7 @@ class PickAndPour:
         grasp = mink.SE3.from_rotation_and_translation(r_grasp, site_grasp)
         pre = mink.SE3.from_rotation_and_translation(
             r_grasp, site_grasp - z_tool * p.pregrasp_distance + [0, 0, p.pregrasp_lift])
-        pre_high = mink.SE3.from_rotation_and_translation(r_grasp, pre.translation() + [0, 0, 0.08])
+        pre_high = mink.SE3.from_rotation_and_translation(r_grasp, pre.translation() + [0, 0, p.pregrasp_high_lift])
         # The bottle in the tool frame (assumed rigid after the grasp).
         mouth_tool = r_grasp.inverse().apply(np.array([*b.axis_xy, b.top_z]) - site_grasp)
         base_tool = r_grasp.inverse().apply(np.array([*b.axis_xy, b.bottom_z]) - site_grasp)
@@ -196,7 +227,7 @@ class PickAndPour:
                                                                          lift.translation()[2]]))
         place = mink.SE3.from_rotation_and_translation(r_grasp, site_grasp + [0, 0, p.place_height])
         retreat = mink.SE3.from_rotation_and_translation(
-            r_grasp, place.translation() - horizontal(z_tool) * p.retreat_distance + [0, 0, 0.15])
+            r_grasp, place.translation() - horizontal(z_tool) * p.retreat_distance + [0, 0, p.retreat_lift])
 
         ik = self.ik
         q_saved = ik.q
@@ -263,11 +294,11 @@ class PickAndPour:
         steps = [
             ("approach", lambda: self._approach(plan)),
             ("grasp", lambda: self._grasp(plan)),
-            ("lift", lambda: sk.move_to(plan.lift, max_speed=0.15)),
+            ("lift", lambda: sk.move_to(plan.lift, max_speed=p.lift_speed)),
             ("transport", lambda: self._transport(plan)),
-            ("tilt", lambda: sk.follow(plan.pour, settle=0.5)),
+            ("tilt", lambda: sk.follow(plan.pour, settle=p.tilt_settle)),
             ("hold", lambda: self._hold_until_flow_stops()),
-            ("untilt", lambda: sk.follow(plan.pour.reversed(p.untilt_time), settle=0.2)),
+            ("untilt", lambda: sk.follow(plan.pour.reversed(p.untilt_time), settle=p.untilt_settle)),
             ("return", lambda: self._return(plan)),
             ("place", lambda: self._place(plan)),
             ("retreat", lambda: sk.move_to(plan.retreat)),
@@ -294,8 +325,9 @@ class PickAndPour:
         res = sk.move_to(plan.pregrasp_high)
         if not res.ok:
             return res
-        res = sk.move_to(plan.pregrasp, max_speed=0.15)
-        return res if not res.ok else sk.move_to(plan.grasp, max_speed=0.08, settle=0.4)
+        res = sk.move_to(plan.pregrasp, max_speed=self.params.approach_speed)
+        return res if not res.ok else sk.move_to(plan.grasp, max_speed=self.params.grasp_speed,
+                                                 settle=self.params.grasp_settle)
 
     def _grasp(self, plan: PourPlan) -> SkillResult:
         sk = self.skills
@@ -309,7 +341,8 @@ class PickAndPour:
     def _transport(self, plan: PourPlan) -> SkillResult:
         sk = self.skills
         res = sk.move_to(plan.over)
-        return res if not res.ok else sk.move_to(plan.pour_start, max_speed=0.15, settle=0.5)
+        return res if not res.ok else sk.move_to(plan.pour_start, max_speed=self.params.pour_start_speed,
+                                                 settle=self.params.pour_start_settle)
 
     def _hold_until_flow_stops(self) -> SkillResult:
         p = self.params
@@ -331,7 +364,7 @@ class PickAndPour:
     def _place(self, plan: PourPlan) -> SkillResult:
         sk = self.skills
         self.ik.release_bottle()  # the bottle must reach the counter now
-        res = sk.move_to(plan.place, max_speed=0.1, settle=0.3)
+        res = sk.move_to(plan.place, max_speed=self.params.place_speed, settle=self.params.place_settle)
         if not res.ok and res.reason is not FailureReason.IK_INFEASIBLE:
             return res  # an IK shortfall of a few mm above the counter still lets the bottle be released
         sk.monitor = None
@@ -341,8 +374,8 @@ class PickAndPour:
             return res
         # Straight up first: the open fingers slide off the bottle without dragging it towards the robot.
         up = mink.SE3.from_rotation_and_translation(plan.place.rotation(),
-                                                    plan.place.translation() + [0.0, 0.0, 0.10])
-        return sk.move_to(up, max_speed=0.15)
+                                                    plan.place.translation() + [0.0, 0.0, self.params.release_lift])
+        return sk.move_to(up, max_speed=self.params.release_speed)
 
     def _outcome(self, reason: FailureReason | None, detail: str, wall0: float, dropped: bool) -> PourResult:
         lm = self.robot.liquid_metrics()

@@ -30,7 +30,7 @@ from perception.geometry import (
 from pour.perception import OraclePerception, Perception, PerceptionResult
 from pour.record import EpisodeRecord
 from scenes.iit_aff import OBJECT_ID
-from sim import Frame, KitchenSim
+from sim import Frame, KitchenSim, SceneConfigError, TaskConfig
 from sim.families import FamilySet
 
 def make_perception(perception: str = "oracle", weights=None, precision: str = "auto") -> Perception:
@@ -48,6 +48,15 @@ def perceive(perceiver: Perception, frame: Frame, required_classes: Sequence[int
     return perceiver.perceive(frame, tuple(required_classes))
 
 
+def load_sequencer_params(config: TaskConfig) -> SequencerParams:
+    """The sequencer's tuning from the scene YAML's `sequencer:` section; a bad section is a SceneConfigError
+    naming the key and the file."""
+    try:
+        return SequencerParams.from_mapping(config.sequencer)
+    except ValueError as err:
+        raise SceneConfigError(f"{config.source_path}: {err}") from None
+
+
 def targets_from_frame(frame: Frame, objects: Sequence[PerceivedObject], target_kind: str,
                        robot_base: Sequence[float], params: GeometryParams = GeometryParams()) -> TaskTargets:
     """TaskTargets for pouring into a container of kind `target_kind` (raises GeometryError)."""
@@ -57,7 +66,7 @@ def targets_from_frame(frame: Frame, objects: Sequence[PerceivedObject], target_
 
 def run_episode(seed: int, perception: str = "oracle", target: str | None = None,
                 detector: Perception | None = None, sim: KitchenSim | None = None,
-                sequencer_params: SequencerParams = SequencerParams(),
+                sequencer_params: SequencerParams | None = None,
                 geometry_params: GeometryParams = GeometryParams(),
                 object_filter: Callable[[list[PerceivedObject]], list[PerceivedObject]] | None = None,
                 targets_override: Callable[[TaskTargets], TaskTargets] | None = None,
@@ -127,7 +136,8 @@ def run_episode(seed: int, perception: str = "oracle", target: str | None = None
         from pour.recording import RecordedRobot
 
         robot = observer = RecordedRobot(sim, recorder, franka.tool_site)
-    result = PickAndPour(robot, ik, targets, base, franka, sequencer_params, observer=observer).run()
+    params = sequencer_params if sequencer_params is not None else load_sequencer_params(sim.config)
+    result = PickAndPour(robot, ik, targets, base, params, franka, observer=observer).run()
     return finish(result, target_summary)
 
 

@@ -83,6 +83,54 @@ liquid:
   solref: [0.004, 1.0]
   settle_time: 0.3                 # s of physics run by reset() so that the scene starts at rest
 
+# The pick-and-pour sequencer (control/sequencer.py): distances m, speeds m/s, times s, angles rad.
+sequencer:
+  # A nominal arm configuration with the tool horizontal, pointing along +y, fingers closing along x, at about
+  # (0, 0.45, 1.85) m: the posture target and the IK seed, turned about joint 1 towards the bottle.
+  ready_q: [1.08, 1.5, -0.54, -2.19, -2.3, 0.12, 0.73]
+  pregrasp_distance: 0.07          # behind the grasp along the approach
+  pregrasp_lift: 0.07              # above the grasp height (the last approach leg is diagonal)
+  pregrasp_high_lift: 0.08         # the first approach pose, above the pregrasp
+  approach_speed: 0.15             # pregrasp_high -> pregrasp
+  grasp_speed: 0.08                # pregrasp -> grasp, the fingers sliding round the bottle
+  grasp_settle: 0.4                # at the grasp before the fingers close
+  lift_clearance: 0.05             # of the bottle's bottom above the tallest obstacle while carrying
+  lift_speed: 0.15
+  pour_start_clearance: 0.03       # between the bottle's bottom and the rim when the tilt begins
+  pour_start_speed: 0.15
+  pour_start_settle: 0.5
+  pour_angle: 2.443460952792061    # 140 degrees: 130 leaves a few particles in the shoulder
+  # The tilting bottle: its parts beyond the opening stay pour_tilt_clearance above the rim and any object near
+  # the container; parts within pour_rim_margin of the opening's edge (horizontally) count as beyond it; its
+  # measured radii are padded by pour_radius_margin.
+  pour_tilt_clearance: 0.02
+  pour_rim_margin: 0.01
+  pour_radius_margin: 0.005
+  pour_raise_steps: [0.0, 0.02, 0.04, 0.06]   # raises of the pour point tried when the full tilt is not reachable
+  # Approach pitches (tool axis below horizontal; 0, 20 and 35 degrees), tried in order: a close bottle needs a
+  # pitched approach so that the wrist stays clear of the robot's own base.
+  approach_pitches: [0.0, 0.3490658503988659, 0.6108652381980153]
+  # Approach yaw offsets from the radial base -> bottle direction, tried for each pitch: swinging the approach
+  # sideways moves the wrist away from the robot's base for bottles close to it.
+  approach_yaws: [0.0, 0.5, -0.5, 0.8, -0.8]
+  tilt_time: 3.0
+  tilt_settle: 0.5                 # at full tilt before the hold
+  untilt_time: 3.0
+  untilt_settle: 0.2
+  flow_quiet_time: 1.0             # without any particle leaving the bottle ends the hold
+  max_hold_time: 4.0
+  min_hold_time: 1.0
+  place_height: 0.006              # of the bottle's base above the counter when released
+  place_speed: 0.1
+  place_settle: 0.3
+  release_lift: 0.1                # the open hand straight up off the released bottle
+  release_speed: 0.15
+  retreat_distance: 0.05           # back (horizontally), then
+  retreat_lift: 0.15               # up
+  episode_time_limit: 45.0         # of simulated time
+  success_poured_fraction: 0.8     # poured at least this: success
+  spill_fraction_limit: 0.2        # spilled more than this: the failure is `spilled`
+
 # Liquid is "inside" a container (or the bottle) when its centre lies inside that object's inner volume: the
 # polygon its collision wall encloses at the particle's height, between the floor and the rim.
 metrics:

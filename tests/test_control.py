@@ -14,7 +14,7 @@ from control.ik import DifferentialIK, pose_error
 from control.ik_model import build_ik_model, ik_model_builder
 from control.motion import PourMotion, trapezoid
 from control.servo import actuator_velocity_limits
-from pour.episode import targets_from_frame
+from pour.episode import load_sequencer_params, targets_from_frame
 from pour.oracle import oracle_objects
 from sim import KitchenSim
 
@@ -130,7 +130,7 @@ def pick_scene():
     targets = targets_from_frame(frame, oracle_objects(frame.labels), "cup", base)
     ik = DifferentialIK(build_ik_model(sim.scene.spec, obstacles=targets.obstacles), q0=sim.arm_qpos(),
                         velocity_limits=actuator_velocity_limits(sim.model))
-    seq = PickAndPour(sim, ik, targets, base)
+    seq = PickAndPour(sim, ik, targets, base, load_sequencer_params(sim.config))
     return sim, seq, seq.plan()
 
 
@@ -168,3 +168,32 @@ def test_servo_tracks_within_5mm_at_rest_grasp_holds_through_transport_and_pour_
     stats = sk.tracking.summary()
     assert stats["rest_pos_mean_m"] < 0.005
 
+
+
+def test_the_sequencer_tuning_comes_from_the_yaml_and_a_bad_section_is_one_clear_error(tmp_path):
+    import yaml
+
+    from control import SequencerParams
+    from pour.episode import load_sequencer_params
+    from scenes import DEFAULT_TASK_CONFIG
+    from sim import SceneConfigError, TaskConfig
+
+    raw = yaml.safe_load(DEFAULT_TASK_CONFIG.read_text())
+    params = load_sequencer_params(TaskConfig.load())
+    assert params.pour_angle == pytest.approx(math.radians(140)) and params.ready_q == tuple(raw["sequencer"]["ready_q"])
+    assert params.approach_pitches == pytest.approx((0.0, math.radians(20), math.radians(35)))
+    path = tmp_path / "task.yaml"
+    for change, message in (({"tilt_speed": 1.0}, r"task\.yaml: sequencer: unknown tilt_speed \(the keys are"),
+                            ({"tilt_time": "slow"}, r"task\.yaml: sequencer\.tilt_time must be a number"),
+                            ({"approach_yaws": 0.5}, r"task\.yaml: sequencer\.approach_yaws must be a list")):
+        bad = yaml.safe_load(DEFAULT_TASK_CONFIG.read_text())
+        bad["sequencer"].update(change)
+        path.write_text(yaml.safe_dump(bad))
+        with pytest.raises(SceneConfigError, match=message):
+            load_sequencer_params(TaskConfig.load(path))
+    del bad["sequencer"]["tilt_time"], bad["sequencer"]["approach_yaws"]
+    bad["sequencer"].pop("tilt_speed", None)
+    path.write_text(yaml.safe_dump(bad))
+    with pytest.raises(SceneConfigError, match=r"sequencer: missing approach_yaws, tilt_time"):
+        load_sequencer_params(TaskConfig.load(path))
+    assert {f for f in SequencerParams.__dataclass_fields__} == set(raw["sequencer"])
