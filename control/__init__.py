@@ -3,6 +3,7 @@ sequencer. Works on a `mujoco.MjModel` / `MjData` through the small `RobotInterf
 `sim` nor `perception`.
 """
 
+from control.config import ControlParams
 from control.franka import FrankaSpec
 from control.ik import DifferentialIK, IKReport
 from control.ik_model import build_ik_model
@@ -16,6 +17,7 @@ from control.servo import JointServo
 from control.skills import SkillResult, Skills
 
 __all__ = [
+    "ControlParams",
     "DifferentialIK",
     "EpisodeObserver",
     "FAILURE_REASONS",

@@ -17,7 +17,31 @@ from control.franka import FrankaSpec
 from control.ik_model import CARRIED_GEOM, OBSTACLE_PREFIX
 
 # Region (world, m) around the stove-top workspace whose static kitchen geoms are avoided.
-WORKSPACE_BOX = (np.array([-0.7, 0.15, 1.55]), np.array([0.7, 1.1, 2.5]))
+@dataclass(frozen=True)
+class IKParams:
+    """The differential IK's tuning; its one owner is the scene YAML's `ik:` section.
+
+    position_cost / orientation_cost / lm_damping: the tool frame task's weights (per m, per rad) and its
+    Levenberg-Marquardt damping; posture_cost: weight of the posture task; damping: the QP's velocity damping;
+    min_distance / detection_distance: the collision-avoidance limit's minimum gap and the range at which it
+    starts to act (m), collision_gain its gain; environment_box: (low corner, high corner), world m: the scene
+    geoms whose bounding sphere reaches into it are the IK's obstacles.
+    """
+
+    position_cost: float
+    orientation_cost: float
+    lm_damping: float
+    posture_cost: float
+    damping: float
+    min_distance: float
+    detection_distance: float
+    collision_gain: float
+    environment_box: tuple[tuple[float, ...], ...]
+
+    def __post_init__(self):
+        box = self.environment_box
+        if len(box) != 2 or any(len(c) != 3 for c in box) or any(lo >= hi for lo, hi in zip(*box)):
+            raise ValueError(f"ik.environment_box must be [[x, y, z] low, [x, y, z] high], low < high; got {box}")
 
 
 @dataclass
@@ -56,17 +80,17 @@ class DifferentialIK:
     joint servo tracks.
     """
 
-    def __init__(self, model: mujoco.MjModel, franka: FrankaSpec = FrankaSpec(), q0: np.ndarray | None = None,
-                 posture_cost: float = 5e-3, collision: bool = True, solver: str = "daqp",
-                 min_distance: float = 0.008, detection_distance: float = 0.04,
+    def __init__(self, model: mujoco.MjModel, params: IKParams, franka: FrankaSpec = FrankaSpec(),
+                 q0: np.ndarray | None = None, collision: bool = True, solver: str = "daqp",
                  velocity_limits: np.ndarray | None = None):
         self.model = model
+        self.params = params
         self.franka = franka
         self.solver = solver
         self.configuration = mink.Configuration(model, q0)
-        self.frame_task = mink.FrameTask(franka.tool_site, "site", position_cost=1.0, orientation_cost=0.5,
-                                         lm_damping=1e-4)
-        self.posture_task = mink.PostureTask(model, cost=posture_cost)
+        self.frame_task = mink.FrameTask(franka.tool_site, "site", position_cost=params.position_cost,
+                                         orientation_cost=params.orientation_cost, lm_damping=params.lm_damping)
+        self.posture_task = mink.PostureTask(model, cost=params.posture_cost)
         self.posture_task.set_target(self.configuration.q if q0 is None else q0)
         # Default: the Franka's datasheet joint speed limits; pass lower ones (e.g. what the simulated actuators
         # can sustain, control.servo.actuator_velocity_limits) to keep the commanded motion trackable.
@@ -79,8 +103,9 @@ class DifferentialIK:
             hand = self._robot_geoms()
             env = self._environment_geoms()
             carried = [model.geom(CARRIED_GEOM).id]
-            self._collision_kw = dict(minimum_distance_from_collisions=min_distance,
-                                      collision_detection_distance=detection_distance, gain=0.5)
+            self._collision_kw = dict(minimum_distance_from_collisions=params.min_distance,
+                                      collision_detection_distance=params.detection_distance,
+                                      gain=params.collision_gain)
             self._carry_pairs = [(hand + carried, env)]
             self._collision_free = mink.CollisionAvoidanceLimit(model, [(hand, env)], **self._collision_kw)
             self._collision_carry = mink.CollisionAvoidanceLimit(model, self._carry_pairs, **self._collision_kw)
@@ -109,7 +134,7 @@ class DifferentialIK:
     def _environment_geoms(self) -> list[int]:
         m, d = self.model, mujoco.MjData(self.model)
         mujoco.mj_forward(m, d)
-        lo, hi = WORKSPACE_BOX
+        lo, hi = (np.asarray(c) for c in self.params.environment_box)
         robot = m.body(self.franka.base_body).id
         out = []
         for g in range(m.ngeom):
@@ -172,7 +197,7 @@ class DifferentialIK:
         self.frame_task.set_target(target)
         try:
             vel = mink.solve_ik(self.configuration, [self.frame_task, self.posture_task], dt, self.solver,
-                                damping=1e-3, limits=self._active_limits())
+                                damping=self.params.damping, limits=self._active_limits())
         except mink.NoSolutionFound:
             vel = np.zeros(self.model.nv)
         self.configuration.integrate_inplace(vel, dt)
@@ -188,7 +213,7 @@ class DifferentialIK:
         for it in range(1, max_iterations + 1):
             try:
                 vel = mink.solve_ik(self.configuration, [self.frame_task, self.posture_task], dt, self.solver,
-                                    damping=1e-3, limits=limits)
+                                    damping=self.params.damping, limits=limits)
             except mink.NoSolutionFound:
                 break
             self.configuration.integrate_inplace(vel, dt)

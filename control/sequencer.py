@@ -12,8 +12,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, fields, replace
-from typing import Any, Mapping
+from dataclasses import dataclass, replace
 
 import mink
 import numpy as np
@@ -71,30 +70,7 @@ class SequencerParams:
     success_poured_fraction: float
     spill_fraction_limit: float
 
-    @staticmethod
-    def from_mapping(raw: Mapping[str, Any]) -> "SequencerParams":
-        """From the YAML section: every field once, numbers or lists of numbers; raises ValueError naming the
-        missing or unknown keys, or a value that is not a number."""
-        names = [f.name for f in fields(SequencerParams)]
-        missing, unknown = sorted(set(names) - set(raw)), sorted(set(raw) - set(names))
-        if missing or unknown:
-            raise ValueError("sequencer: " + "; ".join(
-                ([f"missing {', '.join(missing)}"] if missing else [])
-                + ([f"unknown {', '.join(unknown)} (the keys are {', '.join(names)})"] if unknown else [])))
-        values = {}
-        for name in names:
-            value = raw[name]
-            try:
-                values[name] = tuple(float(v) for v in value) if isinstance(value, (list, tuple)) else float(value)
-            except (TypeError, ValueError):
-                raise ValueError(f"sequencer.{name} must be a number or a list of numbers, got {value!r}") from None
-            if isinstance(value, bool) or (isinstance(values[name], tuple)) != (name in _LIST_FIELDS):
-                raise ValueError(f"sequencer.{name} must be {'a list of numbers' if name in _LIST_FIELDS else 'a number'}"
-                                 f", got {value!r}")
-        return SequencerParams(**values)
 
-
-_LIST_FIELDS = {"ready_q", "pour_raise_steps", "approach_pitches", "approach_yaws"}
 
 
 def tool_rotation(approach: np.ndarray, closing: np.ndarray, pitch: float = 0.0) -> mink.SO3:
@@ -110,13 +86,13 @@ class PickAndPour:
     """Runs one pick-and-pour from `TaskTargets` on a robot; `run()` returns a `PourResult`."""
 
     def __init__(self, robot: RobotInterface, ik: DifferentialIK, targets: TargetsLike,
-                 robot_base: np.ndarray, params: SequencerParams, franka: FrankaSpec = FrankaSpec(),
-                 skill_params: SkillParams = SkillParams(),
+                 robot_base: np.ndarray, params: SequencerParams, skill_params: SkillParams,
+                 franka: FrankaSpec = FrankaSpec(),
                  observer: EpisodeObserver = NullObserver()):
         self.robot, self.ik, self.targets, self.franka, self.params = robot, ik, targets, franka, params
         self.base = np.asarray(robot_base, dtype=float)
         self.observer = observer
-        self.skills = Skills(robot, ik, franka, skill_params, observer)
+        self.skills = Skills(robot, ik, skill_params, franka, observer)
         self.phase_times: dict[str, float] = {}
         self.warnings: list[str] = []
 

@@ -67,23 +67,25 @@ class TrackingStats:
 
 @dataclass(frozen=True)
 class SkillParams:
-    control_dt: float = 0.02  # s between IK updates (50 Hz)
-    max_speed: float = 0.25  # m/s peak tool speed
-    max_angular_speed: float = 0.8  # rad/s peak tool angular speed
-    settle_time: float = 0.3  # s held at the end of each motion
-    ik_position_tolerance: float = 0.01  # m: IK residual above this at a motion's end -> ik_infeasible
-    ik_rotation_tolerance: float = 0.05  # rad
-    close_time: float = 0.8  # s to close the gripper
-    open_time: float = 0.5
-    grasp_min_width_ratio: float = 0.6  # finger gap / expected width below this: nothing in the hand
-    grasp_max_width_ratio: float = 1.15
+    """The skills' tuning (s, m/s, rad/s, m, rad, ratios); its one owner is the scene YAML's `skills:` section."""
+
+    control_dt: float
+    max_speed: float
+    max_angular_speed: float
+    settle_time: float
+    ik_position_tolerance: float
+    ik_rotation_tolerance: float
+    close_time: float
+    open_time: float
+    grasp_min_width_ratio: float
+    grasp_max_width_ratio: float
 
 
 class Skills:
     """Skills over one robot: move along motions, open / close the gripper, check the grasp."""
 
-    def __init__(self, robot: RobotInterface, ik: DifferentialIK, franka: FrankaSpec = FrankaSpec(),
-                 params: SkillParams = SkillParams(), observer: EpisodeObserver = NullObserver()):
+    def __init__(self, robot: RobotInterface, ik: DifferentialIK, params: SkillParams,
+                 franka: FrankaSpec = FrankaSpec(), observer: EpisodeObserver = NullObserver()):
         self.robot, self.ik, self.franka, self.params = robot, ik, franka, params
         self.observer = observer
         self.servo = JointServo(robot, franka)

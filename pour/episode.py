@@ -15,7 +15,8 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from control import FailureReason, FrankaSpec, NullObserver, PickAndPour, PourResult, SequencerParams
+from control import FailureReason, FrankaSpec, NullObserver, PickAndPour, PourResult
+from control.config import ControlParams
 from control.ik import DifferentialIK
 from control.ik_model import ik_model_builder
 from control.servo import actuator_velocity_limits
@@ -48,11 +49,11 @@ def perceive(perceiver: Perception, frame: Frame, required_classes: Sequence[int
     return perceiver.perceive(frame, tuple(required_classes))
 
 
-def load_sequencer_params(config: TaskConfig) -> SequencerParams:
-    """The sequencer's tuning from the scene YAML's `sequencer:` section; a bad section is a SceneConfigError
-    naming the key and the file."""
+def load_control_params(config: TaskConfig) -> ControlParams:
+    """The controller's tuning from the scene YAML's `sequencer:`, `skills:` and `ik:` sections; a bad section is
+    a SceneConfigError naming the key and the file."""
     try:
-        return SequencerParams.from_mapping(config.sequencer)
+        return ControlParams.from_mapping(config.control)
     except ValueError as err:
         raise SceneConfigError(f"{config.source_path}: {err}") from None
 
@@ -66,7 +67,7 @@ def targets_from_frame(frame: Frame, objects: Sequence[PerceivedObject], target_
 
 def run_episode(seed: int, perception: str = "oracle", target: str | None = None,
                 detector: Perception | None = None, sim: KitchenSim | None = None,
-                sequencer_params: SequencerParams | None = None,
+                control_params: ControlParams | None = None,
                 geometry_params: GeometryParams = GeometryParams(),
                 object_filter: Callable[[list[PerceivedObject]], list[PerceivedObject]] | None = None,
                 targets_override: Callable[[TaskTargets], TaskTargets] | None = None,
@@ -129,15 +130,15 @@ def run_episode(seed: int, perception: str = "oracle", target: str | None = None
     franka = FrankaSpec(tool_site=sim.config.robot.tool_site, finger_open_width=sim.config.robot.finger_open_width)
     # the kitchen without task objects is shared by every reset in this process: reduce it for IK only once
     ik_model = ik_model_builder(sim.scene.robot_spec, franka).build(targets.obstacles)
-    ik = DifferentialIK(ik_model, franka, q0=sim.arm_qpos(),
+    params = control_params if control_params is not None else load_control_params(sim.config)
+    ik = DifferentialIK(ik_model, params.ik, franka, q0=sim.arm_qpos(),
                         velocity_limits=actuator_velocity_limits(sim.model, franka))
     robot, observer = sim, NullObserver()
     if recorder is not None:
         from pour.recording import RecordedRobot
 
         robot = observer = RecordedRobot(sim, recorder, franka.tool_site)
-    params = sequencer_params if sequencer_params is not None else load_sequencer_params(sim.config)
-    result = PickAndPour(robot, ik, targets, base, params, franka, observer=observer).run()
+    result = PickAndPour(robot, ik, targets, base, params.sequencer, params.skills, franka, observer=observer).run()
     return finish(result, target_summary)
 
 

@@ -131,6 +131,32 @@ sequencer:
   success_poured_fraction: 0.8     # poured at least this: success
   spill_fraction_limit: 0.2        # spilled more than this: the failure is `spilled`
 
+# The skills (control/skills.py): the control rate, speed bounds, tolerances and gripper timing.
+skills:
+  control_dt: 0.02                 # s between IK updates (50 Hz)
+  max_speed: 0.25                  # m/s peak tool speed of a straight move
+  max_angular_speed: 0.8           # rad/s
+  settle_time: 0.3                 # s held at the end of each motion unless the sequencer says otherwise
+  ik_position_tolerance: 0.01      # m: an IK residual above this at a motion's end is ik_infeasible
+  ik_rotation_tolerance: 0.05      # rad
+  close_time: 0.8                  # s to close the gripper
+  open_time: 0.5
+  grasp_min_width_ratio: 0.6       # finger gap / expected width below this: nothing in the hand
+  grasp_max_width_ratio: 1.15      # above this: the fingers are not on the bottle
+
+# The differential IK (control/ik.py, mink): task weights, damping, collision avoidance.
+ik:
+  position_cost: 1.0
+  orientation_cost: 0.5
+  lm_damping: 1.0e-4
+  posture_cost: 5.0e-3
+  damping: 1.0e-3
+  min_distance: 0.008              # m kept between the hand (and the carried bottle) and every obstacle
+  detection_distance: 0.04         # m at which the collision limit starts to act
+  collision_gain: 0.5
+  # Kitchen geoms whose bounding sphere reaches into this box (world m, low and high corners) are obstacles.
+  environment_box: [[-0.7, 0.15, 1.55], [0.7, 1.1, 2.5]]
+
 # Liquid is "inside" a container (or the bottle) when its centre lies inside that object's inner volume: the
 # polygon its collision wall encloses at the particle's height, between the floor and the rim.
 metrics:

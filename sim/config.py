@@ -145,7 +145,8 @@ class TaskConfig:
     metrics: MetricsConfig
     task: TaskSpec
     objects: dict[str, dict[str, Any]] = field(default_factory=dict)  # the YAML's blocks, as written
-    sequencer: dict[str, Any] = field(default_factory=dict)  # the controller's tuning, as written (read by pour)
+    # the controller's tuning (its sequencer:, skills: and ik: sections), as written; read by pour
+    control: dict[str, dict[str, Any]] = field(default_factory=dict)
     families: dict[str, tuple[ObjectFamily, ...]] = field(default_factory=dict)  # class -> its shape families
     source_path: Path | None = None
 
@@ -198,7 +199,7 @@ class TaskConfig:
                           tuple(int(v) for v in t["distractor_count"]), _range(t["object_yaw"], "task.object_yaw"),
                           _range(t["bottle_target_distance"], "task.bottle_target_distance")),
             objects=dict(raw["objects"]),
-            sequencer=dict(raw["sequencer"]),
+            control={section: dict(raw[section]) for section in ("sequencer", "skills", "ik")},
             families=parse_families(raw["objects"], path, float(r["finger_open_width"])),
             source_path=path,
         )

@@ -14,11 +14,12 @@ from control.ik import DifferentialIK, pose_error
 from control.ik_model import build_ik_model, ik_model_builder
 from control.motion import PourMotion, trapezoid
 from control.servo import actuator_velocity_limits
-from pour.episode import load_sequencer_params, targets_from_frame
+from pour.episode import load_control_params, targets_from_frame
 from pour.oracle import oracle_objects
-from sim import KitchenSim
+from sim import KitchenSim, TaskConfig
 
 FRANKA = FrankaSpec()
+CONTROL = load_control_params(TaskConfig.load())
 
 
 @pytest.fixture(scope="module")
@@ -98,7 +99,7 @@ def test_ik_reaches_random_reachable_poses_within_limits(ik_model):
     rng = np.random.default_rng(0)
     lo, hi = ik_model.jnt_range[:, 0], ik_model.jnt_range[:, 1]
     vmax = np.asarray(FRANKA.velocity_limits)
-    ik = DifferentialIK(ik_model, collision=False)
+    ik = DifferentialIK(ik_model, CONTROL.ik, collision=False)
     dt = 0.02
     solved = 0
     for _ in range(12):
@@ -128,9 +129,9 @@ def pick_scene():
     frame = sim.render(rgb=False)
     base = np.asarray(sim.config.robot.base_position)
     targets = targets_from_frame(frame, oracle_objects(frame.labels), "cup", base)
-    ik = DifferentialIK(build_ik_model(sim.scene.spec, obstacles=targets.obstacles), q0=sim.arm_qpos(),
+    ik = DifferentialIK(build_ik_model(sim.scene.spec, obstacles=targets.obstacles), CONTROL.ik, q0=sim.arm_qpos(),
                         velocity_limits=actuator_velocity_limits(sim.model))
-    seq = PickAndPour(sim, ik, targets, base, load_sequencer_params(sim.config))
+    seq = PickAndPour(sim, ik, targets, base, CONTROL.sequencer, CONTROL.skills)
     return sim, seq, seq.plan()
 
 
@@ -170,30 +171,37 @@ def test_servo_tracks_within_5mm_at_rest_grasp_holds_through_transport_and_pour_
 
 
 
-def test_the_sequencer_tuning_comes_from_the_yaml_and_a_bad_section_is_one_clear_error(tmp_path):
+def test_the_controller_tuning_comes_from_the_yaml_and_a_bad_section_is_one_clear_error(tmp_path):
     import yaml
 
     from control import SequencerParams
-    from pour.episode import load_sequencer_params
+    from control.ik import IKParams
+    from control.skills import SkillParams
     from scenes import DEFAULT_TASK_CONFIG
-    from sim import SceneConfigError, TaskConfig
+    from sim import SceneConfigError
 
     raw = yaml.safe_load(DEFAULT_TASK_CONFIG.read_text())
-    params = load_sequencer_params(TaskConfig.load())
-    assert params.pour_angle == pytest.approx(math.radians(140)) and params.ready_q == tuple(raw["sequencer"]["ready_q"])
-    assert params.approach_pitches == pytest.approx((0.0, math.radians(20), math.radians(35)))
+    params = load_control_params(TaskConfig.load())
+    assert params.sequencer.pour_angle == pytest.approx(math.radians(140))
+    assert params.sequencer.ready_q == tuple(raw["sequencer"]["ready_q"])
+    assert params.sequencer.approach_pitches == pytest.approx((0.0, math.radians(20), math.radians(35)))
+    assert params.skills.control_dt == 0.02 and params.ik.environment_box == ((-0.7, 0.15, 1.55), (0.7, 1.1, 2.5))
     path = tmp_path / "task.yaml"
-    for change, message in (({"tilt_speed": 1.0}, r"task\.yaml: sequencer: unknown tilt_speed \(the keys are"),
-                            ({"tilt_time": "slow"}, r"task\.yaml: sequencer\.tilt_time must be a number"),
-                            ({"approach_yaws": 0.5}, r"task\.yaml: sequencer\.approach_yaws must be a list")):
+    for section, change, message in (
+            ("sequencer", {"tilt_speed": 1.0}, r"task\.yaml: sequencer: unknown tilt_speed \(the keys are"),
+            ("sequencer", {"tilt_time": "slow"}, r"task\.yaml: sequencer\.tilt_time must be a number"),
+            ("sequencer", {"approach_yaws": 0.5}, r"task\.yaml: sequencer\.approach_yaws must be a list"),
+            ("skills", {"control_dt": True}, r"task\.yaml: skills\.control_dt must be a number"),
+            ("ik", {"environment_box": [[0, 0, 2], [1, 1, 1]]}, r"task\.yaml: ik\.environment_box must be .*low < high")):
         bad = yaml.safe_load(DEFAULT_TASK_CONFIG.read_text())
-        bad["sequencer"].update(change)
+        bad[section].update(change)
         path.write_text(yaml.safe_dump(bad))
         with pytest.raises(SceneConfigError, match=message):
-            load_sequencer_params(TaskConfig.load(path))
+            load_control_params(TaskConfig.load(path))
+    bad = yaml.safe_load(DEFAULT_TASK_CONFIG.read_text())
     del bad["sequencer"]["tilt_time"], bad["sequencer"]["approach_yaws"]
-    bad["sequencer"].pop("tilt_speed", None)
     path.write_text(yaml.safe_dump(bad))
     with pytest.raises(SceneConfigError, match=r"sequencer: missing approach_yaws, tilt_time"):
-        load_sequencer_params(TaskConfig.load(path))
-    assert {f for f in SequencerParams.__dataclass_fields__} == set(raw["sequencer"])
+        load_control_params(TaskConfig.load(path))
+    for cls, section in ((SequencerParams, "sequencer"), (SkillParams, "skills"), (IKParams, "ik")):
+        assert set(cls.__dataclass_fields__) == set(raw[section])  # every value has its one owner in the YAML
