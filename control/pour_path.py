@@ -66,14 +66,20 @@ class BottleOutline:
 
 def clear_mouth_heights(angle: float, outline: BottleOutline, floor_z: float, rim_z: float, opening_radius: float,
                         end_z: float, opening_margin: float = 0.01, knots: int = 57,
-                        axial_samples: int = 48, around: int = 24) -> MouthHeights:
+                        axial_samples: int = 48, around: int = 24,
+                        held_points: np.ndarray | None = None, outer_radius: float | None = None,
+                        surround_z: float | None = None) -> MouthHeights:
     """Lowest mouth heights along a tilt to `angle` (rad, magnitude used) that keep the bottle clear.
 
     outline: the bottle's radius by distance from the mouth; floor_z: the height the parts of the bottle beyond
     the opening stay above; rim_z / opening_radius: the container's rim height and inner radius (horizontally
     about the mouth); end_z: the mouth height at full tilt (the pour point), also the lowest the mouth goes at
     any tilt. The heights never rise as the tilt grows, so the mouth only descends while tilting and only rises
-    while untilting.
+    while untilting. held_points: (N, 3) points that tilt with the bottle (the hand holding it), relative to the
+    mouth in the pour frame at tilt 0: z up, y the tilt axis oriented so that the base swings towards +x; they
+    must clear the rim and the floor as the bottle does. outer_radius / surround_z: when given, points beyond the
+    container's outer radius (plus the margin) need only clear `surround_z` (the counter and the objects around
+    the container), not `floor_z`.
     """
     s = np.linspace(0.0, 1.0, knots)
     theta = (s * abs(angle))[:, None, None]
@@ -85,8 +91,21 @@ def clear_mouth_heights(angle: float, outline: BottleOutline, floor_z: float, ri
     x = u * np.sin(theta) + r * np.cos(phi) * np.cos(theta)
     y = r * np.sin(phi)
     dz = -u * np.cos(theta) + r * np.cos(phi) * np.sin(theta)
-    beyond = np.hypot(x, y) > opening_radius - opening_margin
-    need = np.max(np.where(beyond, floor_z, rim_z) - dz, axis=(1, 2))
+    def floor(distance: np.ndarray) -> np.ndarray:
+        """The height a point at this horizontal distance from the mouth must stay above."""
+        out = np.where(distance > opening_radius - opening_margin, floor_z, rim_z)
+        if outer_radius is not None and surround_z is not None:
+            out = np.where(distance > outer_radius + opening_margin, surround_z, out)
+        return out
+
+    need = np.max(floor(np.hypot(x, y)) - dz, axis=(1, 2))
+    if held_points is not None and len(held_points):
+        # the same tilt as the bottle's surface: a rotation by -theta about the pour frame's y axis
+        p = np.asarray(held_points, dtype=float)
+        th = theta[:, 0, 0][:, None]
+        hx = p[None, :, 0] * np.cos(th) - p[None, :, 2] * np.sin(th)
+        hz = p[None, :, 0] * np.sin(th) + p[None, :, 2] * np.cos(th)
+        need = np.maximum(need, np.max(floor(np.hypot(hx, p[None, :, 1])) - hz, axis=1))
     z = np.maximum(need, end_z)
     z = np.maximum.accumulate(z[::-1])[::-1]  # non-increasing: the need at any later tilt holds earlier too
     return MouthHeights(s, z)

@@ -15,6 +15,7 @@ import time
 from dataclasses import dataclass, replace
 
 import mink
+import mujoco
 import numpy as np
 
 from control.franka import FrankaSpec
@@ -122,27 +123,72 @@ class PickAndPour:
                 if np.linalg.norm(np.asarray(o.centre_xy) - np.asarray(t.pour.centre)[:2]) - o.radius < reach]
         return max([t.pour.rim_z] + near) + p.pour_tilt_clearance
 
-    def _mouth_heights(self, end_z: float, start_z: float | None = None) -> MouthHeights:
-        """The mouth's heights along the tilt (clear of the rim and its neighbours), ending at `end_z`; starting at
-        `start_z` when given (the carry height can be above what the clearance needs)."""
+    def _surroundings(self) -> tuple[float | None, float | None]:
+        """The container's outer radius (its obstacle's, m) and the height (m) that what swings beyond it must
+        clear: the counter under the container and every other object within the bottle's length, plus the
+        clearance; (None, None) when no obstacle stands at the opening."""
         t, p = self.targets, self.params
+        centre = np.asarray(t.pour.centre)[:2]
+        dist = [float(np.linalg.norm(np.asarray(o.centre_xy) - centre)) for o in t.obstacles]
+        if not dist or min(dist) > t.pour.radius:
+            return None, None
+        own = t.obstacles[int(np.argmin(dist))]
+        reach = t.bottle.height + t.bottle.radius
+        others = [o.top_z for o, d in zip(t.obstacles, dist) if o is not own and d - o.radius < reach]
+        return float(own.radius), max([own.bottom_z] + others) + p.pour_tilt_clearance
+
+    def _mouth_heights(self, end_z: float, held: np.ndarray, start_z: float | None = None) -> MouthHeights:
+        """The mouth's heights along the tilt (the bottle and the hand holding it, `held` in the pour frame, clear
+        of the rim and its neighbours), ending at `end_z`; starting at `start_z` when given (the carry height can
+        be above what the clearance needs)."""
+        t, p = self.targets, self.params
+        outer, surround = self._surroundings()
         heights = clear_mouth_heights(p.pour_angle, bottle_outline(t.bottle).padded(p.pour_radius_margin),
-                                      self._tilt_floor(), t.pour.rim_z, t.pour.radius, end_z, p.pour_rim_margin)
+                                      self._tilt_floor(), t.pour.rim_z, t.pour.radius, end_z, p.pour_rim_margin,
+                                      held_points=held, outer_radius=outer, surround_z=surround)
         if start_z is not None:
             heights = replace(heights, z=np.concatenate([[max(start_z, heights.z[0])], heights.z[1:]]))
         return heights
 
+    def _held_in_pour_frame(self, hand_from_mouth: np.ndarray, axis: np.ndarray, sign: float) -> np.ndarray:
+        """World offsets of the hand's points from the mouth at the pour start, in the pour frame of a tilt by
+        `sign` about `axis` (`control.pour_path`: z up, y such that the tilt turns the base towards +x)."""
+        y = -sign * np.asarray(axis, dtype=float)
+        z = np.array([0.0, 0.0, 1.0])
+        return hand_from_mouth @ np.column_stack([np.cross(y, z), y, z])
+
+    def _hand_points_in_tool(self, q_grasp: np.ndarray, grasp: mink.SE3) -> np.ndarray:
+        """Corners of the bounding boxes of the hand's and the fingers' geoms in the tool frame (m), from the IK
+        model at the grasp configuration."""
+        m = self.ik.model
+        d = mujoco.MjData(m)
+        d.qpos[: len(q_grasp)] = q_grasp
+        mujoco.mj_kinematics(m, d)
+        bodies = {m.body(self.franka.hand_body).id, *(m.body(b).id for b in self.franka.finger_bodies)}
+        signs = np.array([[i, j, k] for i in (-1, 1) for j in (-1, 1) for k in (-1, 1)], dtype=float)
+        corners = []
+        for g in range(m.ngeom):
+            if int(m.geom_bodyid[g]) not in bodies or m.geom_contype[g] == 0 and m.geom_conaffinity[g] == 0:
+                continue
+            centre, half = m.geom_aabb[g, :3], m.geom_aabb[g, 3:]
+            local = centre + signs * half
+            corners.append(d.geom_xpos[g] + local @ d.geom_xmat[g].reshape(3, 3).T)
+        if not corners:
+            return np.zeros((0, 3))
+        # world -> tool frame at the grasp: R^T (p - t), row-wise
+        return (np.vstack(corners) - grasp.translation()) @ grasp.rotation().as_matrix()
+
     def _choose_pour(self, start: mink.SE3, mouth_tool: np.ndarray, axis: np.ndarray, mouth0: np.ndarray,
-                     mouth1: np.ndarray, q_lift: np.ndarray) -> PourMotion:
+                     mouth1: np.ndarray, q_lift: np.ndarray, held: dict[float, np.ndarray]) -> PourMotion:
         """The pour to run: the lowest pour point (raised by `pour_raise_steps`) from which a tilt direction's
         rehearsal reaches its end (a short bottle poured into a wide pan brings the wrist down over the pan, and
         a wrist roll may run into its limit); of the two directions, the one with more joint margin."""
         p = self.params
         for raise_z in p.pour_raise_steps:
             end = np.asarray(mouth1, dtype=float) + [0.0, 0.0, raise_z]
-            heights = self._mouth_heights(float(end[2]), float(mouth0[2]))
             best = None
             for sign in (1.0, -1.0):
+                heights = self._mouth_heights(float(end[2]), held[sign], float(mouth0[2]))
                 motion = PourMotion(start, mouth_tool, axis, sign * p.pour_angle, mouth0, end, p.tilt_time,
                                     mouth_heights=heights)
                 margin = self._rehearse(motion, q_lift)
@@ -195,12 +241,6 @@ class PickAndPour:
         a1 = horizontal(np.asarray(pour.centre) - self.base)
         r_pour = yaw_rotation(signed_yaw(a0, a1)) @ r_grasp
         mouth1 = np.asarray(pour.mouth_point, dtype=float)  # where the mouth sits at full tilt
-        heights = self._mouth_heights(float(mouth1[2]))
-        mouth0 = np.array([pour.centre[0], pour.centre[1], max(pour.rim_z + b.height + p.pour_start_clearance,
-                                                                 carry_bottom + b.height, heights.z[0])])
-        start = mink.SE3.from_rotation_and_translation(r_pour, mouth0 - r_pour.apply(mouth_tool))
-        over = mink.SE3.from_rotation_and_translation(r_pour, np.array([*start.translation()[:2],
-                                                                         lift.translation()[2]]))
         place = mink.SE3.from_rotation_and_translation(r_grasp, site_grasp + [0, 0, p.place_height])
         retreat = mink.SE3.from_rotation_and_translation(
             r_grasp, place.translation() - horizontal(z_tool) * p.retreat_distance + [0, 0, p.retreat_lift])
@@ -217,10 +257,19 @@ class PickAndPour:
                 raise PlanInfeasible(f"{name} pose unreachable ({rep.position_error * 1000:.0f} mm, "
                                      f"{math.degrees(rep.rotation_error):.0f} deg)")
             qs[name] = rep.q
+        # The hand tilts with the bottle: its points, offset from the mouth at the pour start, in each tilt's frame.
+        hand_from_mouth = (self._hand_points_in_tool(qs["grasp"], grasp) - mouth_tool) @ r_pour.as_matrix().T
+        held = {sign: self._held_in_pour_frame(hand_from_mouth, a1, sign) for sign in (1.0, -1.0)}
+        upright = max(self._mouth_heights(float(mouth1[2]), held[sign]).z[0] for sign in held)
+        mouth0 = np.array([pour.centre[0], pour.centre[1], max(pour.rim_z + b.height + p.pour_start_clearance,
+                                                                 carry_bottom + b.height, upright)])
+        start = mink.SE3.from_rotation_and_translation(r_pour, mouth0 - r_pour.apply(mouth_tool))
+        over = mink.SE3.from_rotation_and_translation(r_pour, np.array([*start.translation()[:2],
+                                                                         lift.translation()[2]]))
         posture_saved = ik.posture_task.target_q
         ik.set_posture(qs["pregrasp_high"])  # the posture the approach sets (`_approach`) for the rehearsal
         try:
-            pour_motion = self._choose_pour(start, mouth_tool, a1, mouth0, mouth1, ik.q)
+            pour_motion = self._choose_pour(start, mouth_tool, a1, mouth0, mouth1, ik.q, held)
         finally:
             ik.reset(q_saved)
             if posture_saved is not None:

@@ -43,6 +43,8 @@ class EpisodeRecord:
     failure_reason = _result_field("failure_reason")
     failure_detail = _result_field("failure_detail")
     phase_times = _result_field("phase_times")
+    tracking = _result_field("tracking")
+    ik_time_ms = _result_field("ik_time_ms")
     bottle_dropped = _result_field("bottle_dropped")
 
     def key(self) -> tuple:

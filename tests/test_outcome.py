@@ -244,6 +244,8 @@ def test_an_episode_record_is_frozen_and_flattens_its_result():
     with pytest.raises(dataclasses.FrozenInstanceError):
         record.seed = 8
     assert (record.success, record.failure_reason, record.poured_fraction) == (False, FailureReason.SPILLED, 0.5)
+    for name in ("in_bottle_fraction", "failure_detail", "phase_times", "tracking", "ik_time_ms", "bottle_dropped"):
+        assert getattr(record, name) == getattr(result, name), name  # every result field reads through
     flat = record.to_dict()
     assert flat["failure_reason"] == "spilled" and flat["seed"] == 7 and flat["families"] == {"bottle": "wine"}
     assert flat["wall_time"] == 9.0  # the whole episode's, not the controller's

@@ -113,3 +113,21 @@ def test_pour_motion_follows_its_mouth_heights():
     back = pm.reversed(2.0)
     assert back.duration == 2.0 and back.mouth_heights is heights
     assert np.allclose(back.pose(0.0).translation(), pm.pose(3.0).translation())
+
+
+def test_the_hand_that_tilts_with_the_bottle_keeps_clear_and_may_hang_low_beyond_the_container():
+    """A point of the hand 5 cm beside the mouth (towards where the base swings) and 6 cm along the tilt axis: at
+    full tilt it hangs 3.2 cm below the mouth. Over the container's wall it holds the mouth up; beyond the
+    container's outer radius only the surroundings count."""
+    angle = math.radians(140)
+    hand = np.array([[-0.05, 0.06, 0.0]])
+    bare = clear_mouth_heights(angle, WINE, FLOOR, RIM, OPENING, END, MARGIN)
+    over_wall = clear_mouth_heights(angle, WINE, FLOOR, RIM, OPENING, END, MARGIN, held_points=hand)
+    for s, z in zip(over_wall.s, over_wall.z):  # an independent rotation of the point about the tilt axis
+        point = mink.SO3.from_y_radians(-s * angle).apply(hand[0]) + [0.0, 0.0, z]
+        assert point[2] >= FLOOR - 1e-9
+    assert over_wall.z[-1] == pytest.approx(FLOOR + 0.05 * math.sin(angle)) and bare.z[-1] == pytest.approx(END)
+    past_cup = clear_mouth_heights(angle, WINE, FLOOR, RIM, OPENING, END, MARGIN, held_points=hand,
+                                   outer_radius=0.045, surround_z=1.62)
+    assert past_cup.z[-1] == pytest.approx(END)  # 7 cm out, past a 4.5 cm cup: the counter is far below
+    assert np.all(past_cup.z <= over_wall.z + 1e-12)  # beyond the container the bottle may swing lower too
