@@ -16,7 +16,6 @@ import numpy as np
 from control.franka import FrankaSpec
 from control.ik_model import CARRIED_GEOM, OBSTACLE_PREFIX
 
-# Region (world, m) around the stove-top workspace whose static kitchen geoms are avoided.
 @dataclass(frozen=True)
 class IKParams:
     """The differential IK's tuning; its one owner is the scene YAML's `ik:` section.

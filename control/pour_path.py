@@ -8,9 +8,11 @@ bottle, though, must not hit the rim or the counter while it swings: this module
 at each tilt that keeps the bottle clear of them.
 
 The bottle is described by its outline: its outer radius r(u) at distance u from the mouth along its axis (the
-measured neck, then the measured body profile down to the base), a surface of revolution. A point of that surface
-beyond the opening (horizontally, less a margin) must stay above `floor_z` (the rim and any object near the
-container, plus a clearance); a point over the opening, above the rim. World frame, metres, radians.
+measured neck, then the measured body profile down to the base), a surface of revolution; points of the hand that
+holds it tilt with it. A point over the opening must stay above the rim; over the container's wall (beyond the
+opening, less a margin), above `floor_z` (the rim and any object near the container, plus a clearance); beyond
+the container's outer radius, when it is given, above `surround_z` (the counter and the objects around). World
+frame, metres, radians.
 """
 
 from __future__ import annotations
@@ -82,30 +84,23 @@ def clear_mouth_heights(angle: float, outline: BottleOutline, floor_z: float, ri
     the container), not `floor_z`.
     """
     s = np.linspace(0.0, 1.0, knots)
-    theta = (s * abs(angle))[:, None, None]
-    u = np.linspace(0.0, outline.length, axial_samples)[None, :, None]
+    theta = s * abs(angle)
+    # The upright bottle's surface relative to the mouth (discs of radius r(u) at depth u under it), then what it
+    # holds; the tilt turns them all by -theta about the pour frame's y axis.
+    u = np.repeat(np.linspace(0.0, outline.length, axial_samples), around)
     r = np.interp(u, outline.distance, outline.radius)
-    phi = np.linspace(0.0, 2 * np.pi, around, endpoint=False)[None, None, :]
-    # Points of the bottle's surface relative to the mouth: the axis leans by theta in the x-z plane, the disc at u
-    # spans its normal plane.
-    x = u * np.sin(theta) + r * np.cos(phi) * np.cos(theta)
-    y = r * np.sin(phi)
-    dz = -u * np.cos(theta) + r * np.cos(phi) * np.sin(theta)
-    def floor(distance: np.ndarray) -> np.ndarray:
-        """The height a point at this horizontal distance from the mouth must stay above."""
-        out = np.where(distance > opening_radius - opening_margin, floor_z, rim_z)
-        if outer_radius is not None and surround_z is not None:
-            out = np.where(distance > outer_radius + opening_margin, surround_z, out)
-        return out
-
-    need = np.max(floor(np.hypot(x, y)) - dz, axis=(1, 2))
+    phi = np.tile(np.linspace(0.0, 2 * np.pi, around, endpoint=False), axial_samples)
+    points = np.column_stack([r * np.cos(phi), r * np.sin(phi), -u])
     if held_points is not None and len(held_points):
-        # the same tilt as the bottle's surface: a rotation by -theta about the pour frame's y axis
-        p = np.asarray(held_points, dtype=float)
-        th = theta[:, 0, 0][:, None]
-        hx = p[None, :, 0] * np.cos(th) - p[None, :, 2] * np.sin(th)
-        hz = p[None, :, 0] * np.sin(th) + p[None, :, 2] * np.cos(th)
-        need = np.maximum(need, np.max(floor(np.hypot(hx, p[None, :, 1])) - hz, axis=1))
+        points = np.vstack([points, np.asarray(held_points, dtype=float)])
+    cos, sin = np.cos(theta)[:, None], np.sin(theta)[:, None]
+    x = points[None, :, 0] * cos - points[None, :, 2] * sin
+    dz = points[None, :, 0] * sin + points[None, :, 2] * cos
+    distance = np.hypot(x, points[None, :, 1])
+    floor = np.where(distance > opening_radius - opening_margin, floor_z, rim_z)
+    if outer_radius is not None and surround_z is not None:
+        floor = np.where(distance > outer_radius + opening_margin, surround_z, floor)
+    need = np.max(floor - dz, axis=1)
     z = np.maximum(need, end_z)
     z = np.maximum.accumulate(z[::-1])[::-1]  # non-increasing: the need at any later tilt holds earlier too
     return MouthHeights(s, z)

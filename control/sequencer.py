@@ -32,7 +32,7 @@ from control.targets import TargetsLike
 @dataclass(frozen=True)
 class SequencerParams:
     """The pick-and-pour's tuning: distances (m), speeds (m/s), times (s) and angles (rad). Its one owner is the
-    scene YAML's `sequencer:` section (each value explained there), read with `from_mapping`."""
+    scene YAML's `sequencer:` section (each value explained there), read by `control.config.ControlParams`."""
 
     ready_q: tuple[float, ...]  # the posture target and IK seed before the approach (rotated about joint 1)
     pregrasp_distance: float
@@ -70,8 +70,6 @@ class SequencerParams:
     episode_time_limit: float
     success_poured_fraction: float
     spill_fraction_limit: float
-
-
 
 
 def tool_rotation(approach: np.ndarray, closing: np.ndarray, pitch: float = 0.0) -> mink.SO3:
@@ -114,38 +112,33 @@ class PickAndPour:
                     errors.append(f"pitch {math.degrees(pitch):.0f} yaw {math.degrees(yaw):.0f} deg: {err.detail}")
         raise PlanInfeasible("; ".join(errors[:3]) + f" (and {max(len(errors) - 3, 0)} more)")
 
-    def _tilt_floor(self) -> float:
-        """Height (m) the parts of the tilting bottle beyond the opening stay above: the rim and every object the
-        bottle could swing over (within its length of the opening's centre), plus the clearance."""
-        t, p = self.targets, self.params
-        reach = t.bottle.height + t.bottle.radius
-        near = [o.top_z for o in t.obstacles
-                if np.linalg.norm(np.asarray(o.centre_xy) - np.asarray(t.pour.centre)[:2]) - o.radius < reach]
-        return max([t.pour.rim_z] + near) + p.pour_tilt_clearance
-
-    def _surroundings(self) -> tuple[float | None, float | None]:
-        """The container's outer radius (its obstacle's, m) and the height (m) that what swings beyond it must
-        clear: the counter under the container and every other object within the bottle's length, plus the
-        clearance; (None, None) when no obstacle stands at the opening."""
+    def _tilt_floors(self) -> tuple[float, float | None, float | None]:
+        """Where the tilting bottle and the hand may go, in world m: (the height above which what swings over the
+        container's wall stays: the rim and every object within the bottle's length of the opening's centre;
+        the container's outer radius, its obstacle's; the height above which what swings beyond the container
+        stays: the counter under it and those other objects), each height plus the clearance. The last two are
+        None when no obstacle stands at the opening."""
         t, p = self.targets, self.params
         centre = np.asarray(t.pour.centre)[:2]
-        dist = [float(np.linalg.norm(np.asarray(o.centre_xy) - centre)) for o in t.obstacles]
-        if not dist or min(dist) > t.pour.radius:
-            return None, None
-        own = t.obstacles[int(np.argmin(dist))]
         reach = t.bottle.height + t.bottle.radius
-        others = [o.top_z for o, d in zip(t.obstacles, dist) if o is not own and d - o.radius < reach]
-        return float(own.radius), max([own.bottom_z] + others) + p.pour_tilt_clearance
+        dist = [float(np.linalg.norm(np.asarray(o.centre_xy) - centre)) for o in t.obstacles]
+        near = [o for o, d in zip(t.obstacles, dist) if d - o.radius < reach]
+        over_wall = max([t.pour.rim_z] + [o.top_z for o in near]) + p.pour_tilt_clearance
+        if not dist or min(dist) > t.pour.radius:
+            return over_wall, None, None
+        own = t.obstacles[int(np.argmin(dist))]
+        beyond = max([own.bottom_z] + [o.top_z for o in near if o is not own]) + p.pour_tilt_clearance
+        return over_wall, float(own.radius), beyond
 
     def _mouth_heights(self, end_z: float, held: np.ndarray, start_z: float | None = None) -> MouthHeights:
         """The mouth's heights along the tilt (the bottle and the hand holding it, `held` in the pour frame, clear
         of the rim and its neighbours), ending at `end_z`; starting at `start_z` when given (the carry height can
         be above what the clearance needs)."""
         t, p = self.targets, self.params
-        outer, surround = self._surroundings()
+        over_wall, outer, beyond = self._tilt_floors()
         heights = clear_mouth_heights(p.pour_angle, bottle_outline(t.bottle).padded(p.pour_radius_margin),
-                                      self._tilt_floor(), t.pour.rim_z, t.pour.radius, end_z, p.pour_rim_margin,
-                                      held_points=held, outer_radius=outer, surround_z=surround)
+                                      over_wall, t.pour.rim_z, t.pour.radius, end_z, p.pour_rim_margin,
+                                      held_points=held, outer_radius=outer, surround_z=beyond)
         if start_z is not None:
             heights = replace(heights, z=np.concatenate([[max(start_z, heights.z[0])], heights.z[1:]]))
         return heights
