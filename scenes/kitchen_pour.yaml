@@ -410,6 +410,30 @@ objects:
         handle_length: [0.09, 0.12]
         handle_width: [0.018, 0.024]
         handle_thickness: [0.014, 0.02]
+      santoku:
+        split: train
+        shape: tool
+        head: blade
+        head_length: [0.1, 0.13]
+        head_width: [0.035, 0.045]
+        head_thickness: 0.003
+        tip_drop: [0.85, 1.0]         # a sheep's-foot tip: the spine curves down to the edge
+        handle_section: [round, square]
+        handle_length: [0.09, 0.12]
+        handle_width: [0.018, 0.024]
+        handle_thickness: [0.014, 0.02]
+      bread:
+        split: train
+        shape: tool
+        head: blade
+        head_length: [0.15, 0.19]
+        head_width: [0.02, 0.028]
+        head_thickness: 0.003
+        tip_drop: [0.0, 0.25]
+        handle_section: [round, square]
+        handle_length: [0.1, 0.13]
+        handle_width: [0.018, 0.024]
+        handle_thickness: [0.014, 0.02]
       cleaver:
         split: novel
         shape: tool
@@ -448,6 +472,18 @@ objects:
         handle_length: [0.15, 0.18]
         handle_width: [0.018, 0.022]
         handle_thickness: [0.01, 0.016]
+      paddle:
+        split: train
+        shape: tool
+        head: paddle
+        head_length: [0.07, 0.1]
+        head_width: [0.045, 0.065]
+        head_thickness: 0.004
+        end_depth: [0.15, 0.35]       # the rounded end's depth, fraction of the head's length
+        handle_section: [round, square]
+        handle_length: [0.15, 0.18]
+        handle_width: [0.018, 0.022]
+        handle_thickness: [0.01, 0.016]
       round:
         split: novel
         shape: tool
@@ -482,6 +518,17 @@ objects:
         head_length: [0.08, 0.1]
         head_width: [0.025, 0.03]
         head_thickness: [0.022, 0.028]
+        handle_section: [square, round]
+        handle_length: [0.2, 0.24]
+        handle_width: [0.02, 0.024]
+        handle_thickness: [0.02, 0.024]
+      sledge:
+        split: train
+        shape: tool
+        head: block
+        head_length: [0.075, 0.09]
+        head_width: [0.03, 0.038]
+        head_thickness: [0.03, 0.036]
         handle_section: [square, round]
         handle_length: [0.2, 0.24]
         handle_width: [0.02, 0.024]

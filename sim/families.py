@@ -50,6 +50,7 @@ SHAPE_KEYS: dict[str, tuple[str, ...]] = {
 }
 HANDLE_KEYS = {"none": (), "mug": ("handle_radius", "handle_reach"),
                "pan": ("handle_length", "handle_radius", "handle_angle")}
+HEAD_KEYS = {"blade": ("tip_drop",), "paddle": ("end_depth",)}  # a tool head's own keys; other heads need none
 SHAPE_CLASSES = {"bottle": ("bottle",), "vessel": ("bowl", "cup", "pan"), "tool": ("knife", "spatula", "hammer")}
 FAMILY_KEYS = ("split", "shape")
 
@@ -131,7 +132,8 @@ def parse_families(objects: Mapping[str, Any], path: Path, gripper_width: float)
             if shape != "primitive" and params.get("class", cls) not in SHAPE_CLASSES[shape]:
                 raise FamilyConfigError(f"{where}: shape '{shape}' builds {list(SHAPE_CLASSES[shape])}, not "
                                         f"'{params.get('class', cls)}'")
-            needed = SHAPE_KEYS[shape] + HANDLE_KEYS.get(str(params.get("handle", "none")), ())
+            needed = (SHAPE_KEYS[shape] + HANDLE_KEYS.get(str(params.get("handle", "none")), ())
+                      + HEAD_KEYS.get(str(params.get("head", "")), ()))
             if str(params.get("handle", "none")) not in HANDLE_KEYS:
                 raise FamilyConfigError(f"{where}.handle is '{params['handle']}'; choose one of {sorted(HANDLE_KEYS)}")
             for key in needed:

@@ -240,6 +240,20 @@ def rounded_rect_outline(x0: float, x1: float, half_y: float, corner: float, n_c
     return np.asarray(pts)
 
 
+def paddle_outline(length: float, width: float, neck_width: float, end_depth: float, n: int = 12) -> np.ndarray:
+    """A spatula head along +x from the handle (x = 0): it widens from ``neck_width`` to ``width`` over the first
+    fifth of its length, runs straight, and ends in a half-ellipse ``end_depth`` (fraction of the length) deep.
+    Convex, counter-clockwise (m)."""
+    half = width / 2
+    depth = end_depth * length
+    x_end = length - depth
+    pts = [(0.0, -neck_width / 2), (0.2 * length, -half)]
+    for a in np.linspace(-np.pi / 2, np.pi / 2, n):
+        pts.append((x_end + depth * math.cos(a), half * math.sin(a)))
+    pts += [(0.2 * length, half), (0.0, neck_width / 2)]
+    return np.asarray(pts)
+
+
 def blade_outline(length: float, width: float, tip_drop: float, n: int = 16) -> np.ndarray:
     """A knife blade along +x from the bolster (x = 0): straight spine at y = +width / 2, an edge that runs
     straight from y = -width / 2 and curves up to the tip, which sits ``tip_drop`` (fraction of width) below the

@@ -90,6 +90,11 @@ def test_bad_family_blocks_fail_with_one_line_naming_key_and_file(tmp_path):
     with pytest.raises(SceneConfigError, match=r"objects\.knife\.families\.chef has no 'head_width'"):
         TaskConfig.load(_write(tmp_path, raw))
 
+    raw = yaml.safe_load(DEFAULT_TASK_CONFIG.read_text())
+    del raw["objects"]["spatula"]["families"]["paddle"]["end_depth"]
+    with pytest.raises(SceneConfigError, match=r"objects\.spatula\.families\.paddle has no 'end_depth'"):
+        TaskConfig.load(_write(tmp_path, raw))
+
     with pytest.raises(SceneConfigError, match=r"unknown object family set 'shiny'.*train.*novel.*primitives"):
         KitchenSim(family_set="shiny")
     with pytest.raises(SceneConfigError, match=r"objects\.bottle\.families has no family 'teapot'"):
