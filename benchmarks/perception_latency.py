@@ -48,7 +48,7 @@ from perception.affordancenet.model import AffordanceNet
 from perception.affordancenet.precision import cpu_has_native_bf16
 from perception.affordancenet.predict import AffordancePredictor
 from perception.dataset import Sample
-from perception.train import train
+from perception.train import SCHEDULES, train
 
 H, W = 480, 640
 DEFAULT_OUT = Path(__file__).resolve().parent / "results" / "perception_latency.json"
@@ -184,9 +184,10 @@ def training_speed(iters: int, batch_size: int = 2) -> dict:
     data = [_fake_sample(rng, i) for i in range(4)]
     torch.manual_seed(0)
     model = AffordanceNet(get_config("lite"))
-    train(model, data, 2, None, warmup=1, batch_size=batch_size, progress=False)  # warm-up
+    warm_start = SCHEDULES["lite"].replace(warmup=1)
+    train(model, data, 2, None, schedule=warm_start, batch_size=batch_size, progress=False)  # warm-up
     t0 = time.perf_counter()
-    hist = train(model, data, iters, None, warmup=1, batch_size=batch_size, progress=False)
+    hist = train(model, data, iters, None, schedule=warm_start, batch_size=batch_size, progress=False)
     dt = time.perf_counter() - t0
     per_it = np.diff([0.0] + [h["seconds"] for h in hist]).tolist()  # train() logs cumulative seconds (0.01 s)
     return {

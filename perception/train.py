@@ -7,17 +7,28 @@
 
 Writes into --out: ``checkpoint.pt`` (latest, with optimizer state; --resume continues from it), ``model.pt``
 (final weights for ``AffordancePredictor.from_checkpoint``), ``losses.jsonl`` (one JSON object per logged
-iteration) and ``losses.png``. SGD momentum 0.9, weight decay 5e-4 (original solver), linear warm-up then
-step decay (x0.1 at each --lr-steps fraction of --iters), horizontal flip and colour jitter.
+iteration) and ``losses.png``.
+
+Two schedules (``--schedule``; each configuration uses its own unless told otherwise, and ``--config paper``
+with anything but the paper's schedule warns):
+  * ``paper``: the original solver (``solver.prototxt``): SGD lr 0.001, momentum 0.9, weight decay 5e-4, x0.1
+    at 150k of 200k iterations (``--lr-steps 0.75``), no warm-up, no gradient clipping, horizontal flip only;
+  * ``lite``: lr 0.01 with a 200-iteration linear warm-up, gradient-norm clipping at 10 and colour jitter
+    (brightness, contrast, saturation +-20%) besides the flip: a network trained from scratch on a few
+    thousand images, in hours rather than days, diverged or stalled at the paper's rate without them.
+``--lr``, ``--warmup``, ``--lr-steps`` override single fields of the chosen schedule.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
+import sys
 import time
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -60,13 +71,14 @@ def color_jitter(image: torch.Tensor, rng: np.random.Generator, strength: float 
 
 
 def to_model_inputs(
-    sample: Any, rng: np.random.Generator | None = None, augment: bool = False
+    sample: Any, rng: np.random.Generator | None = None, augment: bool = False, jitter: bool = True
 ) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
-    """Sample -> ((3, H, W) float image in [0, 1], target dict for :class:`AffordanceNet`)."""
+    """Sample -> ((3, H, W) float image in [0, 1], target dict for :class:`AffordanceNet`). ``augment``: a
+    random horizontal flip, and colour jitter where ``jitter``."""
     if augment and rng is not None and rng.random() < 0.5:
         sample = hflip(sample)
     image = torch.from_numpy(np.ascontiguousarray(sample.image)).permute(2, 0, 1).float() / 255.0
-    if augment and rng is not None:
+    if augment and jitter and rng is not None:
         image = color_jitter(image, rng)
     target = {
         "boxes": torch.as_tensor(np.asarray(sample.boxes, dtype=np.float32).reshape(-1, 4)),
@@ -118,6 +130,31 @@ def init_weights_from(model: AffordanceNet, path: Path) -> list[str]:
 
 
 # ---------------------------------------------------------------------------------------------- schedule
+@dataclass(frozen=True)
+class TrainSchedule:
+    """Optimiser and augmentation settings of a training run (SGD; rates per iteration of one batch)."""
+
+    name: str
+    lr: float
+    momentum: float
+    weight_decay: float
+    warmup: int  # iterations of linear warm-up (0: none)
+    lr_steps: tuple[float, ...]  # x0.1 at each of these fractions of the run's iterations
+    clip_grad: float  # gradient-norm clipping (0: none)
+    color_jitter: bool  # brightness, contrast and saturation jitter besides the horizontal flip
+
+    def replace(self, **changes: Any) -> "TrainSchedule":
+        return dataclasses.replace(self, **changes)
+
+
+SCHEDULES: dict[str, TrainSchedule] = {
+    "paper": TrainSchedule("paper", lr=0.001, momentum=0.9, weight_decay=5e-4, warmup=0, lr_steps=(0.75,),
+                           clip_grad=0.0, color_jitter=False),
+    "lite": TrainSchedule("lite", lr=0.01, momentum=0.9, weight_decay=5e-4, warmup=200, lr_steps=(0.75,),
+                          clip_grad=10.0, color_jitter=True),
+}
+
+
 def lr_factor(it: int, iters: int, warmup: int, steps: Sequence[float], gamma: float = 0.1) -> float:
     """Linear warm-up over ``warmup`` iterations, then x``gamma`` at each fraction in ``steps`` of ``iters``."""
     warm = min(1.0, (it + 1) / warmup) if warmup > 0 else 1.0
@@ -155,14 +192,9 @@ def train(
     iters: int,
     out_dir: Path | None = None,
     *,
-    lr: float = 0.01,
-    momentum: float = 0.9,
-    weight_decay: float = 5e-4,
-    warmup: int = 200,
-    lr_steps: Sequence[float] = (0.75,),
+    schedule: TrainSchedule = SCHEDULES["lite"],
     batch_size: int = 2,
     augment: bool = True,
-    clip_grad: float = 10.0,
     seed: int = 0,
     log_every: int = 10,
     ckpt_every: int = 500,
@@ -183,8 +215,9 @@ def train(
     # channels-last weights put the convolutions on oneDNN's NHWC kernels: ~12% faster iterations on the CPU
     model.to(memory_format=torch.channels_last)
     params = [p for p in model.parameters() if p.requires_grad]
-    opt = torch.optim.SGD(params, lr=lr, momentum=momentum, weight_decay=weight_decay)
-    sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda it: lr_factor(it, iters, warmup, lr_steps))
+    opt = torch.optim.SGD(params, lr=schedule.lr, momentum=schedule.momentum, weight_decay=schedule.weight_decay)
+    sched = torch.optim.lr_scheduler.LambdaLR(
+        opt, lambda it: lr_factor(it, iters, schedule.warmup, schedule.lr_steps))
     start = 0
     log_path = ckpt_path = None
     if out_dir is not None:
@@ -216,7 +249,8 @@ def train(
         save_checkpoint(
             path,
             model,
-            metadata={"iteration": it, "dataset_size": len(dataset), "seed": seed, "lr": lr,
+            metadata={"iteration": it, "dataset_size": len(dataset), "seed": seed, "lr": schedule.lr,
+                      "schedule": schedule.name,
                       "init_from": None if init_from is None else str(init_from)},
             training_state={"optimizer": opt.state_dict(), "scheduler": sched.state_dict(), "iteration": it},
         )
@@ -236,7 +270,7 @@ def train(
         for _ in range(batch_size):
             if not order:
                 order = rng.permutation(len(dataset)).tolist()
-            img, tgt = to_model_inputs(dataset[order.pop()], rng, augment)
+            img, tgt = to_model_inputs(dataset[order.pop()], rng, augment, schedule.color_jitter)
             images.append(img)
             targets.append(tgt)
         losses = model(images, targets)
@@ -245,8 +279,8 @@ def train(
             raise FloatingPointError(f"loss became {float(loss.detach())} at iteration {it}; lower --lr")
         opt.zero_grad(set_to_none=True)
         loss.backward()
-        if clip_grad > 0:
-            torch.nn.utils.clip_grad_norm_(params, clip_grad)
+        if schedule.clip_grad > 0:
+            torch.nn.utils.clip_grad_norm_(params, schedule.clip_grad)
         opt.step()
         sched.step()
         rec = {k: float(v.detach()) for k, v in losses.items()}
@@ -279,9 +313,12 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
                    help="positive RoIs per image through the affordance branch in training (config default)")
     p.add_argument("--iters", type=int, default=20000)
     p.add_argument("--out", type=Path, required=True)
-    p.add_argument("--lr", type=float, default=0.01)
-    p.add_argument("--warmup", type=int, default=200)
-    p.add_argument("--lr-steps", type=float, nargs="*", default=[0.75], help="fractions of --iters")
+    p.add_argument("--schedule", choices=sorted(SCHEDULES), default=None,
+                   help="optimiser and augmentation preset (default: the --config's own)")
+    p.add_argument("--lr", type=float, default=None, help="base learning rate (the schedule's)")
+    p.add_argument("--warmup", type=int, default=None, help="warm-up iterations (the schedule's)")
+    p.add_argument("--lr-steps", type=float, nargs="*", default=None,
+                   help="fractions of --iters where the rate drops x0.1 (the schedule's)")
     p.add_argument("--batch-size", type=int, default=2)
     p.add_argument("--no-augment", action="store_true")
     p.add_argument("--seed", type=int, default=0)
@@ -306,25 +343,40 @@ def main(argv: Sequence[str] | None = None) -> None:
                                  ("max_mask_rois_per_image", args.max_mask_rois),
                                  ("mask_roi_sampling", args.mask_roi_sampling)) if v is not None}
     cfg: AffordanceNetConfig = get_config(args.config, **changes)
+    schedule = resolve_schedule(args)
     model = AffordanceNet(cfg)
     try:
         dataset = AffordanceDataset(args.data, args.split)
-        hist = _run(args, model, dataset)
+        hist = _run(args, model, dataset, schedule)
     except (CheckpointError, DatasetError) as e:
         raise SystemExit(f"error: {e}") from None
     if hist:
         print(f"done: {len(hist)} iterations, last loss {hist[-1]['loss']:.4f}; weights in {args.out / 'model.pt'}")
 
 
-def _run(args: argparse.Namespace, model: AffordanceNet, dataset: Any) -> list[dict[str, float]]:
+def resolve_schedule(args: argparse.Namespace) -> TrainSchedule:
+    """The schedule ``--schedule`` names (default: the one named like ``--config``) with the single-field
+    overrides; warns on stderr when the paper configuration trains on anything but the paper's schedule."""
+    schedule = SCHEDULES[args.schedule or args.config]
+    overrides = {k: v for k, v in (("lr", args.lr), ("warmup", args.warmup),
+                                   ("lr_steps", None if args.lr_steps is None else tuple(args.lr_steps)))
+                 if v is not None and v != getattr(schedule, k)}
+    if overrides:
+        schedule = schedule.replace(name=f"{schedule.name}+overrides", **overrides)
+    if args.config == "paper" and schedule != SCHEDULES["paper"]:
+        print(f"warning: --config paper trains on schedule '{schedule.name}' ({overrides or 'lite preset'}), not "
+              "the paper's; results are not the paper's recipe", file=sys.stderr)
+    return schedule
+
+
+def _run(args: argparse.Namespace, model: AffordanceNet, dataset: Any,
+         schedule: TrainSchedule) -> list[dict[str, float]]:
     return train(
         model,
         dataset,
         args.iters,
         args.out,
-        lr=args.lr,
-        warmup=args.warmup,
-        lr_steps=args.lr_steps,
+        schedule=schedule,
         batch_size=args.batch_size,
         augment=not args.no_augment,
         seed=args.seed,

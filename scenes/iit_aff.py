@@ -50,6 +50,7 @@ AFFORDANCE_COLORS: tuple[tuple[int, int, int], ...] = (
     (141, 134, 0),  # w-grasp
 )
 
-# Where two objects' affordances overlap in the image-level map, the higher priority wins; contain is lowest
-# (AffordanceNet merges per-object masks this way). Ordered from lowest to highest priority.
+# Where two objects' affordances overlap in the image-level map, the higher priority wins; contain is lowest.
+# The merging is this project's: the original demo shows each object's mask on its own and merges nothing, but
+# an image-level map is what the oracle records and what F_beta^w scores. Ordered from lowest to highest.
 AFFORDANCE_PRIORITY: tuple[int, ...] = (0, 1, 8, 3, 4, 6, 7, 2, 9, 5)

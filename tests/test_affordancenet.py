@@ -26,7 +26,7 @@ from perception.affordancenet.mask_targets import build_mask_targets
 from perception.affordancenet.robust_resize import paste_label_mask
 from perception.affordancenet.roi_heads import sample_mask_rois
 from perception.dataset import Sample
-from perception.train import hflip, init_weights_from, train
+from perception.train import SCHEDULES, hflip, init_weights_from, train
 from scenes.iit_aff import AFFORDANCE_ID, NUM_AFFORDANCES, OBJECT_ID
 
 torch.set_num_threads(2)
@@ -169,11 +169,12 @@ def test_class_film_conditions_the_branch_and_starts_as_the_identity(tmp_path):
 def test_paper_head_and_backbone():
     cfg = get_config("paper")
     assert (cfg.backbone, cfg.fc_dim, cfg.mask_conv_channels, cfg.mask_convs_per_stage) == ("vgg16", 4096, 512, 2)
-    head = AffordanceHead(512, cfg.mask_conv_channels, cfg.mask_deconv_channels, cfg.mask_convs_per_stage, 10)
+    head = AffordanceHead(512, cfg.mask_conv_channels, cfg.mask_deconv_channels, cfg.mask_convs_per_stage, 10,
+                          deconv_groups=cfg.mask_deconv_groups)
     convs = [m for m in head.body if isinstance(m, nn.Conv2d) and not isinstance(m, nn.ConvTranspose2d)]
     assert [c.kernel_size[0] for c in convs] == [1, 3, 3, 3, 3, 3]  # as pool5_2_conv .. pool5_2_conv6
     assert all(c.out_channels == 512 for c in convs)
-    assert [m.out_channels for m in head.body if isinstance(m, nn.ConvTranspose2d)] == [256, 256, 256]
+    assert [(m.out_channels, m.groups) for m in head.body if isinstance(m, nn.ConvTranspose2d)] == [(256, 256)] * 3
     sizes, y = deconv_sizes(head, torch.randn(1, 512, 7, 7))
     assert sizes == [30, 122, 244] and y.shape == (1, 10, 244, 244)
     backbone = build_backbone(cfg)
@@ -344,8 +345,8 @@ def test_loss_falls_and_training_artifacts(tmp_path):
     torch.manual_seed(0)
     model = AffordanceNet(tiny_config())
     data = synthetic_samples(8)
-    hist = train(model, data, 24, tmp_path / "run", lr=0.01, warmup=5, batch_size=2, seed=0,
-                 log_every=4, ckpt_every=12, progress=False)
+    hist = train(model, data, 24, tmp_path / "run", schedule=SCHEDULES["lite"].replace(warmup=5), batch_size=2,
+                 seed=0, log_every=4, ckpt_every=12, progress=False)
     loss = np.array([h["loss"] for h in hist])
     assert len(loss) == 24 and np.all(np.isfinite(loss))
     first, last = loss[:4].mean(), loss[-4:].mean()
@@ -360,7 +361,7 @@ def test_loss_falls_and_training_artifacts(tmp_path):
     payload = torch.load(run / "checkpoint.pt", weights_only=True)
     assert payload["training_state"]["iteration"] == 24
     # resume continues from iteration 24 and appends to the log
-    hist2 = train(model, data, 26, run, lr=0.01, warmup=5, seed=0, log_every=1, progress=False, resume=True)
+    hist2 = train(model, data, 26, run, schedule=SCHEDULES["lite"].replace(warmup=5), seed=0, log_every=1, progress=False, resume=True)
     assert len(hist2) == 2 and hist2[-1]["iter"] == 26
     assert json.loads((run / "losses.jsonl").read_text().splitlines()[-1])["iter"] == 26
 

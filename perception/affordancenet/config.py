@@ -48,12 +48,18 @@ class AffordanceNetConfig:
     rpn_nms: float = 0.7
     # --- RoI sampling (original TRAIN.BATCH_SIZE 32, FG_FRACTION .25, FG_THRESH .5, BBOX stds .1 .1 .2 .2)
     roi_size: int = 7
-    roi_sampling_ratio: int = 2
+    roi_sampling_ratio: int = 2  # bilinear samples per bin side (2: four samples per bin)
+    # how a bin's samples make its value: "average" (torchvision's RoIAlign) or "max" (the paper: the max of
+    # its four samples; RoIAlign at twice the size with one sample per sub-bin, then a 2x2 max pool)
+    roi_bin_reduction: str = "average"
     roi_batch_size: int = 32
     roi_positive_fraction: float = 0.25
     roi_fg_iou: float = 0.5
     roi_bg_iou: float = 0.5
     box_coder_weights: tuple[float, float, float, float] = (10.0, 10.0, 5.0, 5.0)
+    # smooth-L1 transition of the detection branch's box loss: torchvision's 1/9 (py-faster-rcnn's RPN, sigma
+    # 3), or 1 (the original's Fast R-CNN head, sigma 1); the RPN keeps torchvision's 1/9 in both
+    box_loss_beta: float = 1.0 / 9.0
     # --- detection branch: fc6, fc7 (original 4096), then 11-way classifier and 11x4 box regression
     fc_dim: int = 512
     # --- affordance branch (original prototxt): per stage `mask_convs_per_stage` convs + ReLU (the very first
@@ -61,6 +67,7 @@ class AffordanceNetConfig:
     mask_conv_channels: int = 64  # original 512
     mask_deconv_channels: int = 64  # original 256
     mask_convs_per_stage: int = 1  # original 2
+    mask_deconv_groups: int = 1  # original 256 (two input channels per output channel); 1 = dense
     mask_size: int = 244
     mask_roi_context: bool = False  # append the RoI's mean feature to the branch input (heads.py says why)
     mask_class_conditioning: bool = False  # per-class scale/shift after each branch conv (heads.py says why)
@@ -115,7 +122,9 @@ class AffordanceNetConfig:
 
 
 def paper_config(**changes: Any) -> AffordanceNetConfig:
-    """The published network: VGG16 to conv5_3 (512 ch, also the RPN width), 512-wide affordance convs, 256-wide deconvs, fc 4096."""
+    """The published network: VGG16 to conv5_3 (512 ch, also the RPN width), 512-wide affordance convs, 256-wide
+    grouped deconvs (group 256), fc 4096, the Fast R-CNN head's smooth-L1 at sigma 1, a max over each RoIAlign
+    bin's four samples, and ambiguous pixels pasted as background (the original demo)."""
     cfg = AffordanceNetConfig(
         name="paper",
         min_size=600,
@@ -125,6 +134,10 @@ def paper_config(**changes: Any) -> AffordanceNetConfig:
         mask_conv_channels=512,
         mask_deconv_channels=256,
         mask_convs_per_stage=2,
+        mask_deconv_groups=256,
+        box_loss_beta=1.0,
+        roi_bin_reduction="max",
+        paste_uncertain="background",
     )
     return cfg.replace(**changes)
 

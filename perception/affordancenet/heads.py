@@ -7,7 +7,11 @@ Layout from the original ``train.prototxt`` (``pool5_2_conv*`` / ``mask_deconv*`
     122  -> [conv + ReLU] x k -> deconv(k=4, s=2, p=1) -> 244x244 -> conv 1x1 -> num_affordances logits
 
 Convolutions are 3x3 (padding 1) except the very first one when k = 2, which is 1x1 as in the prototxt.
-Deconvolutions have no ReLU after them and start as bilinear upsamplers (Caffe's ``bilinear`` filler).
+Deconvolutions have no ReLU after them and start as bilinear upsamplers. The original's are grouped
+(``group: 256``, 512 -> 256 channels: two input channels per output channel) with Caffe's ``bilinear`` filler,
+which sets every weight to the kernel, so each output starts as the sum of its two upsampled inputs; with
+``deconv_groups`` = 1 (dense, ``lite``) the same fill would sum all input channels, so a dense deconvolution
+starts as their average instead.
 
 ``roi_context`` (not in the paper; the ``lite`` default) appends the RoI's mean feature to every cell of the 7x7
 input. The branch is class-agnostic and its first layers see only a few cells each: with ``lite``'s narrow
@@ -80,10 +84,14 @@ class AffordanceHead(nn.Module):
         num_affordances: int,
         roi_context: bool = False,
         num_classes: int = 0,
+        deconv_groups: int = 1,
     ) -> None:
         super().__init__()
         if convs_per_stage < 1:
             raise ValueError("convs_per_stage must be >= 1")
+        if conv_channels % deconv_groups or deconv_channels % deconv_groups:
+            raise ValueError(f"deconv_groups {deconv_groups} must divide conv_channels {conv_channels} and "
+                             f"deconv_channels {deconv_channels}")
         self.roi_context = roi_context
         layers: list[nn.Module] = []
         c = 2 * in_channels if roi_context else in_channels
@@ -92,7 +100,7 @@ class AffordanceHead(nn.Module):
                 ksize = 1 if (stage == 0 and j == 0 and convs_per_stage > 1) else 3
                 layers += [nn.Conv2d(c, conv_channels, ksize, padding=ksize // 2), nn.ReLU(inplace=True)]
                 c = conv_channels
-            layers.append(nn.ConvTranspose2d(c, deconv_channels, k, stride=s, padding=p))
+            layers.append(nn.ConvTranspose2d(c, deconv_channels, k, stride=s, padding=p, groups=deconv_groups))
             c = deconv_channels
         self.body = nn.Sequential(*layers)
         n_convs = sum(isinstance(m, nn.Conv2d) for m in layers)
@@ -108,9 +116,10 @@ class AffordanceHead(nn.Module):
                 nn.init.kaiming_normal_(m.weight, mode="fan_out", nonlinearity="relu")
                 nn.init.zeros_(m.bias)
             elif isinstance(m, nn.ConvTranspose2d):
-                c_in, c_out, k, _ = m.weight.shape
+                c_in, c_out_per_group, k, _ = m.weight.shape
+                scale = 1.0 if m.groups > 1 else 1.0 / c_in  # Caffe's filler where grouped, else the average
                 with torch.no_grad():
-                    m.weight.copy_(_bilinear_kernel(k).expand(c_in, c_out, k, k) / c_in)
+                    m.weight.copy_(_bilinear_kernel(k).expand(c_in, c_out_per_group, k, k) * scale)
                 nn.init.zeros_(m.bias)
         nn.init.normal_(self.score.weight, std=0.01)
         nn.init.zeros_(self.score.bias)
@@ -125,11 +134,15 @@ class AffordanceHead(nn.Module):
         Nothing non-linear lies between the two, so ``score(deconv(x))`` is the deconvolution whose weight is
         the score layer applied to the deconvolution's output channels: (C_in, A, k, k) instead of
         (C_in, C_deconv, k, k). It produces the A logits at 244x244 directly, without the C_deconv-channel map
-        in between, which was the branch's largest tensor and most of its time (inference and training).
+        in between, which was the branch's largest tensor and most of its time (inference and training). A
+        grouped deconvolution fuses into a dense one: input channel i reaches only its group's outputs.
         """
         deconv = self.body[-1]
         score_w = self.score.weight[:, :, 0, 0]  # (A, C_deconv)
-        weight = torch.einsum("idhw,ad->iahw", deconv.weight, score_w)
+        c_in, per_group = deconv.weight.shape[:2]
+        group_of_input = torch.arange(c_in, device=score_w.device) // (c_in // deconv.groups)
+        score_by_input = score_w.reshape(-1, deconv.groups, per_group)[:, group_of_input]  # (A, C_in, per group)
+        weight = torch.einsum("ijhw,aij->iahw", deconv.weight, score_by_input)
         bias = score_w @ deconv.bias + self.score.bias
         return weight, bias
 

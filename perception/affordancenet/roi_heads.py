@@ -1,9 +1,10 @@
 """Detection and affordance branches on RoIAlign 7x7 features (torchvision ``RoIHeads`` + what the paper adds).
 
-Reused from torchvision: proposal matching (IoU >= 0.5 positive), balanced RoI sampling, box coding, the
-Fast R-CNN loss, ``MultiScaleRoIAlign``, ``batched_nms``. Added: the affordance branch and its per-pixel
-softmax loss on positive RoIs, robust-resized mask targets, and the paper's detection selection
-(score >= 0.9, else the single best detection).
+Reused from torchvision: proposal matching (IoU >= 0.5 positive), balanced RoI sampling, box coding,
+``MultiScaleRoIAlign``, ``batched_nms``. Added: the affordance branch and its per-pixel softmax loss on positive
+RoIs, robust-resized mask targets, the Fast R-CNN loss with a configurable smooth-L1 transition (torchvision's
+``fastrcnn_loss`` fixes it at 1/9), and the paper's detection selection (score >= 0.9, else the single best
+detection).
 """
 
 from __future__ import annotations
@@ -15,15 +16,35 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 from torchvision.models.detection.faster_rcnn import FastRCNNPredictor, TwoMLPHead
-from torchvision.models.detection.roi_heads import RoIHeads, fastrcnn_loss
-from torchvision.ops import MultiScaleRoIAlign, boxes as box_ops
+from torchvision.models.detection.roi_heads import RoIHeads
+from torchvision.ops import boxes as box_ops
 
 from .config import AffordanceNetConfig
 from .heads import AffordanceHead
 from .mask_targets import build_mask_targets
+from .poolers import build_roi_pool
 
 
 MASK_ROI_SAMPLING = ("per_object", "random")
+
+
+def fastrcnn_loss(class_logits: Tensor, box_regression: Tensor, labels: list[Tensor],
+                  regression_targets: list[Tensor], beta: float) -> tuple[Tensor, Tensor]:
+    """Softmax cross-entropy over all sampled RoIs, and smooth-L1 (transition ``beta``) of the positives' boxes
+    for their ground-truth class, summed and divided by the number of sampled RoIs (as torchvision's and
+    py-faster-rcnn's).
+
+    Args:
+        class_logits: (N, K) for N sampled RoIs of all images; box_regression: (N, 4K) encoded deltas.
+        labels, regression_targets: per image (N_i,) class ids and (N_i, 4) encoded targets.
+    """
+    labels_all = torch.cat(labels, dim=0)
+    targets_all = torch.cat(regression_targets, dim=0)
+    loss_cls = F.cross_entropy(class_logits, labels_all)
+    pos = torch.where(labels_all > 0)[0]
+    deltas = box_regression.reshape(class_logits.shape[0], -1, 4)[pos, labels_all[pos]]
+    loss_box = F.smooth_l1_loss(deltas, targets_all[pos], beta=beta, reduction="sum") / labels_all.numel()
+    return loss_cls, loss_box
 
 
 def sample_mask_rois(matched_gt: Tensor, max_rois: int, mode: str = "per_object") -> Tensor:
@@ -65,7 +86,7 @@ class AffordanceRoIHeads(RoIHeads):
     """
 
     def __init__(self, cfg: AffordanceNetConfig, in_channels: int) -> None:
-        pool = MultiScaleRoIAlign(featmap_names=["0"], output_size=cfg.roi_size, sampling_ratio=cfg.roi_sampling_ratio)
+        pool = build_roi_pool(cfg)
         box_head = TwoMLPHead(in_channels * cfg.roi_size**2, cfg.fc_dim)
         box_predictor = FastRCNNPredictor(cfg.fc_dim, cfg.num_object_classes)
         super().__init__(
@@ -83,9 +104,7 @@ class AffordanceRoIHeads(RoIHeads):
         )
         self.cfg = cfg
         # the original uses a second, identical RoIAlign ("roi_pool5_2") on the positive RoIs only
-        self.mask_roi_pool = MultiScaleRoIAlign(
-            featmap_names=["0"], output_size=cfg.roi_size, sampling_ratio=cfg.roi_sampling_ratio
-        )
+        self.mask_roi_pool = build_roi_pool(cfg)
         self.affordance_head = AffordanceHead(
             in_channels,
             cfg.mask_conv_channels,
@@ -94,6 +113,7 @@ class AffordanceRoIHeads(RoIHeads):
             cfg.num_affordances,
             roi_context=cfg.mask_roi_context,
             num_classes=cfg.num_object_classes if cfg.mask_class_conditioning else 0,
+            deconv_groups=cfg.mask_deconv_groups,
         )
 
     # ------------------------------------------------------------------ training
@@ -219,7 +239,8 @@ class AffordanceRoIHeads(RoIHeads):
         class_logits, box_regression = self.box_predictor(box_feats)
 
         if self.training:
-            loss_cls, loss_box = fastrcnn_loss(class_logits, box_regression, labels, regression_targets)
+            loss_cls, loss_box = fastrcnn_loss(class_logits, box_regression, labels, regression_targets,
+                                               self.cfg.box_loss_beta)
             loss_aff = self.affordance_loss(
                 features, proposals, matched_idxs, labels, image_shapes, original_image_sizes, targets
             )
