@@ -3,9 +3,10 @@
     python benchmarks/episode_profile.py [--seed 0] [--perception oracle|affordancenet] [--record/--no-record]
                                          [--weights FILE] [--threads 2] [--physics-seconds S] [--profile]
 
-One `pour.episode.run_episode` call with timers wrapped around the library's callables (monkeypatched in this
-process only, nothing in the library is edited). Each phase counts its own time, exclusive of the other timed
-calls it makes, so the phases add up to the timed part of the episode and `other` is the rest:
+One `pour.episode.run_episode` call with timers wrapped around the library's public callables (in this process
+only, nothing in the library is edited), and the sequencer's phases timed by an `EpisodeObserver`
+(`TaskPhaseTimer`). Each timed call counts its own time, exclusive of the other timed calls it makes, so the
+phases add up to the timed part of the episode and `other` is the rest:
 
     reset            KitchenSim.reset: building the scene (MjSpec compile), without the settling physics
     rendering        KitchenSim.render (RGB / depth / segmentation through the GL backend)
@@ -16,7 +17,7 @@ calls it makes, so the phases add up to the timed part of the episode and `other
     ik               DifferentialIK.step / DifferentialIK.solve (mink QPs)
     physics          KitchenSim.step (mj_step; the reset's settling steps included)
     control          JointServo.send (feed-forward + actuator command, once per physics step)
-    recording        EpisodeRecorder methods, RecordedRobot.step/log_now/on_phase, the episode's _record_* helpers
+    recording        EpisodeRecorder and RecordedRobot methods, pour.recording's start/log_perception/log_targets
     other            the rest: skills and sequencer logic, stability checks, motion profiles, Python glue
 
 Rerun encodes and writes the recording on its own threads; that CPU time is not in `recording` (on a 2-core
@@ -50,9 +51,8 @@ PHASES = ("reset", "rendering", "perception", "perception_setup", "targets", "ik
           "recording")
 
 
-def instrument(timer: PhaseTimer, perception: str) -> dict[str, list[float]]:
-    """Wrap the episode's callables with `timer`; returns the per-task-phase (approach, grasp, ...) wall times."""
-    import control.sequencer as sequencer
+def instrument(timer: PhaseTimer, perception: str) -> None:
+    """Wrap the episode's public callables with `timer` (the task phases are timed by `TaskPhaseTimer`)."""
     import pour.episode as episode
     import pour.recording as recording
     from control.ik import DifferentialIK
@@ -71,32 +71,37 @@ def instrument(timer: PhaseTimer, perception: str) -> dict[str, list[float]]:
     timer.patch(DifferentialIK, "step", "ik")
     timer.patch(DifferentialIK, "solve", "ik")
     timer.patch(JointServo, "send", "control")
-    for name in ("_start_recording", "_record_perception", "_record_targets"):
-        timer.patch(episode, name, "recording")
+    for name in ("start_episode_recording", "log_perception", "log_targets"):
+        timer.patch(recording, name, "recording")
     for name, value in list(vars(recording.EpisodeRecorder).items()):
         if callable(value) and not isinstance(value, type):
             timer.patch(recording.EpisodeRecorder, name, "recording")
-    for name in ("__init__", "step", "log_now", "on_phase"):
+    for name in ("__init__", "step", "log_now", "on_phase", "on_phase_end"):
         timer.patch(recording.RecordedRobot, name, "recording")
     if perception != "oracle":
         import pour.learned as learned
 
         timer.patch(learned.AffordanceNetDetector, "__init__", "perception_setup")
 
-    # Wall and simulated time per sequencer phase (inclusive of everything inside it).
-    task_phases: dict[str, list[float]] = {}
-    original_phase = sequencer.PickAndPour.__dict__["_phase"]
 
-    def timed_phase(self, name, fn):
-        t0, s0 = time.perf_counter(), float(self.robot.data.time)
-        try:
-            return original_phase(self, name, fn)
-        finally:
-            task_phases[name] = [time.perf_counter() - t0, float(self.robot.data.time) - s0]
+class TaskPhaseTimer:
+    """An `EpisodeObserver` that times each sequencer phase (approach, grasp, ...): wall seconds and simulated
+    seconds from its start to its end, inclusive of everything inside it."""
 
-    timer._patched.append((sequencer.PickAndPour, "_phase", original_phase))
-    sequencer.PickAndPour._phase = timed_phase
-    return task_phases
+    def __init__(self, sim) -> None:
+        self._sim = sim
+        self._started: dict[str, tuple[float, float]] = {}
+        self.phases: dict[str, list[float]] = {}
+
+    def on_phase(self, name: str) -> None:
+        self._started[name] = (time.perf_counter(), float(self._sim.data.time))
+
+    def on_phase_end(self, name: str) -> None:
+        t0, s0 = self._started.pop(name)
+        self.phases[name] = [time.perf_counter() - t0, float(self._sim.data.time) - s0]
+
+    def on_tracking(self, position_error: float, rotation_error: float) -> None:
+        pass
 
 
 def raw_physics_rtf(seed: int, seconds: float) -> dict:
@@ -191,7 +196,8 @@ def main() -> dict:
         results["cold_outcome_success"] = cold.success
     results["warm"] = args.warm
     timer = PhaseTimer()
-    task_phases = instrument(timer, args.perception)
+    instrument(timer, args.perception)
+    phase_timer = TaskPhaseTimer(sim)
     record_path = None
     if args.record:
         record_path = args.record_path or Path(tmp.name) / f"episode_seed{args.seed}.rrd"
@@ -209,7 +215,7 @@ def main() -> dict:
 
     def episode():
         return run_episode(args.seed, perception=args.perception, weights=args.weights, record_path=record_path,
-                           sim=sim)
+                           sim=sim, observer=phase_timer)
 
     t0 = time.perf_counter()
     try:
@@ -241,7 +247,7 @@ def main() -> dict:
     results["episode_rtf_after_setup"] = round((sim_end - sim_after_reset) / max(wall - setup, 1e-9), 3)
     results["physics_rtf_in_episode"] = round(sim_end / max(phases["physics"], 1e-9), 2)
     results["task_phases"] = {k: {"wall_s": round(w, 3), "simulated_s": round(s, 3), "rtf": round(s / max(w, 1e-9), 3)}
-                              for k, (w, s) in task_phases.items()}
+                              for k, (w, s) in phase_timer.phases.items()}
     overhead = timer.overhead_per_call_s()
     results["instrumentation_overhead_s"] = round(overhead * sum(calls.values()), 3)
     if record_path is not None and Path(record_path).exists():
@@ -262,7 +268,7 @@ def main() -> dict:
         per = results["per_call_ms"].get(k)
         print(f"{k:<18}{v:>9.2f}{100 * v / wall:>7.1f}%{calls.get(k, 0):>9d}{'' if per is None else f'{per:10.3f}'}")
     print(f"{'total':<18}{wall:>9.2f}{100.0:>7.1f}%")
-    if task_phases:
+    if phase_timer.phases:
         print("\ntask phase         wall s   sim s     RTF")
         for k, v in results["task_phases"].items():
             print(f"{k:<18}{v['wall_s']:>7.2f}{v['simulated_s']:>8.2f}{v['rtf']:>8.2f}")

@@ -79,7 +79,7 @@ class DifferentialIK:
     joint servo tracks.
     """
 
-    def __init__(self, model: mujoco.MjModel, params: IKParams, franka: FrankaSpec = FrankaSpec(),
+    def __init__(self, model: mujoco.MjModel, params: IKParams, franka: FrankaSpec,
                  q0: np.ndarray | None = None, collision: bool = True, solver: str = "daqp",
                  velocity_limits: np.ndarray | None = None):
         self.model = model

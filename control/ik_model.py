@@ -31,7 +31,7 @@ class IKModelBuilder:
     ~0.5 s while :meth:`build` (copy, add cylinders, compile) takes ~0.15 s.
     """
 
-    def __init__(self, spec: mujoco.MjSpec, franka: FrankaSpec = FrankaSpec(), finger_half_width: float = 0.04):
+    def __init__(self, spec: mujoco.MjSpec, franka: FrankaSpec, finger_half_width: float = 0.04):
         self.franka = franka
         sp = spec.copy()
         for eq in list(sp.equalities):
@@ -87,8 +87,7 @@ class IKModelBuilder:
 _BUILDERS: dict[tuple[int, FrankaSpec, float], tuple[mujoco.MjSpec, IKModelBuilder]] = {}
 
 
-def ik_model_builder(spec: mujoco.MjSpec, franka: FrankaSpec = FrankaSpec(),
-                     finger_half_width: float = 0.04) -> IKModelBuilder:
+def ik_model_builder(spec: mujoco.MjSpec, franka: FrankaSpec, finger_half_width: float = 0.04) -> IKModelBuilder:
     """The cached builder of a spec that is not modified afterwards (e.g. ``sim.scene.robot_spec``, shared by
     every reset in a process); a new spec object gets a new builder."""
     key = (id(spec), franka, float(finger_half_width))
@@ -99,7 +98,7 @@ def ik_model_builder(spec: mujoco.MjSpec, franka: FrankaSpec = FrankaSpec(),
     return entry[1]
 
 
-def build_ik_model(spec: mujoco.MjSpec, franka: FrankaSpec = FrankaSpec(),
+def build_ik_model(spec: mujoco.MjSpec, franka: FrankaSpec,
                    obstacles: Sequence[ObstacleLike] = (), finger_half_width: float = 0.04) -> mujoco.MjModel:
     """Compile the reduced IK model from a copy of ``spec`` (uncached; see :class:`IKModelBuilder`)."""
     return IKModelBuilder(spec, franka, finger_half_width).build(obstacles)

@@ -11,6 +11,9 @@ class EpisodeObserver(Protocol):
     def on_phase(self, name: str) -> None:
         """A sequencer phase (approach, grasp, ..., retreat) begins now."""
 
+    def on_phase_end(self, name: str) -> None:
+        """That phase has ended now (whether it succeeded or not)."""
+
     def on_tracking(self, position_error: float, rotation_error: float) -> None:
         """The commanded tool pose's error after a control step: m and rad."""
 
@@ -21,5 +24,27 @@ class NullObserver:
     def on_phase(self, name: str) -> None:
         pass
 
+    def on_phase_end(self, name: str) -> None:
+        pass
+
     def on_tracking(self, position_error: float, rotation_error: float) -> None:
         pass
+
+
+class ObserverGroup:
+    """Tells every one of its observers, in order."""
+
+    def __init__(self, *observers: EpisodeObserver) -> None:
+        self.observers = observers
+
+    def on_phase(self, name: str) -> None:
+        for o in self.observers:
+            o.on_phase(name)
+
+    def on_phase_end(self, name: str) -> None:
+        for o in self.observers:
+            o.on_phase_end(name)
+
+    def on_tracking(self, position_error: float, rotation_error: float) -> None:
+        for o in self.observers:
+            o.on_tracking(position_error, rotation_error)

@@ -1,5 +1,6 @@
-"""Reading the controller's tuning (the scene YAML's `sequencer:`, `skills:` and `ik:` sections) into its frozen
-parameter dataclasses: every field once, numbers or lists of numbers, nothing unknown."""
+"""Reading tuning sections of the scene YAML (the controller's `sequencer:`, `skills:` and `ik:`; pour reads the
+`geometry:` section with it too) into frozen parameter dataclasses: every field once, numbers or lists of
+numbers, nothing unknown."""
 
 from __future__ import annotations
 
@@ -17,12 +18,16 @@ def _number(value: Any, where: str) -> float:
 
 
 def _convert(value: Any, kind: Any, where: str) -> Any:
-    """`value` as the field type `kind`: float, or a tuple of floats (or of tuples of floats)."""
+    """`value` as the field type `kind`: int, float, or a tuple of floats (or of tuples of floats)."""
     if typing.get_origin(kind) is tuple:
         if not isinstance(value, (list, tuple)):
             raise ValueError(f"{where} must be a list, got {value!r}")
         inner = typing.get_args(kind)[0]
         return tuple(_convert(v, inner, f"{where}[{i}]") for i, v in enumerate(value))
+    if kind is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ValueError(f"{where} must be a whole number, got {value!r}")
+        return value
     return _number(value, where)
 
 

@@ -86,8 +86,7 @@ class PickAndPour:
 
     def __init__(self, robot: RobotInterface, ik: DifferentialIK, targets: TargetsLike,
                  robot_base: np.ndarray, params: SequencerParams, skill_params: SkillParams,
-                 franka: FrankaSpec = FrankaSpec(),
-                 observer: EpisodeObserver = NullObserver()):
+                 franka: FrankaSpec, observer: EpisodeObserver = NullObserver()):
         self.robot, self.ik, self.targets, self.franka, self.params = robot, ik, targets, franka, params
         self.base = np.asarray(robot_base, dtype=float)
         self.observer = observer
@@ -275,7 +274,10 @@ class PickAndPour:
     def _phase(self, name: str, fn) -> SkillResult:
         t0 = float(self.robot.data.time)
         self.observer.on_phase(name)
-        res = fn()
+        try:
+            res = fn()
+        finally:
+            self.observer.on_phase_end(name)
         self.phase_times[name] = float(self.robot.data.time) - t0
         return res
 

@@ -14,7 +14,7 @@ from control.franka import FrankaSpec
 from control.robot import RobotInterface
 
 
-def actuator_velocity_limits(model, franka: FrankaSpec = FrankaSpec(), headroom: float = 0.8) -> np.ndarray:
+def actuator_velocity_limits(model, franka: FrankaSpec, headroom: float = 0.8) -> np.ndarray:
     """Joint speeds (rad/s) the position actuators can sustain against the joints' viscous damping:
     min(datasheet limit, headroom * force limit / damping). In the kitchen model these (about 0.7 rad/s for
     joints 1-4, 0.96 for 5-7) are below the Franka's datasheet limits."""
@@ -28,7 +28,7 @@ def actuator_velocity_limits(model, franka: FrankaSpec = FrankaSpec(), headroom:
 class JointServo:
     """Streams interpolated, feed-forward-corrected arm targets and a gripper target to the robot."""
 
-    def __init__(self, robot: RobotInterface, franka: FrankaSpec = FrankaSpec()):
+    def __init__(self, robot: RobotInterface, franka: FrankaSpec):
         m = robot.model
         self.robot = robot
         self.dof = np.array([m.jnt_dofadr[m.joint(j).id] for j in franka.arm_joints])

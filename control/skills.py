@@ -85,7 +85,7 @@ class Skills:
     """Skills over one robot: move along motions, open / close the gripper, check the grasp."""
 
     def __init__(self, robot: RobotInterface, ik: DifferentialIK, params: SkillParams,
-                 franka: FrankaSpec = FrankaSpec(), observer: EpisodeObserver = NullObserver()):
+                 franka: FrankaSpec, observer: EpisodeObserver = NullObserver()):
         self.robot, self.ik, self.franka, self.params = robot, ik, franka, params
         self.observer = observer
         self.servo = JointServo(robot, franka)

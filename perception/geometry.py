@@ -250,45 +250,41 @@ class TaskTargets:
 
 @dataclass(frozen=True)
 class GeometryParams:
-    """Tunable constants of target estimation (m unless said)."""
+    """Tunable constants of target estimation (m unless said), read from the scene YAML's `geometry:` section
+    (`pour.episode.load_geometry_params`), where each one's reason is written."""
 
-    grasp_height_fraction: float = 0.5  # preferred grasp height, of the body (bottom to shoulder top)
-    # The fingers' height above the counter (the base): below about 5.2 cm the hand's underside comes within the
-    # IK's collision margin of the counter, and a learned base a few mm low takes a grasp there (at 6 cm, 4 of 32
-    # learned jar grasps on seeds 2000-2099 were refused by 3-6 mm).
-    min_grasp_height: float = 0.065
-    grasp_top_margin: float = 0.02  # the fingers stay this far below the top of the wrap-grasp region
-    gripper_max_width: float = 0.07  # widest body the open fingers (8 cm) close on with clearance to spare
-    profile_slice: float = 0.005  # height of one slice of the measured body profile
-    profile_min_points: int = 12  # points a slice needs to give a radius
-    finger_pad_half_height: float = 0.01  # the finger pads touch this far above and below the grasp height
-    grasp_straightness_tolerance: float = 0.0005  # radius spread (m) over the pads within this of the best counts
-    neck_height_prior: float = 0.035  # mouth above the wrap-grasp top when the neck is not seen
-    # The mouth's height above the rim at full tilt (the pour point). The stream leaves the mouth with the speed
-    # it gained along the neck and drifts sideways as it falls: from 5 cm a long-necked flask overshot cups in 4
-    # of 5 oracle episodes, from 3 cm in none.
-    pour_mouth_clearance: float = 0.03
-    wall_thickness_prior: float = 0.005  # container wall: fitted mid-wall radius minus half of it
-    rim_band: float = 0.012  # top band of a container used for the opening fit
-    rim_profile_band: float = 0.004  # top of the rim band whose radius profile gives the opening's axis and radius
-    rim_slice: float = 0.002  # height of one slice of that profile
-    bottle_axis_margin: float = 0.01  # points farther than radius + this from the fitted bottle axis are not the
-    #                                   bottle's (for its base and shoulder, and for its neighbours' obstacles)
-    container_axis_margin: float = 0.01  # a neighbour's points within the container's outer radius + this of its
-    #                                      axis are the container's (its own obstacle already covers them)
+    grasp_height_fraction: float  # preferred grasp height, of the body (bottom to shoulder top)
+    min_grasp_height: float  # the fingers' lowest height above the counter
+    grasp_top_margin: float  # the fingers stay this far below the top of the wrap-grasp region
+    gripper_max_width: float  # widest body the open fingers close on with clearance to spare
+    profile_slice: float  # height of one slice of the measured body profile
+    profile_min_points: int  # points a slice needs to give a radius
+    finger_pad_half_height: float  # the finger pads touch this far above and below the grasp height
+    grasp_straightness_tolerance: float  # radius spread over the pads within this of the best counts
+    neck_height_prior: float  # mouth above the wrap-grasp top when the neck is not seen
+    pour_mouth_clearance: float  # the mouth's height above the rim at full tilt (the pour point)
+    wall_thickness_prior: float  # container wall: fitted mid-wall radius minus half of it
+    rim_band: float  # top band of a container used for the opening fit
+    rim_profile_band: float  # top of the rim band whose radius profile gives the opening's axis and radius
+    rim_slice: float  # height of one slice of that profile
+    bottle_axis_margin: float  # points farther than radius + this from the bottle's axis are not the bottle's
+    container_axis_margin: float  # a neighbour's points within outer radius + this of the container's axis are its
+    extreme_percentile: float  # a region's lowest / highest point: this percentile / 100 minus it (stray pixels)
+    body_band_base_margin: float  # the body's circle is fitted above the base by this
+    body_band_shoulder_margin: float  # and below the shoulder (where the body narrows to the neck) by this
 
 
 def estimate_bottle(grasp_points: np.ndarray, neck_points: np.ndarray | None,
-                    params: GeometryParams = GeometryParams()) -> BottleEstimate:
+                    params: GeometryParams) -> BottleEstimate:
     """Bottle axis, base, mouth and radius from its wrap-grasp points and (optionally) its neck (contain) points."""
     pts = reject_outliers(grasp_points)
     if len(pts) < MIN_POINTS:
         raise GeometryError(f"bottle wrap-grasp region has {len(pts)} valid points (< {MIN_POINTS})")
     z = pts[:, 2]
-    bottom = float(np.percentile(z, 0.5))
-    shoulder = float(np.percentile(z, 99.5))
+    low, high = params.extreme_percentile, 100.0 - params.extreme_percentile
+    bottom, shoulder = float(np.percentile(z, low)), float(np.percentile(z, high))
     # Body band: above the base rim, below the shoulder (which narrows towards the neck).
-    band = pts[(z > bottom + 0.01) & (z < shoulder - 0.035)]
+    band = pts[(z > bottom + params.body_band_base_margin) & (z < shoulder - params.body_band_shoulder_margin)]
     if len(band) < MIN_POINTS:
         band = pts
     centre, radius = fit_circle_xy(band)
@@ -297,7 +293,7 @@ def estimate_bottle(grasp_points: np.ndarray, neck_points: np.ndarray | None,
     on_body = _near_axis_xy(pts, centre, radius + params.bottle_axis_margin)
     if on_body.sum() >= MIN_POINTS and not on_body.all():
         z = pts[on_body, 2]
-        bottom, shoulder = float(np.percentile(z, 0.5)), float(np.percentile(z, 99.5))
+        bottom, shoulder = float(np.percentile(z, low)), float(np.percentile(z, high))
     centre, profile_z, profile_r = _radius_profile(pts[on_body], centre, bottom, shoulder, params)
     if len(profile_r):
         radius = float(profile_r.max())
@@ -355,7 +351,7 @@ def _radius_profile(points: np.ndarray, axis_xy: np.ndarray, bottom: float, top:
     return centre, heights[good], radii[good]
 
 
-def grasp_height(bottle: BottleEstimate, params: GeometryParams = GeometryParams()) -> float:
+def grasp_height(bottle: BottleEstimate, params: GeometryParams) -> float:
     """Height (m above the base) of a side grasp, chosen from the measured body profile.
 
     Candidates are the profile's slices between the finger clearance above the counter and the margin below the
@@ -378,7 +374,7 @@ def grasp_height(bottle: BottleEstimate, params: GeometryParams = GeometryParams
 
 
 def grasp_from_bottle(bottle: BottleEstimate, robot_base_xy: Sequence[float],
-                      params: GeometryParams = GeometryParams()) -> GraspTarget:
+                      params: GeometryParams) -> GraspTarget:
     """Side grasp on the body (height from `grasp_height`), approached horizontally from the robot base towards
     the bottle; its width is the measured body width there."""
     d = bottle.axis_xy - np.asarray(robot_base_xy, dtype=np.float64)[:2]
@@ -396,12 +392,12 @@ def grasp_from_bottle(bottle: BottleEstimate, robot_base_xy: Sequence[float],
 
 
 def estimate_pour(contain_points: np.ndarray, object_points: np.ndarray | None, class_id: int,
-                  params: GeometryParams = GeometryParams()) -> PourTarget:
+                  params: GeometryParams) -> PourTarget:
     """Opening centre, radius and rim height of a container from its contain region (+ its other points)."""
     pts = reject_outliers(contain_points, k=5.0)
     if len(pts) < MIN_POINTS:
         raise GeometryError(f"container contain region has {len(pts)} valid points (< {MIN_POINTS})")
-    rim = float(np.percentile(pts[:, 2], 99.5))
+    rim = float(np.percentile(pts[:, 2], 100.0 - params.extreme_percentile))
     band_pts = pts
     if object_points is not None and len(object_points):
         band_pts = np.vstack([pts, reject_outliers(object_points, k=5.0)])
@@ -457,7 +453,7 @@ def obstacle_from_points(points: np.ndarray, class_id: int, surface_z: float) ->
 
 def compute_task_targets(objects: Sequence[PerceivedObject], depth: np.ndarray, intrinsics: Intrinsics,
                          world_from_camera: np.ndarray, target_class: int, robot_base_xy: Sequence[float],
-                         params: GeometryParams = GeometryParams()) -> TaskTargets:
+                         params: GeometryParams) -> TaskTargets:
     """TaskTargets from perceived objects: the best-scoring bottle and container of `target_class`.
 
     Raises NoGraspTarget or NoPourTarget (GeometryErrors) naming what is missing (no bottle, no target, too few

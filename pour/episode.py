@@ -15,8 +15,10 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from control import FailureReason, FrankaSpec, NullObserver, PickAndPour, PourResult
+from control import FailureReason, FrankaSpec, PickAndPour, PourResult
+from control.observer import EpisodeObserver, ObserverGroup
 from control.config import ControlParams
+from control.params import params_from_mapping
 from control.ik import DifferentialIK
 from control.ik_model import ik_model_builder
 from control.servo import actuator_velocity_limits
@@ -58,8 +60,26 @@ def load_control_params(config: TaskConfig) -> ControlParams:
         raise SceneConfigError(f"{config.source_path}: {err}") from None
 
 
+def franka_spec(config: TaskConfig) -> FrankaSpec:
+    """The controller's names and limits of the Franka, from the scene YAML's `robot:` section."""
+    r = config.robot
+    return FrankaSpec(arm_joints=r.arm_joints, finger_joints=r.finger_joints, arm_actuators=r.arm_actuators,
+                      tool_site=r.tool_site, hand_body=r.hand_body, finger_bodies=r.finger_bodies,
+                      link_prefix=r.link_prefix, base_body=r.base_body, velocity_limits=r.velocity_limits,
+                      finger_open_width=r.finger_open_width, pad_centre_depth=r.pad_centre_depth)
+
+
+def load_geometry_params(config: TaskConfig) -> GeometryParams:
+    """Target estimation's tuning from the scene YAML's `geometry:` section; a bad section is a SceneConfigError
+    naming the key and the file."""
+    try:
+        return params_from_mapping(GeometryParams, config.geometry, "geometry")
+    except ValueError as err:
+        raise SceneConfigError(f"{config.source_path}: {err}") from None
+
+
 def targets_from_frame(frame: Frame, objects: Sequence[PerceivedObject], target_kind: str,
-                       robot_base: Sequence[float], params: GeometryParams = GeometryParams()) -> TaskTargets:
+                       robot_base: Sequence[float], params: GeometryParams) -> TaskTargets:
     """TaskTargets for pouring into a container of kind `target_kind` (raises GeometryError)."""
     return compute_task_targets(objects, frame.depth, frame.intrinsics, frame.world_from_camera,
                                 OBJECT_ID[target_kind], robot_base[:2], params)
@@ -68,11 +88,11 @@ def targets_from_frame(frame: Frame, objects: Sequence[PerceivedObject], target_
 def run_episode(seed: int, perception: str = "oracle", target: str | None = None,
                 detector: Perception | None = None, sim: KitchenSim | None = None,
                 control_params: ControlParams | None = None,
-                geometry_params: GeometryParams = GeometryParams(),
+                geometry_params: GeometryParams | None = None,
                 object_filter: Callable[[list[PerceivedObject]], list[PerceivedObject]] | None = None,
                 targets_override: Callable[[TaskTargets], TaskTargets] | None = None,
                 weights=None, precision: str = "auto", record_path=None, verbose: bool = False,
-                objects: FamilySet | str = FamilySet.TRAIN) -> EpisodeRecord:
+                objects: FamilySet | str = FamilySet.TRAIN, observer: EpisodeObserver | None = None) -> EpisodeRecord:
     """Run one episode and return its record; task failures become a failure reason, never an exception.
 
     perception: 'oracle' (ground-truth masks) or 'affordancenet' / 'learned' (AffordanceNet with `weights`,
@@ -81,7 +101,8 @@ def run_episode(seed: int, perception: str = "oracle", target: str | None = None
     `object_filter` and `targets_override` let tests inject perception failures (a missing mask) or impossible
     targets (an unreachable container). `record_path`: a Rerun recording of the
     whole episode, streamed to the file as it runs. `objects`: the object family set the scene draws from
-    (ignored when a `sim` is given: its own set is used).
+    (ignored when a `sim` is given: its own set is used). `observer`: told of the controller's phases and
+    tracking (beside the recording, when there is one), e.g. a timer.
     """
     wall0 = time.perf_counter()
     perceiver = OraclePerception() if perception == "oracle" else \
@@ -89,7 +110,11 @@ def run_episode(seed: int, perception: str = "oracle", target: str | None = None
     sim = sim or KitchenSim(family_set=objects)
     sim.reset(seed, target=target)
     kind = sim.scene.target
-    recorder = _start_recording(record_path, seed, perception, sim) if record_path is not None else None
+    recorder = None
+    if record_path is not None:
+        from pour import recording  # rerun loads only for a recorded episode
+
+        recorder = recording.start_episode_recording(record_path, seed, perception, sim)
     frame = sim.render(rgb=perceiver.needs_rgb or recorder is not None, depth=True, labels=True)
     # the task names what it needs: the bottle and this container
     seen = perceive(perceiver, frame, (OBJECT_ID["bottle"], OBJECT_ID[kind]))
@@ -98,7 +123,7 @@ def run_episode(seed: int, perception: str = "oracle", target: str | None = None
         objects = object_filter(objects)
     detections = [d.to_dict() for d in seen.detections]
     if recorder is not None:
-        _record_perception(recorder, frame, objects, seen)
+        recording.log_perception(recorder, frame, objects, seen)
     base = np.asarray(sim.config.robot.base_position, dtype=float)
 
     def finish(result: PourResult, target_summary: dict | None = None) -> EpisodeRecord:
@@ -116,7 +141,7 @@ def run_episode(seed: int, perception: str = "oracle", target: str | None = None
         return record
 
     try:
-        targets = targets_from_frame(frame, objects, kind, base, geometry_params)
+        targets = targets_from_frame(frame, objects, kind, base, geometry_params or load_geometry_params(sim.config))
     except GeometryError as err:
         reason = FailureReason.NO_GRASP_TARGET if isinstance(err, NoGraspTarget) else FailureReason.NO_POUR_TARGET
         lm = sim.liquid_metrics()
@@ -126,19 +151,21 @@ def run_episode(seed: int, perception: str = "oracle", target: str | None = None
         targets = targets_override(targets)
     target_summary = _targets_summary(targets)
     if recorder is not None:
-        _record_targets(recorder, targets)
-    franka = FrankaSpec(tool_site=sim.config.robot.tool_site, finger_open_width=sim.config.robot.finger_open_width)
+        recording.log_targets(recorder, targets)
+    franka = franka_spec(sim.config)
     # the kitchen without task objects is shared by every reset in this process: reduce it for IK only once
     ik_model = ik_model_builder(sim.scene.robot_spec, franka).build(targets.obstacles)
     params = control_params if control_params is not None else load_control_params(sim.config)
     ik = DifferentialIK(ik_model, params.ik, franka, q0=sim.arm_qpos(),
                         velocity_limits=actuator_velocity_limits(sim.model, franka))
-    robot, observer = sim, NullObserver()
+    robot, watchers = sim, []
     if recorder is not None:
-        from pour.recording import RecordedRobot
-
-        robot = observer = RecordedRobot(sim, recorder, franka.tool_site)
-    result = PickAndPour(robot, ik, targets, base, params.sequencer, params.skills, franka, observer=observer).run()
+        robot = recording.RecordedRobot(sim, recorder, franka.tool_site)
+        watchers.append(robot)
+    if observer is not None:
+        watchers.append(observer)
+    result = PickAndPour(robot, ik, targets, base, params.sequencer, params.skills, franka,
+                         observer=ObserverGroup(*watchers)).run()
     return finish(result, target_summary)
 
 
@@ -147,55 +174,3 @@ def _targets_summary(targets: TaskTargets) -> dict:
     return {"grasp_position_m": r(targets.grasp.position), "approach": r(targets.grasp.approach),
             "mouth_m": r(targets.bottle.mouth), "opening_centre_m": r(targets.pour.centre),
             "opening_radius_m": round(float(targets.pour.radius), 4), "pour_point_m": r(targets.pour.mouth_point)}
-
-
-def _start_recording(path, seed: int, perception: str, sim: KitchenSim):
-    from pour.recording import EpisodeRecorder
-
-    recorder = EpisodeRecorder(path, seed, {"perception": perception, "target": sim.scene.target,
-                                            "config": sim.config.source_path})
-    recorder.set_time(float(sim.data.time))
-    particles = [sim.model.body(b).id for b in sim.scene.particle_bodies]
-    recorder.log_model(sim.model, sim.data, particles)
-    recorder.log_state(sim.data)
-    return recorder
-
-
-def _record_perception(recorder, frame: Frame, objects: Sequence[PerceivedObject], seen: PerceptionResult) -> None:
-    """The frame the perception saw, its detections and affordance maps, and each object's back-projected
-    affordance points (depth edges dropped), hidden in 3D once that object moves."""
-    from pour.recording import affordance_points, depth_edges, entity_names_by_class, scene_body_of_class
-    from scenes.iit_aff import OBJECT_CLASSES
-
-    recorder.log_camera(frame, frame.labels.affordance_map if frame.labels is not None else None)
-    boxes = np.array([d.box_xyxy for d in seen.detections], dtype=np.float32).reshape(-1, 4)
-    classes = np.array([d.class_id for d in seen.detections])
-    scores = np.array([d.score for d in seen.detections])
-    affordance_map = seen.affordance_map
-    recorder.log_detections(boxes, classes, scores, affordance_map)
-    seen = ", ".join(OBJECT_CLASSES[int(c)] for c in classes) or "nothing"
-    recorder.log_text(f"{frame.time:6.2f} s  perceived: {seen}")
-    on_surface = ~depth_edges(frame.depth)
-    for name, obj in entity_names_by_class(objects).items():
-        points, ids = affordance_points(frame, obj, on_surface)
-        if len(points):
-            path = recorder.log_affordance_points(name, points, ids)
-            body = scene_body_of_class(frame, obj.class_id)
-            if body is not None:
-                recorder.hide_when_moved(body, [path])
-
-
-def _record_targets(recorder, targets: TaskTargets) -> None:
-    """The task targets; the bottle's (grasp pose, mouth) are hidden once the bottle moves, the container's
-    (pour point, opening) once it moves (the scene names the bottle and the target body after their class)."""
-    from scenes.iit_aff import OBJECT_CLASSES
-
-    g = targets.grasp
-    rotation = np.column_stack([g.closing, np.cross(g.approach, g.closing), g.approach])
-    bottle = [recorder.log_pose("grasp_pose", g.position, rotation),
-              recorder.log_point("bottle_mouth", targets.bottle.mouth, show_label=False)]
-    container = [recorder.log_point("pour_point", targets.pour.mouth_point),
-                 recorder.log_circle("container_opening", targets.pour.centre, targets.pour.radius)]
-    recorder.log_obstacles(targets.obstacles)
-    recorder.hide_when_moved("bottle", bottle)
-    recorder.hide_when_moved(OBJECT_CLASSES[targets.pour.class_id], container)

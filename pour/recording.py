@@ -46,6 +46,8 @@ from pour.scene_entities import SceneShapes, body_entity_names, visual_parts
 from scenes.iit_aff import AFFORDANCES, OBJECT_CLASSES
 
 if TYPE_CHECKING:
+    from perception.geometry import TaskTargets
+    from pour.perception import PerceptionResult
     from sim import Frame
 
 # A body whose pose changed less than this since its last logged pose is not logged again (m, and quaternion
@@ -445,6 +447,9 @@ class RecordedRobot:
         self.recorder.set_time(self.data.time)
         self.recorder.log_text(f"{self.data.time:6.2f} s  phase {name}")
 
+    def on_phase_end(self, name: str) -> None:
+        pass  # the next phase's line (or the outcome) marks it
+
     def step(self, n_steps: int = 1) -> None:
         for _ in range(int(n_steps)):
             self._sim.step(1)
@@ -467,3 +472,51 @@ class RecordedRobot:
             scalars["control/tool_rotation_error_deg"] = float(np.degrees(self._tracking[1]))
             self._tracking = None
         self.recorder.log_state(d, d.site_xpos[self._tool_site], scalars)
+
+
+# ---------------------------------------------------------------------------------------------- an episode's steps
+def start_episode_recording(path, seed: int, perception: str, sim) -> EpisodeRecorder:
+    """A recorder streaming to ``path`` with the episode's model and its first state."""
+    recorder = EpisodeRecorder(path, seed, {"perception": perception, "target": sim.scene.target,
+                                            "config": sim.config.source_path})
+    recorder.set_time(float(sim.data.time))
+    particles = [sim.model.body(b).id for b in sim.scene.particle_bodies]
+    recorder.log_model(sim.model, sim.data, particles)
+    recorder.log_state(sim.data)
+    return recorder
+
+
+def log_perception(recorder: EpisodeRecorder, frame: Frame, objects: Sequence[PerceivedObject],
+                   seen: PerceptionResult) -> None:
+    """The frame the perception saw, its detections and affordance maps, and each object's back-projected
+    affordance points (depth edges dropped), hidden in 3D once that object moves."""
+    recorder.log_camera(frame, frame.labels.affordance_map if frame.labels is not None else None)
+    boxes = np.array([d.box_xyxy for d in seen.detections], dtype=np.float32).reshape(-1, 4)
+    classes = np.array([d.class_id for d in seen.detections])
+    scores = np.array([d.score for d in seen.detections])
+    affordance_map = seen.affordance_map
+    recorder.log_detections(boxes, classes, scores, affordance_map)
+    seen = ", ".join(OBJECT_CLASSES[int(c)] for c in classes) or "nothing"
+    recorder.log_text(f"{frame.time:6.2f} s  perceived: {seen}")
+    on_surface = ~depth_edges(frame.depth)
+    for name, obj in entity_names_by_class(objects).items():
+        points, ids = affordance_points(frame, obj, on_surface)
+        if len(points):
+            path = recorder.log_affordance_points(name, points, ids)
+            body = scene_body_of_class(frame, obj.class_id)
+            if body is not None:
+                recorder.hide_when_moved(body, [path])
+
+
+def log_targets(recorder: EpisodeRecorder, targets: TaskTargets) -> None:
+    """The task targets; the bottle's (grasp pose, mouth) are hidden once the bottle moves, the container's
+    (pour point, opening) once it moves (the scene names the bottle and the target body after their class)."""
+    g = targets.grasp
+    rotation = np.column_stack([g.closing, np.cross(g.approach, g.closing), g.approach])
+    bottle = [recorder.log_pose("grasp_pose", g.position, rotation),
+              recorder.log_point("bottle_mouth", targets.bottle.mouth, show_label=False)]
+    container = [recorder.log_point("pour_point", targets.pour.mouth_point),
+                 recorder.log_circle("container_opening", targets.pour.centre, targets.pour.radius)]
+    recorder.log_obstacles(targets.obstacles)
+    recorder.hide_when_moved("bottle", bottle)
+    recorder.hide_when_moved(OBJECT_CLASSES[targets.pour.class_id], container)

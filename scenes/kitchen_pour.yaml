@@ -41,6 +41,20 @@ robot:
   gravity_compensation: true
   tool_site: end_effector
   finger_open_width: 0.08
+  # Names in the kitchen MJCF (gymnasium-robotics' Franka Kitchen), for the simulator and the controller alike.
+  arm_joints: ["robot:panda0_joint1", "robot:panda0_joint2", "robot:panda0_joint3", "robot:panda0_joint4",
+               "robot:panda0_joint5", "robot:panda0_joint6", "robot:panda0_joint7"]
+  finger_joints: ["robot:panda0_finger_joint1", "robot:panda0_finger_joint2"]
+  arm_actuators: [panda0_joint1, panda0_joint2, panda0_joint3, panda0_joint4, panda0_joint5, panda0_joint6,
+                  panda0_joint7]
+  finger_actuators: [r_gripper_finger_joint, l_gripper_finger_joint]
+  hand_body: panda0_link7          # carries the tool site, the fingers and the wrist camera
+  finger_bodies: [panda0_leftfinger, panda0_rightfinger]
+  base_body: panda0_link0
+  link_prefix: panda0_             # every body of the arm
+  velocity_limits: [2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61]   # rad/s, Franka's datasheet
+  # The finger pads (capsules) span about -0.01 .. +0.043 m along the tool z axis; their middle:
+  pad_centre_depth: 0.025
 
 workspace:
   # The flat stove top in front of the robot (oven collision box top at z = 1.618).
@@ -62,7 +76,10 @@ camera:
   look_at: [-0.02, 0.52, 1.62]
   position_jitter: 0.03            # uniform per axis (m)
   look_at_jitter: 0.03
-  wrist_camera: true               # also mount a camera on the hand
+  wrist_camera: true               # also mount a camera on the hand (robot.hand_body):
+  wrist_camera_position: [0.0, -0.06, 0.13]   # behind the fingers, in the hand's frame
+  wrist_camera_xyaxes: [1.0, 0.0, 0.0, 0.0, -1.0, 0.0]   # looking along the tool's approach axis (+z of the hand)
+  wrist_camera_fovy_deg: 70.0
 
 lighting:
   directional_diffuse: [0.22, 0.42]   # each of the kitchen's directional lights
@@ -82,6 +99,41 @@ liquid:
   # 0.02 s a 5 mm sphere falling at 1.5 m/s sinks through a 5 mm floor before the contact pushes it back.
   solref: [0.004, 1.0]
   settle_time: 0.3                 # s of physics run by reset() so that the scene starts at rest
+
+# Target estimation from the perceived masks and depth (perception/geometry.py GeometryParams): metres unless
+# said.
+geometry:
+  grasp_height_fraction: 0.5       # preferred grasp height, of the body (bottom to shoulder top)
+  # The fingers' height above the counter (the base): below about 5.2 cm the hand's underside comes within the
+  # IK's collision margin of the counter, and a learned base a few mm low takes a grasp there (at 6 cm, 4 of 32
+  # learned jar grasps on seeds 2000-2099 were refused by 3-6 mm).
+  min_grasp_height: 0.065
+  grasp_top_margin: 0.02           # the fingers stay this far below the top of the wrap-grasp region
+  gripper_max_width: 0.07          # widest body the open fingers (8 cm) close on with clearance to spare
+  profile_slice: 0.005             # height of one slice of the measured body profile
+  profile_min_points: 12           # points a slice needs to give a radius
+  finger_pad_half_height: 0.01     # the finger pads touch this far above and below the grasp height
+  grasp_straightness_tolerance: 0.0005   # radius spread over the pads within this of the best counts
+  neck_height_prior: 0.035         # mouth above the wrap-grasp top when the neck is not seen
+  # The mouth's height above the rim at full tilt (the pour point). The stream leaves the mouth with the speed
+  # it gained along the neck and drifts sideways as it falls: from 5 cm a long-necked flask overshot cups in 4
+  # of 5 oracle episodes, from 3 cm in none.
+  pour_mouth_clearance: 0.03
+  wall_thickness_prior: 0.005      # container wall: fitted mid-wall radius minus half of it
+  rim_band: 0.012                  # top band of a container used for the opening fit
+  rim_profile_band: 0.004          # top of the rim band whose radius profile gives the opening's axis and radius
+  rim_slice: 0.002                 # height of one slice of that profile
+  # Points farther than radius + this from the fitted bottle axis are not the bottle's (for its base and
+  # shoulder, and for its neighbours' obstacles).
+  bottle_axis_margin: 0.01
+  # A neighbour's points within the container's outer radius + this of its axis are the container's (its own
+  # obstacle already covers them).
+  container_axis_margin: 0.01
+  # A region's lowest and highest points are this percentile and 100 minus it: stray pixels at a mask's edge
+  # (depth of the surface behind) would otherwise set a bottle's base or a rim's height.
+  extreme_percentile: 0.5
+  body_band_base_margin: 0.01      # the body's first circle is fitted above the base's rounded rim by this
+  body_band_shoulder_margin: 0.035 # and below the shoulder, where the body narrows to the neck, by this
 
 # The pick-and-pour sequencer (control/sequencer.py): distances m, speeds m/s, times s, angles rad.
 sequencer:

@@ -71,6 +71,16 @@ class RobotConfig:
     gravity_compensation: bool
     tool_site: str
     finger_open_width: float
+    arm_joints: tuple[str, ...]
+    finger_joints: tuple[str, ...]
+    arm_actuators: tuple[str, ...]
+    finger_actuators: tuple[str, ...]
+    hand_body: str
+    finger_bodies: tuple[str, ...]
+    base_body: str
+    link_prefix: str
+    velocity_limits: tuple[float, ...]  # rad/s
+    pad_centre_depth: float  # m along the tool's z axis
 
 
 @dataclass(frozen=True)
@@ -95,6 +105,9 @@ class CameraConfig:
     position_jitter: float
     look_at_jitter: float
     wrist_camera: bool
+    wrist_camera_position: tuple[float, float, float]  # m, in the hand body's frame
+    wrist_camera_xyaxes: tuple[float, ...]
+    wrist_camera_fovy_deg: float
 
 
 @dataclass(frozen=True)
@@ -147,6 +160,7 @@ class TaskConfig:
     objects: dict[str, dict[str, Any]] = field(default_factory=dict)  # the YAML's blocks, as written
     # the controller's tuning (its sequencer:, skills: and ik: sections), as written; read by pour
     control: dict[str, dict[str, Any]] = field(default_factory=dict)
+    geometry: dict[str, Any] = field(default_factory=dict)  # target estimation's tuning, as written; read by pour
     families: dict[str, tuple[ObjectFamily, ...]] = field(default_factory=dict)  # class -> its shape families
     source_path: Path | None = None
 
@@ -178,7 +192,11 @@ class TaskConfig:
                                   int(ph["ls_iterations"]), ph["cone"], float(ph["impratio"]),
                                   _sleep_tolerance(ph.get("sleep_tolerance"), path)),
             robot=RobotConfig(tuple(r["base_position"]), tuple(float(q) for q in r["home_qpos"]),
-                              bool(r["gravity_compensation"]), r["tool_site"], float(r["finger_open_width"])),
+                              bool(r["gravity_compensation"]), r["tool_site"], float(r["finger_open_width"]),
+                              tuple(r["arm_joints"]), tuple(r["finger_joints"]), tuple(r["arm_actuators"]),
+                              tuple(r["finger_actuators"]), r["hand_body"], tuple(r["finger_bodies"]),
+                              r["base_body"], r["link_prefix"], tuple(float(v) for v in r["velocity_limits"]),
+                              float(r["pad_centre_depth"])),
             workspace=WorkspaceConfig(float(w["surface_height"]), _range(w["x_range"], "workspace.x_range"),
                                       _range(w["y_range"], "workspace.y_range"),
                                       _range(w["reach_radius"], "workspace.reach_radius"),
@@ -186,7 +204,9 @@ class TaskConfig:
                                       int(w["layout_restarts"])),
             camera=CameraConfig(c["name"], int(c["width"]), int(c["height"]), float(c["fovy_deg"]),
                                 tuple(c["position"]), tuple(c["look_at"]), float(c["position_jitter"]),
-                                float(c["look_at_jitter"]), bool(c["wrist_camera"])),
+                                float(c["look_at_jitter"]), bool(c["wrist_camera"]),
+                                tuple(float(v) for v in c["wrist_camera_position"]),
+                                tuple(float(v) for v in c["wrist_camera_xyaxes"]), float(c["wrist_camera_fovy_deg"])),
             lighting=LightingConfig(_range(raw["lighting"]["directional_diffuse"], "lighting.directional_diffuse"),
                                     _range(raw["lighting"]["headlight_ambient"], "lighting.headlight_ambient")),
             liquid=LiquidConfig(int(lq["particle_count"]), float(lq["particle_radius"]), float(lq["particle_mass"]),
@@ -200,6 +220,7 @@ class TaskConfig:
                           _range(t["bottle_target_distance"], "task.bottle_target_distance")),
             objects=dict(raw["objects"]),
             control={section: dict(raw[section]) for section in ("sequencer", "skills", "ik")},
+            geometry=dict(raw["geometry"]),
             families=parse_families(raw["objects"], path, float(r["finger_open_width"])),
             source_path=path,
         )

@@ -18,17 +18,7 @@ import numpy as np
 from sim import gl
 from sim.config import SceneConfigError, TaskConfig
 from sim.families import FamilySet
-from sim.kitchen import (
-    ARM_ACTUATORS,
-    ARM_JOINTS,
-    BOTTLE_MOCAP,
-    BOTTLE_WELD,
-    FINGER_ACTUATORS,
-    FINGER_JOINTS,
-    BuiltScene,
-    ObjectInstance,
-    build_scene,
-)
+from sim.kitchen import BOTTLE_MOCAP, BOTTLE_WELD, BuiltScene, ObjectInstance, build_scene
 
 MIN_BOX_PIXELS = 30  # an instance with fewer visible pixels gets no box
 
@@ -138,11 +128,12 @@ class KitchenSim:
         self.model = self.scene.model
         self.data = mujoco.MjData(self.model)
         m = self.model
-        self._arm_qpos = np.array([m.jnt_qposadr[m.joint(j).id] for j in ARM_JOINTS])
-        self._arm_dof = np.array([m.jnt_dofadr[m.joint(j).id] for j in ARM_JOINTS])
-        self._finger_qpos = np.array([m.jnt_qposadr[m.joint(j).id] for j in FINGER_JOINTS])
-        self._arm_act = np.array([m.actuator(a).id for a in ARM_ACTUATORS])
-        self._finger_act = np.array([m.actuator(a).id for a in FINGER_ACTUATORS])
+        robot = self.config.robot
+        self._arm_qpos = np.array([m.jnt_qposadr[m.joint(j).id] for j in robot.arm_joints])
+        self._arm_dof = np.array([m.jnt_dofadr[m.joint(j).id] for j in robot.arm_joints])
+        self._finger_qpos = np.array([m.jnt_qposadr[m.joint(j).id] for j in robot.finger_joints])
+        self._arm_act = np.array([m.actuator(a).id for a in robot.arm_actuators])
+        self._finger_act = np.array([m.actuator(a).id for a in robot.finger_actuators])
         self._particle_ids = np.array([m.body(b).id for b in self.scene.particle_bodies])
         self._particle_linear_dofs = m.jnt_dofadr[m.body_jntadr[self._particle_ids]][:, None] + np.arange(3)
         self._build_contact_tables()

@@ -19,11 +19,6 @@ from sim.mesh_objects import MESH_BUILDERS
 from sim.objects import BUILDERS, ObjectGeometry, set_body_inertia
 from sim.shapes import ShapeError
 
-ARM_JOINTS = tuple(f"robot:panda0_joint{i}" for i in range(1, 8))
-FINGER_JOINTS = ("robot:panda0_finger_joint1", "robot:panda0_finger_joint2")
-ARM_ACTUATORS = tuple(f"panda0_joint{i}" for i in range(1, 8))
-FINGER_ACTUATORS = ("r_gripper_finger_joint", "l_gripper_finger_joint")
-ROBOT_BODY_PREFIX = "panda0_"
 WRIST_CAMERA = "wrist_camera"
 BOTTLE_MOCAP = "bottle_mocap"
 BOTTLE_WELD = "bottle_mocap_weld"
@@ -245,7 +240,7 @@ def kitchen_spec(cfg: TaskConfig) -> mujoco.MjSpec:
     spec.njmax, spec.nconmax = -1, -1
     if cfg.robot.gravity_compensation:
         for body in spec.bodies:
-            if body.name.startswith(ROBOT_BODY_PREFIX):
+            if body.name.startswith(cfg.robot.link_prefix):
                 body.gravcomp = 1.0
     _KITCHEN_SPECS[key] = spec
     return spec
@@ -334,12 +329,11 @@ def build_scene(cfg: TaskConfig, rng: np.random.Generator, target: str | None = 
     cam.alt.xyaxes = _look_at_xyaxes(pos, look)
     cameras = [cam_cfg.name]
     if cam_cfg.wrist_camera:
-        hand = spec.body("panda0_link7")
-        wrist = hand.add_camera()
-        # Behind the fingers, looking along the tool's approach axis (+z of link7).
-        wrist.name, wrist.pos, wrist.fovy = WRIST_CAMERA, [0.0, -0.06, 0.13], 70.0
+        wrist = spec.body(cfg.robot.hand_body).add_camera()
+        wrist.name, wrist.pos = WRIST_CAMERA, list(cam_cfg.wrist_camera_position)
+        wrist.fovy = cam_cfg.wrist_camera_fovy_deg
         wrist.alt.type = mujoco.mjtOrientation.mjORIENTATION_XYAXES
-        wrist.alt.xyaxes = [1.0, 0.0, 0.0, 0.0, -1.0, 0.0]
+        wrist.alt.xyaxes = list(cam_cfg.wrist_camera_xyaxes)
         cameras.append(WRIST_CAMERA)
 
     # Lighting.

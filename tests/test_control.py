@@ -9,37 +9,38 @@ import mujoco
 import numpy as np
 import pytest
 
-from control import FrankaSpec, LinearMotion, PickAndPour, min_jerk
+from control import LinearMotion, PickAndPour, min_jerk
 from control.ik import DifferentialIK, pose_error
 from control.ik_model import build_ik_model, ik_model_builder
 from control.motion import PourMotion, trapezoid
 from control.servo import actuator_velocity_limits
-from pour.episode import load_control_params, targets_from_frame
+from pour.episode import franka_spec, load_control_params, load_geometry_params, targets_from_frame
 from pour.oracle import oracle_objects
 from sim import KitchenSim, TaskConfig
 
-FRANKA = FrankaSpec()
+FRANKA = franka_spec(TaskConfig.load())
 CONTROL = load_control_params(TaskConfig.load())
+GEOMETRY = load_geometry_params(TaskConfig.load())
 
 
 @pytest.fixture(scope="module")
 def ik_model():
     sim = KitchenSim()
     sim.reset(0)
-    return build_ik_model(sim.scene.spec)
+    return build_ik_model(sim.scene.spec, FRANKA)
 
 
 @pytest.mark.slow
 def test_cached_ik_builder_matches_a_fresh_reduction_and_adds_each_episodes_obstacles(ik_model):
     sim = KitchenSim()
     sim.reset(0)
-    builder = ik_model_builder(sim.scene.robot_spec)
+    builder = ik_model_builder(sim.scene.robot_spec, FRANKA)
     sim.reset(1)
-    assert ik_model_builder(sim.scene.robot_spec) is builder  # every reset shares the reduced kitchen
+    assert ik_model_builder(sim.scene.robot_spec, FRANKA) is builder  # every reset shares the reduced kitchen
     plain = builder.build()
     assert plain.nv == 7 and plain.ngeom == ik_model.ngeom  # same model as reducing the full scene
     obstacles = targets_from_frame(sim.render(rgb=False), oracle_objects(sim.render(rgb=False).labels), sim.scene.target,
-                                   np.asarray(sim.config.robot.base_position)).obstacles
+                                   np.asarray(sim.config.robot.base_position), GEOMETRY).obstacles
     assert len(obstacles) >= 1
     with_obstacles = builder.build(obstacles)
     assert with_obstacles.ngeom == plain.ngeom + len(obstacles)
@@ -99,7 +100,7 @@ def test_ik_reaches_random_reachable_poses_within_limits(ik_model):
     rng = np.random.default_rng(0)
     lo, hi = ik_model.jnt_range[:, 0], ik_model.jnt_range[:, 1]
     vmax = np.asarray(FRANKA.velocity_limits)
-    ik = DifferentialIK(ik_model, CONTROL.ik, collision=False)
+    ik = DifferentialIK(ik_model, CONTROL.ik, FRANKA, collision=False)
     dt = 0.02
     solved = 0
     for _ in range(12):
@@ -128,10 +129,10 @@ def pick_scene():
     sim.reset(1, target="cup")
     frame = sim.render(rgb=False)
     base = np.asarray(sim.config.robot.base_position)
-    targets = targets_from_frame(frame, oracle_objects(frame.labels), "cup", base)
-    ik = DifferentialIK(build_ik_model(sim.scene.spec, obstacles=targets.obstacles), CONTROL.ik, q0=sim.arm_qpos(),
-                        velocity_limits=actuator_velocity_limits(sim.model))
-    seq = PickAndPour(sim, ik, targets, base, CONTROL.sequencer, CONTROL.skills)
+    targets = targets_from_frame(frame, oracle_objects(frame.labels), "cup", base, GEOMETRY)
+    ik = DifferentialIK(build_ik_model(sim.scene.spec, FRANKA, obstacles=targets.obstacles), CONTROL.ik, FRANKA,
+                        q0=sim.arm_qpos(), velocity_limits=actuator_velocity_limits(sim.model, FRANKA))
+    seq = PickAndPour(sim, ik, targets, base, CONTROL.sequencer, CONTROL.skills, FRANKA)
     return sim, seq, seq.plan()
 
 
@@ -177,6 +178,7 @@ def test_the_controller_tuning_comes_from_the_yaml_and_a_bad_section_is_one_clea
     from control import SequencerParams
     from control.ik import IKParams
     from control.skills import SkillParams
+    from perception.geometry import GeometryParams
     from scenes import DEFAULT_TASK_CONFIG
     from sim import SceneConfigError
 
@@ -203,5 +205,17 @@ def test_the_controller_tuning_comes_from_the_yaml_and_a_bad_section_is_one_clea
     path.write_text(yaml.safe_dump(bad))
     with pytest.raises(SceneConfigError, match=r"sequencer: missing approach_yaws, tilt_time"):
         load_control_params(TaskConfig.load(path))
-    for cls, section in ((SequencerParams, "sequencer"), (SkillParams, "skills"), (IKParams, "ik")):
+    for cls, section in ((SequencerParams, "sequencer"), (SkillParams, "skills"), (IKParams, "ik"),
+                         (GeometryParams, "geometry")):
         assert set(cls.__dataclass_fields__) == set(raw[section])  # every value has its one owner in the YAML
+    geometry = load_geometry_params(TaskConfig.load())
+    assert geometry.pour_mouth_clearance == raw["geometry"]["pour_mouth_clearance"]
+    assert isinstance(geometry.profile_min_points, int) and geometry.profile_min_points == 12
+    for change, message in (({"profile_min_points": 12.5}, r"geometry\.profile_min_points must be a whole number"),
+                            ({"rim_band": "wide"}, r"geometry\.rim_band must be a number"),
+                            ({"rim_width": 0.01}, r"geometry: unknown rim_width")):
+        bad = yaml.safe_load(DEFAULT_TASK_CONFIG.read_text())
+        bad["geometry"].update(change)
+        path.write_text(yaml.safe_dump(bad))
+        with pytest.raises(SceneConfigError, match=message):
+            load_geometry_params(TaskConfig.load(path))

@@ -11,9 +11,29 @@ from pour.episode import run_episode
 from scenes.iit_aff import OBJECT_ID
 
 
+class PhaseLog:
+    """An EpisodeObserver that writes down what it is told."""
+
+    def __init__(self) -> None:
+        self.events: list[tuple[str, str]] = []
+        self.tracking = 0
+
+    def on_phase(self, name: str) -> None:
+        self.events.append(("begin", name))
+
+    def on_phase_end(self, name: str) -> None:
+        self.events.append(("end", name))
+
+    def on_tracking(self, position_error: float, rotation_error: float) -> None:
+        self.tracking += 1
+
+
+SEED0_LOG = PhaseLog()
+
+
 @pytest.fixture(scope="module")
 def seed0():
-    return run_episode(0, perception="oracle")
+    return run_episode(0, perception="oracle", observer=SEED0_LOG)
 
 
 @pytest.mark.slow
@@ -29,6 +49,11 @@ def test_seeded_oracle_episodes_succeed(seed0):
             assert outcome.phase_times[phase] > 0
         assert outcome.tracking["rest_pos_mean_m"] < 0.005
         assert outcome.ik_time_ms["count"] > 100
+    # the observer heard every phase begin and end, in order, and the tracking of the Cartesian steps
+    events = SEED0_LOG.events
+    assert events[0::2] == [("begin", name) for name in seed0.phase_times]
+    assert events[1::2] == [("end", name) for name in seed0.phase_times]
+    assert SEED0_LOG.tracking > 100
 
 
 @pytest.mark.slow

@@ -18,15 +18,17 @@ from perception.geometry import (
     obstacle_from_points,
     reject_outliers,
 )
+from pour.episode import load_geometry_params
 from pour.oracle import oracle_objects
 from scenes.iit_aff import OBJECT_ID
-from sim import KitchenSim
+from sim import KitchenSim, TaskConfig
 
 # Tolerances (m) of targets from a single oracle view against the simulator's ground truth, each a little above
 # the largest error measured on the four scenes of `scenes` and on seeds 10-12 of every container kind (mm):
 # bottle axis 0.06, mouth 0.01, base +1.3..+5.2 (the lowest body pixels sit above the hidden base edge), body
 # radius 0.26, grasp width 0.52; opening centre 1.5-2.6, rim 0.5, opening radius -0.7..-1.0 for cups and pans
 # and -2.5..-2.8 for bowls (the top band of a sloped wall reaches inside the rim).
+GEOMETRY = load_geometry_params(TaskConfig.load())
 AXIS_TOL = 0.001
 MOUTH_TOL = 0.001
 BASE_TOL = 0.007
@@ -115,7 +117,7 @@ def scenes():
         frame = sim.render(rgb=False)
         objs = oracle_objects(frame.labels)
         tt = compute_task_targets(objs, frame.depth, frame.intrinsics, frame.world_from_camera, OBJECT_ID[target],
-                                  sim.config.robot.base_position[:2])
+                                  sim.config.robot.base_position[:2], GEOMETRY)
         bpos, _ = sim.object_pose("bottle")
         cpos, _ = sim.object_pose(target)
         out.append((tt, sim.object("bottle").geometry, bpos, sim.object(target).geometry, cpos, frame, objs, sim))
@@ -156,15 +158,17 @@ def test_missing_bottle_or_target_mask_raises_geometry_error(scenes):
     no_bottle = [o for o in objs if o.class_id != OBJECT_ID["bottle"]]
     with pytest.raises(NoGraspTarget, match="bottle"):
         compute_task_targets(no_bottle, frame.depth, frame.intrinsics, frame.world_from_camera, OBJECT_ID["bowl"],
-                             (0, 0))
+                             (0, 0), GEOMETRY)
     with pytest.raises(NoPourTarget, match="container"):
-        compute_task_targets(objs, frame.depth, frame.intrinsics, frame.world_from_camera, OBJECT_ID["cup"], (0, 0))
+        compute_task_targets(objs, frame.depth, frame.intrinsics, frame.world_from_camera, OBJECT_ID["cup"], (0, 0),
+                             GEOMETRY)
     # A bottle mask with no depth behind it (all invalid) is "not seen", not a bogus target.
     empty = [PerceivedObject(o.class_id, o.mask, o.affordance) for o in objs]
     depth = frame.depth.copy()
     depth[empty[0].mask] = np.nan
     with pytest.raises(NoGraspTarget, match="bottle"):
-        compute_task_targets(empty, depth, frame.intrinsics, frame.world_from_camera, OBJECT_ID["bowl"], (0, 0))
+        compute_task_targets(empty, depth, frame.intrinsics, frame.world_from_camera, OBJECT_ID["bowl"], (0, 0),
+                             GEOMETRY)
 
 
 def test_a_neighbour_mask_bleeding_onto_the_bottle_does_not_wall_it_in(scenes):
@@ -177,7 +181,7 @@ def test_a_neighbour_mask_bleeding_onto_the_bottle_does_not_wall_it_in(scenes):
     bled = PerceivedObject(tool.class_id, tool.mask | bottle.mask, np.where(bottle.mask, 1, tool.affordance))
     objs_bled = [bled if o is tool else o for o in objs]
     tt_bled = compute_task_targets(objs_bled, frame.depth, frame.intrinsics, frame.world_from_camera,
-                                   OBJECT_ID["cup"], sim.config.robot.base_position[:2])
+                                   OBJECT_ID["cup"], sim.config.robot.base_position[:2], GEOMETRY)
     clean = [ob for ob in tt.obstacles if ob.class_id == tool.class_id]
     got = [ob for ob in tt_bled.obstacles if ob.class_id == tool.class_id]
     assert len(clean) == len(got) == 1
@@ -203,7 +207,8 @@ def test_container_rim_pixels_in_a_neighbours_mask_do_not_raise_its_obstacle(sce
     tool_bled = PerceivedObject(tool.class_id, tool.mask | moved, np.where(moved, 1, tool.affordance))
     swap = {id(cup): cup_missing, id(tool): tool_bled}
     tt_bled = compute_task_targets([swap.get(id(o), o) for o in objs], frame.depth, frame.intrinsics,
-                                   frame.world_from_camera, OBJECT_ID["cup"], sim.config.robot.base_position[:2])
+                                   frame.world_from_camera, OBJECT_ID["cup"], sim.config.robot.base_position[:2],
+                                   GEOMETRY)
     clean = next(ob for ob in tt.obstacles if ob.class_id == tool.class_id)
     got = next(ob for ob in tt_bled.obstacles if ob.class_id == tool.class_id)
     assert pts[rim, 2].min() > clean.top_z + 0.03  # the moved pixels are far above the tool

@@ -15,13 +15,14 @@ import pytest
 
 from control import FAILURE_REASONS, FailureReason, PickAndPour, PlanInfeasible, SkillResult
 from control.ik import IKTimer
-from pour.episode import load_control_params
+from pour.episode import franka_spec, load_control_params
 from sim import KitchenSim, TaskConfig
 
 PHASES = ("approach", "grasp", "lift", "transport", "tilt", "hold", "untilt", "return", "place", "retreat")
 STEP_REASONS = ("ik_infeasible", "grasp_failed", "grasp_slipped", "sim_unstable", "timeout")  # what skills return
 PARTICLES = 40
 CONTROL = load_control_params(TaskConfig.load())
+FRANKA = franka_spec(TaskConfig.load())
 PARAMS = CONTROL.sequencer
 
 
@@ -81,7 +82,7 @@ def scripted(kitchen: KitchenSim, results: dict[str, SkillResult] | None = None,
     the list it returns fills with the phases as they run."""
     robot = FakeRobot(kitchen)
     seq = PickAndPour(robot, StubIK(), targets=None, robot_base=np.zeros(3), params=PARAMS,
-                      skill_params=CONTROL.skills)
+                      skill_params=CONTROL.skills, franka=FRANKA)
     ran: list[str] = []
 
     def plan() -> dict:

@@ -113,6 +113,18 @@ def test_intrinsics_follow_fovy(sim0):
     assert frame.depth.dtype == np.float32 and frame.depth.shape == (480, 640)
 
 
+def test_the_robot_and_the_wrist_camera_are_the_yamls(sim0):
+    robot, camera = sim0.config.robot, sim0.config.camera
+    m, d = sim0.model, sim0.data
+    d.qpos[[m.jnt_qposadr[m.joint(j).id] for j in robot.arm_joints]] = np.arange(1, 8) * 0.1
+    assert np.allclose(sim0.arm_qpos(), np.arange(1, 8) * 0.1)  # the simulator reads the YAML's joints
+    wrist = m.camera("wrist_camera")
+    assert m.body(int(wrist.bodyid[0])).name == robot.hand_body
+    assert np.allclose(wrist.pos, camera.wrist_camera_position) and wrist.fovy[0] == camera.wrist_camera_fovy_deg
+    assert all(m.body_gravcomp[i] == 1.0 for i in range(m.nbody) if m.body(i).name.startswith(robot.link_prefix))
+    sim0.reset(5)  # the joints set above
+
+
 @pytest.mark.slow
 def test_upright_bottle_keeps_every_particle_for_10_s():
     sim = KitchenSim(target="cup", distractor_count=0)

@@ -197,16 +197,15 @@ def run_evaluation(jobs: Iterable[EpisodeJob], results_path, workers: int = 1, b
         say(f"results: reusing {len(records)} finished episodes from {store.path}"
             + (f"; retrying {reuse.errors_to_retry} that ended in error" if reuse.errors_to_retry else ""))
     store.prepare_for_append()
+    stored_before = len(store.read()[0])
     todo = [job for job in jobs if job.key() not in records]
     job_of = {job.key(): job for job in todo}
     bar = tqdm(total=len(todo), desc="episodes", unit="ep", disable=not progress)
-    finished_here = []
 
     def on_result(record: dict[str, Any]) -> None:
         record["identity"] = identities[job_of[record_key(record)]].to_dict()
         store.append(record)
         records[record_key(record)] = record
-        finished_here.append(record_key(record))
         bar.update(1)
         bar.set_postfix_str(f"seed {record['seed']} {record['perception']}: "
                             f"{'ok' if record.get('success') else record.get('failure_reason')}")
@@ -221,7 +220,8 @@ def run_evaluation(jobs: Iterable[EpisodeJob], results_path, workers: int = 1, b
         else:
             _run_pool(todo, workers, on_result)
     except KeyboardInterrupt:
-        raise EvaluationInterrupted(len(finished_here)) from None
+        # what reached the file, counted there: Ctrl-C may land between a record's write and its bookkeeping
+        raise EvaluationInterrupted(len(store.read()[0]) - stored_before) from None
     finally:
         bar.close()
     return [records[job.key()] for job in jobs if job.key() in records]
