@@ -1,15 +1,22 @@
 """Run every benchmark, one after another, and write docs/benchmarks.md from their JSON results.
 
     python benchmarks/run_all.py [--quick] [--only NAME ...] [--skip NAME ...] [--docs-only] [--docs FILE]
+                                 [--before REV]
 
 Benchmarks (NAME): sim_timing, perception_latency, episode_oracle, episode_learned, episode_learned_record,
-eval_scaling, data_and_training. The three episode runs are benchmarks/episode_profile.py with oracle perception
+eval_scaling, eval_scaling_learned, data_and_training (eval_scaling*: episodes per hour with 1 and 2 workers,
+oracle and learned). The three episode runs are benchmarks/episode_profile.py with oracle perception
 without recording, AffordanceNet without recording, and AffordanceNet with a Rerun recording (the issue's real-time
 targets). `--quick` uses the smallest settings (a smoke run, not figures to quote). `--docs-only` runs nothing and
 rebuilds the markdown from the JSON files already in benchmarks/results/. The scripts run sequentially, each in
 its own process, so one benchmark never competes with another; the 1-minute load average before each is kept
 (benchmarks/results/run_all.json) and tables whose figures were taken under load (other processes on the CPUs)
 are marked so.
+
+`--before REV` also runs every chosen benchmark at git revision REV, checked out into a temporary worktree, just
+before the working tree's run of the same benchmark, so that each before/after ratio is measured side by side on
+one machine at one time. REV's results go to benchmarks/results/before/ (replacing what was there, with a
+README naming the revision and the command) and the docs' "Before and after" table compares the two.
 """
 
 from __future__ import annotations
@@ -18,8 +25,10 @@ import argparse
 import datetime as dt
 import json
 import os
+import shutil
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -43,36 +52,78 @@ BENCHMARKS: dict[str, tuple[str, str, list[str], list[str]]] = {
     "episode_learned_record": ("episode_profile.py", "episode_profile_affordancenet_record.json",
                                ["--perception", "affordancenet", "--record"],
                                ["--perception", "affordancenet", "--record", "--physics-seconds", "2"]),
+    # episodes per hour, 1 and 2 workers: the oracle (eval_scaling) and the learned perception
     "eval_scaling": ("eval_scaling.py", "eval_scaling.json", [], ["--episodes", "2"]),
+    "eval_scaling_learned": ("eval_scaling.py", "eval_scaling_learned.json",
+                             ["--perception", "affordancenet", "--out", "{results}/eval_scaling_learned.json"],
+                             ["--perception", "affordancenet", "--episodes", "2",
+                              "--out", "{results}/eval_scaling_learned.json"]),
     "data_and_training": ("data_and_training.py", "data_and_training.json", [],
                           ["--images", "2", "--train-iters", "2"]),
 }
 
 
-def run_benchmarks(names: list[str], quick: bool, timeout: float | None) -> dict:
-    meta = json.loads(META.read_text()) if META.exists() else {}
-    meta.setdefault("runs", {})
-    for name in names:
-        script, result, full, small = BENCHMARKS[name]
-        args = small if quick else full
-        if script == "episode_profile.py":
-            args = args + ["--out", str(RESULTS / result)]
-        cmd = [sys.executable, str(HERE / script), *args]
-        load0 = load_average()
-        print(f"\n=== {name}: {' '.join(cmd[1:])} (load {load0})", flush=True)
-        t0 = time.perf_counter()
-        try:
-            rc = subprocess.run(cmd, cwd=ROOT, timeout=timeout).returncode
-        except subprocess.TimeoutExpired:
-            rc = "timeout"
-        meta["runs"][name] = {"command": " ".join(["python", *[str(Path(c).relative_to(ROOT)) if c.startswith(
-            str(ROOT)) else c for c in cmd[1:]]]), "rc": rc, "wall_s": round(time.perf_counter() - t0, 1),
+def _run_one(name: str, root: Path, quick: bool, timeout: float | None) -> dict:
+    """Run benchmark `name` from the tree at `root` (its own modules: `python -m`, run in `root`) writing into
+    `root`'s benchmarks/results; returns what run_all.json keeps of the run."""
+    script, result, full, small = BENCHMARKS[name]
+    results = root / "benchmarks" / "results"
+    args = [a.replace("{results}", str(results)) for a in (small if quick else full)]
+    if script == "episode_profile.py":
+        args = args + ["--out", str(results / result)]
+    cmd = [sys.executable, "-m", f"benchmarks.{Path(script).stem}", *args]
+    load0 = load_average()
+    print(f"\n=== {name} in {root}: {' '.join(cmd[1:])} (load {load0})", flush=True)
+    t0 = time.perf_counter()
+    env = {**os.environ, "PYTHONPATH": str(root)}
+    try:
+        rc = subprocess.run(cmd, cwd=root, timeout=timeout, env=env).returncode
+    except subprocess.TimeoutExpired:
+        rc = "timeout"
+    if rc != 0:
+        print(f"!!! {name} failed (rc {rc})", flush=True)
+    return {"command": " ".join(["python", *[c.replace(str(root) + "/", "") for c in cmd[1:]]]), "rc": rc,
+            "wall_s": round(time.perf_counter() - t0, 1),
             "date": dt.datetime.now().astimezone().isoformat(timespec="seconds"), "load_average_start": load0,
             "quick": quick}
-        META.parent.mkdir(parents=True, exist_ok=True)
-        META.write_text(json.dumps(meta, indent=2) + "\n")
-        if rc != 0:
-            print(f"!!! {name} failed (rc {rc})", flush=True)
+
+
+def run_benchmarks(names: list[str], quick: bool, timeout: float | None, before: str | None = None) -> dict:
+    meta = json.loads(META.read_text()) if META.exists() else {}
+    meta.setdefault("runs", {})
+    if before is None:
+        for name in names:
+            meta["runs"][name] = _run_one(name, ROOT, quick, timeout)
+            META.parent.mkdir(parents=True, exist_ok=True)
+            META.write_text(json.dumps(meta, indent=2) + "\n")
+        return meta
+    with tempfile.TemporaryDirectory(prefix="run_all_before_") as tmp:
+        tree = Path(tmp) / "tree"
+        subprocess.run(["git", "worktree", "add", "--detach", str(tree), before], cwd=ROOT, check=True,
+                       stdout=subprocess.DEVNULL)
+        try:
+            revision = subprocess.run(["git", "log", "-1", "--format=%h of %cI", before], cwd=ROOT, check=True,
+                                      capture_output=True, text=True).stdout.strip()
+            if BEFORE.is_dir():
+                shutil.rmtree(BEFORE)
+            BEFORE.mkdir(parents=True)
+            meta["before"] = {"revision": before, "commit": revision, "runs": {}}
+            for name in names:
+                result = tree / "benchmarks" / "results" / BENCHMARKS[name][1]
+                result.unlink(missing_ok=True)  # REV's committed figures are not this run's
+                meta["before"]["runs"][name] = _run_one(name, tree, quick, timeout)
+                if meta["before"]["runs"][name]["rc"] == 0 and result.exists():
+                    shutil.copy(result, BEFORE / result.name)
+                meta["runs"][name] = _run_one(name, ROOT, quick, timeout)
+                META.parent.mkdir(parents=True, exist_ok=True)
+                META.write_text(json.dumps(meta, indent=2) + "\n")
+            (BEFORE / "README.md").write_text(
+                f'"Before" is revision `{before}` ({revision}), run by `python benchmarks/run_all.py --before '
+                f'{before}` in a temporary worktree, each benchmark just before the working tree\'s run of it, on '
+                f'{dt.datetime.now().astimezone().isoformat(timespec="seconds")}.\n')
+        finally:
+            subprocess.run(["git", "worktree", "remove", "--force", str(tree)], cwd=ROOT,
+                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     return meta
 
 
@@ -82,7 +133,7 @@ def _load(result: str, folder: Path = RESULTS) -> dict | None:
     return json.loads(path.read_text()) if path.exists() else None
 
 
-BEFORE = RESULTS / "before"  # the results of an earlier run_all, kept to compare against (see BEFORE/README.md)
+BEFORE = RESULTS / "before"  # the results of the latest `--before REV` run (see BEFORE/README.md)
 
 
 def _get(d: dict | None, *keys):
@@ -95,24 +146,21 @@ def _get(d: dict | None, *keys):
 
 # (label, result file, key path, higher is better)
 KEY_FIGURES = [
+    ("episodes per hour, oracle, 2 workers", "eval_scaling.json", ("runs", "2", "episodes_per_hour"), True),
+    ("episodes per hour, oracle, 1 worker", "eval_scaling.json", ("runs", "1", "episodes_per_hour"), True),
+    ("episodes per hour, learned, 2 workers", "eval_scaling_learned.json", ("runs", "2", "episodes_per_hour"), True),
+    ("episodes per hour, learned, 1 worker", "eval_scaling_learned.json", ("runs", "1", "episodes_per_hour"), True),
     ("lite inference s (2 threads)", "perception_latency.json", ("inference", "affordancenet_lite", "median_s"), False),
     ("Mask R-CNN R50-FPN inference s", "perception_latency.json", ("inference", "maskrcnn_resnet50_fpn", "median_s"),
      False),
-    # before, both ran in float32 only; now the target ratio takes each model's fastest setting (bf16 on AMX)
     ("Mask R-CNN (fastest setting) / lite", "perception_latency.json", ("ratio_maskrcnn_over_lite",), True),
-    ("Mask R-CNN / lite, both float32", "perception_latency.json",
-     (("ratio_maskrcnn_over_lite",), ("ratio_same_precision", "fp32")), True),
+    ("Mask R-CNN / lite, both float32", "perception_latency.json", ("ratio_same_precision", "fp32"), True),
     ("physics RTF with liquid (sim_timing)", "sim_timing.json", ("physics_rtf_with_liquid",), True),
-    # before, every profile timed the first (cold) episode of its process; now the timed one is warm and the cold
-    # one is reported beside it: compare cold with cold
-    ("episode RTF, oracle, first in its process", "episode_profile.json", (("episode_rtf",), ("cold_episode_rtf",)),
-     True),
-    ("episode RTF, learned, first in its process", "episode_profile_affordancenet.json",
-     (("episode_rtf",), ("cold_episode_rtf",)), True),
+    ("episode RTF, oracle, first in its process", "episode_profile.json", ("cold_episode_rtf",), True),
+    ("episode RTF, learned, first in its process", "episode_profile_affordancenet.json", ("cold_episode_rtf",), True),
     ("episode RTF, learned + recording, first in its process", "episode_profile_affordancenet_record.json",
-     (("episode_rtf",), ("cold_episode_rtf",)), True),
-    ("episode RTF, learned, later episodes (warm)", "episode_profile_affordancenet.json", ((), ("episode_rtf",)),
-     True),
+     ("cold_episode_rtf",), True),
+    ("episode RTF, learned, later episodes (warm)", "episode_profile_affordancenet.json", ("episode_rtf",), True),
     ("physics s per episode, learned", "episode_profile_affordancenet.json", ("phases_s", "physics"), False),
     ("ik_setup s per episode, learned", "episode_profile_affordancenet.json", ("phases_s", "ik_setup"), False),
     ("recording s per episode", "episode_profile_affordancenet_record.json", ("phases_s", "recording"), False),
@@ -125,9 +173,9 @@ def _before_after() -> list[str]:
         return []
     rows = []
     for label, result, keys, higher in KEY_FIGURES:
-        before_keys, after_keys = keys if isinstance(keys[0], tuple) else (keys, keys)
-        b = _get(_load(result, BEFORE), *before_keys) if before_keys else None
-        a = _get(_load(result), *after_keys)
+        b, a = _get(_load(result, BEFORE), *keys), _get(_load(result), *keys)
+        if b is None:
+            continue  # not measured in the before run
         gain = None
         if isinstance(a, (int, float)) and isinstance(b, (int, float)) and a and b:
             gain = f"{(a / b if higher else b / a):.2f}x"
@@ -323,7 +371,9 @@ def write_docs(path: Path, meta: dict) -> None:
                   "controller's Python (skills, sequencer, stability checks). The raw physics RTF steps a fresh "
                   "reset of the same scene with the robot at home; Rerun's writer threads are not in `recording`.",
                   ""]
-    for title, name, fn in (("Evaluation scaling (benchmarks/eval_scaling.py)", "eval_scaling", _eval),
+    for title, name, fn in (("Evaluation scaling, oracle (benchmarks/eval_scaling.py)", "eval_scaling", _eval),
+                            ("Evaluation scaling, learned (benchmarks/eval_scaling.py --perception affordancenet)",
+                             "eval_scaling_learned", _eval),
                             ("Data generation and training (benchmarks/data_and_training.py)", "data_and_training",
                              _data)):
         if results[name]:
@@ -344,6 +394,8 @@ def main() -> None:
     p.add_argument("--docs-only", action="store_true", help="run nothing; rebuild the markdown from the JSON")
     p.add_argument("--timeout", type=float, default=None, help="seconds per benchmark script")
     p.add_argument("--docs", type=Path, default=DOCS)
+    p.add_argument("--before", metavar="REV", default=None,
+                   help="also run each benchmark at this git revision (a temporary worktree), side by side")
     args = p.parse_args()
     names = [n for n in (args.only or BENCHMARKS) if n not in args.skip]
     load0 = load_average()
@@ -351,7 +403,7 @@ def main() -> None:
         meta = json.loads(META.read_text()) if META.exists() else {}
     else:
         print(f"{cpu_model()}, {os.cpu_count()} cores, load {load0}; running {names}", flush=True)
-        meta = run_benchmarks(names, args.quick, args.timeout)
+        meta = run_benchmarks(names, args.quick, args.timeout, args.before)
         meta["load_average_start"] = load0
         meta["date"] = dt.datetime.now().astimezone().isoformat(timespec="seconds")
         META.write_text(json.dumps(meta, indent=2) + "\n")

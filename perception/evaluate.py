@@ -233,6 +233,9 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
                    help="rank every post-NMS detection for AP (default) or only the 0.9 / top-1 selection")
     p.add_argument("--test-proposals", type=int, default=None,
                    help="RPN proposals scored per image (default: the checkpoint's rpn_post_nms_test)")
+    p.add_argument("--paste", choices=("nearest", "background"), default=None,
+                   help="ambiguous pixels when pasting masks back: the likeliest label, or background as the "
+                        "original demo (default: the checkpoint's paste_uncertain)")
     p.add_argument("--precision", default="auto",
                    help="auto (bf16 convolutions where the CPU has bfloat16 in hardware, else fp32), fp32 or bf16; "
                         "perception/affordancenet/precision.py says what runs in which")
@@ -273,7 +276,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         torch.set_num_threads(args.threads)
     try:
         predictor = AffordancePredictor.from_checkpoint(args.checkpoint, device=args.device,
-                                                        inference_overrides=proposals_override(args.test_proposals),
+                                                        inference_overrides={
+                                                            **proposals_override(args.test_proposals),
+                                                            **({} if args.paste is None
+                                                               else {"paste_uncertain": args.paste})},
                                                         precision=args.precision)
     except (CheckpointError, ValueError) as e:  # also an unknown --precision, or bf16 where it is not implemented
         return fail(str(e))

@@ -134,7 +134,7 @@ class KitchenSim:
         self._finger_qpos = np.array([m.jnt_qposadr[m.joint(j).id] for j in robot.finger_joints])
         self._arm_act = np.array([m.actuator(a).id for a in robot.arm_actuators])
         self._finger_act = np.array([m.actuator(a).id for a in robot.finger_actuators])
-        self._particle_ids = np.array([m.body(b).id for b in self.scene.particle_bodies])
+        self._particle_ids = np.array([m.body(b).id for b in self.scene.particle_bodies], dtype=int)
         self._particle_linear_dofs = m.jnt_dofadr[m.body_jntadr[self._particle_ids]][:, None] + np.arange(3)
         self._build_contact_tables()
         free = np.nonzero(m.jnt_type == mujoco.mjtJoint.mjJNT_FREE)[0]

@@ -214,6 +214,10 @@ def test_cli_end_to_end_with_a_random_lite_checkpoint(data_root, tmp_path, capsy
     assert any(r["ranked_detections"] > r["detections"] for r in rep["per_image"])
     assert "| Affordance | F_beta^w (%) |" in md.read_text() and str(ckpt) in md.read_text()
     assert "mAP50" in capsys.readouterr().out
+    assert rep["inference"]["paste_uncertain"] == "nearest"
+    rc = main(["--data", str(data_root), "--split", "test", "--checkpoint", str(ckpt), "--out", str(out),
+               "--paste", "background", "--limit", "1", "--no-progress"])
+    assert rc == 0 and json.loads(out.read_text())["inference"]["paste_uncertain"] == "background"
 
 
 # ---------------------------------------------------------------------------------------------- predictor option

@@ -125,6 +125,16 @@ def test_the_robot_and_the_wrist_camera_are_the_yamls(sim0):
     sim0.reset(5)  # the joints set above
 
 
+def test_a_kitchen_without_liquid_builds_and_steps():
+    from dataclasses import replace
+
+    cfg = TaskConfig.load()
+    dry = KitchenSim(replace(cfg, liquid=replace(cfg.liquid, particle_count=0)), target="bowl")
+    dry.reset(0)  # an empty particle list once indexed the model with a float array
+    dry.step(10)
+    assert dry.particle_positions().shape == (0, 3) and dry.liquid_metrics().poured_fraction == 0.0
+
+
 @pytest.mark.slow
 def test_upright_bottle_keeps_every_particle_for_10_s():
     sim = KitchenSim(target="cup", distractor_count=0)
