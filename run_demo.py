@@ -18,6 +18,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from pour.disturbance import DisturbanceKind
 from pour.exit_codes import EXIT_CODES_HELP, CommandError, ExitCode
 
 TARGETS = ("bowl", "cup", "pan")
@@ -36,14 +37,23 @@ def _whole_number(minimum: int):
     return parse
 
 
-def _rate(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        value = float("nan")
-    if not 0.0 <= value <= 1.0:
-        raise argparse.ArgumentTypeError(f"must be a success rate between 0 and 1 (e.g. 0.95), got {text!r}")
-    return value
+def _number_in(low: float, high: float, meaning: str, example: str):
+    """An argparse type: a number in [low, high], else one line naming `meaning` (e.g. a success rate)."""
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            value = float("nan")
+        if not low <= value <= high:
+            raise argparse.ArgumentTypeError(f"must be {meaning} between {low:g} and {high:g} (e.g. {example}), "
+                                             f"got {text!r}")
+        return value
+
+    return parse
+
+
+_rate = _number_in(0.0, 1.0, "a success rate", "0.95")
+_distance = _number_in(0.0, 1.0, "a distance in metres", "0.05")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -80,6 +90,15 @@ def build_parser() -> argparse.ArgumentParser:
                         "evaluation); the per-episode results go beside it as .jsonl and a markdown table as .md. "
                         "A rerun reuses the finished episodes of the same run identity (perception, weights, "
                         "precision, scene file, version) and retries those that ended in error")
+    p.add_argument("--disturb", choices=[k.value for k in DisturbanceKind], default="none",
+                   help="disturb each episode after its first look: move the container or the bottle, noise on "
+                        "the depth, or an offset on the camera pose the perception believes (default none)")
+    p.add_argument("--disturb-strength", type=_distance, default=0.05, metavar="M",
+                   help="the disturbance's size in metres: the shift, the depth noise's standard deviation or the "
+                        "camera offset (default 0.05)")
+    p.add_argument("--closed-loop", choices=("on", "off"), default="on",
+                   help="on: look again before the grasp and plan from what is there then (default); off: "
+                        "perceive once and execute open loop")
     p.add_argument("--fail-under", type=_rate, default=None, metavar="RATE",
                    help="exit 1 when a perception mode's success rate falls below RATE (0-1), for CI gates; "
                         "runs an evaluation even for one episode")

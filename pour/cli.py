@@ -47,6 +47,14 @@ def format_summary(outcome: dict) -> str:
              f"target {outcome.get('target')}  objects {outcome.get('objects')}"]
     if outcome.get("families"):
         lines.append("  families " + ", ".join(f"{name} {family}" for name, family in outcome["families"].items()))
+    disturbance = outcome.get("disturbance")
+    if disturbance:
+        moved = f" {disturbance['moved_object']} by {disturbance['offset_m']} m" if disturbance.get("moved_object") \
+            else (f" offset {disturbance['offset_m']} m" if disturbance.get("offset_m") else "")
+        lines.append(f"  disturbance {disturbance['kind']} {disturbance['strength_m']} m:{moved}"
+                     + (f" ({disturbance['note']})" if disturbance.get("note") else ""))
+    if "looks" in outcome:
+        lines.append(f"  looked {outcome['looks']} time(s), closed loop {'on' if outcome.get('closed_loop') else 'off'}")
     for det in outcome.get("detections") or []:
         lines.append(f"  detected {det['class_name']:<8s} score {det['score']:.2f}  box {det['box']}")
     targets = outcome.get("targets") or {}
@@ -91,9 +99,12 @@ def _run_single(args: argparse.Namespace, weights: Path) -> int:
     from pour.episode import run_episode
 
     record_path = recording_path(args.recordings, args.seed, perception, args.objects) if record else None
+    from pour.disturbance import Disturbance
+
     outcome = run_episode(args.seed, perception=perception, target=args.target, weights=weights,
                           precision=args.precision, record_path=record_path, verbose=args.verbose,
-                          objects=args.objects).to_dict()
+                          objects=args.objects, disturbance=Disturbance(args.disturb, args.disturb_strength),
+                          closed_loop=args.closed_loop == "on").to_dict()
     print(format_summary(outcome) if not args.quiet else
           f"seed {args.seed}: {'success' if outcome['success'] else outcome['failure_reason']}")
     if record_path is not None:
@@ -109,7 +120,9 @@ def _run_evaluation(args: argparse.Namespace, weights: Path, argv: list[str]) ->
     check_backend(args.backend)
     _preflight(modes, weights, args.precision, args.recordings if args.record else None)
     record_dir = str(args.recordings) if args.record else None
-    jobs = [EpisodeJob(seed, mode, args.target, record_dir, str(weights), args.precision, objects=args.objects)
+    jobs = [EpisodeJob(seed, mode, args.target, record_dir, str(weights), args.precision, objects=args.objects,
+                       disturbance=args.disturb, disturbance_strength=args.disturb_strength,
+                       closed_loop=args.closed_loop == "on")
             for mode in modes for seed in range(args.seed, args.seed + args.episodes)]
     try:
         records = run_evaluation(jobs, results, workers=args.workers, backend=args.backend,

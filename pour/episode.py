@@ -30,6 +30,7 @@ from perception.geometry import (
     TaskTargets,
     compute_task_targets,
 )
+from pour.disturbance import Disturbance, DisturbanceKind, DisturbanceRun
 from pour.perception import OraclePerception, Perception, PerceptionResult
 from pour.record import EpisodeRecord
 from scenes.iit_aff import OBJECT_ID
@@ -92,7 +93,8 @@ def run_episode(seed: int, perception: str = "oracle", target: str | None = None
                 object_filter: Callable[[list[PerceivedObject]], list[PerceivedObject]] | None = None,
                 targets_override: Callable[[TaskTargets], TaskTargets] | None = None,
                 weights=None, precision: str = "auto", record_path=None, verbose: bool = False,
-                objects: FamilySet | str = FamilySet.TRAIN, observer: EpisodeObserver | None = None) -> EpisodeRecord:
+                objects: FamilySet | str = FamilySet.TRAIN, observer: EpisodeObserver | None = None,
+                disturbance: Disturbance = Disturbance(), closed_loop: bool = True) -> EpisodeRecord:
     """Run one episode and return its record; task failures become a failure reason, never an exception.
 
     perception: 'oracle' (ground-truth masks) or 'affordancenet' / 'learned' (AffordanceNet with `weights`,
@@ -102,7 +104,8 @@ def run_episode(seed: int, perception: str = "oracle", target: str | None = None
     targets (an unreachable container). `record_path`: a Rerun recording of the
     whole episode, streamed to the file as it runs. `objects`: the object family set the scene draws from
     (ignored when a `sim` is given: its own set is used). `observer`: told of the controller's phases and
-    tracking (beside the recording, when there is one), e.g. a timer.
+    tracking (beside the recording, when there is one), e.g. a timer. `disturbance` (`pour.disturbance`) acts
+    after the first look; `closed_loop` looks again before the grasp and plans from what it sees then.
     """
     wall0 = time.perf_counter()
     perceiver = OraclePerception() if perception == "oracle" else \
@@ -115,22 +118,44 @@ def run_episode(seed: int, perception: str = "oracle", target: str | None = None
         from pour import recording  # rerun loads only for a recorded episode
 
         recorder = recording.start_episode_recording(record_path, seed, perception, sim)
-    frame = sim.render(rgb=perceiver.needs_rgb or recorder is not None, depth=True, labels=True)
-    # the task names what it needs: the bottle and this container
-    seen = perceive(perceiver, frame, (OBJECT_ID["bottle"], OBJECT_ID[kind]))
-    objects = list(seen.objects)
-    if object_filter is not None:
-        objects = object_filter(objects)
+    disturbing = DisturbanceRun(disturbance, seed)
+
+    def look() -> tuple[Frame, PerceptionResult, list[PerceivedObject]]:
+        """Render the scene camera and perceive what the task needs: the bottle and this container."""
+        frame = disturbing.perceived(sim.render(rgb=perceiver.needs_rgb or recorder is not None, depth=True,
+                                                labels=True))
+        seen = perceive(perceiver, frame, (OBJECT_ID["bottle"], OBJECT_ID[kind]))
+        objects = list(seen.objects) if object_filter is None else object_filter(list(seen.objects))
+        if recorder is not None:
+            recording.log_perception(recorder, frame, objects, seen)
+        return frame, seen, objects
+
+    frame, seen, objects = look()
+    looks = 1
+    if disturbance.active:
+        moved_from = {role: sim.object_pose(role)[0] for role in ("source", "target")}
+        camera_at = frame.world_from_camera[:3, 3] - np.asarray(disturbing.applied.offset_m or (0.0, 0.0, 0.0))
+        applied = disturbing.disturb_scene(sim)
+        if recorder is not None:
+            recorder.set_time(float(sim.data.time))
+            origin = camera_at if disturbance.kind is DisturbanceKind.CAMERA_OFFSET else \
+                moved_from["target" if disturbance.kind is DisturbanceKind.CONTAINER_SHIFT else "source"]
+            recording.log_disturbance(recorder, applied, origin)
+    if closed_loop:  # look again before the grasp: what the plan uses is what is there now
+        if recorder is not None:
+            recorder.set_time(float(sim.data.time))
+        frame, seen, objects = look()
+        looks += 1
     detections = [d.to_dict() for d in seen.detections]
-    if recorder is not None:
-        recording.log_perception(recorder, frame, objects, seen)
     base = np.asarray(sim.config.robot.base_position, dtype=float)
 
     def finish(result: PourResult, target_summary: dict | None = None) -> EpisodeRecord:
         record = EpisodeRecord(seed=seed, target=kind, perception=perception, objects=sim.family_set.value,
                                result=result, families={o.name: o.family for o in sim.scene.objects},
                                detections=tuple(detections), targets=target_summary or {},
-                               perception_precision=seen.precision, wall_time=time.perf_counter() - wall0)
+                               perception_precision=seen.precision, wall_time=time.perf_counter() - wall0,
+                               closed_loop=closed_loop, looks=looks,
+                               disturbance=disturbing.applied.to_dict() if disturbance.active else None)
         if verbose:
             print(f"seed {seed} {kind}: {'success' if record.success else record.failure_reason} "
                   f"poured {record.poured_fraction:.2f} {record.failure_detail}")

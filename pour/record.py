@@ -21,8 +21,9 @@ class EpisodeRecord:
     """One episode. seed: the scene's seed; target: the target container's class; perception: the mode
     ("oracle", "affordancenet"); perception_precision: the network's compute precision (None for the oracle);
     objects: the family set; families: scene object name -> its shape family; detections: JSON-ready class
-    names, scores and boxes (pixels); targets: JSON-ready grasp, mouth, pour point and opening (m, world; empty
-    when perception gave none); result: what the controller did; wall_time: the whole episode's (s)."""
+    names, scores and boxes (pixels) of the last look; targets: JSON-ready grasp, mouth, pour point and opening
+    (m, world; empty when perception gave none); result: what the controller did; wall_time: the whole episode's
+    (s); closed_loop, looks, disturbance: whether it looked again, how often it looked, what disturbed it."""
 
     seed: int
     target: str
@@ -34,6 +35,9 @@ class EpisodeRecord:
     targets: dict[str, Any] = field(default_factory=dict)
     perception_precision: str | None = None
     wall_time: float = 0.0
+    closed_loop: bool = True  # looked again before the grasp
+    looks: int = 1  # perceptions made
+    disturbance: dict[str, Any] | None = None  # pour.disturbance.AppliedDisturbance.to_dict(); None: none asked
 
     # the result's fields, read through the record (properties, not fields)
     success = _result_field("success")
@@ -56,4 +60,5 @@ class EpisodeRecord:
         return {**self.result.to_dict(), "seed": self.seed, "target": self.target, "wall_time": self.wall_time,
                 "perception": self.perception, "perception_precision": self.perception_precision,
                 "detections": [dict(d) for d in self.detections], "targets": dict(self.targets),
-                "objects": self.objects, "families": dict(self.families)}
+                "objects": self.objects, "families": dict(self.families), "closed_loop": self.closed_loop,
+                "looks": self.looks, "disturbance": self.disturbance}

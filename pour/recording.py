@@ -369,6 +369,14 @@ class EpisodeRecorder:
         self.rec.log(path, rr.LineStrips3D([ring], radii=0.002, colors=[(205, 0, 0)]))
         return path
 
+    def log_disturbance(self, label: str, origin: np.ndarray, vector: np.ndarray) -> str:
+        """A disturbance drawn as an orange arrow (m, world): where a shifted object moved from and by how much,
+        or the camera's believed offset from its true position; returns the path."""
+        path = "world/disturbance"
+        self.rec.log(path, rr.Arrows3D(origins=[origin], vectors=[vector], colors=[(255, 140, 0)], labels=[label],
+                                       radii=0.004))
+        return path
+
     def log_obstacles(self, obstacles) -> None:
         """The IK's obstacles (``perception.geometry.Obstacle``): boxes and cylinders, wireframe. Their labels
         show on hover only (at the default zoom they overlap the targets' labels)."""
@@ -520,3 +528,15 @@ def log_targets(recorder: EpisodeRecorder, targets: TaskTargets) -> None:
     recorder.log_obstacles(targets.obstacles)
     recorder.hide_when_moved("bottle", bottle)
     recorder.hide_when_moved(OBJECT_CLASSES[targets.pour.class_id], container)
+
+
+def log_disturbance(recorder: EpisodeRecorder, applied, origin_world: np.ndarray) -> None:
+    """The episode's disturbance (`pour.disturbance.AppliedDisturbance`): a phase-log line and an arrow from
+    `origin_world` (the moved object's old base, or the true camera position) along its offset."""
+    recorder.log_text(f"disturbance: {applied.kind.value} {100 * applied.strength:.1f} cm"
+                      + (f" ({applied.moved_object})" if applied.moved_object else "")
+                      + (f"; {applied.note}" if applied.note else ""), level="WARN")
+    if applied.offset_m is not None:
+        offset = np.zeros(3)
+        offset[:len(applied.offset_m)] = applied.offset_m
+        recorder.log_disturbance(applied.kind.value, np.asarray(origin_world, dtype=float), offset)

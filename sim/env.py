@@ -18,7 +18,7 @@ import numpy as np
 from sim import gl
 from sim.config import SceneConfigError, TaskConfig
 from sim.families import FamilySet
-from sim.kitchen import BOTTLE_MOCAP, BOTTLE_WELD, BuiltScene, ObjectInstance, build_scene
+from sim.kitchen import BOTTLE_MOCAP, BOTTLE_WELD, BuiltScene, ObjectInstance, build_scene, shifted_placement
 
 MIN_BOX_PIXELS = 30  # an instance with fewer visible pixels gets no box
 
@@ -210,6 +210,26 @@ class KitchenSim:
         """Ground-truth world pose (position m, quaternion w,x,y,z) of an object's base frame."""
         body = self.model.body(self.object(name).name)
         return self.data.xpos[body.id].copy(), self.data.xquat[body.id].copy()
+
+    def shift_object(self, name: str, distance: float, rng: np.random.Generator) -> np.ndarray | None:
+        """Move a resting object `distance` m across the counter to a free spot (`kitchen.shifted_placement`), the
+        bottle with the liquid inside it; returns the world (dx, dy) it moved, or None when no spot was free.
+        The physics is not stepped: the object stands where it was put, at rest."""
+        self._require_reset()
+        obj = self.object(name)
+        moved = shifted_placement(self.config, self.scene.objects, obj.name, distance, rng)
+        if moved is None:
+            return None
+        offset = np.array([moved.x - obj.placement.x, moved.y - obj.placement.y])
+        m, d = self.model, self.data
+        bodies = [m.body(obj.name).id] + (list(self._particle_ids) if obj.role == "source" else [])
+        for body in bodies:
+            joint = m.body_jntadr[body]
+            d.qpos[m.jnt_qposadr[joint]:m.jnt_qposadr[joint] + 2] += offset
+            d.qvel[m.jnt_dofadr[joint]:m.jnt_dofadr[joint] + 6] = 0.0
+        obj.placement = moved
+        mujoco.mj_forward(m, d)
+        return offset
 
     def arm_qpos(self) -> np.ndarray:
         self._require_reset()

@@ -105,6 +105,23 @@ def _fits(cfg: TaskConfig, circles: list[tuple[float, float, float]], placed: li
     return True
 
 
+def shifted_placement(cfg: TaskConfig, objects: list[ObjectInstance], name: str, distance: float,
+                      rng: np.random.Generator, directions: int = 16) -> Placement | None:
+    """The placement of object `name` moved `distance` m across the counter in a direction drawn from `rng`
+    (the first of `directions` evenly spaced ones, in a random order, where it stands clear of every other object,
+    inside the workspace and within the robot's reach); None when no direction fits."""
+    obj = next(o for o in objects if o.name == name)
+    others = [_footprint_world(o.geometry, o.placement) for o in objects if o.name != name]
+    start = rng.uniform(0.0, 2 * math.pi)
+    for k in rng.permutation(directions):
+        angle = start + 2 * math.pi * int(k) / directions
+        moved = Placement(obj.placement.kind, obj.placement.x + distance * math.cos(angle),
+                          obj.placement.y + distance * math.sin(angle), obj.placement.yaw)
+        if _fits(cfg, _footprint_world(obj.geometry, moved), others, (moved.x, moved.y), must_reach=True):
+            return moved
+    return None
+
+
 def sample_layout(cfg: TaskConfig, rng: np.random.Generator, geometries: list[ObjectGeometry],
                   roles: list[str]) -> list[Placement | None]:
     """Non-overlapping placements inside the workspace; the source and the target also within reach.

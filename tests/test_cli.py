@@ -84,6 +84,13 @@ def test_argument_errors_name_the_value(capsys):
     with pytest.raises(SystemExit):
         run_demo.main(["--fail-under", "95"])
     assert "between 0 and 1" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exit_info:
+        run_demo.main(["--disturb", "container_shift", "--disturb-strength", "5"])  # centimetres, not metres
+    assert exit_info.value.code == ExitCode.USAGE
+    assert "argument --disturb-strength: must be a distance in metres between 0 and 1" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        run_demo.main(["--disturb", "wind"])
+    assert "invalid choice: 'wind'" in capsys.readouterr().err
 
 
 def test_help_lists_the_exit_codes(capsys):

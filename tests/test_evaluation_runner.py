@@ -115,6 +115,16 @@ def test_every_result_carries_the_run_identity_and_another_identity_is_refused(t
     assert [r["perception"] for r in records] == ["slow"] and messages == []
 
 
+def test_a_disturbed_or_open_loop_run_is_another_run():
+    plain = identity_of(EpisodeJob(0, "oracle"))
+    assert (plain.disturbance, plain.closed_loop) == ("none", True)
+    shifted = identity_of(EpisodeJob(0, "oracle", disturbance="container_shift", disturbance_strength=0.05))
+    assert shifted.disturbance == "container_shift 0.05" and shifted != plain
+    assert identity_of(EpisodeJob(0, "oracle", closed_loop=False)) != plain
+    # a strength of zero disturbs nothing: the same run as none
+    assert identity_of(EpisodeJob(0, "oracle", disturbance="bottle_shift", disturbance_strength=0.0)) == plain
+
+
 def test_a_learned_identity_names_the_weights_by_content_and_the_resolved_precision(tmp_path):
     import hashlib
 

@@ -32,6 +32,9 @@ class EpisodeJob:
     precision: str = "auto"  # AffordanceNet compute precision (perception/affordancenet/precision.py)
     runner: str = "pour.episode:run_episode"  # "module:function" that runs one episode (tests plug in fakes)
     objects: str = "train"  # the object family set (sim.families.FamilySet) the scenes draw from
+    disturbance: str = "none"  # pour.disturbance.DisturbanceKind value, applied after the first look
+    disturbance_strength: float = 0.0  # m
+    closed_loop: bool = True  # look again before the grasp (False: perceive once, as before)
 
     def key(self) -> tuple[int, str, str | None]:
         return (self.seed, self.perception, self.target)
@@ -58,6 +61,8 @@ class RunIdentity:
     scene_sha256: str
     version: str
     objects: str = "train"
+    disturbance: str = "none"  # "KIND STRENGTH_M", or "none"
+    closed_loop: bool = True
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -116,8 +121,10 @@ def identity_of(job: EpisodeJob) -> RunIdentity:
 
         weights_sha = file_sha256(job.weights or DEFAULT_WEIGHTS)
         precision = resolve_precision(job.precision, "cpu")
+    disturbance = "none" if job.disturbance == "none" or job.disturbance_strength <= 0 else \
+        f"{job.disturbance} {job.disturbance_strength:g}"
     return RunIdentity(job.perception, weights_sha, precision, file_sha256(DEFAULT_TASK_CONFIG), package_version(),
-                       job.objects)
+                       job.objects, disturbance, job.closed_loop)
 
 
 def recording_path(folder: Path | str, seed: int, perception: str, objects: str = "train") -> Path:
@@ -142,8 +149,11 @@ def run_job(job: EpisodeJob) -> dict[str, Any]:
     try:
         module_name, function_name = job.runner.split(":")
         run_episode = getattr(importlib.import_module(module_name), function_name)
+        from pour.disturbance import Disturbance
+
         kwargs: dict[str, Any] = {"perception": job.perception, "target": job.target, "precision": job.precision,
-                                  "objects": job.objects}
+                                  "objects": job.objects, "closed_loop": job.closed_loop,
+                                  "disturbance": Disturbance(job.disturbance, job.disturbance_strength)}
         if job.weights is not None:
             kwargs["weights"] = Path(job.weights)
         if job.record_dir is not None:

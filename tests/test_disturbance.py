@@ -1,0 +1,87 @@
+"""Disturbances: the scene shifts move what they say (the bottle with its liquid), the perceived-frame ones
+change only what perception sees, every draw is seeded, and the closed loop recovers a shifted bottle that the
+open loop misses."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pour.disturbance import Disturbance, DisturbanceKind, DisturbanceRun
+from sim import KitchenSim
+
+
+@pytest.fixture(scope="module")
+def sim() -> KitchenSim:
+    sim = KitchenSim(family_set="train")
+    sim.reset(0)
+    return sim
+
+
+def test_a_disturbance_is_a_kind_and_a_distance():
+    assert Disturbance("bottle_shift", 0.03).kind is DisturbanceKind.BOTTLE_SHIFT
+    assert not Disturbance().active and not Disturbance("container_shift", 0.0).active
+    with pytest.raises(ValueError, match="strength must be a distance >= 0 m"):
+        Disturbance("container_shift", -0.01)
+    with pytest.raises(ValueError):
+        Disturbance("wind", 0.01)
+
+
+@pytest.mark.parametrize("role, kind, distance", [("target", "container_shift", 0.05), ("source", "bottle_shift", 0.03)])
+def test_a_shift_moves_the_object_that_far_and_the_liquid_with_the_bottle(role, kind, distance):
+    sim = KitchenSim(family_set="train")
+    sim.reset(1)
+    before = sim.object_pose(role)[0]
+    liquid_before = sim.particle_positions()
+    run = DisturbanceRun(Disturbance(kind, distance), seed=1)
+    applied = run.disturb_scene(sim)
+    after = sim.object_pose(role)[0]
+    assert applied.moved_object == sim.object(role).name and applied.offset_m is not None
+    assert np.hypot(*(after - before)[:2]) == pytest.approx(distance, abs=0.002)  # settled where it was put
+    assert np.allclose((after - before)[:2], applied.offset_m, atol=0.002) and abs(after[2] - before[2]) < 0.002
+    assert sim.liquid_metrics().in_bottle_fraction == 1.0 and sim.instability() is None
+    moved_liquid = np.median(sim.particle_positions() - liquid_before, axis=0)[:2]
+    assert np.allclose(moved_liquid, applied.offset_m if role == "source" else (0.0, 0.0), atol=0.003)
+    # the same seed draws the same direction; the scene's own draws are untouched by it
+    again = KitchenSim(family_set="train")
+    again.reset(1)
+    assert DisturbanceRun(Disturbance(kind, distance), seed=1).disturb_scene(again).offset_m == applied.offset_m
+
+
+def test_no_free_spot_leaves_the_object_where_it_was(sim):
+    before = sim.object_pose("target")[0]
+    applied = DisturbanceRun(Disturbance("container_shift", 0.9), seed=0).disturb_scene(sim)  # off the counter
+    assert applied.offset_m is None and "not moved" in applied.note
+    assert np.allclose(sim.object_pose("target")[0], before)
+
+
+def test_depth_noise_and_camera_offset_change_only_what_perception_sees(sim):
+    frame = sim.render(rgb=False, depth=True, labels=False)
+    noisy = DisturbanceRun(Disturbance("depth_noise", 0.004), seed=3).perceived(frame)
+    valid = frame.depth > 0
+    assert np.std((noisy.depth - frame.depth)[valid]) == pytest.approx(0.004, rel=0.05)
+    assert np.array_equal(noisy.world_from_camera, frame.world_from_camera)
+    run = DisturbanceRun(Disturbance("camera_offset", 0.02), seed=3)
+    off = run.perceived(frame)
+    shift = off.world_from_camera[:3, 3] - frame.world_from_camera[:3, 3]
+    assert np.linalg.norm(shift) == pytest.approx(0.02) and np.allclose(shift, run.applied.offset_m)
+    assert np.array_equal(off.world_from_camera[:3, :3], frame.world_from_camera[:3, :3])
+    assert np.array_equal(off.depth, frame.depth)
+    assert DisturbanceRun(Disturbance(), seed=3).perceived(frame) is frame
+
+
+@pytest.mark.slow
+def test_the_closed_loop_grasps_a_bottle_that_moved_after_the_first_look(tmp_path):
+    import rerun.chunk as rc
+
+    from pour.episode import run_episode
+
+    shift = Disturbance("bottle_shift", 0.03)
+    open_loop = run_episode(0, perception="oracle", disturbance=shift, closed_loop=False)
+    closed = run_episode(0, perception="oracle", disturbance=shift, record_path=tmp_path / "shifted.rrd")
+    entities = {chunk.entity_path for chunk in rc.RrdReader(tmp_path / "shifted.rrd").store().stream()}
+    assert "/world/disturbance" in entities  # the recording draws the shift
+    assert open_loop.failure_reason == "grasp_failed" and open_loop.looks == 1  # closed on where it stood
+    assert closed.success and closed.looks == 2, (closed.failure_reason, closed.failure_detail)
+    assert closed.disturbance["kind"] == "bottle_shift" and closed.disturbance["moved_object"] == "bottle"
+    assert closed.to_dict()["disturbance"] == open_loop.to_dict()["disturbance"]  # the same seeded shift
