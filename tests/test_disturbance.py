@@ -85,3 +85,15 @@ def test_the_closed_loop_grasps_a_bottle_that_moved_after_the_first_look(tmp_pat
     assert closed.success and closed.looks == 2, (closed.failure_reason, closed.failure_detail)
     assert closed.disturbance["kind"] == "bottle_shift" and closed.disturbance["moved_object"] == "bottle"
     assert closed.to_dict()["disturbance"] == open_loop.to_dict()["disturbance"]  # the same seeded shift
+
+
+def test_the_robustness_grid_runs_the_undisturbed_episodes_once_per_loop_and_mode():
+    from pour.robustness import grid
+
+    cells = grid([DisturbanceKind.CONTAINER_SHIFT, DisturbanceKind.BOTTLE_SHIFT], [0.0, 0.05], ["closed", "open"],
+                 ["oracle"])
+    names = sorted(c.file_name for c in cells)
+    assert names == ["bottle_shift_0.05_closed_oracle.jsonl", "bottle_shift_0.05_open_oracle.jsonl",
+                     "container_shift_0.05_closed_oracle.jsonl", "container_shift_0.05_open_oracle.jsonl",
+                     "none_closed_oracle.jsonl", "none_open_oracle.jsonl"]
+    assert all(c.disturbance is DisturbanceKind.NONE for c in cells if c.strength == 0)
