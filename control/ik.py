@@ -24,7 +24,8 @@ class IKParams:
     Levenberg-Marquardt damping; posture_cost: weight of the posture task; damping: the QP's velocity damping;
     min_distance / detection_distance: the collision-avoidance limit's minimum gap and the range at which it
     starts to act (m), collision_gain its gain; environment_box: (low corner, high corner), world m: the scene
-    geoms whose bounding sphere reaches into it are the IK's obstacles.
+    geoms whose bounding sphere reaches into it are the IK's obstacles; actuator_speed_headroom: the share of
+    the speed the position actuators can sustain that the IK may ask of a joint (`control.servo`).
     """
 
     position_cost: float
@@ -36,6 +37,7 @@ class IKParams:
     detection_distance: float
     collision_gain: float
     environment_box: tuple[tuple[float, ...], ...]
+    actuator_speed_headroom: float
 
     def __post_init__(self):
         box = self.environment_box

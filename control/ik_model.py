@@ -26,12 +26,12 @@ class IKModelBuilder:
     """Compiles reduced IK models of one scene: the reduction is done once, each episode adds its obstacles.
 
     The reduction removes free and mocap bodies, equality constraints, keys, actuators, sensors and tendons, and
-    freezes every non-arm joint (fingers at ``finger_half_width`` m each, i.e. open). It works on a copy; the
+    freezes every non-arm joint (each finger at half of ``franka.finger_open_width``, i.e. open). It works on a copy; the
     given spec is left untouched. Deleting from an MjSpec costs ~20 ms per element, so reducing the kitchen takes
     ~0.5 s while :meth:`build` (copy, add cylinders, compile) takes ~0.15 s.
     """
 
-    def __init__(self, spec: mujoco.MjSpec, franka: FrankaSpec, finger_half_width: float = 0.04):
+    def __init__(self, spec: mujoco.MjSpec, franka: FrankaSpec):
         self.franka = franka
         sp = spec.copy()
         for eq in list(sp.equalities):
@@ -46,7 +46,7 @@ class IKModelBuilder:
                 # Fingers slide along their body's +y (left) / -y (right) axis; freeze them open.
                 body = joint.parent
                 axis = np.asarray(joint.axis, dtype=float)
-                body.pos = list(np.asarray(body.pos) + axis * finger_half_width)
+                body.pos = list(np.asarray(body.pos) + axis * franka.finger_open_width / 2)
                 sp.delete(joint)
             elif joint.name not in keep:
                 sp.delete(joint)
@@ -87,18 +87,18 @@ class IKModelBuilder:
 _BUILDERS: dict[tuple[int, FrankaSpec, float], tuple[mujoco.MjSpec, IKModelBuilder]] = {}
 
 
-def ik_model_builder(spec: mujoco.MjSpec, franka: FrankaSpec, finger_half_width: float = 0.04) -> IKModelBuilder:
+def ik_model_builder(spec: mujoco.MjSpec, franka: FrankaSpec) -> IKModelBuilder:
     """The cached builder of a spec that is not modified afterwards (e.g. ``sim.scene.robot_spec``, shared by
     every reset in a process); a new spec object gets a new builder."""
-    key = (id(spec), franka, float(finger_half_width))
+    key = (id(spec), franka)
     entry = _BUILDERS.get(key)
     if entry is None or entry[0] is not spec:
-        entry = (spec, IKModelBuilder(spec, franka, finger_half_width))
+        entry = (spec, IKModelBuilder(spec, franka))
         _BUILDERS[key] = entry
     return entry[1]
 
 
 def build_ik_model(spec: mujoco.MjSpec, franka: FrankaSpec,
-                   obstacles: Sequence[ObstacleLike] = (), finger_half_width: float = 0.04) -> mujoco.MjModel:
+                   obstacles: Sequence[ObstacleLike] = ()) -> mujoco.MjModel:
     """Compile the reduced IK model from a copy of ``spec`` (uncached; see :class:`IKModelBuilder`)."""
-    return IKModelBuilder(spec, franka, finger_half_width).build(obstacles)
+    return IKModelBuilder(spec, franka).build(obstacles)

@@ -14,7 +14,7 @@ from control.franka import FrankaSpec
 from control.robot import RobotInterface
 
 
-def actuator_velocity_limits(model, franka: FrankaSpec, headroom: float = 0.8) -> np.ndarray:
+def actuator_velocity_limits(model, franka: FrankaSpec, headroom: float) -> np.ndarray:
     """Joint speeds (rad/s) the position actuators can sustain against the joints' viscous damping:
     min(datasheet limit, headroom * force limit / damping). In the kitchen model these (about 0.7 rad/s for
     joints 1-4, 0.96 for 5-7) are below the Franka's datasheet limits."""

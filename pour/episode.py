@@ -182,7 +182,8 @@ def run_episode(seed: int, perception: str = "oracle", target: str | None = None
     ik_model = ik_model_builder(sim.scene.robot_spec, franka).build(targets.obstacles)
     params = control_params if control_params is not None else load_control_params(sim.config)
     ik = DifferentialIK(ik_model, params.ik, franka, q0=sim.arm_qpos(),
-                        velocity_limits=actuator_velocity_limits(sim.model, franka))
+                        velocity_limits=actuator_velocity_limits(sim.model, franka,
+                                                                 params.ik.actuator_speed_headroom))
     robot, watchers = sim, []
     if recorder is not None:
         robot = recording.RecordedRobot(sim, recorder, franka.tool_site)

@@ -208,6 +208,9 @@ ik:
   collision_gain: 0.5
   # Kitchen geoms whose bounding sphere reaches into this box (world m, low and high corners) are obstacles.
   environment_box: [[-0.7, 0.15, 1.55], [0.7, 1.1, 2.5]]
+  # Joint speeds the IK may ask: this share of what the position actuators sustain against the joints' damping
+  # (force limit / damping), capped by the datasheet's.
+  actuator_speed_headroom: 0.8
 
 # Liquid is "inside" a container (or the bottle) when its centre lies inside that object's inner volume: the
 # polygon its collision wall encloses at the particle's height, between the floor and the rim.

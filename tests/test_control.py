@@ -131,7 +131,9 @@ def pick_scene():
     base = np.asarray(sim.config.robot.base_position)
     targets = targets_from_frame(frame, oracle_objects(frame.labels), "cup", base, GEOMETRY)
     ik = DifferentialIK(build_ik_model(sim.scene.spec, FRANKA, obstacles=targets.obstacles), CONTROL.ik, FRANKA,
-                        q0=sim.arm_qpos(), velocity_limits=actuator_velocity_limits(sim.model, FRANKA))
+                        q0=sim.arm_qpos(),
+                        velocity_limits=actuator_velocity_limits(sim.model, FRANKA,
+                                                                 CONTROL.ik.actuator_speed_headroom))
     seq = PickAndPour(sim, ik, targets, base, CONTROL.sequencer, CONTROL.skills, FRANKA)
     return sim, seq, seq.plan()
 
