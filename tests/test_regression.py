@@ -4,8 +4,9 @@ it names).
 
 Batches: every (family set, mode) of the baseline file's `ci` list: the learned mode on `train` and both modes
 on `novel` (the mesh families; the file's `primitives` entry keeps the first sessions' baseline for reference).
-Seeds: 100000-100005 in each. They lie outside the baselines' samples (seeds 4000-4099 for the CI batches,
-3000-3099 for the rest; earlier baselines, kept in the file for reference, used 1000-1099 and 2000-2099) and outside every range used in development, so
+Seeds: 100000-100005 in each. They lie outside the baselines' samples (seeds 5000-5099 for the CI batches; the
+primitives' and earlier baselines, kept in the file for reference, used 1000-1099 to 4000-4099) and outside every
+range used in development, so
 each batch is an independent sample that no tuning has seen.
 
 Decision rule (`contradicts_baseline`): a batch fails when its success count would be improbable, below 5%
@@ -77,7 +78,7 @@ def test_the_decision_rule_on_made_up_counts():
     for family_set, mode in CI_BATCHES:
         successes, episodes = _baseline(family_set, mode)
         assert episodes == 100 and 1 <= tolerated_failures(len(CI_SEEDS), successes, episodes) <= 3
-    assert not set(CI_SEEDS) & {s for first in (1000, 2000, 3000, 4000) for s in range(first, first + 100)}
+    assert not set(CI_SEEDS) & {s for first in (1000, 2000, 3000, 4000, 5000, 6000) for s in range(first, first + 100)}
 
 
 @pytest.fixture(scope="module")
