@@ -2,6 +2,7 @@
 
     python -m pour.robustness --disturb container_shift bottle_shift --strengths 0 0.025 0.05 \\
         --perception affordancenet oracle --episodes 20 --seed 6000 --workers 2
+    python -m pour.robustness --pairs none=0 container_shift=0.05 bottle_shift=0.03 --episodes 50   # chosen cells
 
 Runs one evaluation (`pour.evaluate.run_evaluation`: resumable, Ctrl-C keeps what finished) per disturbance,
 strength, loop and perception mode, each its own JSON-lines file under --out (default reports/robustness/), then
@@ -41,14 +42,28 @@ class Condition:
 def grid(disturbances: list[DisturbanceKind], strengths: list[float], loops: list[str],
          modes: list[str]) -> list[Condition]:
     """Every condition, the undisturbed ones (strength 0) once per loop and mode."""
+    return grid_of_pairs([(kind, strength) for kind in disturbances for strength in strengths], loops, modes)
+
+
+def grid_of_pairs(pairs: list[tuple[DisturbanceKind, float]], loops: list[str], modes: list[str]) -> list[Condition]:
+    """The conditions of each (disturbance, strength) pair in each loop and mode, the undisturbed ones once."""
     cells: dict[str, Condition] = {}
-    for kind in disturbances:
-        for strength in strengths:
-            for loop in loops:
-                for mode in modes:
-                    c = Condition(kind if strength > 0 else DisturbanceKind.NONE, strength, loop, mode)
-                    cells.setdefault(c.file_name, c)
+    for kind, strength in pairs:
+        for loop in loops:
+            for mode in modes:
+                c = Condition(kind if strength > 0 else DisturbanceKind.NONE, strength, loop, mode)
+                cells.setdefault(c.file_name, c)
     return list(cells.values())
+
+
+def parse_pair(text: str) -> tuple[DisturbanceKind, float]:
+    """'container_shift=0.05' -> (CONTAINER_SHIFT, 0.05); 'none=0' is the undisturbed episode."""
+    kind, _, strength = text.partition("=")
+    try:
+        return DisturbanceKind(kind), float(strength)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected KIND=METRES with KIND one of "
+                                         f"{[k.value for k in DisturbanceKind]}, got {text!r}") from None
 
 
 def run_condition(c: Condition, seed: int, episodes: int, workers: int, out: Path) -> list[dict]:
@@ -109,6 +124,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--disturb", nargs="+", default=["container_shift", "bottle_shift"],
                    choices=[k.value for k in DisturbanceKind if k is not DisturbanceKind.NONE])
     p.add_argument("--strengths", type=float, nargs="+", default=[0.0, 0.025, 0.05], help="metres")
+    p.add_argument("--pairs", nargs="+", type=parse_pair, default=None, metavar="KIND=M",
+                   help="run these (disturbance, strength) pairs instead of every --disturb x --strengths one, "
+                        "e.g. none=0 container_shift=0.05 bottle_shift=0.03")
     p.add_argument("--loops", nargs="+", choices=list(LOOPS), default=list(LOOPS))
     p.add_argument("--perception", nargs="+", choices=("affordancenet", "oracle"), default=["affordancenet"])
     p.add_argument("--episodes", type=int, default=20, help="seeded episodes per condition")
@@ -120,8 +138,12 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     if args.episodes < 1 or any(not 0 <= s <= 1 for s in args.strengths):
         p.error("--episodes must be >= 1 and every --strengths value a distance in metres between 0 and 1")
-    kinds = [DisturbanceKind(k) for k in args.disturb]
-    cells = grid(kinds, sorted(set(args.strengths)), args.loops, args.perception)
+    if args.pairs is not None:
+        kinds = list(dict.fromkeys(k for k, s in args.pairs if k is not DisturbanceKind.NONE and s > 0))
+        cells = grid_of_pairs(sorted(args.pairs, key=lambda pair: pair[1]), args.loops, args.perception)
+    else:
+        kinds = [DisturbanceKind(k) for k in args.disturb]
+        cells = grid(kinds, sorted(set(args.strengths)), args.loops, args.perception)
     results: dict[Condition, list[dict]] = {}
     try:
         for c in cells:

@@ -97,3 +97,17 @@ def test_the_robustness_grid_runs_the_undisturbed_episodes_once_per_loop_and_mod
                      "container_shift_0.05_closed_oracle.jsonl", "container_shift_0.05_open_oracle.jsonl",
                      "none_closed_oracle.jsonl", "none_open_oracle.jsonl"]
     assert all(c.disturbance is DisturbanceKind.NONE for c in cells if c.strength == 0)
+
+
+def test_robustness_pairs_choose_the_cells():
+    from pour.robustness import grid_of_pairs, parse_pair
+
+    pairs = [parse_pair("none=0"), parse_pair("container_shift=0.05"), parse_pair("bottle_shift=0.03")]
+    assert pairs[1] == (DisturbanceKind.CONTAINER_SHIFT, 0.05)
+    names = sorted(c.file_name for c in grid_of_pairs(pairs, ["closed"], ["affordancenet"]))
+    assert names == ["bottle_shift_0.03_closed_affordancenet.jsonl", "container_shift_0.05_closed_affordancenet.jsonl",
+                     "none_closed_affordancenet.jsonl"]
+    import argparse
+
+    with pytest.raises(argparse.ArgumentTypeError, match="KIND=METRES"):
+        parse_pair("wind=0.1")
