@@ -157,9 +157,12 @@ def main(argv: list[str] | None = None) -> int:
              f"`{args.figure}`).", "", *table(results), ""]
     args.table.parent.mkdir(parents=True, exist_ok=True)
     args.table.write_text("\n".join(lines))
-    plot(results, kinds, args.figure)
     print("\n".join(lines))
-    print(f"wrote {args.table} and {args.figure}")
+    if kinds:  # a panel per disturbance; undisturbed cells alone make none
+        plot(results, kinds, args.figure)
+        print(f"wrote {args.table} and {args.figure}")
+    else:
+        print(f"wrote {args.table}")
     return ExitCode.OK
 
 
