@@ -104,7 +104,8 @@ def plot(results: dict[Condition, list[dict]], disturbances: list[DisturbanceKin
                 xs = [100 * x for x, _ in points]
                 rates = [s.success_rate for _, s in points]
                 bounds = [wilson_interval(s.successes, s.episodes) for _, s in points]
-                err = [[r - lo for r, (lo, _) in zip(rates, bounds)], [hi - r for r, (_, hi) in zip(rates, bounds)]]
+                err = [[max(r - lo, 0.0) for r, (lo, _) in zip(rates, bounds)],
+                       [max(hi - r, 0.0) for r, (_, hi) in zip(rates, bounds)]]  # float ties at 0 and 1
                 ax.errorbar(xs, rates, yerr=err, marker="o", capsize=3, linestyle="-" if loop == "closed" else "--",
                             label=f"{mode}, {loop} loop")
         ax.set_title(kind.value)
