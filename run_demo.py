@@ -97,8 +97,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the disturbance's size in metres: the shift, the depth noise's standard deviation or the "
                         "camera offset (default 0.05)")
     p.add_argument("--closed-loop", choices=("on", "off"), default="on",
-                   help="on: look again before the grasp and plan from what is there then (default); off: "
-                        "perceive once and execute open loop")
+                   help="on: look again before the grasp when the world has moved on since the first look, and plan "
+                        "from what is there then (default); off: perceive once and execute open loop")
     p.add_argument("--fail-under", type=_rate, default=None, metavar="RATE",
                    help="exit 1 when a perception mode's success rate falls below RATE (0-1), for CI gates; "
                         "runs an evaluation even for one episode")

@@ -105,7 +105,8 @@ def run_episode(seed: int, perception: str = "oracle", target: str | None = None
     whole episode, streamed to the file as it runs. `objects`: the object family set the scene draws from
     (ignored when a `sim` is given: its own set is used). `observer`: told of the controller's phases and
     tracking (beside the recording, when there is one), e.g. a timer. `disturbance` (`pour.disturbance`) acts
-    after the first look; `closed_loop` looks again before the grasp and plans from what it sees then.
+    after the first look; `closed_loop` looks again before the grasp (when the world has moved on since the
+    first look) and plans from what it sees then.
     """
     wall0 = time.perf_counter()
     perceiver = OraclePerception() if perception == "oracle" else \
@@ -141,7 +142,10 @@ def run_episode(seed: int, perception: str = "oracle", target: str | None = None
             origin = camera_at if disturbance.kind is DisturbanceKind.CAMERA_OFFSET else \
                 moved_from["target" if disturbance.kind is DisturbanceKind.CONTAINER_SHIFT else "source"]
             recording.log_disturbance(recorder, applied, origin)
-    if closed_loop:  # look again before the grasp: what the plan uses is what is there now
+    # Closed loop: look again before the grasp, so that the plan uses what is there now. Planning takes no
+    # simulated time, so a look at the instant of the last one would see the same image: it is made only when
+    # the world has moved on since (a disturbance's settling).
+    if closed_loop and float(sim.data.time) > frame.time:
         if recorder is not None:
             recorder.set_time(float(sim.data.time))
         frame, seen, objects = look()

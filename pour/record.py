@@ -35,7 +35,7 @@ class EpisodeRecord:
     targets: dict[str, Any] = field(default_factory=dict)
     perception_precision: str | None = None
     wall_time: float = 0.0
-    closed_loop: bool = True  # looked again before the grasp
+    closed_loop: bool = True  # looked again before the grasp when the world had moved on since the first look
     looks: int = 1  # perceptions made
     disturbance: dict[str, Any] | None = None  # pour.disturbance.AppliedDisturbance.to_dict(); None: none asked
 
