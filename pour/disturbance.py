@@ -67,6 +67,7 @@ class AppliedDisturbance:
     moved_object: str | None = None  # the scene object that was shifted
     offset_m: tuple[float, ...] | None = None  # the shift (world dx, dy) or the camera's believed offset (xyz)
     note: str = ""
+    origin_m: tuple[float, ...] | None = None  # where the offset starts: the object's old base, the true camera
 
     def to_dict(self) -> dict:
         return {"kind": self.kind.value, "strength_m": self.strength, "moved_object": self.moved_object,
@@ -93,10 +94,14 @@ class DisturbanceRun:
     def disturb_scene(self, sim: KitchenSim) -> AppliedDisturbance:
         """Shift the container or the bottle (the shifts; other kinds change only what is perceived)."""
         d = self.disturbance
+        if d.active and d.kind is DisturbanceKind.CAMERA_OFFSET:
+            origin = sim.camera_pose(sim.config.camera.name)[:3, 3]
+            self.applied = replace(self.applied, origin_m=tuple(float(v) for v in origin))
         if not d.active or d.kind not in (DisturbanceKind.CONTAINER_SHIFT, DisturbanceKind.BOTTLE_SHIFT):
             return self.applied
         role = "target" if d.kind is DisturbanceKind.CONTAINER_SHIFT else "source"
         name = sim.object(role).name
+        self.applied = replace(self.applied, origin_m=tuple(float(v) for v in sim.object_pose(role)[0]))
         offset = sim.shift_object(role, d.strength, self._rng)
         if offset is None:
             self.applied = replace(self.applied, moved_object=name, note="no free spot at that distance: not moved")

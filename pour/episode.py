@@ -30,7 +30,7 @@ from perception.geometry import (
     TaskTargets,
     compute_task_targets,
 )
-from pour.disturbance import Disturbance, DisturbanceKind, DisturbanceRun
+from pour.disturbance import Disturbance, DisturbanceRun
 from pour.perception import OraclePerception, Perception, PerceptionResult
 from pour.record import EpisodeRecord
 from scenes.iit_aff import OBJECT_ID
@@ -134,14 +134,10 @@ def run_episode(seed: int, perception: str = "oracle", target: str | None = None
     frame, seen, objects = look()
     looks = 1
     if disturbance.active:
-        moved_from = {role: sim.object_pose(role)[0] for role in ("source", "target")}
-        camera_at = frame.world_from_camera[:3, 3] - np.asarray(disturbing.applied.offset_m or (0.0, 0.0, 0.0))
         applied = disturbing.disturb_scene(sim)
         if recorder is not None:
             recorder.set_time(float(sim.data.time))
-            origin = camera_at if disturbance.kind is DisturbanceKind.CAMERA_OFFSET else \
-                moved_from["target" if disturbance.kind is DisturbanceKind.CONTAINER_SHIFT else "source"]
-            recording.log_disturbance(recorder, applied, origin)
+            recording.log_disturbance(recorder, applied)
     # Closed loop: look again before the grasp, so that the plan uses what is there now. Planning takes no
     # simulated time, so a look at the instant of the last one would see the same image: it is made only when
     # the world has moved on since (a disturbance's settling).

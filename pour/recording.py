@@ -530,13 +530,13 @@ def log_targets(recorder: EpisodeRecorder, targets: TaskTargets) -> None:
     recorder.hide_when_moved(OBJECT_CLASSES[targets.pour.class_id], container)
 
 
-def log_disturbance(recorder: EpisodeRecorder, applied, origin_world: np.ndarray) -> None:
-    """The episode's disturbance (`pour.disturbance.AppliedDisturbance`): a phase-log line and an arrow from
-    `origin_world` (the moved object's old base, or the true camera position) along its offset."""
+def log_disturbance(recorder: EpisodeRecorder, applied) -> None:
+    """The episode's disturbance (`pour.disturbance.AppliedDisturbance`): a phase-log line and an arrow from its
+    origin (the moved object's old base, or the true camera position) along its offset."""
     recorder.log_text(f"disturbance: {applied.kind.value} {100 * applied.strength:.1f} cm"
                       + (f" ({applied.moved_object})" if applied.moved_object else "")
                       + (f"; {applied.note}" if applied.note else ""), level="WARN")
-    if applied.offset_m is not None:
+    if applied.offset_m is not None and applied.origin_m is not None:
         offset = np.zeros(3)
         offset[:len(applied.offset_m)] = applied.offset_m
-        recorder.log_disturbance(applied.kind.value, np.asarray(origin_world, dtype=float), offset)
+        recorder.log_disturbance(applied.kind.value, np.asarray(applied.origin_m), offset)
