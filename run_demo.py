@@ -18,7 +18,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from pour.disturbance import DisturbanceKind
+from pour.disturbance import SHIFTS, DisturbanceKind, DisturbanceMoment
 from pour.exit_codes import EXIT_CODES_HELP, CommandError, ExitCode
 
 TARGETS = ("bowl", "cup", "pan")
@@ -96,9 +96,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--disturb-strength", type=_distance, default=0.05, metavar="M",
                    help="the disturbance's size in metres: the shift, the depth noise's standard deviation or the "
                         "camera offset (default 0.05)")
+    p.add_argument("--disturb-at", choices=[m.value for m in DisturbanceMoment], default="first_look",
+                   help="when a shift happens: first_look (right after the first perception, default), approach (as "
+                        "the arm sets off: the grasp misses unless it is verified and retried) or lift (as the held "
+                        "bottle is lifted: the pour misses unless the container is looked at again)")
     p.add_argument("--closed-loop", choices=("on", "off"), default="on",
-                   help="on: look again before the grasp when the world has moved on since the first look, and plan "
-                        "from what is there then (default); off: perceive once and execute open loop")
+                   help="on (default): look again before the grasp when the world has moved on since the first "
+                        "look, check the grasp with a short lift and retry a failed one after a new look, look at "
+                        "the container again before the pour; off: perceive once and execute open loop")
     p.add_argument("--fail-under", type=_rate, default=None, metavar="RATE",
                    help="exit 1 when a perception mode's success rate falls below RATE (0-1), for CI gates; "
                         "runs an evaluation even for one episode")
@@ -109,7 +114,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.disturb_at != DisturbanceMoment.FIRST_LOOK.value and args.disturb not in [k.value for k in SHIFTS]:
+        parser.error(f"--disturb-at {args.disturb_at} moves an object: use it with --disturb "
+                     f"{' or '.join(k.value for k in SHIFTS)} ({args.disturb} acts on every look)")
     try:
         from pour.cli import run_cli
 

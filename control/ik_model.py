@@ -83,6 +83,13 @@ class IKModelBuilder:
         return model
 
 
+def move_obstacle(model: mujoco.MjModel, index: int, centre_xy: np.ndarray) -> None:
+    """Move obstacle `index` of an IK model built by `IKModelBuilder.build` to `centre_xy` (world m), in place:
+    a container that moved after the model was built (its obstacle is index 0 of `TaskTargets.obstacles`)."""
+    g = model.geom(f"{OBSTACLE_PREFIX}{index}").id
+    model.geom_pos[g, :2] = np.asarray(centre_xy, dtype=float)[:2]
+
+
 # Builders per (spec object, franka, finger width). The entry keeps its spec alive, so the id cannot be reused.
 _BUILDERS: dict[tuple[int, FrankaSpec, float], tuple[mujoco.MjSpec, IKModelBuilder]] = {}
 

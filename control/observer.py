@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from typing import Protocol
 
+from control.outcome import GraspAttempt
+
 
 class EpisodeObserver(Protocol):
     """Called by the sequencer and the skills; every method returns at once and changes nothing in the run."""
@@ -17,6 +19,9 @@ class EpisodeObserver(Protocol):
     def on_tracking(self, position_error: float, rotation_error: float) -> None:
         """The commanded tool pose's error after a control step: m and rad."""
 
+    def on_attempt(self, attempt: GraspAttempt) -> None:
+        """A try at picking the bottle up has ended (held, or failed and about to be retried or given up)."""
+
 
 class NullObserver:
     """Watches nothing."""
@@ -28,6 +33,9 @@ class NullObserver:
         pass
 
     def on_tracking(self, position_error: float, rotation_error: float) -> None:
+        pass
+
+    def on_attempt(self, attempt: GraspAttempt) -> None:
         pass
 
 
@@ -48,3 +56,7 @@ class ObserverGroup:
     def on_tracking(self, position_error: float, rotation_error: float) -> None:
         for o in self.observers:
             o.on_tracking(position_error, rotation_error)
+
+    def on_attempt(self, attempt: GraspAttempt) -> None:
+        for o in self.observers:
+            o.on_attempt(attempt)

@@ -41,6 +41,29 @@ class PlanInfeasible(Exception):
 
 
 @dataclass(frozen=True)
+class GraspAttempt:
+    """One try at picking the bottle up: the plan it ran (approach pitch and yaw, deg; grasp height above the
+    bottle's base, m), where it ended (`phase`: approach, grasp or verify) and why (None: the bottle is held),
+    and whether the targets came from a new look made after the previous attempt failed."""
+
+    number: int
+    approach_pitch_deg: float
+    approach_yaw_deg: float
+    grasp_height_m: float
+    phase: str
+    failure_reason: FailureReason | None = None
+    detail: str = ""
+    looked_again: bool = False
+
+    def to_dict(self) -> dict[str, Any]:
+        out = asdict(self)
+        out["failure_reason"] = None if self.failure_reason is None else FailureReason(self.failure_reason).value
+        for key in ("approach_pitch_deg", "approach_yaw_deg", "grasp_height_m"):
+            out[key] = round(float(out[key]), 4)
+        return out
+
+
+@dataclass(frozen=True)
 class PourResult:
     """What the controller's run did: success, where the liquid went, how long each phase took (s of simulated
     time), why it failed (a FailureReason, or None), and how closely the tool tracked its targets (m, rad).
@@ -50,7 +73,10 @@ class PourResult:
 
     On a success `failure_detail` may hold non-fatal warnings (e.g. a retreat the IK could not complete after
     the bottle stood released). `ik_time_ms` summarises the wall-clock cost of one IK step; `wall_time` is the
-    run's (s).
+    run's (s). `attempts` lists every try at picking the bottle up, in order (empty when no plan was feasible);
+    `pour_target_shift_m` is how far the container's opening had moved (horizontally, m) when the controller
+    looked again before the pour (None: it did not look), and `pour_replanned` whether the pour was planned again
+    from that look.
     """
 
     success: bool
@@ -64,6 +90,9 @@ class PourResult:
     ik_time_ms: dict[str, float] = field(default_factory=dict)
     bottle_dropped: bool = False
     wall_time: float = 0.0
+    attempts: tuple[GraspAttempt, ...] = ()
+    pour_target_shift_m: float | None = None
+    pour_replanned: bool = False
 
     def __post_init__(self):
         if self.success != (self.failure_reason is None):
@@ -77,6 +106,9 @@ class PourResult:
         out = asdict(self)
         if self.failure_reason is not None:
             out["failure_reason"] = self.failure_reason.value
+        out["attempts"] = [a.to_dict() for a in self.attempts]
+        if self.pour_target_shift_m is not None:
+            out["pour_target_shift_m"] = round(float(self.pour_target_shift_m), 4)
         return out
 
     def key(self) -> tuple:

@@ -28,5 +28,8 @@ class PourPlan:
     place: mink.SE3  # the bottle back where it stood, a few mm above the counter
     retreat: mink.SE3  # the open hand backed off and up
     approach_q: np.ndarray  # (7,) joint configuration at pregrasp_high: the approach's target and posture
+    grasp_q: np.ndarray  # (7,) joint configuration at the grasp (the hand's shape around the bottle)
     mouth_in_tool: np.ndarray  # (3,) bottle mouth centre in the tool frame
     base_in_tool: np.ndarray  # (3,) bottle base centre in the tool frame
+    approach_pitch: float = 0.0  # rad below horizontal, of the candidate this plan was made for
+    approach_yaw: float = 0.0  # rad from the radial base -> bottle direction

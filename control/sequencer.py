@@ -1,5 +1,12 @@
 """Pick-and-pour sequencer: plan the key tool poses from the task targets, check them with IK, then run the skills
-approach -> grasp -> lift -> transport -> pour (tilt, hold until the flow stops, untilt) -> place -> retreat.
+approach -> grasp -> verify -> lift -> transport -> pour (tilt, hold until the flow stops, untilt) -> place ->
+retreat.
+
+Picking up is a bounded loop (`grasp_attempts`): the candidate plans (approach pitches, then yaws) are ranked and
+each checked for reachability before the arm moves; after the fingers close, a short lift (`verify_lift`) checks
+that the bottle follows the hand. A failed attempt opens the hand, backs off to the approach's start, looks again
+when a `Lookout` is given (a closed loop) and tries the next plan. After the lift a closed loop looks once more and
+plans the pour again when the container's opening has moved (`pour_replan_distance`).
 
 Pour geometry: the bottle is carried upright to a pose whose mouth lies above the opening centre at rim + bottle
 height + `pour_start_clearance`; it then tilts about the horizontal axis through the mouth that is parallel to the
@@ -13,6 +20,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, replace
+from typing import Callable, Iterator
 
 import mink
 import mujoco
@@ -20,14 +28,18 @@ import numpy as np
 
 from control.franka import FrankaSpec
 from control.ik import DifferentialIK, pose_error
+from control.ik_model import move_obstacle
 from control.motion import PourMotion, horizontal, signed_yaw, yaw_rotation
 from control.observer import EpisodeObserver, NullObserver
-from control.outcome import FailureReason, PlanInfeasible, PourResult
+from control.outcome import FailureReason, GraspAttempt, PlanInfeasible, PourResult
 from control.plan import PourPlan
 from control.pour_path import MouthHeights, bottle_outline, clear_mouth_heights
 from control.robot import RobotInterface
 from control.skills import SkillParams, SkillResult, Skills
-from control.targets import TargetsLike
+from control.targets import Lookout, TargetsLike
+
+# failures of a pick-up attempt that another attempt may recover from (a sim blow-up or the deadline may not)
+RETRYABLE = (FailureReason.IK_INFEASIBLE, FailureReason.GRASP_FAILED, FailureReason.GRASP_SLIPPED)
 
 @dataclass(frozen=True)
 class SequencerParams:
@@ -53,6 +65,9 @@ class SequencerParams:
     pour_raise_steps: tuple[float, ...]
     approach_pitches: tuple[float, ...]
     approach_yaws: tuple[float, ...]
+    grasp_attempts: int
+    verify_lift: float
+    pour_replan_distance: float
     tilt_time: float
     tilt_settle: float
     untilt_time: float
@@ -82,17 +97,29 @@ def tool_rotation(approach: np.ndarray, closing: np.ndarray, pitch: float = 0.0)
 
 
 class PickAndPour:
-    """Runs one pick-and-pour from `TaskTargets` on a robot; `run()` returns a `PourResult`."""
+    """Runs one pick-and-pour from `TaskTargets` on a robot; `run()` returns a `PourResult`.
+
+    `lookout`: new looks at the scene for a closed loop (before a retried grasp, before the pour); None: the
+    targets given are all it knows. `before_phase(name)` is called before each phase begins and may change the
+    world (a test's disturbance); the observer only watches.
+    """
 
     def __init__(self, robot: RobotInterface, ik: DifferentialIK, targets: TargetsLike,
                  robot_base: np.ndarray, params: SequencerParams, skill_params: SkillParams,
-                 franka: FrankaSpec, observer: EpisodeObserver = NullObserver()):
+                 franka: FrankaSpec, observer: EpisodeObserver = NullObserver(), lookout: Lookout | None = None,
+                 before_phase: Callable[[str], None] | None = None):
         self.robot, self.ik, self.targets, self.franka, self.params = robot, ik, targets, franka, params
         self.base = np.asarray(robot_base, dtype=float)
         self.observer = observer
+        self.lookout = lookout
+        self.before_phase = before_phase
         self.skills = Skills(robot, ik, skill_params, franka, observer)
         self.phase_times: dict[str, float] = {}
         self.warnings: list[str] = []
+        self.attempts: list[GraspAttempt] = []
+        self.pour_target_shift: float | None = None
+        self.pour_replanned = False
+        self._pour_plan: PourPlan | None = None  # the plan whose pour runs: replaced when the look moves it
 
     # ------------------------------------------------------------------ planning
     def _seed(self, direction: np.ndarray) -> np.ndarray:
@@ -100,16 +127,25 @@ class PickAndPour:
         q[0] += signed_yaw(np.array([0.0, 1.0, 0.0]), direction)
         return q
 
-    def plan(self) -> PourPlan:
-        """Key tool poses for the first feasible approach pitch; raises PlanInfeasible naming the first failures."""
+    def plans(self) -> Iterator[PourPlan]:
+        """The feasible plans for the current targets, best first (approach pitches in order, for each the yaws),
+        each made when asked for; raises PlanInfeasible naming the first failures once none (more) is feasible."""
         errors = []
         for pitch in self.params.approach_pitches:
             for yaw in self.params.approach_yaws:
                 try:
-                    return self._plan(pitch, yaw)
+                    plan = self._plan(pitch, yaw)
                 except PlanInfeasible as err:
                     errors.append(f"pitch {math.degrees(pitch):.0f} yaw {math.degrees(yaw):.0f} deg: {err.detail}")
+                    continue
+                yield plan
+        if not errors:
+            raise PlanInfeasible("no other approach is feasible")
         raise PlanInfeasible("; ".join(errors[:3]) + f" (and {max(len(errors) - 3, 0)} more)")
+
+    def plan(self) -> PourPlan:
+        """The best feasible plan; raises PlanInfeasible naming the first failures."""
+        return next(self.plans())
 
     def _tilt_floors(self) -> tuple[float, float | None, float | None]:
         """Where the tilting bottle and the hand may go, in world m: (the height above which what swings over the
@@ -229,10 +265,6 @@ class PickAndPour:
         tallest = max([o.top_z for o in t.obstacles] + [pour.rim_z])
         carry_bottom = max(tallest + p.lift_clearance, pour.rim_z + p.pour_start_clearance)
         lift = mink.SE3.from_rotation_and_translation(r_grasp, np.array([*site_grasp[:2], carry_bottom + grasp_h]))
-        # Pour start: upright, approach turned to the radial direction of the container.
-        a1 = horizontal(np.asarray(pour.centre) - self.base)
-        r_pour = yaw_rotation(signed_yaw(a0, a1)) @ r_grasp
-        mouth1 = np.asarray(pour.mouth_point, dtype=float)  # where the mouth sits at full tilt
         place = mink.SE3.from_rotation_and_translation(r_grasp, site_grasp + [0, 0, p.place_height])
         retreat = mink.SE3.from_rotation_and_translation(
             r_grasp, place.translation() - horizontal(z_tool) * p.retreat_distance + [0, 0, p.retreat_lift])
@@ -249,8 +281,34 @@ class PickAndPour:
                 raise PlanInfeasible(f"{name} pose unreachable ({rep.position_error * 1000:.0f} mm, "
                                      f"{math.degrees(rep.rotation_error):.0f} deg)")
             qs[name] = rep.q
+        posture_saved = ik.posture_task.target_q
+        ik.set_posture(qs["pregrasp_high"])  # the posture the approach sets (`_approach`) for the rehearsal
+        try:
+            over, start, pour_motion = self._plan_pour(grasp, lift, mouth_tool, qs["grasp"], ik.q)
+        finally:
+            ik.reset(q_saved)
+            if posture_saved is not None:
+                ik.set_posture(posture_saved)
+        return PourPlan(pregrasp_high=pre_high, pregrasp=pre, grasp=grasp, lift=lift, over=over, pour_start=start,
+                        pour=pour_motion, place=place, retreat=retreat, approach_q=qs["pregrasp_high"],
+                        grasp_q=qs["grasp"], mouth_in_tool=mouth_tool, base_in_tool=base_tool,
+                        approach_pitch=pitch, approach_yaw=yaw)
+
+    def _plan_pour(self, grasp: mink.SE3, lift: mink.SE3, mouth_tool: np.ndarray, q_grasp: np.ndarray,
+                   q_lift: np.ndarray) -> tuple[mink.SE3, mink.SE3, PourMotion]:
+        """The pour's poses for the bottle held as at `grasp` and lifted to `lift` (configurations `q_grasp`,
+        `q_lift`) over the current pour target: (over, pour_start, the tilt). Raises PlanInfeasible."""
+        t, p = self.targets, self.params
+        b, pour = t.bottle, t.pour
+        r_grasp = grasp.rotation()
+        a0 = horizontal(r_grasp.as_matrix()[:, 2])
+        carry_bottom = float(lift.translation()[2]) - (float(grasp.translation()[2]) - b.bottom_z)
+        # Pour start: upright, approach turned to the radial direction of the container.
+        a1 = horizontal(np.asarray(pour.centre) - self.base)
+        r_pour = yaw_rotation(signed_yaw(a0, a1)) @ r_grasp
+        mouth1 = np.asarray(pour.mouth_point, dtype=float)  # where the mouth sits at full tilt
         # The hand tilts with the bottle: its points, offset from the mouth at the pour start, in each tilt's frame.
-        hand_from_mouth = (self._hand_points_in_tool(qs["grasp"], grasp) - mouth_tool) @ r_pour.as_matrix().T
+        hand_from_mouth = (self._hand_points_in_tool(q_grasp, grasp) - mouth_tool) @ r_pour.as_matrix().T
         held = {sign: self._held_in_pour_frame(hand_from_mouth, a1, sign) for sign in (1.0, -1.0)}
         upright = max(self._mouth_heights(float(mouth1[2]), held[sign]).z[0] for sign in held)
         mouth0 = np.array([pour.centre[0], pour.centre[1], max(pour.rim_z + b.height + p.pour_start_clearance,
@@ -258,27 +316,20 @@ class PickAndPour:
         start = mink.SE3.from_rotation_and_translation(r_pour, mouth0 - r_pour.apply(mouth_tool))
         over = mink.SE3.from_rotation_and_translation(r_pour, np.array([*start.translation()[:2],
                                                                          lift.translation()[2]]))
-        posture_saved = ik.posture_task.target_q
-        ik.set_posture(qs["pregrasp_high"])  # the posture the approach sets (`_approach`) for the rehearsal
-        try:
-            pour_motion = self._choose_pour(start, mouth_tool, a1, mouth0, mouth1, ik.q, held)
-        finally:
-            ik.reset(q_saved)
-            if posture_saved is not None:
-                ik.set_posture(posture_saved)
-        return PourPlan(pregrasp_high=pre_high, pregrasp=pre, grasp=grasp, lift=lift, over=over, pour_start=start,
-                        pour=pour_motion, place=place, retreat=retreat, approach_q=qs["pregrasp_high"],
-                        mouth_in_tool=mouth_tool, base_in_tool=base_tool)
+        return over, start, self._choose_pour(start, mouth_tool, a1, mouth0, mouth1, q_lift, held)
 
     # ------------------------------------------------------------------ execution
     def _phase(self, name: str, fn) -> SkillResult:
+        if self.before_phase is not None:
+            self.before_phase(name)
         t0 = float(self.robot.data.time)
         self.observer.on_phase(name)
         try:
             res = fn()
         finally:
             self.observer.on_phase_end(name)
-        self.phase_times[name] = float(self.robot.data.time) - t0
+        # a retried phase (approach, grasp, verify, back_off) adds up
+        self.phase_times[name] = self.phase_times.get(name, 0.0) + float(self.robot.data.time) - t0
         return res
 
     def _carried_geom(self, plan: PourPlan) -> None:
@@ -305,26 +356,28 @@ class PickAndPour:
         wall0 = time.perf_counter()
         p, sk = self.params, self.skills
         sk.deadline = float(self.robot.data.time) + p.episode_time_limit
-        dropped = False
-        try:
-            plan = self.plan()
-        except PlanInfeasible as err:
-            return self._outcome(err.reason, err.detail, wall0, dropped)
+        self.warnings, self.attempts = [], []
+        self.pour_target_shift, self.pour_replanned = None, False
+        plan, failure = self._pick_up()
+        if failure is not None:
+            return self._outcome(failure.reason, failure.detail, wall0, dropped=False)
 
         steps = [
-            ("approach", lambda: self._approach(plan)),
-            ("grasp", lambda: self._grasp(plan)),
             ("lift", lambda: sk.move_to(plan.lift, max_speed=p.lift_speed)),
-            ("transport", lambda: self._transport(plan)),
-            ("tilt", lambda: sk.follow(plan.pour, settle=p.tilt_settle)),
+            ("look", lambda: self._look_before_pour(plan)),
+            ("transport", lambda: self._transport(self._pour_plan)),
+            ("tilt", lambda: sk.follow(self._pour_plan.pour, settle=p.tilt_settle)),
             ("hold", lambda: self._hold_until_flow_stops()),
-            ("untilt", lambda: sk.follow(plan.pour.reversed(p.untilt_time), settle=p.untilt_settle)),
-            ("return", lambda: self._return(plan)),
+            ("untilt", lambda: sk.follow(self._pour_plan.pour.reversed(p.untilt_time), settle=p.untilt_settle)),
+            ("return", lambda: self._return(self._pour_plan)),
             ("place", lambda: self._place(plan)),
             ("retreat", lambda: sk.move_to(plan.retreat)),
         ]
-        self.warnings = []
+        self._pour_plan = plan
+        dropped = False
         for name, fn in steps:
+            if name == "look" and self.lookout is None:
+                continue
             res = self._phase(name, fn)
             if not res.ok:
                 if name == "retreat" and res.reason is FailureReason.IK_INFEASIBLE:
@@ -335,6 +388,107 @@ class PickAndPour:
                     dropped = True
                 return self._outcome(res.reason, f"{name}: {res.detail}", wall0, dropped)
         return self._outcome(None, "; ".join(self.warnings), wall0, dropped)
+
+    # ------------------------------------------------------------------ picking up, with retries
+    def _pick_up(self) -> tuple[PourPlan | None, SkillResult | None]:
+        """Attempts at holding the bottle, at most `grasp_attempts`: (the plan that holds it, None) or (None, the
+        failure to report, its detail prefixed with the phase it happened in)."""
+        p = self.params
+        candidates = self.plans()
+        failure: SkillResult | None = None
+        looked_again = False
+        for number in range(1, p.grasp_attempts + 1):
+            try:
+                plan = next(candidates)
+            except PlanInfeasible as err:
+                if failure is None:
+                    return None, SkillResult.failure(err.reason, err.detail)
+                return None, replace(failure, detail=f"{failure.detail}; then {err.detail}")
+            phase, res = self._try_grasp(plan)
+            attempt = GraspAttempt(number, math.degrees(plan.approach_pitch), math.degrees(plan.approach_yaw),
+                                   float(self.targets.grasp.height), phase, None if res.ok else res.reason,
+                                   res.detail, looked_again)
+            self.attempts.append(attempt)
+            self.observer.on_attempt(attempt)
+            if res.ok:
+                return plan, None
+            failure = SkillResult.failure(res.reason, f"{phase}: {res.detail}")
+            if res.reason not in RETRYABLE or number == p.grasp_attempts:
+                break
+            back = self._phase("back_off", lambda: self._back_off(plan))
+            if not back.ok:
+                return None, SkillResult.failure(back.reason, f"back_off after {failure.detail}: {back.detail}")
+            looked_again = False
+            if res.reason is not FailureReason.IK_INFEASIBLE and self.lookout is not None:
+                fresh = self.lookout.before_grasp()
+                if fresh is not None:  # the bottle may stand elsewhere now: plan from scratch
+                    self.targets, candidates, looked_again = fresh, self.plans(), True
+        if len(self.attempts) > 1:
+            failure = replace(failure, detail=f"attempt {len(self.attempts)} of {len(self.attempts)}: {failure.detail}")
+        return None, failure
+
+    def _try_grasp(self, plan: PourPlan) -> tuple[str, SkillResult]:
+        """Approach, close, verify: the phase the attempt ended in and its result."""
+        steps = [("approach", lambda: self._approach(plan)), ("grasp", lambda: self._grasp(plan))]
+        if self.params.verify_lift > 0:  # zero: no check (the open loop's single attempt)
+            steps.append(("verify", lambda: self._verify(plan)))
+        res = SkillResult.success()
+        for name, fn in steps:
+            res = self._phase(name, fn)
+            if not res.ok:
+                return name, res
+        return steps[-1][0], res
+
+    def _verify(self, plan: PourPlan) -> SkillResult:
+        """A short lift: the bottle must follow the hand (the fingers still on it at the expected gap)."""
+        sk, p = self.skills, self.params
+        up = mink.SE3.from_rotation_and_translation(plan.grasp.rotation(),
+                                                    plan.grasp.translation() + [0.0, 0.0, p.verify_lift])
+        res = sk.move_to(up, max_speed=p.lift_speed, settle=0.0)
+        if res.ok:
+            res = sk.grasp_check()
+        if not res.ok and res.reason in (FailureReason.GRASP_SLIPPED, FailureReason.GRASP_FAILED):
+            return SkillResult.failure(FailureReason.GRASP_FAILED, f"the bottle did not follow the hand ({res.detail})")
+        return res
+
+    def _back_off(self, plan: PourPlan) -> SkillResult:
+        """Open the hand and withdraw along the approach to where it began."""
+        sk = self.skills
+        sk.monitor = None
+        self.ik.release_bottle()
+        res = sk.open_gripper()
+        if not res.ok:
+            return res
+        res = sk.move_to(plan.pregrasp, max_speed=self.params.approach_speed)
+        return res if not res.ok else sk.move_to(plan.pregrasp_high)
+
+    # ------------------------------------------------------------------ the look before the pour
+    def _look_before_pour(self, plan: PourPlan) -> SkillResult:
+        """Look at the container again; plan the pour again when its opening moved by `pour_replan_distance`
+        or more (the container's obstacle in the IK model moves with it)."""
+        fresh = self.lookout.before_pour(self.targets)
+        if fresh is None:
+            return SkillResult.success()
+        shift = float(np.linalg.norm(np.asarray(fresh.pour.centre)[:2] - np.asarray(self.targets.pour.centre)[:2]))
+        self.pour_target_shift = shift
+        if shift < self.params.pour_replan_distance:
+            return SkillResult.success()
+        self.targets = fresh
+        move_obstacle(self.ik.model, 0, np.asarray(fresh.obstacles[0].centre_xy))
+        ik = self.ik
+        q_saved, posture_saved = ik.q, ik.posture_task.target_q
+        try:
+            over, start, pour_motion = self._plan_pour(plan.grasp, plan.lift, plan.mouth_in_tool, plan.grasp_q,
+                                                       q_saved)
+        except PlanInfeasible as err:
+            return SkillResult.failure(err.reason, f"the container moved {shift * 100:.1f} cm: {err.detail}")
+        finally:
+            ik.reset(q_saved)
+            if posture_saved is not None:
+                ik.set_posture(posture_saved)
+        self._pour_plan = replace(plan, over=over, pour_start=start, pour=pour_motion)
+        self.pour_replanned = True
+        return SkillResult.success()
 
     def _approach(self, plan: PourPlan) -> SkillResult:
         sk = self.skills
@@ -416,4 +570,5 @@ class PickAndPour:
             in_bottle_fraction=float(lm.in_bottle_fraction), failure_reason=reason, failure_detail=detail,
             phase_times=dict(self.phase_times), tracking=self.skills.tracking.summary(),
             ik_time_ms=self.ik.timer.summary(), bottle_dropped=dropped,
-            wall_time=time.perf_counter() - wall0)
+            wall_time=time.perf_counter() - wall0, attempts=tuple(self.attempts),
+            pour_target_shift_m=self.pour_target_shift, pour_replanned=self.pour_replanned)

@@ -54,3 +54,17 @@ class TargetsLike(Protocol):
     grasp: GraspLike
     pour: PourLike
     obstacles: Sequence[ObstacleLike]
+
+
+class Lookout(Protocol):
+    """Looks at the scene again for a closed loop (the episode supplies one): fresh targets, or None when the new
+    look gives none (the controller then keeps what it had)."""
+
+    def before_grasp(self) -> TargetsLike | None:
+        """Everything again, the bottle where it stands now: after a failed grasp, before the next attempt."""
+        ...
+
+    def before_pour(self, targets: TargetsLike) -> TargetsLike | None:
+        """`targets` with the container's opening and its obstacle where they are now (the bottle is in the hand
+        and keeps its estimate): after the lift, before the transport."""
+        ...

@@ -14,7 +14,7 @@ fit to the horizontal projection of its body points, a container's opening by a 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Protocol, Sequence
+from typing import Callable, Protocol, Sequence
 
 import numpy as np
 
@@ -451,6 +451,34 @@ def obstacle_from_points(points: np.ndarray, class_id: int, surface_z: float) ->
     return Obstacle(c, r, surface_z, top, class_id)
 
 
+def _container(c: PerceivedObject, cloud: Callable[[np.ndarray], np.ndarray], surface_z: float,
+               params: GeometryParams) -> tuple[PourTarget, Obstacle]:
+    """The pour target of container `c` and its obstacle (standing on `surface_z`); raises NoPourTarget."""
+    try:
+        contain_pts = cloud(c.region(AFF_CONTAIN))
+        if len(contain_pts) < MIN_POINTS:
+            raise NoPourTarget(f"container contain region has {len(contain_pts)} valid points (< {MIN_POINTS})")
+        pour = estimate_pour(contain_pts, cloud(c.mask & (c.affordance != AFF_GRASP)), c.class_id, params)
+    except NoPourTarget:
+        raise
+    except GeometryError as err:
+        raise NoPourTarget(f"container: {err}") from err
+    return pour, Obstacle(pour.centre[:2].copy(), pour.radius + params.wall_thickness_prior, surface_z,
+                          pour.rim_z, c.class_id)
+
+
+def compute_container_targets(objects: Sequence[PerceivedObject], depth: np.ndarray, intrinsics: Intrinsics,
+                              world_from_camera: np.ndarray, target_class: int, surface_z: float,
+                              params: GeometryParams) -> tuple[PourTarget, Obstacle]:
+    """The pour target and the obstacle of the best-scoring container of `target_class` alone (the bottle may be
+    in the hand): what a look before the pour updates. Raises NoPourTarget."""
+    containers = sorted((o for o in objects if o.class_id == target_class), key=lambda o: -o.score)
+    if not containers:
+        raise NoPourTarget(f"no container of class {target_class} among the perceived objects")
+    return _container(containers[0], lambda mask: backproject(mask, depth, intrinsics, world_from_camera),
+                      surface_z, params)
+
+
 def compute_task_targets(objects: Sequence[PerceivedObject], depth: np.ndarray, intrinsics: Intrinsics,
                          world_from_camera: np.ndarray, target_class: int, robot_base_xy: Sequence[float],
                          params: GeometryParams) -> TaskTargets:
@@ -479,17 +507,8 @@ def compute_task_targets(objects: Sequence[PerceivedObject], depth: np.ndarray, 
         raise
     except GeometryError as err:
         raise NoGraspTarget(f"bottle: {err}") from err
-    try:
-        contain_pts = cloud(c.region(AFF_CONTAIN))
-        if len(contain_pts) < MIN_POINTS:
-            raise NoPourTarget(f"container contain region has {len(contain_pts)} valid points (< {MIN_POINTS})")
-        pour = estimate_pour(contain_pts, cloud(c.mask & (c.affordance != AFF_GRASP)), c.class_id, params)
-    except NoPourTarget:
-        raise
-    except GeometryError as err:
-        raise NoPourTarget(f"container: {err}") from err
-    obstacles = [Obstacle(pour.centre[:2].copy(), pour.radius + params.wall_thickness_prior, bottle.bottom_z,
-                          pour.rim_z, c.class_id)]
+    pour, container = _container(c, cloud, bottle.bottom_z, params)
+    obstacles = [container]
     # a pixel belongs to one object: the bottle and the target claim theirs first, so a neighbour's mask that
     # bleeds onto the bottle (learned masks are pasted into overlapping boxes) does not wall the bottle in; the
     # pixels of the bottle or the container that their own masks missed are caught in 3D, inside the fitted

@@ -51,7 +51,10 @@ def format_summary(outcome: dict) -> str:
     if disturbance:
         moved = f" {disturbance['moved_object']} by {disturbance['offset_m']} m" if disturbance.get("moved_object") \
             else (f" offset {disturbance['offset_m']} m" if disturbance.get("offset_m") else "")
-        lines.append(f"  disturbance {disturbance['kind']} {disturbance['strength_m']} m:{moved}"
+        when = "" if disturbance.get("at", "first_look") == "first_look" else f" at {disturbance['at']}"
+        if disturbance.get("time_s") is not None:
+            when += f" ({disturbance['time_s']:.2f} s)"
+        lines.append(f"  disturbance {disturbance['kind']} {disturbance['strength_m']} m{when}:{moved}"
                      + (f" ({disturbance['note']})" if disturbance.get("note") else ""))
     if "looks" in outcome:
         lines.append(f"  looked {outcome['looks']} time(s), closed loop {'on' if outcome.get('closed_loop') else 'off'}")
@@ -60,6 +63,14 @@ def format_summary(outcome: dict) -> str:
     targets = outcome.get("targets") or {}
     for name, value in targets.items():
         lines.append(f"  {name:<22s} {value}")
+    for a in outcome.get("attempts") or []:
+        how = f"pitch {a['approach_pitch_deg']:.0f} yaw {a['approach_yaw_deg']:.0f} deg" + \
+            (", after a new look" if a.get("looked_again") else "")
+        ended = "holding" if a["failure_reason"] is None else f"{a['failure_reason']} in {a['phase']}: {a['detail']}"
+        lines.append(f"  attempt {a['number']} ({how}): {ended}")
+    if outcome.get("pour_target_shift_m") is not None:
+        lines.append(f"  look before the pour: opening moved {100 * outcome['pour_target_shift_m']:.1f} cm"
+                     + (", pour planned again" if outcome.get("pour_replanned") else ""))
     for phase, seconds in (outcome.get("phase_times") or {}).items():
         lines.append(f"  phase {phase:<16s} {seconds:6.2f} s")
     lines.append(f"  poured {outcome.get('poured_fraction', 0):.2f}  spilled {outcome.get('spilled_fraction', 0):.2f}  "
@@ -103,7 +114,8 @@ def _run_single(args: argparse.Namespace, weights: Path) -> int:
 
     outcome = run_episode(args.seed, perception=perception, target=args.target, weights=weights,
                           precision=args.precision, record_path=record_path, verbose=args.verbose,
-                          objects=args.objects, disturbance=Disturbance(args.disturb, args.disturb_strength),
+                          objects=args.objects,
+                          disturbance=Disturbance(args.disturb, args.disturb_strength, args.disturb_at),
                           closed_loop=args.closed_loop == "on").to_dict()
     print(format_summary(outcome) if not args.quiet else
           f"seed {args.seed}: {'success' if outcome['success'] else outcome['failure_reason']}")
@@ -122,7 +134,7 @@ def _run_evaluation(args: argparse.Namespace, weights: Path, argv: list[str]) ->
     record_dir = str(args.recordings) if args.record else None
     jobs = [EpisodeJob(seed, mode, args.target, record_dir, str(weights), args.precision, objects=args.objects,
                        disturbance=args.disturb, disturbance_strength=args.disturb_strength,
-                       closed_loop=args.closed_loop == "on")
+                       closed_loop=args.closed_loop == "on", disturbance_at=args.disturb_at)
             for mode in modes for seed in range(args.seed, args.seed + args.episodes)]
     try:
         records = run_evaluation(jobs, results, workers=args.workers, backend=args.backend,

@@ -11,6 +11,7 @@ learned detector from AffordanceNet, and any other plugs in at the same point (`
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 from typing import Callable, Sequence
 
 import numpy as np
@@ -28,9 +29,10 @@ from perception.geometry import (
     NoGraspTarget,
     PerceivedObject,
     TaskTargets,
+    compute_container_targets,
     compute_task_targets,
 )
-from pour.disturbance import Disturbance, DisturbanceRun
+from pour.disturbance import Disturbance, DisturbanceMoment, DisturbanceRun
 from pour.perception import OraclePerception, Perception, PerceptionResult
 from pour.record import EpisodeRecord
 from scenes.iit_aff import OBJECT_ID
@@ -105,8 +107,10 @@ def run_episode(seed: int, perception: str = "oracle", target: str | None = None
     whole episode, streamed to the file as it runs. `objects`: the object family set the scene draws from
     (ignored when a `sim` is given: its own set is used). `observer`: told of the controller's phases and
     tracking (beside the recording, when there is one), e.g. a timer. `disturbance` (`pour.disturbance`) acts
-    after the first look; `closed_loop` looks again before the grasp (when the world has moved on since the
-    first look) and plans from what it sees then.
+    at its moment; `closed_loop` looks again before the grasp (when the world has moved on since the first
+    look), verifies the grasp with a short lift and retries a failed one after a new look (up to the YAML's
+    `grasp_attempts`), and looks at the container again before the pour; off, it runs the plan of the first
+    look once.
     """
     wall0 = time.perf_counter()
     perceiver = OraclePerception() if perception == "oracle" else \
@@ -120,9 +124,14 @@ def run_episode(seed: int, perception: str = "oracle", target: str | None = None
 
         recorder = recording.start_episode_recording(record_path, seed, perception, sim)
     disturbing = DisturbanceRun(disturbance, seed)
+    looks = 0
 
     def look() -> tuple[Frame, PerceptionResult, list[PerceivedObject]]:
         """Render the scene camera and perceive what the task needs: the bottle and this container."""
+        nonlocal looks
+        looks += 1
+        if recorder is not None:
+            recorder.set_time(float(sim.data.time))
         frame = disturbing.perceived(sim.render(rgb=perceiver.needs_rgb or recorder is not None, depth=True,
                                                 labels=True))
         seen = perceive(perceiver, frame, (OBJECT_ID["bottle"], OBJECT_ID[kind]))
@@ -131,21 +140,20 @@ def run_episode(seed: int, perception: str = "oracle", target: str | None = None
             recording.log_perception(recorder, frame, objects, seen)
         return frame, seen, objects
 
-    frame, seen, objects = look()
-    looks = 1
-    if disturbance.active:
+    def disturb() -> None:
         applied = disturbing.disturb_scene(sim)
         if recorder is not None:
             recorder.set_time(float(sim.data.time))
             recording.log_disturbance(recorder, applied)
+
+    frame, seen, objects = look()
+    if disturbing.due(DisturbanceMoment.FIRST_LOOK):
+        disturb()
     # Closed loop: look again before the grasp, so that the plan uses what is there now. Planning takes no
     # simulated time, so a look at the instant of the last one would see the same image: it is made only when
     # the world has moved on since (a disturbance's settling).
     if closed_loop and float(sim.data.time) > frame.time:
-        if recorder is not None:
-            recorder.set_time(float(sim.data.time))
         frame, seen, objects = look()
-        looks += 1
     detections = [d.to_dict() for d in seen.detections]
     base = np.asarray(sim.config.robot.base_position, dtype=float)
 
@@ -165,8 +173,9 @@ def run_episode(seed: int, perception: str = "oracle", target: str | None = None
             recorder.close()
         return record
 
+    geometry = geometry_params or load_geometry_params(sim.config)
     try:
-        targets = targets_from_frame(frame, objects, kind, base, geometry_params or load_geometry_params(sim.config))
+        targets = targets_from_frame(frame, objects, kind, base, geometry)
     except GeometryError as err:
         reason = FailureReason.NO_GRASP_TARGET if isinstance(err, NoGraspTarget) else FailureReason.NO_POUR_TARGET
         lm = sim.liquid_metrics()
@@ -190,9 +199,55 @@ def run_episode(seed: int, perception: str = "oracle", target: str | None = None
         watchers.append(robot)
     if observer is not None:
         watchers.append(observer)
-    result = PickAndPour(robot, ik, targets, base, params.sequencer, params.skills, franka,
-                         observer=ObserverGroup(*watchers)).run()
+    sequencer = params.sequencer
+    lookout = None
+    if closed_loop:
+        lookout = EpisodeLookout(look, kind, base, geometry, recorder)
+    else:  # today's open loop: one attempt, no lift check, no new look
+        sequencer = replace(sequencer, grasp_attempts=1, verify_lift=0.0)
+
+    def before_phase(name: str) -> None:
+        if disturbing.due(name):
+            disturb()
+
+    result = PickAndPour(robot, ik, targets, base, sequencer, params.skills, franka,
+                         observer=ObserverGroup(*watchers), lookout=lookout, before_phase=before_phase).run()
     return finish(result, target_summary)
+
+
+class EpisodeLookout:
+    """The closed loop's new looks (`control.targets.Lookout`) through the episode's `look`: every look is
+    perceived, recorded and counted like the first; a look that gives no target leaves the controller's."""
+
+    def __init__(self, look: Callable[[], tuple[Frame, PerceptionResult, list[PerceivedObject]]], kind: str,
+                 robot_base: np.ndarray, params: GeometryParams, recorder=None) -> None:
+        self._look, self._kind, self._base, self._params, self._recorder = look, kind, robot_base, params, recorder
+
+    def before_grasp(self) -> TaskTargets | None:
+        frame, _, objects = self._look()
+        try:
+            targets = targets_from_frame(frame, objects, self._kind, self._base, self._params)
+        except GeometryError:
+            return None
+        if self._recorder is not None:
+            from pour import recording
+
+            recording.log_targets(self._recorder, targets)
+        return targets
+
+    def before_pour(self, targets: TaskTargets) -> TaskTargets | None:
+        frame, _, objects = self._look()
+        try:
+            pour, container = compute_container_targets(objects, frame.depth, frame.intrinsics,
+                                                         frame.world_from_camera, OBJECT_ID[self._kind],
+                                                         targets.surface_z, self._params)
+        except GeometryError:
+            return None
+        if self._recorder is not None:
+            from pour import recording
+
+            recording.log_pour_target(self._recorder, pour)
+        return replace(targets, pour=pour, obstacles=(container, *targets.obstacles[1:]))
 
 
 def _targets_summary(targets: TaskTargets) -> dict:

@@ -199,6 +199,11 @@ class EpisodeRecorder:
         self._time = float(seconds)
         self.rec.set_time(TIMELINE, duration=self._time)
 
+    @property
+    def time(self) -> float:
+        """The simulated time (s) the next entries are logged at."""
+        return self._time
+
     # ------------------------------------------------------------------ 3D scene
     def log_model(self, model: mujoco.MjModel, data: mujoco.MjData, particle_bodies: list[int]) -> None:
         """Log every visible part once (static, in its body's frame) and the welded bodies' poses (static)."""
@@ -406,6 +411,17 @@ class EpisodeRecorder:
         self.flush_state()  # the state up to this line is in the file before it
         self.rec.log("log/phases", rr.TextLog(text, level=level))
 
+    def log_attempt(self, attempt) -> None:
+        """One pick-up attempt: which approach it took, where it ended and why."""
+        how = (f"approach pitch {attempt.approach_pitch_deg:.0f} deg, yaw {attempt.approach_yaw_deg:.0f} deg, "
+               f"grasp {100 * attempt.grasp_height_m:.1f} cm up" + (", after a new look" if attempt.looked_again
+                                                                   else ""))
+        if attempt.failure_reason is None:
+            self.log_text(f"{self._time:6.2f} s  attempt {attempt.number}: holding the bottle ({how})")
+        else:
+            self.log_text(f"{self._time:6.2f} s  attempt {attempt.number} failed in {attempt.phase}: "
+                          f"{attempt.failure_reason.value}, {attempt.detail} ({how})", level="WARN")
+
     def log_outcome(self, outcome: dict[str, object]) -> None:
         """The episode's outcome, as a recording property (every field) and a final text line short enough for
         the phase log's width (verdict, poured and spilled fractions); it starts with `outcome:` to stand out."""
@@ -457,6 +473,11 @@ class RecordedRobot:
 
     def on_phase_end(self, name: str) -> None:
         pass  # the next phase's line (or the outcome) marks it
+
+    def on_attempt(self, attempt) -> None:
+        """A pick-up attempt (`control.outcome.GraspAttempt`) ended: a phase-log line (a warning when it failed)."""
+        self.recorder.set_time(self.data.time)
+        self.recorder.log_attempt(attempt)
 
     def step(self, n_steps: int = 1) -> None:
         for _ in range(int(n_steps)):
@@ -528,6 +549,14 @@ def log_targets(recorder: EpisodeRecorder, targets: TaskTargets) -> None:
     recorder.log_obstacles(targets.obstacles)
     recorder.hide_when_moved("bottle", bottle)
     recorder.hide_when_moved(OBJECT_CLASSES[targets.pour.class_id], container)
+
+
+def log_pour_target(recorder: EpisodeRecorder, pour) -> None:
+    """The container's opening and pour point from the look before the pour (they replace the first ones)."""
+    recorder.log_text(f"{recorder.time:6.2f} s  container opening at "
+                      f"({pour.centre[0]:.3f}, {pour.centre[1]:.3f}) m")
+    recorder.log_point("pour_point", pour.mouth_point)
+    recorder.log_circle("container_opening", pour.centre, pour.radius)
 
 
 def log_disturbance(recorder: EpisodeRecorder, applied) -> None:

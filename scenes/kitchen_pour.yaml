@@ -165,6 +165,14 @@ sequencer:
   # Approach yaw offsets from the radial base -> bottle direction, tried for each pitch: swinging the approach
   # sideways moves the wrist away from the robot's base for bottles close to it.
   approach_yaws: [0.0, 0.5, -0.5, 0.8, -0.8]
+  # Picking up (closed loop): at most grasp_attempts tries, each ending with a short lift of verify_lift that the
+  # bottle must follow; a failed one opens the hand, backs off, looks again and takes the next plan. The open
+  # loop (`--closed-loop off`) makes one attempt without the lift check.
+  grasp_attempts: 3
+  verify_lift: 0.02
+  # The closed loop looks at the container again after the lift; it plans the pour again when the opening
+  # moved this far (m): a few mm are the estimate's own scatter between two looks.
+  pour_replan_distance: 0.01
   tilt_time: 3.0
   tilt_settle: 0.5                 # at full tilt before the hold
   untilt_time: 3.0

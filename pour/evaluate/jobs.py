@@ -34,7 +34,8 @@ class EpisodeJob:
     objects: str = "train"  # the object family set (sim.families.FamilySet) the scenes draw from
     disturbance: str = "none"  # pour.disturbance.DisturbanceKind value, applied after the first look
     disturbance_strength: float = 0.0  # m
-    closed_loop: bool = True  # look again before the grasp (False: perceive once, as before)
+    closed_loop: bool = True  # look again, verify and retry the grasp (False: perceive once, one attempt)
+    disturbance_at: str = "first_look"  # pour.disturbance.DisturbanceMoment value
 
     def key(self) -> tuple[int, str, str | None]:
         return (self.seed, self.perception, self.target)
@@ -61,7 +62,7 @@ class RunIdentity:
     scene_sha256: str
     version: str
     objects: str = "train"
-    disturbance: str = "none"  # "KIND STRENGTH_M", or "none"
+    disturbance: str = "none"  # "KIND STRENGTH_M" (+ " at MOMENT" after the first look), or "none"
     closed_loop: bool = True
 
     def to_dict(self) -> dict[str, Any]:
@@ -122,7 +123,8 @@ def identity_of(job: EpisodeJob) -> RunIdentity:
         weights_sha = file_sha256(job.weights or DEFAULT_WEIGHTS)
         precision = resolve_precision(job.precision, "cpu")
     disturbance = "none" if job.disturbance == "none" or job.disturbance_strength <= 0 else \
-        f"{job.disturbance} {job.disturbance_strength:g}"
+        f"{job.disturbance} {job.disturbance_strength:g}" + \
+        ("" if job.disturbance_at == "first_look" else f" at {job.disturbance_at}")
     return RunIdentity(job.perception, weights_sha, precision, file_sha256(DEFAULT_TASK_CONFIG), package_version(),
                        job.objects, disturbance, job.closed_loop)
 
@@ -153,7 +155,8 @@ def run_job(job: EpisodeJob) -> dict[str, Any]:
 
         kwargs: dict[str, Any] = {"perception": job.perception, "target": job.target, "precision": job.precision,
                                   "objects": job.objects, "closed_loop": job.closed_loop,
-                                  "disturbance": Disturbance(job.disturbance, job.disturbance_strength)}
+                                  "disturbance": Disturbance(job.disturbance, job.disturbance_strength,
+                                                             job.disturbance_at)}
         if job.weights is not None:
             kwargs["weights"] = Path(job.weights)
         if job.record_dir is not None:
