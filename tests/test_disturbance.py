@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pour.disturbance import Disturbance, DisturbanceKind, DisturbanceRun
+from pour.disturbance import Disturbance, DisturbanceKind, DisturbanceMoment, DisturbanceRun
 from sim import KitchenSim
 
 
@@ -70,6 +70,48 @@ def test_depth_noise_and_camera_offset_change_only_what_perception_sees(sim):
     assert DisturbanceRun(Disturbance(), seed=3).perceived(frame) is frame
 
 
+def test_a_shift_happens_at_its_moment_once_and_only_shifts_have_a_moment(sim):
+    run = DisturbanceRun(Disturbance("bottle_shift", 0.03, "approach"), seed=4)
+    assert not run.due(DisturbanceMoment.FIRST_LOOK) and not run.due("lift") and run.due("approach")
+    applied = run.disturb_scene(sim)
+    assert applied.at is DisturbanceMoment.APPROACH and applied.time_s == pytest.approx(float(sim.data.time), abs=0.3)
+    assert not run.due("approach")  # a retried approach is not disturbed again
+    assert applied.to_dict()["at"] == "approach"
+    assert not DisturbanceRun(Disturbance("bottle_shift", 0.0, "approach"), seed=4).due("approach")  # inactive
+    with pytest.raises(ValueError, match="depth_noise acts on every look"):
+        Disturbance("depth_noise", 0.004, "lift")
+    with pytest.raises(ValueError):
+        Disturbance("bottle_shift", 0.03, "tilt")  # not a moment
+
+
+@pytest.mark.slow
+def test_a_grasp_that_misses_a_bottle_moved_as_the_arm_sets_off_is_retried_after_a_new_look():
+    from pour.episode import run_episode
+
+    shift = Disturbance("bottle_shift", 0.03, "approach")  # after every look before the grasp
+    open_loop = run_episode(5, perception="oracle", disturbance=shift, closed_loop=False)
+    closed = run_episode(5, perception="oracle", disturbance=shift)
+    assert open_loop.failure_reason == "grasp_failed" and len(open_loop.result.attempts) == 1
+    assert closed.success, (closed.failure_reason, closed.failure_detail)
+    first, second = closed.result.attempts
+    assert first.failure_reason == "grasp_failed" and not first.looked_again
+    assert second.failure_reason is None and second.looked_again
+    assert closed.looks == 3  # the first, the one after the failed attempt, the one before the pour
+    assert closed.phase_times["back_off"] > 0
+
+
+@pytest.mark.slow
+def test_a_container_moved_while_the_bottle_is_lifted_is_seen_before_the_pour():
+    from pour.episode import run_episode
+
+    shift = Disturbance("container_shift", 0.05, "lift")
+    closed = run_episode(5, perception="oracle", disturbance=shift)
+    assert closed.success, (closed.failure_reason, closed.failure_detail)
+    assert closed.result.pour_replanned and closed.result.pour_target_shift_m == pytest.approx(0.05, abs=0.01)
+    # the pour point the controller used is over the moved opening: it is where the liquid went
+    assert closed.poured_fraction >= 0.8
+
+
 @pytest.mark.slow
 def test_the_closed_loop_grasps_a_bottle_that_moved_after_the_first_look(tmp_path):
     import rerun.chunk as rc
@@ -82,7 +124,9 @@ def test_the_closed_loop_grasps_a_bottle_that_moved_after_the_first_look(tmp_pat
     entities = {chunk.entity_path for chunk in rc.RrdReader(tmp_path / "shifted.rrd").store().stream()}
     assert "/world/disturbance" in entities  # the recording draws the shift
     assert open_loop.failure_reason == "grasp_failed" and open_loop.looks == 1  # closed on where it stood
-    assert closed.success and closed.looks == 2, (closed.failure_reason, closed.failure_detail)
+    # the first look, the one before the grasp (the world moved on), the one before the pour
+    assert closed.success and closed.looks == 3, (closed.failure_reason, closed.failure_detail)
+    assert len(closed.result.attempts) == 1 and closed.result.pour_target_shift_m < 0.01
     assert closed.disturbance["kind"] == "bottle_shift" and closed.disturbance["moved_object"] == "bottle"
     assert closed.to_dict()["disturbance"] == open_loop.to_dict()["disturbance"]  # the same seeded shift
 
@@ -102,12 +146,19 @@ def test_the_robustness_grid_runs_the_undisturbed_episodes_once_per_loop_and_mod
 def test_robustness_pairs_choose_the_cells():
     from pour.robustness import grid_of_pairs, parse_pair
 
-    pairs = [parse_pair("none=0"), parse_pair("container_shift=0.05"), parse_pair("bottle_shift=0.03")]
-    assert pairs[1] == (DisturbanceKind.CONTAINER_SHIFT, 0.05)
-    names = sorted(c.file_name for c in grid_of_pairs(pairs, ["closed"], ["affordancenet"]))
-    assert names == ["bottle_shift_0.03_closed_affordancenet.jsonl", "container_shift_0.05_closed_affordancenet.jsonl",
+    pairs = [parse_pair("none=0"), parse_pair("container_shift=0.05"), parse_pair("bottle_shift=0.03"),
+             parse_pair("bottle_shift=0.03@approach")]
+    assert pairs[1] == (DisturbanceKind.CONTAINER_SHIFT, 0.05, DisturbanceMoment.FIRST_LOOK)
+    assert pairs[3] == (DisturbanceKind.BOTTLE_SHIFT, 0.03, DisturbanceMoment.APPROACH)
+    cells = grid_of_pairs(pairs, ["closed"], ["affordancenet"])
+    names = sorted(c.file_name for c in cells)
+    assert names == ["bottle_shift_0.03_at_approach_closed_affordancenet.jsonl",
+                     "bottle_shift_0.03_closed_affordancenet.jsonl", "container_shift_0.05_closed_affordancenet.jsonl",
                      "none_closed_affordancenet.jsonl"]
+    assert sorted({c.panel for c in cells if c.strength > 0}) == ["bottle_shift", "bottle_shift at approach",
+                                                                   "container_shift"]
     import argparse
 
-    with pytest.raises(argparse.ArgumentTypeError, match="KIND=METRES"):
-        parse_pair("wind=0.1")
+    for bad in ("wind=0.1", "bottle_shift=0.03@tilt", "depth_noise=0.004@lift"):
+        with pytest.raises(argparse.ArgumentTypeError, match="KIND=METRES"):
+            parse_pair(bad)

@@ -8,7 +8,8 @@ milliseconds, and a property check over many random endings shows that no episod
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 import pytest
@@ -18,7 +19,7 @@ from control.ik import IKTimer
 from pour.episode import franka_spec, load_control_params
 from sim import KitchenSim, TaskConfig
 
-PHASES = ("approach", "grasp", "lift", "transport", "tilt", "hold", "untilt", "return", "place", "retreat")
+PHASES = ("approach", "grasp", "verify", "lift", "transport", "tilt", "hold", "untilt", "return", "place", "retreat")
 STEP_REASONS = ("ik_infeasible", "grasp_failed", "grasp_slipped", "sim_unstable", "timeout")  # what skills return
 PARTICLES = 40
 CONTROL = load_control_params(TaskConfig.load())
@@ -76,26 +77,76 @@ def kitchen() -> KitchenSim:
     return sim
 
 
-def scripted(kitchen: KitchenSim, results: dict[str, SkillResult] | None = None,
-             plan_error: str | None = None) -> tuple[PickAndPour, FakeRobot, list[str]]:
-    """A sequencer whose plan succeeds (or raises `plan_error`) and whose phases return `results` (default ok);
-    the list it returns fills with the phases as they run."""
-    robot = FakeRobot(kitchen)
-    seq = PickAndPour(robot, StubIK(), targets=None, robot_base=np.zeros(3), params=PARAMS,
-                      skill_params=CONTROL.skills, franka=FRANKA)
-    ran: list[str] = []
+@dataclass(frozen=True)
+class StubPlan:
+    """What the pick-up loop reads of a plan when every phase is scripted."""
 
-    def plan() -> dict:
+    approach_pitch: float = 0.0
+    approach_yaw: float = 0.0
+
+
+@dataclass(frozen=True)
+class StubTargets:
+    """What the pick-up loop reads of the targets: the grasp's height (m above the bottle's base)."""
+
+    grasp: Any
+
+
+class Grasp:
+    def __init__(self, height: float):
+        self.height = height
+
+
+class StubLookout:
+    """Counts the new looks; before the grasp it gives targets whose grasp height tells the looks apart."""
+
+    def __init__(self, sees_nothing: bool = False):
+        self.grasp_looks = 0
+        self.pour_looks = 0
+        self.sees_nothing = sees_nothing
+
+    def before_grasp(self):
+        self.grasp_looks += 1
+        return None if self.sees_nothing else StubTargets(Grasp(0.1 + 0.01 * self.grasp_looks))
+
+    def before_pour(self, targets):
+        self.pour_looks += 1
+        return None
+
+
+def scripted(kitchen: KitchenSim, results: dict[str, SkillResult | list[SkillResult]] | None = None,
+             plan_error: str | None = None, plans: int = 5, params=PARAMS,
+             lookout: StubLookout | None = None) -> tuple[PickAndPour, FakeRobot, list[str]]:
+    """A sequencer whose candidate plans (`plans` of them for each set of targets) are feasible, or whose planning
+    raises `plan_error` at once, and whose phases return `results` (default ok; a list is used up one result per
+    run of that phase, its last one repeating); the list it returns fills with the phases as they run."""
+    robot = FakeRobot(kitchen)
+    seq = PickAndPour(robot, StubIK(), targets=StubTargets(Grasp(0.1)), robot_base=np.zeros(3), params=params,
+                      skill_params=CONTROL.skills, franka=FRANKA, lookout=lookout)
+    ran: list[str] = []
+    runs: dict[str, int] = {}
+
+    def candidate_plans():
         if plan_error is not None:
             raise PlanInfeasible(plan_error)
-        return {}
+        for k in range(plans):
+            yield StubPlan(approach_yaw=0.1 * k)
+        raise PlanInfeasible("no other approach is feasible")
 
     def phase(name: str, _fn) -> SkillResult:
         ran.append(name)
-        return (results or {}).get(name, SkillResult.success())
+        scripted_result = (results or {}).get(name, SkillResult.success())
+        if isinstance(scripted_result, list):
+            k = runs.get(name, 0)
+            runs[name] = k + 1
+            return scripted_result[min(k, len(scripted_result) - 1)]
+        return scripted_result
 
-    seq.plan, seq._phase = plan, phase
+    seq.plans, seq._phase = candidate_plans, phase
     return seq, robot, ran
+
+
+ONE_ATTEMPT = replace(PARAMS, grasp_attempts=1)
 
 
 def test_a_full_pour_succeeds_without_a_reason(kitchen):
@@ -111,7 +162,7 @@ def test_a_full_pour_succeeds_without_a_reason(kitchen):
                                            ("tilt", "sim_unstable"), ("hold", "timeout"),
                                            ("place", "ik_infeasible")])
 def test_a_failing_phase_ends_the_episode_with_its_reason(kitchen, phase, reason):
-    seq, robot, ran = scripted(kitchen, {phase: SkillResult.failure(reason, "what went wrong")})
+    seq, robot, ran = scripted(kitchen, {phase: SkillResult.failure(reason, "what went wrong")}, params=ONE_ATTEMPT)
     robot.liquid = liquid(36, 0)  # even with the liquid poured: the first failure is the outcome
     out = seq.run()
     assert ran == list(PHASES[:PHASES.index(phase) + 1])  # nothing runs after the failing phase
@@ -251,3 +302,160 @@ def test_an_episode_record_is_frozen_and_flattens_its_result():
     assert flat["failure_reason"] == "spilled" and flat["seed"] == 7 and flat["families"] == {"bottle": "wine"}
     assert flat["wall_time"] == 9.0  # the whole episode's, not the controller's
     assert set(flat) >= {"phase_times", "tracking", "ik_time_ms", "detections", "targets", "objects"}
+
+
+# ------------------------------------------------------------------ picking up: attempts, retries, new looks
+def fail(reason: str, detail: str = "what went wrong") -> SkillResult:
+    return SkillResult.failure(reason, detail)
+
+
+def test_a_grasp_that_misses_is_retried_after_backing_off_and_looking_again(kitchen):
+    lookout = StubLookout()
+    seq, robot, ran = scripted(kitchen, {"grasp": [fail("grasp_failed", "finger gap 2 mm"), SkillResult.success()]},
+                               lookout=lookout)
+    robot.liquid = liquid(38, 0)
+    out = seq.run()
+    assert out.success
+    assert ran[:6] == ["approach", "grasp", "back_off", "approach", "grasp", "verify"]
+    assert ran[6:] == ["lift", "look", *PHASES[4:]]  # a closed loop looks at the container before the transport
+    assert lookout.grasp_looks == 1
+    first, second = out.attempts
+    assert (first.number, first.phase, first.failure_reason, first.looked_again) == (1, "grasp", "grasp_failed", False)
+    assert first.detail == "finger gap 2 mm" and first.grasp_height_m == pytest.approx(0.1)
+    # the second attempt plans from the new look's targets: the first plan of the new targets, its grasp height
+    assert (second.number, second.failure_reason, second.looked_again) == (2, None, True)
+    assert second.grasp_height_m == pytest.approx(0.11) and second.approach_yaw_deg == 0.0
+    assert out.to_dict()["attempts"][0]["failure_reason"] == "grasp_failed"  # JSON-ready strings
+
+
+def test_a_bottle_that_does_not_follow_the_lift_check_is_retried(kitchen):
+    seq, robot, ran = scripted(kitchen, {"verify": [fail("grasp_failed", "the bottle did not follow the hand"),
+                                                    SkillResult.success()]}, lookout=StubLookout())
+    robot.liquid = liquid(38, 0)
+    out = seq.run()
+    assert out.success and [a.phase for a in out.attempts] == ["verify", "verify"]
+    assert ran.count("back_off") == 1 and ran.count("verify") == 2
+
+
+def test_attempts_are_bounded_and_the_last_failure_is_the_outcome(kitchen):
+    assert PARAMS.grasp_attempts == 3  # the YAML's bound, the premise of the counts below
+    lookout = StubLookout()
+    seq, robot, ran = scripted(kitchen, {"grasp": fail("grasp_failed", "finger gap 1 mm")}, lookout=lookout)
+    robot.liquid = liquid(0, 0)
+    out = seq.run()
+    assert not out.success and out.failure_reason == "grasp_failed"
+    assert len(out.attempts) == 3 and ran.count("approach") == 3 and ran.count("back_off") == 2
+    assert lookout.grasp_looks == 2 and "lift" not in ran  # no look after the last attempt: nothing follows it
+    assert out.failure_detail == "attempt 3 of 3: grasp: finger gap 1 mm"
+
+
+def test_an_approach_the_arm_cannot_follow_takes_the_next_plan_without_looking(kitchen):
+    lookout = StubLookout()
+    seq, robot, ran = scripted(kitchen, {"approach": [fail("ik_infeasible", "IK residual 14 mm"),
+                                                      SkillResult.success()]}, lookout=lookout)
+    robot.liquid = liquid(38, 0)
+    out = seq.run()
+    assert out.success and lookout.grasp_looks == 0  # the scene did not change: the same targets, the next plan
+    assert [a.approach_yaw_deg for a in out.attempts] == pytest.approx([0.0, np.degrees(0.1)])
+
+
+def test_when_the_plans_run_out_the_failure_names_both(kitchen):
+    seq, robot, ran = scripted(kitchen, {"approach": fail("ik_infeasible", "IK residual 14 mm")}, plans=1)
+    robot.liquid = liquid(0, 0)
+    out = seq.run()
+    assert not out.success and out.failure_reason == "ik_infeasible" and len(out.attempts) == 1
+    assert out.failure_detail == "approach: IK residual 14 mm; then no other approach is feasible"
+
+
+@pytest.mark.parametrize("reason", ["sim_unstable", "timeout"])
+def test_failures_another_attempt_cannot_mend_end_the_episode_at_once(kitchen, reason):
+    seq, robot, ran = scripted(kitchen, {"grasp": fail(reason)}, lookout=StubLookout())
+    robot.liquid = liquid(0, 0)
+    out = seq.run()
+    assert out.failure_reason == reason and ran == ["approach", "grasp"] and len(out.attempts) == 1
+
+
+def test_a_new_look_that_sees_nothing_keeps_the_targets_and_takes_the_next_plan(kitchen):
+    lookout = StubLookout(sees_nothing=True)
+    seq, robot, ran = scripted(kitchen, {"grasp": [fail("grasp_failed"), SkillResult.success()]}, lookout=lookout)
+    robot.liquid = liquid(38, 0)
+    out = seq.run()
+    assert out.success and lookout.grasp_looks == 1
+    second = out.attempts[1]
+    assert not second.looked_again and second.grasp_height_m == pytest.approx(0.1)
+    assert second.approach_yaw_deg == pytest.approx(np.degrees(0.1))  # the next plan of the old targets
+
+
+def test_the_open_loop_makes_one_attempt_and_no_lift_check(kitchen):
+    open_loop = replace(PARAMS, grasp_attempts=1, verify_lift=0.0)  # what `run_episode(closed_loop=False)` runs
+    seq, robot, ran = scripted(kitchen, {"grasp": fail("grasp_failed")}, params=open_loop)
+    robot.liquid = liquid(0, 0)
+    out = seq.run()
+    assert ran == ["approach", "grasp"] and out.failure_detail == "grasp: what went wrong"
+    seq, robot, ran = scripted(kitchen, params=open_loop)
+    robot.liquid = liquid(38, 0)
+    assert seq.run().success and "verify" not in ran and "look" not in ran
+
+
+class Pour:
+    def __init__(self, centre_xy):
+        self.centre = np.array([*centre_xy, 0.8])
+
+
+class Container:
+    def __init__(self, centre_xy):
+        self.centre_xy = np.asarray(centre_xy, dtype=float)
+
+
+@dataclass(frozen=True)
+class PourTargets:
+    pour: Any
+    obstacles: tuple
+
+
+class PourLookout:
+    def __init__(self, centre_xy):
+        self.centre_xy = centre_xy
+
+    def before_grasp(self):
+        return None
+
+    def before_pour(self, targets):
+        return PourTargets(Pour(self.centre_xy), (Container(self.centre_xy),))
+
+
+class PostureIK(StubIK):
+    class Posture:
+        target_q = None
+
+    posture_task = Posture()
+
+
+@pytest.mark.parametrize("shift, replanned", [(0.004, False), (0.03, True)])
+def test_the_look_before_the_pour_plans_it_again_only_when_the_opening_moved(kitchen, monkeypatch, shift, replanned):
+    import control.sequencer as sequencer
+
+    assert PARAMS.pour_replan_distance == 0.01  # the premise: 4 mm is the estimate's scatter, 3 cm a move
+    moved_to, planned = [], []
+    monkeypatch.setattr(sequencer, "move_obstacle", lambda model, index, xy: moved_to.append((index, tuple(xy))))
+    seq = PickAndPour(FakeRobot(kitchen), PostureIK(), targets=PourTargets(Pour((0.1, 0.5)), (Container((0.1, 0.5)),)),
+                      robot_base=np.zeros(3), params=PARAMS, skill_params=CONTROL.skills, franka=FRANKA,
+                      lookout=PourLookout((0.1, 0.5 + shift)))
+    seq.ik.q = np.zeros(7)
+    seq.ik.model = None
+
+    def plan_pour(grasp, lift, mouth, q_grasp, q_lift):
+        planned.append(seq.targets.pour.centre[:2].tolist())  # planned over the new look's opening
+        return "over", "start", "tilt"
+
+    seq._plan_pour = plan_pour
+    plan = sequencer.PourPlan(*(["old"] * 9), approach_q=None, grasp_q=None, mouth_in_tool=None, base_in_tool=None)
+    seq._pour_plan = plan
+    assert seq._look_before_pour(plan).ok
+    assert seq.pour_target_shift == pytest.approx(shift) and seq.pour_replanned is replanned
+    if replanned:
+        assert planned == [pytest.approx([0.1, 0.5 + shift])] and moved_to == [(0, pytest.approx((0.1, 0.5 + shift)))]
+        assert (seq._pour_plan.over, seq._pour_plan.pour_start, seq._pour_plan.pour) == ("over", "start", "tilt")
+        assert seq._pour_plan.grasp == "old"  # the held bottle's grasp and the place stay
+    else:
+        assert planned == [] and moved_to == [] and seq._pour_plan is plan
