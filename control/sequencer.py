@@ -68,6 +68,7 @@ class SequencerParams:
     grasp_attempts: int
     verify_lift: float
     pour_replan_distance: float
+    pour_look_gate: float
     tilt_time: float
     tilt_settle: float
     untilt_time: float
@@ -393,11 +394,16 @@ class PickAndPour:
     def _pick_up(self) -> tuple[PourPlan | None, SkillResult | None]:
         """Attempts at holding the bottle, at most `grasp_attempts`: (the plan that holds it, None) or (None, the
         failure to report, its detail prefixed with the phase it happened in)."""
-        p = self.params
+        p, sk = self.params, self.skills
+        self._start_q = self.robot.arm_qpos()
         candidates = self.plans()
         failure: SkillResult | None = None
         looked_again = False
         for number in range(1, p.grasp_attempts + 1):
+            started = float(self.robot.data.time)
+            if number > 1:  # a failed attempt and its back-off do not use up the task's time limit
+                sk.deadline += started - attempt_started
+            attempt_started = started
             try:
                 plan = next(candidates)
             except PlanInfeasible as err:
@@ -421,8 +427,11 @@ class PickAndPour:
             looked_again = False
             if res.reason is not FailureReason.IK_INFEASIBLE and self.lookout is not None:
                 fresh = self.lookout.before_grasp()
-                if fresh is not None:  # the bottle may stand elsewhere now: plan from scratch
-                    self.targets, candidates, looked_again = fresh, self.plans(), True
+                if fresh is None:  # no graspable bottle in sight (knocked over, or hidden): another try is blind
+                    return None, replace(failure, detail=f"{failure.detail}; then the new look found no "
+                                                         "graspable bottle")
+                # the bottle may stand elsewhere now: plan from scratch
+                self.targets, candidates, looked_again = fresh, self.plans(), True
         if len(self.attempts) > 1:
             failure = replace(failure, detail=f"attempt {len(self.attempts)} of {len(self.attempts)}: {failure.detail}")
         return None, failure
@@ -452,7 +461,8 @@ class PickAndPour:
         return res
 
     def _back_off(self, plan: PourPlan) -> SkillResult:
-        """Open the hand and withdraw along the approach to where it began."""
+        """Open the hand, withdraw along the approach to where it began, and return to the configuration the run
+        started from (out of the scene camera's view of the counter, as at the first look)."""
         sk = self.skills
         sk.monitor = None
         self.ik.release_bottle()
@@ -460,7 +470,9 @@ class PickAndPour:
         if not res.ok:
             return res
         res = sk.move_to(plan.pregrasp, max_speed=self.params.approach_speed)
-        return res if not res.ok else sk.move_to(plan.pregrasp_high)
+        if res.ok:
+            res = sk.move_to(plan.pregrasp_high)
+        return res if not res.ok else sk.move_joints(self._start_q)
 
     # ------------------------------------------------------------------ the look before the pour
     def _look_before_pour(self, plan: PourPlan) -> SkillResult:
@@ -471,8 +483,8 @@ class PickAndPour:
             return SkillResult.success()
         shift = float(np.linalg.norm(np.asarray(fresh.pour.centre)[:2] - np.asarray(self.targets.pour.centre)[:2]))
         self.pour_target_shift = shift
-        if shift < self.params.pour_replan_distance:
-            return SkillResult.success()
+        if shift < self.params.pour_replan_distance or shift > self.params.pour_look_gate:
+            return SkillResult.success()  # the estimate's scatter, or (beyond the gate) another object
         self.targets = fresh
         move_obstacle(self.ik.model, 0, np.asarray(fresh.obstacles[0].centre_xy))
         ik = self.ik

@@ -126,15 +126,16 @@ def run_episode(seed: int, perception: str = "oracle", target: str | None = None
     disturbing = DisturbanceRun(disturbance, seed)
     looks = 0
 
-    def look() -> tuple[Frame, PerceptionResult, list[PerceivedObject]]:
-        """Render the scene camera and perceive what the task needs: the bottle and this container."""
+    def look(keep_unsure: bool = True) -> tuple[Frame, PerceptionResult, list[PerceivedObject]]:
+        """Render the scene camera and perceive what the task needs: the bottle and this container (with
+        `keep_unsure`, the best of each class even below the detector's confidence threshold)."""
         nonlocal looks
         looks += 1
         if recorder is not None:
             recorder.set_time(float(sim.data.time))
         frame = disturbing.perceived(sim.render(rgb=perceiver.needs_rgb or recorder is not None, depth=True,
                                                 labels=True))
-        seen = perceive(perceiver, frame, (OBJECT_ID["bottle"], OBJECT_ID[kind]))
+        seen = perceive(perceiver, frame, (OBJECT_ID["bottle"], OBJECT_ID[kind]) if keep_unsure else ())
         objects = list(seen.objects) if object_filter is None else object_filter(list(seen.objects))
         if recorder is not None:
             recording.log_perception(recorder, frame, objects, seen)
@@ -219,7 +220,7 @@ class EpisodeLookout:
     """The closed loop's new looks (`control.targets.Lookout`) through the episode's `look`: every look is
     perceived, recorded and counted like the first; a look that gives no target leaves the controller's."""
 
-    def __init__(self, look: Callable[[], tuple[Frame, PerceptionResult, list[PerceivedObject]]], kind: str,
+    def __init__(self, look: Callable[..., tuple[Frame, PerceptionResult, list[PerceivedObject]]], kind: str,
                  robot_base: np.ndarray, params: GeometryParams, recorder=None) -> None:
         self._look, self._kind, self._base, self._params, self._recorder = look, kind, robot_base, params, recorder
 
@@ -236,7 +237,9 @@ class EpisodeLookout:
         return targets
 
     def before_pour(self, targets: TaskTargets) -> TaskTargets | None:
-        frame, _, objects = self._look()
+        # confident detections only: with the arm and the bottle over the counter the container may be hidden,
+        # and the best unsure "container" is then another object
+        frame, _, objects = self._look(keep_unsure=False)
         try:
             pour, container = compute_container_targets(objects, frame.depth, frame.intrinsics,
                                                          frame.world_from_camera, OBJECT_ID[self._kind],

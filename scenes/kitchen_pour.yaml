@@ -171,8 +171,10 @@ sequencer:
   grasp_attempts: 3
   verify_lift: 0.02
   # The closed loop looks at the container again after the lift; it plans the pour again when the opening
-  # moved this far (m): a few mm are the estimate's own scatter between two looks.
+  # moved this far (m): a few mm are the estimate's own scatter between two looks. An opening seen farther than
+  # pour_look_gate from where it was is taken for another object (a misdetection) and ignored.
   pour_replan_distance: 0.01
+  pour_look_gate: 0.15
   tilt_time: 3.0
   tilt_settle: 0.5                 # at full tilt before the hold
   untilt_time: 3.0

@@ -37,9 +37,11 @@ GRASP_WIDTH_TOL = 0.0015
 CONTAINER_CENTRE_TOL = 0.0035
 RIM_TOL = 0.0015
 RADIUS_TOL = {"bowl": 0.0035, "cup": 0.002, "pan": 0.002}
-# (family set, seed, target): every family set, each container kind at least once per set
+# (family set, seed, target): every family set, each container kind at least once per set. The fast loop checks
+# the first four (every set and every kind once; the scene tests below use the first two), the slow run the rest.
 SCENES = tuple((family_set, seed, target) for family_set in ("train", "novel", "primitives")
                for seed, target in ((0, "bowl"), (1, "cup"), (2, "pan"), (3, "cup")))
+FAST_SCENES = (SCENES[0], SCENES[1], SCENES[6], SCENES[11])  # train bowl, train cup, novel pan, primitives cup
 
 
 @dataclass
@@ -107,50 +109,71 @@ def test_reject_outliers_drops_far_points_and_keeps_the_cloud():
     assert len(kept) >= 490 and np.abs(kept).max() < 0.2
 
 
+def scene_targets(family_set: str, seed: int, target: str) -> tuple:
+    """(targets from oracle masks, bottle geometry, bottle base, container geometry, container base, frame,
+    perceived objects, sim) of one scene."""
+    sim = KitchenSim(family_set=family_set)
+    sim.reset(seed, target=target)
+    frame = sim.render(rgb=False)
+    objs = oracle_objects(frame.labels)
+    tt = compute_task_targets(objs, frame.depth, frame.intrinsics, frame.world_from_camera, OBJECT_ID[target],
+                              sim.config.robot.base_position[:2], GEOMETRY)
+    bpos, _ = sim.object_pose("bottle")
+    cpos, _ = sim.object_pose(target)
+    return tt, sim.object("bottle").geometry, bpos, sim.object(target).geometry, cpos, frame, objs, sim
+
+
 @pytest.fixture(scope="module")
 def scenes():
-    """(targets, sim state) for one scene of each container kind."""
-    out = []
-    for family_set, seed, target in SCENES:
-        sim = KitchenSim(family_set=family_set)
-        sim.reset(seed, target=target)
-        frame = sim.render(rgb=False)
-        objs = oracle_objects(frame.labels)
-        tt = compute_task_targets(objs, frame.depth, frame.intrinsics, frame.world_from_camera, OBJECT_ID[target],
-                                  sim.config.robot.base_position[:2], GEOMETRY)
-        bpos, _ = sim.object_pose("bottle")
-        cpos, _ = sim.object_pose(target)
-        out.append((tt, sim.object("bottle").geometry, bpos, sim.object(target).geometry, cpos, frame, objs, sim))
-    return out
+    """The fast loop's scenes: every family set and every container kind once."""
+    return [scene_targets(*scene) for scene in FAST_SCENES]
+
+
+def check_bottle(scene: tuple) -> None:
+    tt, bg, bpos, _, _, _, _, sim = scene
+    assert np.linalg.norm(tt.bottle.axis_xy - bpos[:2]) < AXIS_TOL
+    assert abs(tt.bottle.top_z - (bpos[2] + bg.height)) < MOUTH_TOL
+    assert abs(tt.bottle.bottom_z - bpos[2]) < BASE_TOL
+    assert abs(tt.bottle.radius - bg.outer_radius) < BOTTLE_RADIUS_TOL, bg.family
+    g = tt.grasp
+    # The grasp point lies on the true axis, on the wrap-grasp region (below the neck with the fingers' half
+    # height to spare), above the finger clearance.
+    assert np.linalg.norm(g.position[:2] - bpos[:2]) < AXIS_TOL
+    assert bpos[2] + 0.04 < g.position[2] < bpos[2] + bg.wrap_grasp_top - 0.015, bg.family
+    # Horizontal approach from the robot base towards the bottle; closing axis horizontal and across it.
+    to_bottle = bpos[:2] - np.asarray(sim.config.robot.base_position[:2])
+    assert abs(g.approach[2]) < 1e-9 and abs(np.linalg.norm(g.approach) - 1) < 1e-9
+    assert np.dot(g.approach[:2], to_bottle / np.linalg.norm(to_bottle)) > 0.999
+    assert abs(np.dot(g.closing, g.approach)) < 1e-9 and abs(g.closing[2]) < 1e-9
+    true_width = 2 * bg.outer_radius_at(g.position[2] - bpos[2])
+    assert abs(g.width - true_width) < GRASP_WIDTH_TOL, bg.family
+
+
+def check_container(scene: tuple) -> None:
+    tt, _, _, cg, cpos, _, _, _ = scene
+    assert np.linalg.norm(tt.pour.centre[:2] - cpos[:2]) < CONTAINER_CENTRE_TOL
+    assert abs(tt.pour.rim_z - (cpos[2] + cg.rim_height)) < RIM_TOL
+    assert abs(tt.pour.radius - cg.inner_rim_radius) < RADIUS_TOL[cg.kind], cg.kind
+    assert tt.pour.mouth_point[2] > tt.pour.rim_z
+    assert np.allclose(tt.pour.mouth_point[:2], tt.pour.centre[:2])
 
 
 def test_bottle_axis_mouth_and_grasp_match_ground_truth(scenes):
-    for tt, bg, bpos, _, _, _, _, sim in scenes:
-        assert np.linalg.norm(tt.bottle.axis_xy - bpos[:2]) < AXIS_TOL
-        assert abs(tt.bottle.top_z - (bpos[2] + bg.height)) < MOUTH_TOL
-        assert abs(tt.bottle.bottom_z - bpos[2]) < BASE_TOL
-        assert abs(tt.bottle.radius - bg.outer_radius) < BOTTLE_RADIUS_TOL, bg.family
-        g = tt.grasp
-        # The grasp point lies on the true axis, on the wrap-grasp region (below the neck with the fingers' half
-        # height to spare), above the finger clearance.
-        assert np.linalg.norm(g.position[:2] - bpos[:2]) < AXIS_TOL
-        assert bpos[2] + 0.04 < g.position[2] < bpos[2] + bg.wrap_grasp_top - 0.015, bg.family
-        # Horizontal approach from the robot base towards the bottle; closing axis horizontal and across it.
-        to_bottle = bpos[:2] - np.asarray(sim.config.robot.base_position[:2])
-        assert abs(g.approach[2]) < 1e-9 and abs(np.linalg.norm(g.approach) - 1) < 1e-9
-        assert np.dot(g.approach[:2], to_bottle / np.linalg.norm(to_bottle)) > 0.999
-        assert abs(np.dot(g.closing, g.approach)) < 1e-9 and abs(g.closing[2]) < 1e-9
-        true_width = 2 * bg.outer_radius_at(g.position[2] - bpos[2])
-        assert abs(g.width - true_width) < GRASP_WIDTH_TOL, bg.family
+    for scene in scenes:
+        check_bottle(scene)
 
 
 def test_container_opening_matches_ground_truth(scenes):
-    for tt, _, _, cg, cpos, _, _, _ in scenes:
-        assert np.linalg.norm(tt.pour.centre[:2] - cpos[:2]) < CONTAINER_CENTRE_TOL
-        assert abs(tt.pour.rim_z - (cpos[2] + cg.rim_height)) < RIM_TOL
-        assert abs(tt.pour.radius - cg.inner_rim_radius) < RADIUS_TOL[cg.kind], cg.kind
-        assert tt.pour.mouth_point[2] > tt.pour.rim_z
-        assert np.allclose(tt.pour.mouth_point[:2], tt.pour.centre[:2])
+    for scene in scenes:
+        check_container(scene)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("family_set, seed, target", [s for s in SCENES if s not in FAST_SCENES])
+def test_the_other_scenes_match_ground_truth_too(family_set, seed, target):
+    scene = scene_targets(family_set, seed, target)
+    check_bottle(scene)
+    check_container(scene)
 
 
 def test_missing_bottle_or_target_mask_raises_geometry_error(scenes):

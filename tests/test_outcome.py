@@ -375,15 +375,15 @@ def test_failures_another_attempt_cannot_mend_end_the_episode_at_once(kitchen, r
     assert out.failure_reason == reason and ran == ["approach", "grasp"] and len(out.attempts) == 1
 
 
-def test_a_new_look_that_sees_nothing_keeps_the_targets_and_takes_the_next_plan(kitchen):
+def test_a_new_look_that_finds_no_bottle_ends_the_attempts(kitchen):
     lookout = StubLookout(sees_nothing=True)
-    seq, robot, ran = scripted(kitchen, {"grasp": [fail("grasp_failed"), SkillResult.success()]}, lookout=lookout)
-    robot.liquid = liquid(38, 0)
+    seq, robot, ran = scripted(kitchen, {"grasp": [fail("grasp_failed", "finger gap 1 mm"), SkillResult.success()]},
+                               lookout=lookout)
+    robot.liquid = liquid(0, 5)
     out = seq.run()
-    assert out.success and lookout.grasp_looks == 1
-    second = out.attempts[1]
-    assert not second.looked_again and second.grasp_height_m == pytest.approx(0.1)
-    assert second.approach_yaw_deg == pytest.approx(np.degrees(0.1))  # the next plan of the old targets
+    assert not out.success and out.failure_reason == "grasp_failed" and lookout.grasp_looks == 1
+    assert len(out.attempts) == 1 and ran == ["approach", "grasp", "back_off"]  # no blind second try
+    assert out.failure_detail == "grasp: finger gap 1 mm; then the new look found no graspable bottle"
 
 
 def test_the_open_loop_makes_one_attempt_and_no_lift_check(kitchen):
@@ -431,11 +431,11 @@ class PostureIK(StubIK):
     posture_task = Posture()
 
 
-@pytest.mark.parametrize("shift, replanned", [(0.004, False), (0.03, True)])
+@pytest.mark.parametrize("shift, replanned", [(0.004, False), (0.03, True), (0.3, False)])
 def test_the_look_before_the_pour_plans_it_again_only_when_the_opening_moved(kitchen, monkeypatch, shift, replanned):
     import control.sequencer as sequencer
 
-    assert PARAMS.pour_replan_distance == 0.01  # the premise: 4 mm is the estimate's scatter, 3 cm a move
+    assert (PARAMS.pour_replan_distance, PARAMS.pour_look_gate) == (0.01, 0.15)  # 4 mm: scatter; 3 cm: a move; 30 cm: another object
     moved_to, planned = [], []
     monkeypatch.setattr(sequencer, "move_obstacle", lambda model, index, xy: moved_to.append((index, tuple(xy))))
     seq = PickAndPour(FakeRobot(kitchen), PostureIK(), targets=PourTargets(Pour((0.1, 0.5)), (Container((0.1, 0.5)),)),
