@@ -222,7 +222,8 @@ except EvaluationInterrupted as err:
 """
 
 
-@pytest.mark.parametrize("workers", [1, 2])
+# the worker pool in the fast loop; the in-process runner (one worker) in the full run
+@pytest.mark.parametrize("workers", [pytest.param(1, marks=pytest.mark.slow), 2])
 def test_ctrl_c_stops_within_seconds_and_keeps_every_finished_result(tmp_path, workers):
     import os
     import signal

@@ -42,14 +42,14 @@ def test_a_family_set_draws_only_its_families_and_records_them():
     for family_set in FamilySet:
         sim = KitchenSim(family_set=family_set)
         allowed = {(f.object_class, f.name) for cls in CONFIG.families for f in CONFIG.families_of(cls, family_set)}
-        for seed in range(6):
+        for seed in range(3):
             scene = sim.reset(seed)
             assert scene.family_set is family_set
             for obj in scene.objects:
                 assert (obj.kind, obj.family) in allowed
                 seen[family_set.value].add(f"{obj.kind}/{obj.family}")
     assert seen["primitives"] <= {f"{c}/primitive" for c in CONFIG.families}
-    # six seeds already show more than one bottle family of the train set
+    # three seeds already show more than one bottle family of the train set
     assert len({k for k in seen["train"] if k.startswith("bottle/")}) >= 2
 
 

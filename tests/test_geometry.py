@@ -38,10 +38,11 @@ CONTAINER_CENTRE_TOL = 0.0035
 RIM_TOL = 0.0015
 RADIUS_TOL = {"bowl": 0.0035, "cup": 0.002, "pan": 0.002}
 # (family set, seed, target): every family set, each container kind at least once per set. The fast loop checks
-# the first four (every set and every kind once; the scene tests below use the first two), the slow run the rest.
+# three (every container kind once, the train and the novel families; the scene tests below use the first two),
+# the slow run the other nine.
 SCENES = tuple((family_set, seed, target) for family_set in ("train", "novel", "primitives")
                for seed, target in ((0, "bowl"), (1, "cup"), (2, "pan"), (3, "cup")))
-FAST_SCENES = (SCENES[0], SCENES[1], SCENES[6], SCENES[11])  # train bowl, train cup, novel pan, primitives cup
+FAST_SCENES = (SCENES[0], SCENES[1], SCENES[6])  # train bowl, train cup, novel pan
 
 
 @dataclass
@@ -125,7 +126,7 @@ def scene_targets(family_set: str, seed: int, target: str) -> tuple:
 
 @pytest.fixture(scope="module")
 def scenes():
-    """The fast loop's scenes: every family set and every container kind once."""
+    """The fast loop's scenes: every container kind once, train and novel families."""
     return [scene_targets(*scene) for scene in FAST_SCENES]
 
 

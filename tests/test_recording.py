@@ -77,6 +77,9 @@ def test_logged_outcome_and_phases_agree_with_the_outcome_record(recorded):
     phases = [p[0] if isinstance(p, list) else p for p in phases]
     assert any("phase tilt" in p for p in phases) and any(p.startswith("outcome:") for p in phases)
     assert outcome.success
+    # the closed loop's steps: the lift check, one attempt that holds, the look before the pour
+    assert any("phase verify" in p for p in phases) and any("phase look" in p for p in phases)
+    assert sum("attempt 1: holding the bottle" in p for p in phases) == 1
 
 
 def _column(batches: list, name: str) -> list:
