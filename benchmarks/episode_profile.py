@@ -98,9 +98,13 @@ class TaskPhaseTimer:
 
     def on_phase_end(self, name: str) -> None:
         t0, s0 = self._started.pop(name)
-        self.phases[name] = [time.perf_counter() - t0, float(self._sim.data.time) - s0]
+        wall, sim = self.phases.get(name, [0.0, 0.0])  # a retried phase adds up
+        self.phases[name] = [wall + time.perf_counter() - t0, sim + float(self._sim.data.time) - s0]
 
     def on_tracking(self, position_error: float, rotation_error: float) -> None:
+        pass
+
+    def on_attempt(self, attempt) -> None:
         pass
 
 

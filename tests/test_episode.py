@@ -27,6 +27,9 @@ class PhaseLog:
     def on_tracking(self, position_error: float, rotation_error: float) -> None:
         self.tracking += 1
 
+    def on_attempt(self, attempt) -> None:
+        self.events.append(("attempt", str(attempt.number)))
+
 
 SEED0_LOG = PhaseLog()
 
@@ -50,9 +53,12 @@ def test_seeded_oracle_episodes_succeed(seed0):
         assert outcome.tracking["rest_pos_mean_m"] < 0.005
         assert outcome.ik_time_ms["count"] > 100
     # the observer heard every phase begin and end, in order, and the tracking of the Cartesian steps
-    events = SEED0_LOG.events
+    events = [e for e in SEED0_LOG.events if e[0] != "attempt"]
     assert events[0::2] == [("begin", name) for name in seed0.phase_times]
     assert events[1::2] == [("end", name) for name in seed0.phase_times]
+    # the one attempt is reported after its last phase (the lift check) and before the lift
+    at = SEED0_LOG.events.index(("attempt", "1"))
+    assert SEED0_LOG.events[at - 1:at + 2] == [("end", "verify"), ("attempt", "1"), ("begin", "lift")]
     assert SEED0_LOG.tracking > 100
 
 

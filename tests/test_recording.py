@@ -103,25 +103,35 @@ def first_frame():
 
 
 def test_logged_camera_is_the_frames_pose_and_intrinsics(recorded, first_frame):
-    chunks, _ = _read(recorded[0])
-    (translation,), (mat,) = _column(chunks[CAMERA], TRANSLATION), _column(chunks[CAMERA], MAT3X3)
+    path, outcome = recorded
+    chunks, _ = _read(path)
+    translations, mats = _column(chunks[CAMERA], TRANSLATION), _column(chunks[CAMERA], MAT3X3)
+    assert len(translations) == len(mats) == outcome.looks  # logged at every look (the camera stands still)
     pose = first_frame.world_from_camera
-    assert np.allclose(np.ravel(translation), pose[:3, 3], atol=1e-6)
-    assert np.allclose(np.reshape(mat, (3, 3)).T, pose[:3, :3], atol=1e-6)
-    (k,), (resolution,) = _column(chunks[CAMERA], IMAGE_FROM_CAMERA), _column(chunks[CAMERA], RESOLUTION)
+    for translation, mat in zip(translations, mats):
+        assert np.allclose(np.ravel(translation), pose[:3, 3], atol=1e-6)
+        assert np.allclose(np.reshape(mat, (3, 3)).T, pose[:3, :3], atol=1e-6)
+    k, resolution = _column(chunks[CAMERA], IMAGE_FROM_CAMERA)[0], _column(chunks[CAMERA], RESOLUTION)[0]
     assert np.allclose(np.reshape(k, (3, 3)).T, first_frame.intrinsics.matrix(), atol=1e-4)
     assert np.ravel(resolution).tolist() == [first_frame.intrinsics.width, first_frame.intrinsics.height]
 
 
+def _column_at(batches: list, name: str, seconds: float) -> list:
+    """The values of column `name` in the rows logged at simulated time `seconds`."""
+    return [v for rb in batches if name in rb.schema.names and TIMELINE in rb.schema.names
+            for t, v in zip(rb.column(TIMELINE).to_pylist(), rb.column(name).to_pylist())
+            if v is not None and abs(t.total_seconds() - seconds) < 1e-6]
+
+
 def test_logged_affordance_points_are_the_back_projected_affordance_pixels(recorded, first_frame):
-    """Every logged point is the back-projection of one labelled object pixel off the depth edges, with its
-    affordance as class id, and every such pixel was logged (float32 in the file: 1e-5 m). The edge rule (a 3x3
-    depth span above EDGE_DEPTH_SPAN) is computed here independently of the recorder's."""
+    """Every point logged at the first look is the back-projection of one labelled object pixel off the depth
+    edges, with its affordance as class id, and every such pixel was logged (float32 in the file: 1e-5 m). The
+    edge rule (a 3x3 depth span above EDGE_DEPTH_SPAN) is computed here independently of the recorder's."""
     chunks, _ = _read(recorded[0])
-    entities = [e for e in chunks if e.startswith(AFFORDANCE_POINTS)]
-    logged = np.concatenate([np.asarray(p) for e in entities for p in _column(chunks[e], POSITIONS)])
-    logged_ids = np.concatenate([np.ravel(c) for e in entities for c in _column(chunks[e], CLASS_IDS)])
     f = first_frame
+    entities = [e for e in chunks if e.startswith(AFFORDANCE_POINTS)]
+    logged = np.concatenate([np.asarray(p) for e in entities for p in _column_at(chunks[e], POSITIONS, f.time)])
+    logged_ids = np.concatenate([np.ravel(c) for e in entities for c in _column_at(chunks[e], CLASS_IDS, f.time)])
     on_surface = maximum_filter(f.depth, size=3, mode="nearest") - minimum_filter(f.depth, size=3, mode="nearest") \
         <= EDGE_DEPTH_SPAN
     assert 0.9 < on_surface.mean() < 1.0  # the rule drops edges, not surfaces

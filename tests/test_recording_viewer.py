@@ -86,7 +86,7 @@ def _latest_blueprint(recording: Path) -> list:
     """Record batches of the blueprint sent last (the viewer's default): the one with the latest log time."""
     reader = rc.RrdReader(recording)
     stores = [[c.to_record_batch() for c in reader.store(store=s).stream()] for s in reader.blueprints()]
-    assert len(stores) == 2  # one when the recording starts, one naming the perception time
+    assert len(stores) >= 2  # one when the recording starts, one naming the time of each look
 
     def sent(batches: list) -> int:
         return max(b.column("log_time").cast(pa.int64()).to_numpy().max() for b in batches
@@ -96,8 +96,9 @@ def _latest_blueprint(recording: Path) -> list:
 
 
 @pytest.mark.slow
-def test_the_blueprint_names_its_views_and_origins(recording):
+def test_the_blueprint_names_its_views_and_origins(recording, entities):
     views, eyes = {}, []
+    last_look = _times(entities["/camera/rgb"], "Image:buffer")[-1]
     for batch in _latest_blueprint(recording):
         if "ViewBlueprint:display_name" in batch.schema.names:
             name = batch.column("ViewBlueprint:display_name")[0].as_py()[0]
@@ -108,7 +109,8 @@ def test_the_blueprint_names_its_views_and_origins(recording):
     assert views[WORKSPACE_VIEW] == ("3D", "world") and views[KITCHEN_VIEW] == ("3D", "world")
     assert np.allclose(eyes, [WORKSPACE_EYE], atol=1e-6)  # only the workspace view has its eye set
     camera = [v for n, v in views.items() if n.startswith(CAMERA_VIEW)]
-    assert camera == [("2D", "camera")] and any("t = 0.30 s" in n for n in views)  # says when it was seen
+    # says when it was seen: the last look's time (the look before the pour, after the lift)
+    assert last_look > 11.0 and camera == [("2D", "camera")] and any(f"t = {last_look:.2f} s" in n for n in views)
     assert views["Predicted affordances"] == ("2D", "camera/affordance_pred")
     assert views["Ground-truth affordances"] == ("2D", "camera/affordance_gt")
     assert views["Affordance colours"] == ("2D", "camera/legend")
@@ -149,10 +151,13 @@ def test_the_legend_tells_every_affordance_apart(entities):
 @pytest.mark.slow
 def test_perception_is_hidden_in_3d_once_its_object_moves(entities):
     seen = _times(entities["/camera/rgb"], "Image:buffer")
-    assert seen == [pytest.approx(0.3)]  # the image the network saw stays
-    for path in ("/world/affordance_points/bottle", "/world/targets/grasp_pose"):
-        cleared = _times(entities[path], "Clear:is_recursive")
-        assert len(cleared) == 1 and cleared[0] > 11.0, path  # cleared when the bottle leaves, after the grasp
+    # the images the perception saw stay: the first look's, and the look before the pour (after the lift)
+    assert seen[0] == pytest.approx(0.3) and len(seen) == 2 and seen[1] > 11.0
+    cleared = _times(entities["/world/targets/grasp_pose"], "Clear:is_recursive")
+    assert len(cleared) == 1 and 11.0 < cleared[0] < seen[1]  # cleared when the bottle leaves, after the grasp
+    # the bottle's points: cleared when it leaves, logged again in the hand by the second look, cleared as it moves on
+    cleared = _times(entities["/world/affordance_points/bottle"], "Clear:is_recursive")
+    assert len(cleared) == 2 and 11.0 < cleared[0] < seen[1] < cleared[1]
     assert not _times(entities["/world/targets/pour_point"], "Clear:is_recursive")  # the pan stays put
 
 
