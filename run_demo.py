@@ -18,7 +18,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from pour.disturbance import SHIFTS, DisturbanceKind, DisturbanceMoment
+from pour.disturbance import Disturbance, DisturbanceKind, DisturbanceMoment
 from pour.exit_codes import EXIT_CODES_HELP, CommandError, ExitCode
 
 TARGETS = ("bowl", "cup", "pan")
@@ -116,9 +116,10 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     parser = build_parser()
     args = parser.parse_args(argv)
-    if args.disturb_at != DisturbanceMoment.FIRST_LOOK.value and args.disturb not in [k.value for k in SHIFTS]:
-        parser.error(f"--disturb-at {args.disturb_at} moves an object: use it with --disturb "
-                     f"{' or '.join(k.value for k in SHIFTS)} ({args.disturb} acts on every look)")
+    try:  # the combination is checked where a disturbance is defined, before any episode starts
+        Disturbance(args.disturb, args.disturb_strength, args.disturb_at)
+    except ValueError as err:
+        parser.error(str(err))
     try:
         from pour.cli import run_cli
 

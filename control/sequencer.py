@@ -17,6 +17,7 @@ counter allows (`control.pour_path`): the liquid starts to flow past about 100 d
 
 from __future__ import annotations
 
+import contextlib
 import math
 import time
 from dataclasses import dataclass, replace
@@ -121,6 +122,7 @@ class PickAndPour:
         self.pour_target_shift: float | None = None
         self.pour_replanned = False
         self._pour_plan: PourPlan | None = None  # the plan whose pour runs: replaced when the look moves it
+        self._start_q: np.ndarray | None = None  # the arm where the run began: where a failed attempt backs off to
 
     # ------------------------------------------------------------------ planning
     def _seed(self, direction: np.ndarray) -> np.ndarray:
@@ -271,29 +273,35 @@ class PickAndPour:
             r_grasp, place.translation() - horizontal(z_tool) * p.retreat_distance + [0, 0, p.retreat_lift])
 
         ik = self.ik
-        q_saved = ik.q
-        ik.reset(self._seed(a0))
-        chain = [("pregrasp_high", pre_high), ("pregrasp", pre), ("grasp", grasp), ("lift", lift)]
-        qs = {}
-        for name, pose in chain:
-            rep = ik.solve(pose, max_iterations=400, collision=True)
-            if not rep.converged:
-                ik.reset(q_saved)
-                raise PlanInfeasible(f"{name} pose unreachable ({rep.position_error * 1000:.0f} mm, "
-                                     f"{math.degrees(rep.rotation_error):.0f} deg)")
-            qs[name] = rep.q
-        posture_saved = ik.posture_task.target_q
-        ik.set_posture(qs["pregrasp_high"])  # the posture the approach sets (`_approach`) for the rehearsal
-        try:
+        with self._ik_kept():
+            ik.reset(self._seed(a0))
+            chain = [("pregrasp_high", pre_high), ("pregrasp", pre), ("grasp", grasp), ("lift", lift)]
+            qs = {}
+            for name, pose in chain:
+                rep = ik.solve(pose, max_iterations=400, collision=True)
+                if not rep.converged:
+                    raise PlanInfeasible(f"{name} pose unreachable ({rep.position_error * 1000:.0f} mm, "
+                                         f"{math.degrees(rep.rotation_error):.0f} deg)")
+                qs[name] = rep.q
+            ik.set_posture(qs["pregrasp_high"])  # the posture the approach sets (`_approach`) for the rehearsal
             over, start, pour_motion = self._plan_pour(grasp, lift, mouth_tool, qs["grasp"], ik.q)
-        finally:
-            ik.reset(q_saved)
-            if posture_saved is not None:
-                ik.set_posture(posture_saved)
         return PourPlan(pregrasp_high=pre_high, pregrasp=pre, grasp=grasp, lift=lift, over=over, pour_start=start,
                         pour=pour_motion, place=place, retreat=retreat, approach_q=qs["pregrasp_high"],
                         grasp_q=qs["grasp"], mouth_in_tool=mouth_tool, base_in_tool=base_tool,
                         approach_pitch=pitch, approach_yaw=yaw)
+
+    @contextlib.contextmanager
+    def _ik_kept(self) -> Iterator[None]:
+        """Planning runs the IK through poses the arm is not at: afterwards its configuration and posture target
+        are what they were, whether the plan was made or not."""
+        ik = self.ik
+        q_saved, posture_saved = ik.q, ik.posture_task.target_q
+        try:
+            yield
+        finally:
+            ik.reset(q_saved)
+            if posture_saved is not None:
+                ik.set_posture(posture_saved)
 
     def _plan_pour(self, grasp: mink.SE3, lift: mink.SE3, mouth_tool: np.ndarray, q_grasp: np.ndarray,
                    q_lift: np.ndarray) -> tuple[mink.SE3, mink.SE3, PourMotion]:
@@ -363,9 +371,10 @@ class PickAndPour:
         if failure is not None:
             return self._outcome(failure.reason, failure.detail, wall0, dropped=False)
 
-        steps = [
-            ("lift", lambda: sk.move_to(plan.lift, max_speed=p.lift_speed)),
-            ("look", lambda: self._look_before_pour(plan)),
+        steps = [("lift", lambda: sk.move_to(plan.lift, max_speed=p.lift_speed))]
+        if self.lookout is not None:
+            steps.append(("look", lambda: self._look_before_pour(plan)))
+        steps += [
             ("transport", lambda: self._transport(self._pour_plan)),
             ("tilt", lambda: sk.follow(self._pour_plan.pour, settle=p.tilt_settle)),
             ("hold", lambda: self._hold_until_flow_stops()),
@@ -377,8 +386,6 @@ class PickAndPour:
         self._pour_plan = plan
         dropped = False
         for name, fn in steps:
-            if name == "look" and self.lookout is None:
-                continue
             res = self._phase(name, fn)
             if not res.ok:
                 if name == "retreat" and res.reason is FailureReason.IK_INFEASIBLE:
@@ -487,17 +494,12 @@ class PickAndPour:
             return SkillResult.success()  # the estimate's scatter, or (beyond the gate) another object
         self.targets = fresh
         move_obstacle(self.ik.model, 0, np.asarray(fresh.obstacles[0].centre_xy))
-        ik = self.ik
-        q_saved, posture_saved = ik.q, ik.posture_task.target_q
         try:
-            over, start, pour_motion = self._plan_pour(plan.grasp, plan.lift, plan.mouth_in_tool, plan.grasp_q,
-                                                       q_saved)
+            with self._ik_kept():
+                over, start, pour_motion = self._plan_pour(plan.grasp, plan.lift, plan.mouth_in_tool, plan.grasp_q,
+                                                           self.ik.q)
         except PlanInfeasible as err:
             return SkillResult.failure(err.reason, f"the container moved {shift * 100:.1f} cm: {err.detail}")
-        finally:
-            ik.reset(q_saved)
-            if posture_saved is not None:
-                ik.set_posture(posture_saved)
         self._pour_plan = replace(plan, over=over, pour_start=start, pour=pour_motion)
         self.pour_replanned = True
         return SkillResult.success()

@@ -451,6 +451,14 @@ def obstacle_from_points(points: np.ndarray, class_id: int, surface_z: float) ->
     return Obstacle(c, r, surface_z, top, class_id)
 
 
+def _best_container(objects: Sequence[PerceivedObject], target_class: int) -> PerceivedObject:
+    """The best-scoring perceived object of `target_class`; raises NoPourTarget when there is none."""
+    containers = sorted((o for o in objects if o.class_id == target_class), key=lambda o: -o.score)
+    if not containers:
+        raise NoPourTarget(f"no container of class {target_class} among the perceived objects")
+    return containers[0]
+
+
 def _container(c: PerceivedObject, cloud: Callable[[np.ndarray], np.ndarray], surface_z: float,
                params: GeometryParams) -> tuple[PourTarget, Obstacle]:
     """The pour target of container `c` and its obstacle (standing on `surface_z`); raises NoPourTarget."""
@@ -472,11 +480,8 @@ def compute_container_targets(objects: Sequence[PerceivedObject], depth: np.ndar
                               params: GeometryParams) -> tuple[PourTarget, Obstacle]:
     """The pour target and the obstacle of the best-scoring container of `target_class` alone (the bottle may be
     in the hand): what a look before the pour updates. Raises NoPourTarget."""
-    containers = sorted((o for o in objects if o.class_id == target_class), key=lambda o: -o.score)
-    if not containers:
-        raise NoPourTarget(f"no container of class {target_class} among the perceived objects")
-    return _container(containers[0], lambda mask: backproject(mask, depth, intrinsics, world_from_camera),
-                      surface_z, params)
+    return _container(_best_container(objects, target_class),
+                      lambda mask: backproject(mask, depth, intrinsics, world_from_camera), surface_z, params)
 
 
 def compute_task_targets(objects: Sequence[PerceivedObject], depth: np.ndarray, intrinsics: Intrinsics,
@@ -491,12 +496,9 @@ def compute_task_targets(objects: Sequence[PerceivedObject], depth: np.ndarray, 
         return backproject(mask, depth, intrinsics, world_from_camera)
 
     bottles = sorted((o for o in objects if o.class_id == CLASS_BOTTLE), key=lambda o: -o.score)
-    containers = sorted((o for o in objects if o.class_id == target_class), key=lambda o: -o.score)
     if not bottles:
         raise NoGraspTarget("no bottle among the perceived objects")
-    if not containers:
-        raise NoPourTarget(f"no container of class {target_class} among the perceived objects")
-    b, c = bottles[0], containers[0]
+    b, c = bottles[0], _best_container(objects, target_class)
     try:
         grasp_pts = cloud(b.region(AFF_WRAP_GRASP))
         if len(grasp_pts) < MIN_POINTS:

@@ -223,6 +223,10 @@ class EpisodeLookout:
     def __init__(self, look: Callable[..., tuple[Frame, PerceptionResult, list[PerceivedObject]]], kind: str,
                  robot_base: np.ndarray, params: GeometryParams, recorder=None) -> None:
         self._look, self._kind, self._base, self._params, self._recorder = look, kind, robot_base, params, recorder
+        if recorder is not None:
+            from pour import recording  # loaded already: the episode that gave the recorder started it
+
+            self._recording = recording
 
     def before_grasp(self) -> TaskTargets | None:
         frame, _, objects = self._look()
@@ -231,9 +235,7 @@ class EpisodeLookout:
         except GeometryError:
             return None
         if self._recorder is not None:
-            from pour import recording
-
-            recording.log_targets(self._recorder, targets)
+            self._recording.log_targets(self._recorder, targets)
         return targets
 
     def before_pour(self, targets: TaskTargets) -> TaskTargets | None:
@@ -247,9 +249,7 @@ class EpisodeLookout:
         except GeometryError:
             return None
         if self._recorder is not None:
-            from pour import recording
-
-            recording.log_pour_target(self._recorder, pour)
+            self._recording.log_pour_target(self._recorder, pour)
         return replace(targets, pour=pour, obstacles=(container, *targets.obstacles[1:]))
 
 

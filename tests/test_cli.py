@@ -91,6 +91,10 @@ def test_argument_errors_name_the_value(capsys):
     with pytest.raises(SystemExit):
         run_demo.main(["--disturb", "wind"])
     assert "invalid choice: 'wind'" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exit_info:  # noise acts on every look: a moment is for the shifts only
+        run_demo.main(["--disturb", "depth_noise", "--disturb-strength", "0.004", "--disturb-at", "lift"])
+    assert exit_info.value.code == ExitCode.USAGE
+    assert "depth_noise acts on every look; a moment (--disturb-at lift) is for the shifts" in capsys.readouterr().err
 
 
 def test_help_lists_the_exit_codes(capsys):
