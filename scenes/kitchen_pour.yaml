@@ -499,6 +499,17 @@ objects:
         handle_length: [0.1, 0.13]
         handle_width: [0.018, 0.024]
         handle_thickness: [0.014, 0.02]
+      nakiri:
+        split: train
+        shape: tool
+        head: nakiri                  # a rectangular blade, its spine's front corner rounded
+        head_length: [0.13, 0.17]
+        head_width: [0.04, 0.05]
+        head_thickness: 0.003
+        handle_section: [round, square]
+        handle_length: [0.1, 0.13]
+        handle_width: [0.018, 0.024]
+        handle_thickness: [0.014, 0.02]
       cleaver:
         split: novel
         shape: tool
@@ -510,6 +521,18 @@ objects:
         handle_length: [0.09, 0.11]
         handle_width: [0.02, 0.026]
         handle_thickness: [0.016, 0.02]
+      paring:
+        split: novel
+        shape: tool
+        head: blade
+        head_length: [0.06, 0.085]    # a small pointed blade on a short handle
+        head_width: [0.015, 0.02]
+        head_thickness: 0.002
+        tip_drop: [0.4, 0.7]
+        handle_section: [oval]
+        handle_length: [0.075, 0.09]
+        handle_width: [0.016, 0.02]
+        handle_thickness: [0.013, 0.017]
 
   spatula:
     class: spatula
@@ -558,6 +581,18 @@ objects:
         head_thickness: 0.004
         handle_section: [oval]
         handle_length: [0.15, 0.18]
+        handle_width: [0.018, 0.022]
+        handle_thickness: [0.012, 0.016]
+      fish:
+        split: novel
+        shape: tool
+        head: slanted                 # a long thin head whose end is cut at a slant
+        head_length: [0.09, 0.12]
+        head_width: [0.06, 0.075]
+        head_thickness: 0.003
+        slant: [0.15, 0.3]            # one end corner this fraction of the head's length behind the other
+        handle_section: [oval]
+        handle_length: [0.14, 0.17]
         handle_width: [0.018, 0.022]
         handle_thickness: [0.012, 0.016]
 

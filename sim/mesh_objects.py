@@ -21,7 +21,8 @@ from scenes.iit_aff import OBJECT_ID
 from sim.objects import (Footprint, ObjectGeometry, circle_chain, PartBuilder, sample_choice, sample_range,
                          sample_rgba, set_body_inertia)
 from sim.shapes import (InnerVolume, Profile, ShapeError, TriangleMesh, annulus, blade_outline, ellipse_outline,
-                        extrude, merge, paddle_outline, refine, revolve, rounded_rect_outline, wall_pieces)
+                        extrude, merge, nakiri_outline, paddle_outline, refine, revolve, rounded_rect_outline,
+                        slanted_outline, wall_pieces)
 
 MESH_STEP = 0.006  # m: the longest profile segment of a visual mesh (smooth at 640x480 from 1 m)
 SEGMENTS = 48  # angular segments of a revolved visual mesh
@@ -241,7 +242,7 @@ def build_mesh_vessel(spec: mujoco.MjSpec, body: mujoco.MjsBody, prefix: str, p:
 
 
 # ---------------------------------------------------------------------------------------------------- tools
-HEADS = ("blade", "cleaver", "turner", "paddle", "oval", "block", "mallet")
+HEADS = ("blade", "nakiri", "cleaver", "turner", "paddle", "slanted", "oval", "block", "mallet")
 HANDLE_SECTIONS = ("round", "square", "oval")
 
 
@@ -283,9 +284,11 @@ def build_mesh_tool(spec: mujoco.MjSpec, body: mujoco.MjsBody, prefix: str, p: d
     head_rgba = sample_rgba(rng, {"color_value": [0.55, 0.85], "color_saturation": [0.0, 0.1]})
     _handle(parts, aff["handle"], sample_choice(rng, p["handle_section"]), handle_len, handle_w, handle_t, handle_rgba)
     head = p["head"]
-    if head in ("blade", "cleaver", "turner", "paddle", "oval"):
+    if head in ("blade", "nakiri", "cleaver", "turner", "paddle", "slanted", "oval"):
         if head == "blade":
             outline = blade_outline(head_len, head_w, sample_range(rng, p["tip_drop"]))
+        elif head == "nakiri":
+            outline = nakiri_outline(head_len, head_w)
         elif head == "cleaver":
             outline = rounded_rect_outline(0.0, head_len, head_w / 2, 0.2 * head_w)
         elif head == "turner":
@@ -294,6 +297,8 @@ def build_mesh_tool(spec: mujoco.MjSpec, body: mujoco.MjsBody, prefix: str, p: d
                                 [head_len, head_w / 2], [head_len * 0.25, head_w / 2], [0.0, neck_w / 2]])
         elif head == "paddle":
             outline = paddle_outline(head_len, head_w, min(handle_w, head_w) * 0.8, sample_range(rng, p["end_depth"]))
+        elif head == "slanted":
+            outline = slanted_outline(head_len, head_w, min(handle_w, head_w) * 0.8, sample_range(rng, p["slant"]))
         else:
             outline = ellipse_outline(head_len / 2, head_w / 2, centre_x=head_len / 2)
         parts.mesh(part, aff[part], extrude(outline, 0.0, head_t), head_rgba, collide=True)

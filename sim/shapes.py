@@ -254,6 +254,28 @@ def paddle_outline(length: float, width: float, neck_width: float, end_depth: fl
     return np.asarray(pts)
 
 
+def nakiri_outline(length: float, width: float, n: int = 8) -> np.ndarray:
+    """A nakiri's rectangular blade along +x from the bolster (x = 0): a straight edge at y = -width / 2 that ends
+    in a square corner at the front, a straight spine at y = +width / 2 whose front corner is rounded with a radius
+    of half the width. Convex, counter-clockwise (m)."""
+    half = width / 2
+    r = half
+    pts = [(0.0, -half), (length, -half)]
+    for a in np.linspace(0.0, np.pi / 2, n):
+        pts.append((length - r + r * math.cos(a), half - r + r * math.sin(a)))
+    pts.append((0.0, half))
+    return np.asarray(pts)
+
+
+def slanted_outline(length: float, width: float, neck_width: float, slant: float) -> np.ndarray:
+    """A fish spatula's head along +x from the handle (x = 0): it widens from ``neck_width`` to ``width`` over the
+    first fifth of its length and ends in a straight cut whose one corner sits ``slant`` (fraction of the length)
+    behind the other. Convex, counter-clockwise (m)."""
+    half = width / 2
+    return np.asarray([(0.0, -neck_width / 2), (0.2 * length, -half), ((1.0 - slant) * length, -half),
+                       (length, half), (0.2 * length, half), (0.0, neck_width / 2)])
+
+
 def blade_outline(length: float, width: float, tip_drop: float, n: int = 16) -> np.ndarray:
     """A knife blade along +x from the bolster (x = 0): straight spine at y = +width / 2, an edge that runs
     straight from y = -width / 2 and curves up to the tip, which sits ``tip_drop`` (fraction of width) below the

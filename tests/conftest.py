@@ -3,6 +3,10 @@ import os
 import pytest
 
 os.environ.setdefault("MUJOCO_GL", "egl")
+if os.environ.get("PYTEST_XDIST_WORKER"):
+    # `pytest -n 2` runs a process per core: one thread each for torch (read when torch loads) keeps them from
+    # fighting over the cores.
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 RECORDED_SEED = 2  # tests/test_recording.py re-renders this seed's first frame
 

@@ -29,7 +29,7 @@ from perception.dataset import Sample
 from perception.train import SCHEDULES, hflip, init_weights_from, train
 from scenes.iit_aff import AFFORDANCE_ID, NUM_AFFORDANCES, OBJECT_ID
 
-torch.set_num_threads(2)
+torch.set_num_threads(min(2, torch.get_num_threads()))  # 1 under pytest-xdist (conftest)
 IGNORE = 255
 
 

@@ -22,7 +22,7 @@ from perception.train import SCHEDULES, parse_args, resolve_schedule, to_model_i
 from perception.dataset import Sample
 from scenes.iit_aff import AFFORDANCE_ID, OBJECT_ID
 
-torch.set_num_threads(2)
+torch.set_num_threads(min(2, torch.get_num_threads()))  # 1 under pytest-xdist (conftest)
 IGNORE = 255
 
 

@@ -15,7 +15,7 @@ from perception.affordancenet import precision
 from perception.affordancenet.precision import cpu_has_native_bf16, enable_bf16_compute, resolve_precision
 from pour.learned import DEFAULT_WEIGHTS
 
-torch.set_num_threads(2)
+torch.set_num_threads(min(2, torch.get_num_threads()))  # 1 under pytest-xdist (conftest)
 
 
 def test_fused_last_deconvolution_equals_deconvolution_then_score():
