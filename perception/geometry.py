@@ -16,6 +16,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Callable, Protocol, Sequence
 
+import cv2
 import numpy as np
 
 # IIT-AFF ids (scenes/iit_aff.py); repeated here so that this module depends on numpy only.
@@ -272,11 +273,35 @@ class GeometryParams:
     extreme_percentile: float  # a region's lowest / highest point: this percentile / 100 minus it (stray pixels)
     body_band_base_margin: float  # the body's circle is fitted above the base by this
     body_band_shoulder_margin: float  # and below the shoulder (where the body narrows to the neck) by this
+    surface_ring_px: tuple[int, int]  # the counter around the bottle: pixels this many from its mask (inner, outer)
+    base_surface_max_gap: float  # the counter there is the bottle's base when within this of its lowest points
+
+
+def surface_around(mask: np.ndarray, occupied: np.ndarray, cloud: Callable[[np.ndarray], np.ndarray],
+                   ring_px: tuple[int, int]) -> float | None:
+    """Height (m, world z) of the surface an object stands on, from the pixels of a ring around its `mask`
+    (`ring_px` = inner and outer distance from the mask, in pixels) that no object `occupied`: the median of
+    their points, after dropping those more than 1 cm from it. None when fewer than `MIN_POINTS` remain."""
+    def grown(px: int) -> np.ndarray:
+        kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * px + 1, 2 * px + 1))
+        return cv2.dilate(mask.astype(np.uint8), kernel) > 0
+
+    inner, outer = ring_px
+    z = cloud(grown(outer) & ~grown(inner) & ~occupied)[:, 2]
+    if len(z) < MIN_POINTS:
+        return None
+    z = z[np.abs(z - np.median(z)) < 0.01]
+    return float(np.median(z)) if len(z) >= MIN_POINTS else None
 
 
 def estimate_bottle(grasp_points: np.ndarray, neck_points: np.ndarray | None,
-                    params: GeometryParams) -> BottleEstimate:
-    """Bottle axis, base, mouth and radius from its wrap-grasp points and (optionally) its neck (contain) points."""
+                    params: GeometryParams, surface_z: float | None = None) -> BottleEstimate:
+    """Bottle axis, base, mouth and radius from its wrap-grasp points and (optionally) its neck (contain) points.
+
+    `surface_z` (m), the counter measured around the bottle (`surface_around`), is its base when the lowest
+    wrap-grasp points lie within `base_surface_max_gap` of it: a learned mask often stops short of the base
+    (seed 7071: 1.5 cm), or takes a few counter pixels below it, and the base sets the grasp height.
+    """
     pts = reject_outliers(grasp_points)
     if len(pts) < MIN_POINTS:
         raise GeometryError(f"bottle wrap-grasp region has {len(pts)} valid points (< {MIN_POINTS})")
@@ -294,6 +319,8 @@ def estimate_bottle(grasp_points: np.ndarray, neck_points: np.ndarray | None,
     if on_body.sum() >= MIN_POINTS and not on_body.all():
         z = pts[on_body, 2]
         bottom, shoulder = float(np.percentile(z, low)), float(np.percentile(z, high))
+    if surface_z is not None and abs(bottom - surface_z) <= params.base_surface_max_gap:
+        bottom = surface_z
     centre, profile_z, profile_r = _radius_profile(pts[on_body], centre, bottom, shoulder, params)
     if len(profile_r):
         radius = float(profile_r.max())
@@ -503,7 +530,9 @@ def compute_task_targets(objects: Sequence[PerceivedObject], depth: np.ndarray, 
         grasp_pts = cloud(b.region(AFF_WRAP_GRASP))
         if len(grasp_pts) < MIN_POINTS:
             raise NoGraspTarget(f"bottle wrap-grasp region has {len(grasp_pts)} valid points (< {MIN_POINTS})")
-        bottle = estimate_bottle(grasp_pts, cloud(b.region(AFF_CONTAIN)), params)
+        occupied = np.logical_or.reduce([o.mask for o in objects])
+        surface = surface_around(b.mask, occupied, cloud, params.surface_ring_px)
+        bottle = estimate_bottle(grasp_pts, cloud(b.region(AFF_CONTAIN)), params, surface)
         grasp = grasp_from_bottle(bottle, robot_base_xy, params)
     except NoGraspTarget:
         raise

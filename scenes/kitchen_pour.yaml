@@ -134,6 +134,12 @@ geometry:
   extreme_percentile: 0.5
   body_band_base_margin: 0.01      # the body's first circle is fitted above the base's rounded rim by this
   body_band_shoulder_margin: 0.035 # and below the shoulder, where the body narrows to the neck, by this
+  # The bottle's base is the counter measured around it (pixels 4-12 from its mask, free of every object's mask,
+  # beyond the mask's blurred edge) when its lowest wrap-grasp points lie within 3 cm of that: a learned mask
+  # often stops short of the base (seed 7071: 1.5 cm high, the grasp slipped in the tilt) or takes a few counter
+  # pixels below it.
+  surface_ring_px: [4, 12]
+  base_surface_max_gap: 0.03
 
 # The pick-and-pour sequencer (control/sequencer.py): distances m, speeds m/s, times s, angles rad.
 sequencer:

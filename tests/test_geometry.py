@@ -8,12 +8,14 @@ import numpy as np
 import pytest
 
 from perception.geometry import (
+    AFF_WRAP_GRASP,
     GeometryError,
     NoGraspTarget,
     NoPourTarget,
     PerceivedObject,
     backproject,
     compute_task_targets,
+    estimate_bottle,
     fit_circle_xy,
     obstacle_from_points,
     reject_outliers,
@@ -25,13 +27,14 @@ from sim import KitchenSim, TaskConfig
 
 # Tolerances (m) of targets from a single oracle view against the simulator's ground truth, each a little above
 # the largest error measured on the four scenes of `scenes` and on seeds 10-12 of every container kind (mm):
-# bottle axis 0.06, mouth 0.01, base +1.3..+5.2 (the lowest body pixels sit above the hidden base edge), body
+# bottle axis 0.06, mouth 0.01, base -1.2 on all twelve (the counter measured around the bottle, which lies that
+# far below the resting bottle body's origin; the lowest body pixels alone sat 1.3-5.2 above), body
 # radius 0.26, grasp width 0.52; opening centre 1.5-2.6, rim 0.5, opening radius -0.7..-1.0 for cups and pans
 # and -2.5..-2.8 for bowls (the top band of a sloped wall reaches inside the rim).
 GEOMETRY = load_geometry_params(TaskConfig.load())
 AXIS_TOL = 0.001
 MOUTH_TOL = 0.001
-BASE_TOL = 0.007
+BASE_TOL = 0.002
 BOTTLE_RADIUS_TOL = 0.001
 GRASP_WIDTH_TOL = 0.0015
 CONTAINER_CENTRE_TOL = 0.0035
@@ -175,6 +178,26 @@ def test_the_other_scenes_match_ground_truth_too(family_set, seed, target):
     scene = scene_targets(family_set, seed, target)
     check_bottle(scene)
     check_container(scene)
+
+
+def test_a_bottle_mask_short_of_the_base_still_stands_on_the_counter(scenes):
+    """A learned wrap-grasp mask often stops short of the bottle's base (learned seed 7071: its lowest points 1.5 cm
+    high, and the grasp chosen from that base slipped in the tilt). The base comes from the counter around the
+    bottle, so the base and the grasp stay where the full mask puts them."""
+    tt, _, bpos, _, _, frame, objs, sim = scenes[0]
+    bottle = next(o for o in objs if o.class_id == OBJECT_ID["bottle"])
+    rows = np.nonzero(bottle.mask)[0]
+    cut = bottle.mask & (np.arange(bottle.mask.shape[0])[:, None] > rows.max() - 12)  # the image's lowest 12 rows
+    short = PerceivedObject(bottle.class_id, bottle.mask & ~cut, np.where(cut, 0, bottle.affordance))
+    objs_short = [short if o is bottle else o for o in objs]
+    tt_short = compute_task_targets(objs_short, frame.depth, frame.intrinsics, frame.world_from_camera,
+                                    OBJECT_ID["bowl"], sim.config.robot.base_position[:2], GEOMETRY)
+    # the points alone would put the base well above the counter ...
+    grasp_pts = backproject(short.region(AFF_WRAP_GRASP), frame.depth, frame.intrinsics, frame.world_from_camera)
+    assert estimate_bottle(grasp_pts, None, GEOMETRY).bottom_z > bpos[2] + 0.01
+    # ... the counter keeps it, and the grasp, where they were
+    assert abs(tt_short.bottle.bottom_z - bpos[2]) < BASE_TOL
+    assert np.allclose(tt_short.grasp.position, tt.grasp.position, atol=0.002)
 
 
 def test_missing_bottle_or_target_mask_raises_geometry_error(scenes):
