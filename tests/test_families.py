@@ -16,7 +16,8 @@ import yaml
 from scenes import DEFAULT_TASK_CONFIG
 from sim import KitchenSim, SceneConfigError, TaskConfig
 from sim.families import FamilySet
-from sim.shapes import InnerVolume, Profile, wall_pieces
+from sim.shapes import (InnerVolume, Profile, blade_outline, nakiri_outline, paddle_outline, rounded_rect_outline,
+                        slanted_outline, wall_pieces)
 
 CONFIG = TaskConfig.load()
 CONTAINERS = CONFIG.task.targets
@@ -24,6 +25,39 @@ CONTAINERS = CONFIG.task.targets
 
 def _family_names(cls: str) -> list[str]:
     return [f.name for f in CONFIG.families[cls]]
+
+
+# ------------------------------------------------------------------------------------------------ tool outlines
+# (name, outline, length, width): each head outline is extruded into one mesh that MuJoCo collides as its convex
+# hull, so an outline must be convex (the hull is then the drawn shape) and fill the head's length and width.
+OUTLINES = [
+    ("blade", blade_outline(0.12, 0.03, 0.5), 0.12, 0.03),
+    ("sheep's foot", blade_outline(0.12, 0.04, 1.0), 0.12, 0.04),
+    ("nakiri", nakiri_outline(0.15, 0.045), 0.15, 0.045),
+    ("cleaver", rounded_rect_outline(0.0, 0.11, 0.025, 0.01), 0.11, 0.05),
+    ("paddle", paddle_outline(0.08, 0.055, 0.016, 0.25), 0.08, 0.055),
+    ("slanted", slanted_outline(0.1, 0.07, 0.016, 0.25), 0.1, 0.07),
+]
+
+
+@pytest.mark.parametrize("name, outline, length, width", OUTLINES, ids=[o[0] for o in OUTLINES])
+def test_tool_head_outlines_are_convex_counter_clockwise_and_fill_their_size(name, outline, length, width):
+    edges = np.roll(outline, -1, axis=0) - outline
+    turns = edges[:, 0] * np.roll(edges, -1, axis=0)[:, 1] - edges[:, 1] * np.roll(edges, -1, axis=0)[:, 0]
+    assert (turns >= -1e-12).all(), f"{name}: a clockwise turn (not convex or not counter-clockwise)"
+    # (curves are sampled: a rounded end may stop short of its length by under a millimetre)
+    assert np.ptp(outline[:, 0]) == pytest.approx(length, abs=1e-3) and outline[:, 0].min() >= -1e-9
+    assert np.ptp(outline[:, 1]) == pytest.approx(width, abs=1e-4)
+    assert outline[:, 1].max() == pytest.approx(width / 2, abs=1e-4)
+
+
+def test_the_slanted_head_ends_in_a_slant_and_the_nakiri_in_a_square_edge_corner():
+    slanted = slanted_outline(0.1, 0.07, 0.016, 0.25)
+    assert slanted[:, 0][slanted[:, 1] < -0.034].max() == pytest.approx(0.075)  # the edge side ends 25% short
+    assert slanted[:, 0][slanted[:, 1] > 0.034].max() == pytest.approx(0.1)
+    nakiri = nakiri_outline(0.15, 0.045)
+    assert [0.15, -0.0225] in nakiri.round(6).tolist()  # the edge's front corner is square
+    assert nakiri[:, 0][nakiri[:, 1] > 0.0224].max() < 0.15 - 0.02  # the spine's is rounded (radius 2.25 cm)
 
 
 # ------------------------------------------------------------------------------------------------ the YAML
