@@ -78,7 +78,7 @@ def test_the_decision_rule_on_made_up_counts():
     for family_set, mode in CI_BATCHES:
         successes, episodes = _baseline(family_set, mode)
         assert episodes == 100 and 1 <= tolerated_failures(len(CI_SEEDS), successes, episodes) <= 3
-    assert not set(CI_SEEDS) & {s for first in (1000, 2000, 3000, 4000, 5000, 6000, 7000) for s in range(first, first + 100)}
+    assert not set(CI_SEEDS) & {s for first in (1000, 2000, 3000, 4000, 5000, 6000, 7000, 8000) for s in range(first, first + 100)}
 
 
 @pytest.fixture(scope="module")
