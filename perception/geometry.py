@@ -275,6 +275,7 @@ class GeometryParams:
     body_band_shoulder_margin: float  # and below the shoulder (where the body narrows to the neck) by this
     surface_ring_px: tuple[int, int]  # the counter around the bottle: pixels this many from its mask (inner, outer)
     base_surface_max_gap: float  # the counter there is the bottle's base when within this of its lowest points
+    obstacle_surface_margin: float  # a neighbour's points less than this above the counter are the counter's
 
 
 def surface_around(mask: np.ndarray, occupied: np.ndarray, cloud: Callable[[np.ndarray], np.ndarray],
@@ -448,8 +449,14 @@ def estimate_pour(contain_points: np.ndarray, object_points: np.ndarray | None, 
     return PourTarget(centre, radius, rim, mouth, class_id)
 
 
-def obstacle_from_points(points: np.ndarray, class_id: int, surface_z: float) -> Obstacle | None:
+def obstacle_from_points(points: np.ndarray, class_id: int, surface_z: float,
+                         surface_margin: float = 0.0) -> Obstacle | None:
     """The tighter of two vertical prisms around an object's points, or None when too few points.
+
+    Points less than ``surface_margin`` above ``surface_z`` are the counter, not the object: a learned mask
+    pasted into its box takes counter pixels around a tool (learned seeds 8039 and 8068: hammer boxes 9.5 cm
+    wide instead of 4.5, across the bottle's approach), and an object's own lowest skin adds no footprint that
+    its higher points do not give (a knife's 3 mm blade lies below any hand pose).
 
     A cylinder about the median point (99th percentile radius) or a box along the footprint's principal axes
     (0.5 to 99.5 percentile along each): the box wins when its footprint is the smaller, i.e. for elongated
@@ -458,6 +465,7 @@ def obstacle_from_points(points: np.ndarray, class_id: int, surface_z: float) ->
     outlier rejection trims a long tool's ends (6% of a spatula's points, up to 1.5 cm beyond the rest), and the
     percentiles along each axis already drop stray pixels.
     """
+    points = points[points[:, 2] >= surface_z + surface_margin]
     pts = reject_outliers(points, k=5.0)
     if len(pts) < MIN_POINTS:
         return None
@@ -544,16 +552,19 @@ def compute_task_targets(objects: Sequence[PerceivedObject], depth: np.ndarray, 
     # bleeds onto the bottle (learned masks are pasted into overlapping boxes) does not wall the bottle in; the
     # pixels of the bottle or the container that their own masks missed are caught in 3D, inside the fitted
     # bodies (learned seed 140: a spatula's mask took 28 pixels of the cup's rim and its obstacle grew to the
-    # rim's height, across the path to the bottle)
+    # rim's height, across the path to the bottle). The neighbours then claim theirs in order of score: two
+    # overlapping tool boxes paste one tool's pixels into the other's mask too (learned seed 8068: a hammer's box
+    # doubled in width over the other hammer and blocked the approach); the contested pixels stay in the surer
+    # detection's obstacle.
     claimed = b.mask | c.mask
     container_reach = obstacles[0].radius + params.container_axis_margin
-    for o in objects:
-        if o is b or o is c:
-            continue
+    for o in sorted((o for o in objects if o is not b and o is not c), key=lambda o: -o.score):
         pts = cloud(o.mask & ~claimed)
+        claimed = claimed | o.mask
         on_bottle = _near_axis_xy(pts, bottle.axis_xy, bottle.radius + params.bottle_axis_margin)
         on_container = _near_axis_xy(pts, pour.centre, container_reach)
-        obs = obstacle_from_points(pts[~(on_bottle | on_container)], o.class_id, bottle.bottom_z)
+        obs = obstacle_from_points(pts[~(on_bottle | on_container)], o.class_id, bottle.bottom_z,
+                                   params.obstacle_surface_margin)
         if obs is not None:
             obstacles.append(obs)
     return TaskTargets(bottle, grasp, pour, tuple(obstacles), bottle.bottom_z)

@@ -140,6 +140,10 @@ geometry:
   # pixels below it.
   surface_ring_px: [4, 12]
   base_surface_max_gap: 0.03
+  # A neighbour's points less than this above the counter are the counter: a learned mask pasted into its box
+  # takes counter pixels around a tool, which widened hammer obstacles from 4.5 to 9.5 cm across the bottle's
+  # approach (learned seeds 8039, 8068: ik_infeasible).
+  obstacle_surface_margin: 0.005
 
 # The pick-and-pour sequencer (control/sequencer.py): distances m, speeds m/s, times s, angles rad.
 sequencer:
