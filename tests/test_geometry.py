@@ -305,6 +305,57 @@ def test_a_tool_beside_the_bottle_is_bounded_by_its_own_footprint(scenes):
 
 
 
+def _tool_obstacle(tt, tool_class: int):
+    return next(ob for ob in tt.obstacles if ob.class_id == tool_class)
+
+
+def test_counter_pixels_in_a_tools_mask_do_not_widen_its_obstacle(scenes):
+    """A learned mask pasted into its box takes counter pixels around a tool (learned seed 8039: a hammer's box
+    9.5 cm wide instead of 4.5, across the bottle's approach: ik_infeasible). Points on the counter are not the
+    tool's."""
+    tt, _, _, _, _, frame, objs, sim = scenes[1]  # a cup scene with a spatula beside the bottle
+    tool = next(o for o in objs if o.class_id not in (OBJECT_ID["bottle"], OBJECT_ID["cup"]))
+    free = ~np.logical_or.reduce([o.mask for o in objs])
+    rows, cols = np.nonzero(tool.mask)
+    grown = np.zeros_like(tool.mask)
+    grown[max(rows.min() - 20, 0):rows.max() + 21, max(cols.min() - 20, 0):cols.max() + 21] = True  # its box, wider
+    bled = PerceivedObject(tool.class_id, tool.mask | (grown & free), tool.affordance, tool.score)
+    tt_bled = compute_task_targets([bled if o is tool else o for o in objs], frame.depth, frame.intrinsics,
+                                   frame.world_from_camera, OBJECT_ID["cup"], sim.config.robot.base_position[:2],
+                                   GEOMETRY)
+    clean, got = _tool_obstacle(tt, tool.class_id), _tool_obstacle(tt_bled, tool.class_id)
+    assert (grown & free).sum() > tool.mask.sum()  # more counter pixels than tool pixels
+    assert np.allclose(got.half_extents_xy, clean.half_extents_xy, atol=0.003)
+    assert np.allclose(got.centre_xy, clean.centre_xy, atol=0.003)
+
+
+def test_a_tool_pasted_into_a_less_sure_neighbours_mask_stays_the_surer_ones(scenes):
+    """Two overlapping tool boxes paste one tool's pixels into the other's mask too (learned seed 8068: a hammer's
+    box doubled in width over the other hammer). Neighbours claim pixels in order of score: a less sure detection
+    that also holds the whole tool gets an obstacle from its own pixels only."""
+    tt, _, _, _, _, frame, objs, sim = scenes[1]
+    tool = next(o for o in objs if o.class_id not in (OBJECT_ID["bottle"], OBJECT_ID["cup"]))
+    rows, cols = np.nonzero(tool.mask)
+    pts = backproject(tool.mask, frame.depth, frame.intrinsics, frame.world_from_camera)
+    far_end = np.zeros_like(tool.mask)
+    along = (pts[:, :2] - pts[:, :2].mean(axis=0)) @ np.linalg.eigh(np.cov(pts[:, :2].T))[1][:, 1]
+    beyond = along > along.min() + 0.7 * np.ptp(along)  # the far 30% of its length
+    far_end[rows[beyond], cols[beyond]] = True
+    other = OBJECT_ID["hammer"] if tool.class_id != OBJECT_ID["hammer"] else OBJECT_ID["knife"]
+    # a surer detection of the tool's far 30% (another class) and the whole tool's own, less sure, detection
+    sure = PerceivedObject(other, far_end, tool.affordance, 0.99)
+    unsure = PerceivedObject(tool.class_id, tool.mask, tool.affordance, 0.5)
+    split = [o for o in objs if o is not tool] + [unsure, sure]
+    tt_split = compute_task_targets(split, frame.depth, frame.intrinsics, frame.world_from_camera,
+                                    OBJECT_ID["cup"], sim.config.robot.base_position[:2], GEOMETRY)
+    whole, rest = _tool_obstacle(tt, tool.class_id), _tool_obstacle(tt_split, tool.class_id)
+    part = _tool_obstacle(tt_split, other)
+    assert part.half_extents_xy[0] < 0.4 * whole.half_extents_xy[0]  # the surer one keeps its 30%
+    assert rest.half_extents_xy[0] < 0.8 * whole.half_extents_xy[0]  # the less sure one lost it
+    # together they still cover the whole tool
+    assert rest.half_extents_xy[0] + part.half_extents_xy[0] > 0.95 * whole.half_extents_xy[0]
+
+
 def test_a_known_sphere_renders_where_backprojection_puts_it():
     """One liquid sphere (5 mm) put in front of the scene camera at four places (on the optical axis, off it by
     a fraction of a pixel, and towards two corners): the silhouette predicted from `backproject`'s pinhole model
