@@ -70,6 +70,7 @@ class SequencerParams:
     verify_lift: float
     pour_replan_distance: float
     pour_look_gate: float
+    pour_look_size_gate: float
     tilt_time: float
     tilt_settle: float
     untilt_time: float
@@ -484,14 +485,20 @@ class PickAndPour:
     # ------------------------------------------------------------------ the look before the pour
     def _look_before_pour(self, plan: PourPlan) -> SkillResult:
         """Look at the container again; plan the pour again when its opening moved by `pour_replan_distance`
-        or more (the container's obstacle in the IK model moves with it)."""
+        or more, up to `pour_look_gate`, and kept its radius and rim height within `pour_look_size_gate` (the
+        container's obstacle in the IK model moves with it)."""
         fresh = self.lookout.before_pour(self.targets)
         if fresh is None:
             return SkillResult.success()
-        shift = float(np.linalg.norm(np.asarray(fresh.pour.centre)[:2] - np.asarray(self.targets.pour.centre)[:2]))
+        old = self.targets.pour
+        shift = float(np.linalg.norm(np.asarray(fresh.pour.centre)[:2] - np.asarray(old.centre)[:2]))
         self.pour_target_shift = shift
         if shift < self.params.pour_replan_distance or shift > self.params.pour_look_gate:
             return SkillResult.success()  # the estimate's scatter, or (beyond the gate) another object
+        # a container slides, it does not change size: an opening of another radius or rim height is a part of
+        # something else seen as the container
+        if max(abs(fresh.pour.radius - old.radius), abs(fresh.pour.rim_z - old.rim_z)) > self.params.pour_look_size_gate:
+            return SkillResult.success()
         self.targets = fresh
         move_obstacle(self.ik.model, 0, np.asarray(fresh.obstacles[0].centre_xy))
         try:

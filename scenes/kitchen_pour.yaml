@@ -185,6 +185,10 @@ sequencer:
   # pour_look_gate from where it was is taken for another object (a misdetection) and ignored.
   pour_replan_distance: 0.01
   pour_look_gate: 0.15
+  # An opening whose radius or rim height differs from the first look's by more than this (m) is not the
+  # container either (undisturbed learned seed 8167: a confident "pan" 1 cm wide, 16 cm above the pan's rim, with
+  # the arm over the counter); a container that slides keeps both.
+  pour_look_size_gate: 0.015
   tilt_time: 3.0
   tilt_settle: 0.5                 # at full tilt before the hold
   untilt_time: 3.0

@@ -398,8 +398,9 @@ def test_the_open_loop_makes_one_attempt_and_no_lift_check(kitchen):
 
 
 class Pour:
-    def __init__(self, centre_xy):
-        self.centre = np.array([*centre_xy, 0.8])
+    def __init__(self, centre_xy, radius=0.05, rim_z=0.8):
+        self.centre = np.array([*centre_xy, rim_z])
+        self.radius, self.rim_z = radius, rim_z
 
 
 class Container:
@@ -414,14 +415,14 @@ class PourTargets:
 
 
 class PourLookout:
-    def __init__(self, centre_xy):
-        self.centre_xy = centre_xy
+    def __init__(self, centre_xy, radius=0.05, rim_z=0.8):
+        self.centre_xy, self.radius, self.rim_z = centre_xy, radius, rim_z
 
     def before_grasp(self):
         return None
 
     def before_pour(self, targets):
-        return PourTargets(Pour(self.centre_xy), (Container(self.centre_xy),))
+        return PourTargets(Pour(self.centre_xy, self.radius, self.rim_z), (Container(self.centre_xy),))
 
 
 class PostureIK(StubIK):
@@ -431,16 +432,21 @@ class PostureIK(StubIK):
     posture_task = Posture()
 
 
-@pytest.mark.parametrize("shift, replanned", [(0.004, False), (0.03, True), (0.3, False)])
-def test_the_look_before_the_pour_plans_it_again_only_when_the_opening_moved(kitchen, monkeypatch, shift, replanned):
+# (shift m, radius m, rim height m, replanned): 4 mm is scatter, 3 cm a move, 30 cm another object; so is an
+# opening 3 cm narrower, or 16 cm above the rim (undisturbed learned seed 8167: a 1 cm "pan" over the counter)
+@pytest.mark.parametrize("shift, radius, rim_z, replanned", [(0.004, 0.05, 0.8, False), (0.03, 0.05, 0.8, True),
+                                                             (0.03, 0.06, 0.81, True), (0.3, 0.05, 0.8, False),
+                                                             (0.03, 0.02, 0.8, False), (0.03, 0.05, 0.96, False)])
+def test_the_look_before_the_pour_plans_it_again_only_when_the_opening_moved(kitchen, monkeypatch, shift, radius,
+                                                                             rim_z, replanned):
     import control.sequencer as sequencer
 
-    assert (PARAMS.pour_replan_distance, PARAMS.pour_look_gate) == (0.01, 0.15)  # 4 mm: scatter; 3 cm: a move; 30 cm: another object
+    assert (PARAMS.pour_replan_distance, PARAMS.pour_look_gate, PARAMS.pour_look_size_gate) == (0.01, 0.15, 0.015)
     moved_to, planned = [], []
     monkeypatch.setattr(sequencer, "move_obstacle", lambda model, index, xy: moved_to.append((index, tuple(xy))))
     seq = PickAndPour(FakeRobot(kitchen), PostureIK(), targets=PourTargets(Pour((0.1, 0.5)), (Container((0.1, 0.5)),)),
                       robot_base=np.zeros(3), params=PARAMS, skill_params=CONTROL.skills, franka=FRANKA,
-                      lookout=PourLookout((0.1, 0.5 + shift)))
+                      lookout=PourLookout((0.1, 0.5 + shift), radius, rim_z))
     seq.ik.q = np.zeros(7)
     seq.ik.model = None
 
