@@ -50,9 +50,9 @@ def main(argv: list[str] | None = None) -> int:
     print(f"median serial {median['serial']:.1f} s, parallel {median['parallel']:.1f} s: {ratio:.2f}x")
     if under_load(load0):
         print(f"NOTE: measured under load (load average {load0})")
-    write_json("fast_loop.json", {"machine": machine(), "load_average": load0, "walls_s": walls, "median_s": median,
-                             "serial_over_parallel": ratio, "command": " ".join(BASE[1:] + VARIANTS["parallel"])},
-               args.out)
+    results = {"machine": machine(), "load_average": load0, "walls_s": walls, "median_s": median,
+               "serial_over_parallel": ratio, "command": " ".join(BASE[1:] + VARIANTS["parallel"])}
+    write_json("fast_loop.json", results, args.out)
     return 0
 
 

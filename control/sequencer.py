@@ -497,7 +497,8 @@ class PickAndPour:
             return SkillResult.success()  # the estimate's scatter, or (beyond the gate) another object
         # a container slides, it does not change size: an opening of another radius or rim height is a part of
         # something else seen as the container
-        if max(abs(fresh.pour.radius - old.radius), abs(fresh.pour.rim_z - old.rim_z)) > self.params.pour_look_size_gate:
+        size_change = max(abs(fresh.pour.radius - old.radius), abs(fresh.pour.rim_z - old.rim_z))
+        if size_change > self.params.pour_look_size_gate:
             return SkillResult.success()
         self.targets = fresh
         move_obstacle(self.ik.model, 0, np.asarray(fresh.obstacles[0].centre_xy))

@@ -1,7 +1,8 @@
 """From per-object masks and metric depth to the 3D task targets of a pick-and-pour.
 
 Shared by the oracle path (masks from the simulator's ground-truth segmentation) and the learned path (masks from
-AffordanceNet): only where the masks come from differs. Depends on numpy only.
+AffordanceNet): only where the masks come from differs. Depends on numpy and OpenCV only (no project
+package).
 
 Frames and units: world frame z up, metres, radians. Cameras follow MuJoCo's convention (x right, y up, looking
 along -z); depth is the metric distance along the optical axis, so pixel (u, v) = (column, row) with depth d lies
@@ -19,7 +20,7 @@ from typing import Callable, Protocol, Sequence
 import cv2
 import numpy as np
 
-# IIT-AFF ids (scenes/iit_aff.py); repeated here so that this module depends on numpy only.
+# IIT-AFF ids (scenes/iit_aff.py); repeated here so that this module depends on no project package.
 AFF_CONTAIN = 1
 AFF_GRASP = 5
 AFF_WRAP_GRASP = 9

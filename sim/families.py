@@ -50,7 +50,8 @@ SHAPE_KEYS: dict[str, tuple[str, ...]] = {
 }
 HANDLE_KEYS = {"none": (), "mug": ("handle_radius", "handle_reach"),
                "pan": ("handle_length", "handle_radius", "handle_angle")}
-HEAD_KEYS = {"blade": ("tip_drop",), "paddle": ("end_depth",), "slanted": ("slant",)}  # a tool head's own keys; other heads need none
+# a tool head's own keys; other heads need none
+HEAD_KEYS = {"blade": ("tip_drop",), "paddle": ("end_depth",), "slanted": ("slant",)}
 SHAPE_CLASSES = {"bottle": ("bottle",), "vessel": ("bowl", "cup", "pan"), "tool": ("knife", "spatula", "hammer")}
 FAMILY_KEYS = ("split", "shape")
 

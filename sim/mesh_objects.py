@@ -242,7 +242,23 @@ def build_mesh_vessel(spec: mujoco.MjSpec, body: mujoco.MjsBody, prefix: str, p:
 
 
 # ---------------------------------------------------------------------------------------------------- tools
-HEADS = ("blade", "nakiri", "cleaver", "turner", "paddle", "slanted", "oval", "block", "mallet")
+# A flat head's outline (m, along +x from the handle's end) from its length, width and neck width, the family's
+# parameters and the scene's generator, which draws the head's own keys (`sim.families.HEAD_KEYS`).
+FlatOutline = Callable[[float, float, float, dict, np.random.Generator], np.ndarray]
+FLAT_HEADS: dict[str, FlatOutline] = {
+    "blade": lambda length, width, neck, p, rng: blade_outline(length, width, sample_range(rng, p["tip_drop"])),
+    "nakiri": lambda length, width, neck, p, rng: nakiri_outline(length, width),
+    "cleaver": lambda length, width, neck, p, rng: rounded_rect_outline(0.0, length, width / 2, 0.2 * width),
+    "turner": lambda length, width, neck, p, rng: np.array(
+        [[0.0, -neck / 2], [length * 0.25, -width / 2], [length, -width / 2], [length, width / 2],
+         [length * 0.25, width / 2], [0.0, neck / 2]]),
+    "paddle": lambda length, width, neck, p, rng: paddle_outline(length, width, neck,
+                                                                 sample_range(rng, p["end_depth"])),
+    "slanted": lambda length, width, neck, p, rng: slanted_outline(length, width, neck, sample_range(rng, p["slant"])),
+    "oval": lambda length, width, neck, p, rng: ellipse_outline(length / 2, width / 2, centre_x=length / 2),
+}
+BULKY_HEADS = ("block", "mallet")  # a box or a cylinder across the handle's end
+HEADS = (*FLAT_HEADS, *BULKY_HEADS)
 HANDLE_SECTIONS = ("round", "square", "oval")
 
 
@@ -284,28 +300,13 @@ def build_mesh_tool(spec: mujoco.MjSpec, body: mujoco.MjsBody, prefix: str, p: d
     head_rgba = sample_rgba(rng, {"color_value": [0.55, 0.85], "color_saturation": [0.0, 0.1]})
     _handle(parts, aff["handle"], sample_choice(rng, p["handle_section"]), handle_len, handle_w, handle_t, handle_rgba)
     head = p["head"]
-    if head in ("blade", "nakiri", "cleaver", "turner", "paddle", "slanted", "oval"):
-        if head == "blade":
-            outline = blade_outline(head_len, head_w, sample_range(rng, p["tip_drop"]))
-        elif head == "nakiri":
-            outline = nakiri_outline(head_len, head_w)
-        elif head == "cleaver":
-            outline = rounded_rect_outline(0.0, head_len, head_w / 2, 0.2 * head_w)
-        elif head == "turner":
-            neck_w = min(handle_w, head_w) * 0.8
-            outline = np.array([[0.0, -neck_w / 2], [head_len * 0.25, -head_w / 2], [head_len, -head_w / 2],
-                                [head_len, head_w / 2], [head_len * 0.25, head_w / 2], [0.0, neck_w / 2]])
-        elif head == "paddle":
-            outline = paddle_outline(head_len, head_w, min(handle_w, head_w) * 0.8, sample_range(rng, p["end_depth"]))
-        elif head == "slanted":
-            outline = slanted_outline(head_len, head_w, min(handle_w, head_w) * 0.8, sample_range(rng, p["slant"]))
-        else:
-            outline = ellipse_outline(head_len / 2, head_w / 2, centre_x=head_len / 2)
+    if head in FLAT_HEADS:
+        outline = FLAT_HEADS[head](head_len, head_w, min(handle_w, head_w) * 0.8, p, rng)
         parts.mesh(part, aff[part], extrude(outline, 0.0, head_t), head_rgba, collide=True)
         g.footprint.circles = circle_chain(-handle_len, 0.0, handle_w) + circle_chain(0.0, head_len, head_w / 2)
         extent = (handle_len + head_len, max(head_w, handle_w), g.height)
         com_x = (head_len - handle_len) / 2
-    elif head in ("block", "mallet"):
+    elif head in BULKY_HEADS:
         # the head crosses the handle's end: head_length along y, head_width along x
         if head == "block":
             parts.add(part, aff[part], mujoco.mjtGeom.mjGEOM_BOX, [head_w / 2, head_len / 2, head_t / 2],

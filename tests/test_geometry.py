@@ -127,6 +127,15 @@ def scene_targets(family_set: str, seed: int, target: str) -> tuple:
     return tt, sim.object("bottle").geometry, bpos, sim.object(target).geometry, cpos, frame, objs, sim
 
 
+def _tool(objs: list[PerceivedObject]) -> PerceivedObject:
+    """The perceived tool of a cup scene (neither the bottle nor the cup)."""
+    return next(o for o in objs if o.class_id not in (OBJECT_ID["bottle"], OBJECT_ID["cup"]))
+
+
+def _tool_obstacle(tt, tool_class: int):
+    return next(ob for ob in tt.obstacles if ob.class_id == tool_class)
+
+
 @pytest.fixture(scope="module")
 def scenes():
     """The fast loop's scenes: every container kind once, train and novel families."""
@@ -224,7 +233,7 @@ def test_a_neighbour_mask_bleeding_onto_the_bottle_does_not_wall_it_in(scenes):
     grasp (learned episode seed 1 was ik_infeasible that way, with a hammer)."""
     tt, _, _, _, _, frame, objs, sim = scenes[1]  # a cup scene with a spatula beside the bottle
     bottle = next(o for o in objs if o.class_id == OBJECT_ID["bottle"])
-    tool = next(o for o in objs if o.class_id not in (OBJECT_ID["bottle"], OBJECT_ID["cup"]))
+    tool = _tool(objs)
     bled = PerceivedObject(tool.class_id, tool.mask | bottle.mask, np.where(bottle.mask, 1, tool.affordance))
     objs_bled = [bled if o is tool else o for o in objs]
     tt_bled = compute_task_targets(objs_bled, frame.depth, frame.intrinsics, frame.world_from_camera,
@@ -242,7 +251,7 @@ def test_container_rim_pixels_in_a_neighbours_mask_do_not_raise_its_obstacle(sce
     mask missed, and the spatula's obstacle grew to the rim's height, across the path to the bottle."""
     tt, _, _, _, _, frame, objs, sim = scenes[1]  # a cup scene with a spatula beside the bottle
     cup = next(o for o in objs if o.class_id == OBJECT_ID["cup"])
-    tool = next(o for o in objs if o.class_id not in (OBJECT_ID["bottle"], OBJECT_ID["cup"]))
+    tool = _tool(objs)
     # the cup's top 40 pixels (its rim) move from the cup's mask to the tool's
     rows, cols = np.nonzero(cup.mask)
     pts = backproject(cup.mask, frame.depth, frame.intrinsics, frame.world_from_camera)
@@ -291,7 +300,7 @@ def test_a_tool_beside_the_bottle_is_bounded_by_its_own_footprint(scenes):
     """Seed 15 (learned) was ik_infeasible: the hammer beside the bottle got a bounding cylinder of 15-17 cm
     radius that enclosed the bottle, and a grasp 6 mm lower than the oracle's put the fingers into its top."""
     tt, _, _, _, _, frame, objs, sim = scenes[1]  # a cup scene with a spatula beside the bottle
-    tool = next(o for o in objs if o.class_id not in (OBJECT_ID["bottle"], OBJECT_ID["cup"]))
+    tool = _tool(objs)
     ob = next(ob for ob in tt.obstacles if ob.class_id == tool.class_id)
     assert ob.is_box
     pts = backproject(tool.mask, frame.depth, frame.intrinsics, frame.world_from_camera)
@@ -305,16 +314,12 @@ def test_a_tool_beside_the_bottle_is_bounded_by_its_own_footprint(scenes):
 
 
 
-def _tool_obstacle(tt, tool_class: int):
-    return next(ob for ob in tt.obstacles if ob.class_id == tool_class)
-
-
 def test_counter_pixels_in_a_tools_mask_do_not_widen_its_obstacle(scenes):
     """A learned mask pasted into its box takes counter pixels around a tool (learned seed 8039: a hammer's box
     9.5 cm wide instead of 4.5, across the bottle's approach: ik_infeasible). Points on the counter are not the
     tool's."""
     tt, _, _, _, _, frame, objs, sim = scenes[1]  # a cup scene with a spatula beside the bottle
-    tool = next(o for o in objs if o.class_id not in (OBJECT_ID["bottle"], OBJECT_ID["cup"]))
+    tool = _tool(objs)
     free = ~np.logical_or.reduce([o.mask for o in objs])
     rows, cols = np.nonzero(tool.mask)
     grown = np.zeros_like(tool.mask)
@@ -334,7 +339,7 @@ def test_a_tool_pasted_into_a_less_sure_neighbours_mask_stays_the_surer_ones(sce
     box doubled in width over the other hammer). Neighbours claim pixels in order of score: a less sure detection
     that also holds the whole tool gets an obstacle from its own pixels only."""
     tt, _, _, _, _, frame, objs, sim = scenes[1]
-    tool = next(o for o in objs if o.class_id not in (OBJECT_ID["bottle"], OBJECT_ID["cup"]))
+    tool = _tool(objs)
     rows, cols = np.nonzero(tool.mask)
     pts = backproject(tool.mask, frame.depth, frame.intrinsics, frame.world_from_camera)
     far_end = np.zeros_like(tool.mask)
