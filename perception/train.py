@@ -36,7 +36,7 @@ import numpy as np
 import torch
 
 from perception.affordancenet.checkpoint import CheckpointError, read_checkpoint, save_checkpoint
-from perception.affordancenet.config import AffordanceNetConfig, get_config
+from perception.affordancenet.config import MASK_SIZE_VARIANTS, AffordanceNetConfig, get_config
 from perception.affordancenet.model import LOSS_KEYS, AffordanceNet
 from perception.affordancenet.roi_heads import MASK_ROI_SAMPLING
 
@@ -91,7 +91,26 @@ def to_model_inputs(
 
 
 # ---------------------------------------------------------------------------------------------- fine-tuning
-def init_weights_from(model: AffordanceNet, path: Path) -> list[str]:
+# parameter-name prefix of the affordance branch (``heads.AffordanceHead``), the part the mask-size study varies
+AFFORDANCE_BRANCH = "roi_heads.affordance_head."
+
+
+def freeze_all_but(model: AffordanceNet, prefix: str) -> int:
+    """Stop gradients to every parameter whose name does not start with ``prefix``; returns how many still train.
+
+    The frozen parts still run in training (the RPN's proposals and the RoI sampling feed the affordance loss),
+    but without gradients their forward pass records no graph, so an iteration costs the branch's backward only.
+    """
+    trainable = 0
+    for name, param in model.named_parameters():
+        param.requires_grad_(name.startswith(prefix))
+        trainable += param.numel() if param.requires_grad else 0
+    if trainable == 0:
+        raise ValueError(f"no parameter of the model starts with {prefix!r}: nothing would train")
+    return trainable
+
+
+def init_weights_from(model: AffordanceNet, path: Path, fresh: Sequence[str] = ()) -> list[str]:
     """Copy a checkpoint's weights into ``model`` (same architecture, inputs widened, or neutral additions).
 
     Returns the keys that were not copied one to one, each tagged ``(widened)`` or ``(added)``:
@@ -102,9 +121,17 @@ def init_weights_from(model: AffordanceNet, path: Path) -> list[str]:
         it the identity, e.g. the class FiLM of ``mask_class_conditioning`` (``heads.ClassFiLM``).
     Either way the model starts out computing exactly what the checkpoint computed. Any other mismatch raises a
     ``CheckpointError`` naming the file and the tensors.
+
+    ``fresh``: parameter-name prefixes (e.g. :data:`AFFORDANCE_BRANCH`) left as the model initialised them, on
+    both sides: a branch of another shape can start fresh on a checkpoint's backbone and detection head. Those
+    keys come back tagged ``(fresh)``.
     """
-    stored = read_checkpoint(path)["state_dict"]
-    own = model.state_dict()
+    def is_fresh(key: str) -> bool:
+        return any(key.startswith(p) for p in fresh)
+
+    stored = {k: v for k, v in read_checkpoint(path)["state_dict"].items() if not is_fresh(k)}
+    kept = [k for k in model.state_dict() if is_fresh(k)]
+    own = {k: v for k, v in model.state_dict().items() if not is_fresh(k)}
     missing = sorted(set(own) - set(stored))
     unexpected = sorted(set(stored) - set(own))
     added = [k for k in missing if bool((own[k] == 0).all())]
@@ -126,7 +153,8 @@ def init_weights_from(model: AffordanceNet, path: Path) -> list[str]:
     if missing or unexpected or bad:
         raise CheckpointError(path, f"weights do not fit this model (missing {missing[:3]}, unexpected "
                                     f"{unexpected[:3]}, shapes {bad[:3]})", "pass --init a checkpoint of the same --config")
-    return [f"{k} (widened)" for k in widened] + [f"{k} (added)" for k in added]
+    return ([f"{k} (widened)" for k in widened] + [f"{k} (added)" for k in added]
+            + [f"{k} (fresh)" for k in kept])
 
 
 # ---------------------------------------------------------------------------------------------- schedule
@@ -200,6 +228,8 @@ def train(
     ckpt_every: int = 500,
     resume: bool = False,
     init_from: Path | None = None,
+    fresh: Sequence[str] = (),
+    train_only: str | None = None,
     progress: bool = True,
 ) -> list[dict[str, float]]:
     """Run SGD for ``iters`` iterations over ``dataset`` (any sequence of ``Sample``); returns per-iteration losses.
@@ -208,10 +238,16 @@ def train(
     continues from ``out_dir/checkpoint.pt`` (same config required) up to ``iters`` in total. ``init_from``
     (a checkpoint of the same architecture; training-only fields such as the mask-RoI sampling may differ)
     sets the starting weights of a new run; it is ignored when resuming, whose checkpoint already holds them.
+    ``fresh`` (prefixes, with ``init_from``) keeps those parameters as initialised instead of copying them;
+    ``train_only`` (a prefix, e.g. :data:`AFFORDANCE_BRANCH`) freezes every other parameter.
     """
     if len(dataset) == 0:
         raise ValueError("training dataset is empty; generate data first (python -m perception.generate)")
+    if fresh and init_from is None:
+        raise ValueError("fresh parameters are kept fresh against --init: pass the checkpoint to start from")
     torch.manual_seed(seed)
+    if train_only is not None:
+        freeze_all_but(model, train_only)
     # channels-last weights put the convolutions on oneDNN's NHWC kernels: ~12% faster iterations on the CPU
     model.to(memory_format=torch.channels_last)
     params = [p for p in model.parameters() if p.requires_grad]
@@ -242,8 +278,11 @@ def train(
         elif log_path.exists():
             log_path.unlink()
     if init_from is not None and start == 0 and not resume:
-        changed = init_weights_from(model, init_from)
-        print(f"initialised from {init_from}" + (f"; not copied one to one: {', '.join(changed)}" if changed else ""))
+        changed = init_weights_from(model, init_from, fresh)
+        kept = [c for c in changed if c.endswith("(fresh)")]
+        changed = [c for c in changed if c not in kept]
+        print(f"initialised from {init_from}" + (f"; not copied one to one: {', '.join(changed)}" if changed else "")
+              + (f"; {len(kept)} tensors under {', '.join(fresh)} start fresh" if kept else ""))
 
     def save(it: int, path: Path) -> None:
         save_checkpoint(
@@ -251,7 +290,8 @@ def train(
             model,
             metadata={"iteration": it, "dataset_size": len(dataset), "seed": seed, "lr": schedule.lr,
                       "schedule": schedule.name,
-                      "init_from": None if init_from is None else str(init_from)},
+                      "init_from": None if init_from is None else str(init_from),
+                      "fresh": list(fresh), "train_only": train_only},
             training_state={"optimizer": opt.state_dict(), "scheduler": sched.state_dict(), "iteration": it},
         )
 
@@ -328,6 +368,12 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     p.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.pt")
     p.add_argument("--init", type=Path, default=None,
                    help="start from these weights (fine-tuning: fresh optimizer and schedule)")
+    p.add_argument("--mask-variant", choices=sorted(MASK_SIZE_VARIANTS), default=None,
+                   help="affordance branch of the paper's mask-size study (Table III); default: the config's 244")
+    p.add_argument("--fresh-branch", action="store_true",
+                   help="with --init: the affordance branch starts fresh (the rest from --init)")
+    p.add_argument("--train-branch-only", action="store_true",
+                   help="freeze everything but the affordance branch")
     p.add_argument("--mask-roi-sampling", choices=MASK_ROI_SAMPLING, default=None,
                    help="how positives fill --max-mask-rois (config default)")
     return p.parse_args(argv)
@@ -342,6 +388,10 @@ def main(argv: Sequence[str] | None = None) -> None:
     changes = {k: v for k, v in (("min_size", args.min_size), ("max_size", args.max_size),
                                  ("max_mask_rois_per_image", args.max_mask_rois),
                                  ("mask_roi_sampling", args.mask_roi_sampling)) if v is not None}
+    if args.fresh_branch and args.init is None:
+        raise SystemExit("error: --fresh-branch keeps the affordance branch fresh on --init's weights: pass --init")
+    if args.mask_variant is not None:
+        changes.update(MASK_SIZE_VARIANTS[args.mask_variant])
     cfg: AffordanceNetConfig = get_config(args.config, **changes)
     schedule = resolve_schedule(args)
     model = AffordanceNet(cfg)
@@ -384,6 +434,8 @@ def _run(args: argparse.Namespace, model: AffordanceNet, dataset: Any,
         ckpt_every=args.ckpt_every,
         resume=args.resume,
         init_from=args.init,
+        fresh=(AFFORDANCE_BRANCH,) if args.fresh_branch else (),
+        train_only=AFFORDANCE_BRANCH if args.train_branch_only else None,
     )
 
 

@@ -19,8 +19,8 @@ from perception.affordancenet import (
     save_checkpoint,
 )
 from perception.affordancenet.backbone import build_backbone
-from perception.affordancenet.config import AffordanceNetConfig
-from perception.affordancenet.heads import AffordanceHead, deconv_output_size
+from perception.affordancenet.config import ORIGINAL_MASK_DECONVS, AffordanceNetConfig, deconv_output_sizes
+from perception.affordancenet.heads import AffordanceHead
 from perception.affordance_map import merge_by_priority
 from perception.affordancenet.mask_targets import build_mask_targets
 from perception.affordancenet.robust_resize import paste_label_mask
@@ -101,7 +101,7 @@ def test_lite_affordance_branch_7_30_122_244():
     deconvs = [m for m in head.modules() if isinstance(m, nn.ConvTranspose2d)]
     assert [(m.kernel_size[0], m.stride[0], m.padding[0]) for m in deconvs] == [(8, 4, 1), (8, 4, 1), (4, 2, 1)]
     sizes, y = deconv_sizes(head, torch.randn(2, model.backbone.out_channels, 7, 7))
-    assert sizes == [30, 122, 244] == deconv_output_size(7)
+    assert sizes == [30, 122, 244] == deconv_output_sizes(7, ORIGINAL_MASK_DECONVS)
     assert y.shape == (2, NUM_AFFORDANCES, 244, 244)
     # RPN: 15 anchors per location on one map; detection branch: 11 classes, per-class boxes
     assert model.rpn.anchor_generator.num_anchors_per_location() == [15]

@@ -13,6 +13,9 @@ from typing import Any
 
 from scenes.iit_aff import NUM_AFFORDANCES, NUM_OBJECT_CLASSES
 
+# (kernel, stride, padding) of the original's three deconvolutions (``mask_deconv1..3``): 7 -> 30 -> 122 -> 244
+ORIGINAL_MASK_DECONVS: tuple[tuple[int, int, int], ...] = ((8, 4, 1), (8, 4, 1), (4, 2, 1))
+
 
 @dataclass(frozen=True)
 class AffordanceNetConfig:
@@ -68,7 +71,10 @@ class AffordanceNetConfig:
     mask_deconv_channels: int = 64  # original 256
     mask_convs_per_stage: int = 1  # original 2
     mask_deconv_groups: int = 1  # original 256 (two input channels per output channel); 1 = dense
-    mask_size: int = 244
+    # (kernel, stride, padding) of each stage's deconvolution; out = (in - 1) * stride - 2 * padding + kernel.
+    # The original's three give 7 -> 30 -> 122 -> 244; MASK_SIZE_VARIANTS holds the Table III branches
+    mask_deconvs: tuple[tuple[int, int, int], ...] = ORIGINAL_MASK_DECONVS
+    mask_size: int = 244  # side of the branch's output map: what ``mask_deconvs`` makes of the 7x7 RoI
     mask_roi_context: bool = False  # append the RoI's mean feature to the branch input (heads.py says why)
     mask_class_conditioning: bool = False  # per-class scale/shift after each branch conv (heads.py says why)
     max_mask_rois_per_image: int = 0  # cap on positive RoIs fed to the mask branch in training (0 = all)
@@ -93,6 +99,13 @@ class AffordanceNetConfig:
     fallback_min_score: float = 0.001
     paste_uncertain: str = "nearest"  # pasting: ambiguous pixels take the likeliest label, or "background"
 
+    def __post_init__(self) -> None:
+        if deconv_output_sizes(self.roi_size, self.mask_deconvs)[-1:] != [self.mask_size]:
+            raise ValueError(
+                f"mask_deconvs {self.mask_deconvs} turn the {self.roi_size}x{self.roi_size} RoI into "
+                f"{deconv_output_sizes(self.roi_size, self.mask_deconvs)}, not mask_size {self.mask_size}; "
+                "change one to match the other")
+
     @property
     def feature_stride(self) -> int:
         return 16
@@ -103,7 +116,7 @@ class AffordanceNetConfig:
 
     def to_dict(self) -> dict[str, Any]:
         """Plain dict (lists for tuples) suitable for ``torch.save(..., weights_only=True)``."""
-        return {k: (list(v) if isinstance(v, tuple) else v) for k, v in dataclasses.asdict(self).items()}
+        return {k: _lists(v) for k, v in dataclasses.asdict(self).items()}
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> "AffordanceNetConfig":
@@ -112,13 +125,27 @@ class AffordanceNetConfig:
         unknown = sorted(set(d) - set(names))
         if unknown:
             raise TypeError(f"unknown AffordanceNetConfig fields: {unknown}")
-        kw = {}
-        for k, v in d.items():
-            kw[k] = tuple(v) if isinstance(v, list) else v
-        return cls(**kw)
+        return cls(**{k: _tuples(v) for k, v in d.items()})
 
     def replace(self, **changes: Any) -> "AffordanceNetConfig":
         return dataclasses.replace(self, **changes)
+
+
+def deconv_output_sizes(size: int, deconvs: tuple[tuple[int, int, int], ...]) -> list[int]:
+    """Spatial sizes after each (kernel, stride, padding) deconvolution, e.g. 7 -> [30, 122, 244]."""
+    sizes = []
+    for k, s, p in deconvs:
+        size = (size - 1) * s - 2 * p + k
+        sizes.append(size)
+    return sizes
+
+
+def _lists(v: Any) -> Any:
+    return [_lists(x) for x in v] if isinstance(v, (tuple, list)) else v
+
+
+def _tuples(v: Any) -> Any:
+    return tuple(_tuples(x) for x in v) if isinstance(v, (tuple, list)) else v
 
 
 def paper_config(**changes: Any) -> AffordanceNetConfig:
@@ -174,6 +201,20 @@ def lite_config(**changes: Any) -> AffordanceNetConfig:
 
 
 CONFIGS = {"paper": paper_config, "lite": lite_config}
+
+# The affordance branches of the paper's mask-size study (Table III), as changes to a configuration. Each size is
+# reached with the original's two deconvolution shapes (x4: kernel 8, stride 4; x2: kernel 4, stride 2) in as
+# few stages as give it exactly, one conv stage before each deconvolution as in the original:
+#   14 = 7 x2; 28 = 7 x4; 56 = 7 x4 x2; 112 = 7 x4 x4; 244 = 7 x4 -> 30 x4 -> 122 x2 (the original).
+# 14_6conv is the 14x14 branch with six convolutions before its deconvolution: depth without resolution.
+MASK_SIZE_VARIANTS: dict[str, dict[str, Any]] = {
+    "14": dict(mask_size=14, mask_deconvs=((4, 2, 1),)),
+    "28": dict(mask_size=28, mask_deconvs=((8, 4, 2),)),
+    "56": dict(mask_size=56, mask_deconvs=((8, 4, 2), (4, 2, 1))),
+    "112": dict(mask_size=112, mask_deconvs=((8, 4, 2), (8, 4, 2))),
+    "244": dict(mask_size=244, mask_deconvs=ORIGINAL_MASK_DECONVS),
+    "14_6conv": dict(mask_size=14, mask_deconvs=((4, 2, 1),), mask_convs_per_stage=6),
+}
 
 # Fields that change only what inference does with the trained weights (how many proposals it scores, which
 # detections it keeps): a checkpoint can be evaluated or exported with other values without retraining.

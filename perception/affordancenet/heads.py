@@ -1,6 +1,7 @@
 """Affordance branch of AffordanceNet: RoIAlign 7x7 features -> 244x244 per-pixel affordance logits.
 
-Layout from the original ``train.prototxt`` (``pool5_2_conv*`` / ``mask_deconv*``)::
+Layout from the original ``train.prototxt`` (``pool5_2_conv*`` / ``mask_deconv*``); ``deconvs`` changes the
+number of stages and their deconvolutions (``config.MASK_SIZE_VARIANTS``: the paper's mask-size study)::
 
     7x7  -> [conv + ReLU] x k -> deconv(k=8, s=4, p=1) -> 30x30
     30   -> [conv + ReLU] x k -> deconv(k=8, s=4, p=1) -> 122x122
@@ -33,17 +34,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-# (kernel, stride, padding) of the three deconvolutions; out = (in - 1) * stride - 2 * padding + kernel
-DECONV_SPECS: tuple[tuple[int, int, int], ...] = ((8, 4, 1), (8, 4, 1), (4, 2, 1))
-
-
-def deconv_output_size(size: int) -> list[int]:
-    """Spatial sizes after each deconvolution, e.g. 7 -> [30, 122, 244]."""
-    sizes = []
-    for k, s, p in DECONV_SPECS:
-        size = (size - 1) * s - 2 * p + k
-        sizes.append(size)
-    return sizes
+from .config import ORIGINAL_MASK_DECONVS
 
 
 def _bilinear_kernel(k: int) -> torch.Tensor:
@@ -72,7 +63,7 @@ class AffordanceHead(nn.Module):
     """Conv-deconv affordance branch.
 
     Input (R, C_in, 7, 7) RoI features (and, with ``num_classes > 0``, the (R,) object id of every RoI);
-    output (R, num_affordances, 244, 244) logits (before softmax).
+    output (R, num_affordances, S, S) logits (before softmax), S = 244 with the original ``deconvs``.
     """
 
     def __init__(
@@ -85,8 +76,11 @@ class AffordanceHead(nn.Module):
         roi_context: bool = False,
         num_classes: int = 0,
         deconv_groups: int = 1,
+        deconvs: tuple[tuple[int, int, int], ...] = ORIGINAL_MASK_DECONVS,
     ) -> None:
         super().__init__()
+        if not deconvs:
+            raise ValueError("the affordance branch needs at least one deconvolution stage")
         if convs_per_stage < 1:
             raise ValueError("convs_per_stage must be >= 1")
         if conv_channels % deconv_groups or deconv_channels % deconv_groups:
@@ -95,9 +89,9 @@ class AffordanceHead(nn.Module):
         self.roi_context = roi_context
         layers: list[nn.Module] = []
         c = 2 * in_channels if roi_context else in_channels
-        for stage, (k, s, p) in enumerate(DECONV_SPECS):
+        for stage, (k, s, p) in enumerate(deconvs):
             for j in range(convs_per_stage):
-                ksize = 1 if (stage == 0 and j == 0 and convs_per_stage > 1) else 3
+                ksize = 1 if (stage == 0 and j == 0 and convs_per_stage == 2) else 3
                 layers += [nn.Conv2d(c, conv_channels, ksize, padding=ksize // 2), nn.ReLU(inplace=True)]
                 c = conv_channels
             layers.append(nn.ConvTranspose2d(c, deconv_channels, k, stride=s, padding=p, groups=deconv_groups))

@@ -114,6 +114,7 @@ class AffordanceRoIHeads(RoIHeads):
             roi_context=cfg.mask_roi_context,
             num_classes=cfg.num_object_classes if cfg.mask_class_conditioning else 0,
             deconv_groups=cfg.mask_deconv_groups,
+            deconvs=cfg.mask_deconvs,
         )
 
     # ------------------------------------------------------------------ training
