@@ -48,6 +48,11 @@ robot:
   arm_actuators: [panda0_joint1, panda0_joint2, panda0_joint3, panda0_joint4, panda0_joint5, panda0_joint6,
                   panda0_joint7]
   finger_actuators: [r_gripper_finger_joint, l_gripper_finger_joint]
+  # Position gain of each finger actuator (N/m): closed on a body the fingers squeeze it with gain x half its
+  # width. The kitchen MJCF's 500 gives ~16 N per finger on a 6.5 cm bottle, and under pyramidal cones a bellied
+  # jar held that loosely creeps 2-3 mm/s down the fingers until they reach its shoulder and it drops (learned
+  # seeds 8140, 8186). 1000 gives ~33 N per finger, 66 N in all: within the Franka Hand's 70 N continuous force.
+  finger_grip_gain: 1000.0
   hand_body: panda0_link7          # carries the tool site, the fingers and the wrist camera
   finger_bodies: [panda0_leftfinger, panda0_rightfinger]
   base_body: panda0_link0

@@ -28,6 +28,12 @@ def _range(value: Any, key: str) -> Range:
     raise SceneConfigError(f"'{key}' must be a number or a [low, high] range with low <= high, got {value!r}")
 
 
+def _positive(value: Any, key: str) -> float:
+    if isinstance(value, (int, float)) and not isinstance(value, bool) and value > 0:
+        return float(value)
+    raise SceneConfigError(f"'{key}' must be a positive number, got {value!r}")
+
+
 def _sleep_tolerance(value: Any, path: Path) -> float | None:
     if value is None:
         return None
@@ -81,6 +87,7 @@ class RobotConfig:
     link_prefix: str
     velocity_limits: tuple[float, ...]  # rad/s
     pad_centre_depth: float  # m along the tool's z axis
+    finger_grip_gain: float  # N/m: position gain of each finger actuator (the squeeze is gain x half the width)
 
 
 @dataclass(frozen=True)
@@ -196,7 +203,7 @@ class TaskConfig:
                               tuple(r["arm_joints"]), tuple(r["finger_joints"]), tuple(r["arm_actuators"]),
                               tuple(r["finger_actuators"]), r["hand_body"], tuple(r["finger_bodies"]),
                               r["base_body"], r["link_prefix"], tuple(float(v) for v in r["velocity_limits"]),
-                              float(r["pad_centre_depth"])),
+                              float(r["pad_centre_depth"]), _positive(r["finger_grip_gain"], "robot.finger_grip_gain")),
             workspace=WorkspaceConfig(float(w["surface_height"]), _range(w["x_range"], "workspace.x_range"),
                                       _range(w["y_range"], "workspace.y_range"),
                                       _range(w["reach_radius"], "workspace.reach_radius"),

@@ -259,6 +259,9 @@ def kitchen_spec(cfg: TaskConfig) -> mujoco.MjSpec:
         for body in spec.bodies:
             if body.name.startswith(cfg.robot.link_prefix):
                 body.gravcomp = 1.0
+    for name in cfg.robot.finger_actuators:
+        actuator = spec.actuator(name)
+        actuator.gainprm[0], actuator.biasprm[1] = cfg.robot.finger_grip_gain, -cfg.robot.finger_grip_gain
     _KITCHEN_SPECS[key] = spec
     return spec
 

@@ -221,3 +221,34 @@ def test_the_controller_tuning_comes_from_the_yaml_and_a_bad_section_is_one_clea
         path.write_text(yaml.safe_dump(bad))
         with pytest.raises(SceneConfigError, match=message):
             load_geometry_params(TaskConfig.load(path))
+
+
+@pytest.mark.slow
+def test_a_held_bellied_jar_stays_put_in_the_fingers():
+    """Seed 8140's jar (its body narrows above the grasp) held up for 6 s: it stays within 3 mm of where the
+    fingers took it. With the kitchen MJCF's finger gain (500 N/m, ~16 N per finger) it crept ~2 mm/s down the
+    fingers under pyramidal cones until they reached its shoulder and it dropped."""
+    sim = KitchenSim()
+    sim.reset(8140)
+    assert sim.scene.objects[0].family == "jar"
+    frame = sim.render(rgb=False)
+    base = np.asarray(sim.config.robot.base_position)
+    targets = targets_from_frame(frame, oracle_objects(frame.labels), sim.scene.target, base, GEOMETRY)
+    ik = DifferentialIK(build_ik_model(sim.scene.spec, FRANKA, obstacles=targets.obstacles), CONTROL.ik, FRANKA,
+                        q0=sim.arm_qpos(),
+                        velocity_limits=actuator_velocity_limits(sim.model, FRANKA,
+                                                                 CONTROL.ik.actuator_speed_headroom))
+    seq = PickAndPour(sim, ik, targets, base, CONTROL.sequencer, CONTROL.skills, FRANKA)
+    plan = seq.plan()
+    sk = seq.skills
+    assert seq._approach(plan).ok and seq._grasp(plan).ok
+    assert sk.move_to(plan.lift, max_speed=0.15).ok
+
+    def bottle_in_hand() -> np.ndarray:
+        hand = sk.measured_tool_pose()
+        return hand.rotation().inverse().apply(sim.object_pose("bottle")[0] - hand.translation())
+
+    start = bottle_in_hand()
+    assert sk.hold(6.0).ok
+    assert sk.held_body() == sim.model.body("bottle").id
+    assert np.linalg.norm(bottle_in_hand() - start) < 0.003, (start, bottle_in_hand())

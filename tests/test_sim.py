@@ -122,6 +122,9 @@ def test_the_robot_and_the_wrist_camera_are_the_yamls(sim0):
     assert m.body(int(wrist.bodyid[0])).name == robot.hand_body
     assert np.allclose(wrist.pos, camera.wrist_camera_position) and wrist.fovy[0] == camera.wrist_camera_fovy_deg
     assert all(m.body_gravcomp[i] == 1.0 for i in range(m.nbody) if m.body(i).name.startswith(robot.link_prefix))
+    for name in robot.finger_actuators:  # the YAML's grip, not the kitchen MJCF's 500 N/m
+        a = m.actuator(name)
+        assert a.gainprm[0] == robot.finger_grip_gain == -a.biasprm[1] and robot.finger_grip_gain != 500.0
     sim0.reset(5)  # the joints set above
 
 
