@@ -20,7 +20,9 @@ physics:
   tolerance: 1.0e-8
   ls_iterations: 50
   # MuJoCo's soft friction lets a held object creep: with pyramidal cones and impratio 1 the bottle slides 8-20 mm
-  # down the fingers during every transport (grip ~15 N per finger, friction 1, weight 1.5 N). Elliptic cones
+  # down the fingers during every transport (at the kitchen MJCF's grip, ~16 N per finger, friction 1, weight
+  # 1.5 N; the doubled grip of robot.finger_grip_gain holds a jar within 3 mm for 6 s, tests/test_control.py,
+  # though a jar whose body narrows above the fingers can still be squeezed out in a long pour). Elliptic cones
   # with impratio 10 stop the creep (< 2 mm), but the pour geometry was tuned with it: then 3 of 12 seeds spill.
   # Kept as measured until the pour is retuned without creep (see the closing note of issue 6). A bottle contact
   # solimp of [0.99, 0.999, ...] halves the creep and saves oracle seeds 62 and 131, but over seeds 0-199 it
