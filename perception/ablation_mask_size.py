@@ -28,6 +28,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from perception.affordancenet.config import MASK_SIZE_VARIANTS, deconv_output_sizes, get_config
 
 # The paper's Table III: F_beta^w (%) on IIT-AFF. Its AffordanceNet244 is the network of its Table I (73.35).
@@ -51,6 +53,7 @@ class VariantResult:
     fbeta: dict[str, float]
     map50: float
     seconds_per_image: float
+    resolution_ceiling: float  # mean F_beta^w of the ground truth sent through this map size (resolution_ceiling)
 
 
 def variant_config(variant: str, base: str = "lite"):
@@ -96,6 +99,12 @@ def run_variant(variant: str, data: Path, split: str, init: Path, iters: int, ou
         report = evaluate(predictor, AffordanceDataset(data, split), limit, checkpoint=str(vdir / "model.pt"))
         eval_path.write_text(json.dumps(report.to_dict(), indent=2) + "\n")
     scores = json.loads(eval_path.read_text())
+    ceiling_path = vdir / f"ceiling_{split}.json"
+    if not ceiling_path.is_file():
+        print(f"== AffordanceNet{variant}: the ground truth through a {cfg.mask_size}x{cfg.mask_size} map")
+        ceiling = resolution_ceiling(AffordanceDataset(data, split), cfg.mask_size, cfg.robust_alpha, limit)
+        ceiling_path.write_text(json.dumps(ceiling, indent=2) + "\n")
+    ceiling = json.loads(ceiling_path.read_text())
     model = AffordanceNet(cfg)
     head = model.roi_heads.affordance_head
     meta = torch.load(vdir / "model.pt", map_location="cpu", weights_only=True).get("metadata", {})
@@ -111,7 +120,42 @@ def run_variant(variant: str, data: Path, split: str, init: Path, iters: int, ou
         fbeta={k: float(v) for k, v in scores["fbeta_w"].items()},
         map50=float(scores["map50"]),
         seconds_per_image=float(scores["seconds_per_image"]),
+        resolution_ceiling=float(ceiling["mean"]),
     )
+
+
+def resolution_ceiling(dataset: Sequence[Any], size: int, alpha: float = 0.005,
+                       limit: int | None = None) -> dict[str, float]:
+    """F_beta^w (per affordance name, and ``"mean"``) of the ground truth itself sent through a size x size map.
+
+    Each object's ground-truth affordance ids inside its own box are robust-resized to size x size and pasted back
+    (ambiguous pixels take their likeliest label, as ``lite`` pastes), the objects merged by priority, and the
+    image scored against its ground truth like Table I: what a perfect branch of that size with perfect boxes
+    would score, i.e. the cost of the map's resolution alone on these images.
+    """
+    from perception.affordance_map import merge_by_priority
+    from perception.affordancenet.mask_targets import instance_affordance_map
+    from perception.affordancenet.robust_resize import box_to_pixel_window, paste_label_mask, robust_resize
+    from perception.metrics import affordance_fbeta_table
+    from scenes.iit_aff import AFFORDANCES
+
+    per_class: dict[int, list[float]] = {}
+    n = len(dataset) if limit is None else min(limit, len(dataset))
+    for i in range(n):
+        sample = dataset[i]
+        gt = np.asarray(sample.affordance_map)
+        masks = []
+        for k, box in enumerate(np.asarray(sample.boxes, np.float64).reshape(-1, 4)):
+            own = instance_affordance_map(gt, sample.instance_masks, k)
+            x0, y0, x1, y1 = box_to_pixel_window(box, gt.shape)
+            small = robust_resize(own[y0:y1, x0:x1], (size, size), alpha=alpha)
+            masks.append(paste_label_mask(small, box, gt.shape, alpha=alpha))
+        pred = merge_by_priority(np.asarray(masks, np.uint8).reshape(-1, *gt.shape), gt.shape)
+        for k, v in affordance_fbeta_table([pred], [gt]).items():
+            per_class.setdefault(k, []).append(v)
+    scores = {AFFORDANCES[k]: float(np.mean(v)) for k, v in sorted(per_class.items())}
+    scores["mean"] = float(np.mean(list(scores.values())))
+    return scores
 
 
 def _spearman(a: Sequence[float], b: Sequence[float]) -> float:
@@ -148,6 +192,10 @@ def trend_facts(results: Sequence[VariantResult]) -> list[str]:
                      + (f"; against AffordanceNet244: {by['14_6conv'] - by['244']:+.2f} here, "
                         f"{PAPER_FBETA['14_6conv'] - PAPER_FBETA['244']:+.2f} in the paper" if "244" in by else "")
                      + ".")
+    gaps = {r.variant: 100 * (r.resolution_ceiling - r.mean_fbeta) for r in results}
+    if gaps:
+        facts.append("Below its own ceiling by: " + ", ".join(f"AffordanceNet{v} {g:.2f}" for v, g in gaps.items())
+                     + " points.")
     if len(by) >= 3:
         common = [v for v in PAPER_FBETA if v in by]
         facts.append(f"Rank correlation (Spearman) of the {len(common)} branches with the paper's: "
@@ -181,15 +229,19 @@ def write_doc(results: Sequence[VariantResult], doc: Path, *, command: str, spli
         "context, class FiLM), not the paper's 512-wide VGG one; the paper's numbers are F_beta^w on IIT-AFF's",
         "real images, ours on rendered ones, so only the trend compares.",
         "",
+        "The ceiling column is what a perfect branch of that size would score with perfect boxes: each object's",
+        "ground truth sent through the map and pasted back (`resolution_ceiling`), the cost of the resolution alone.",
+        "",
         "| branch | map | sizes after each deconvolution | convs | branch parameters | iterations | train s/it "
-        "| F_beta^w here (%) | the paper (%) | mAP50 (%) |",
-        "|---|---:|---|---:|---:|---:|---:|---:|---:|---:|",
+        "| F_beta^w here (%) | the paper (%) | ceiling here (%) | mAP50 (%) |",
+        "|---|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for r in results:
         lines.append(
             f"| AffordanceNet{r.variant} | {r.mask_size} | 7 -> {' -> '.join(map(str, r.deconv_sizes))} | {r.convs} "
             f"| {r.branch_parameters:,} | {r.iterations} | {r.train_seconds_per_iteration:.2f} "
-            f"| **{100 * r.mean_fbeta:.2f}** | {PAPER_FBETA[r.variant]:.2f} | {100 * r.map50:.2f} |")
+            f"| **{100 * r.mean_fbeta:.2f}** | {PAPER_FBETA[r.variant]:.2f} | {100 * r.resolution_ceiling:.2f} "
+            f"| {100 * r.map50:.2f} |")
     lines += ["", "F_beta^w (%) per affordance:", "",
               "| branch | " + " | ".join(affs) + " |", "|---|" + "---:|" * len(affs)]
     for r in results:

@@ -104,7 +104,7 @@ def test_freezing_a_prefix_no_parameter_has_is_refused():
 def _result(variant: str, fbeta: float) -> VariantResult:
     return VariantResult(variant=variant, mask_size=int(variant.split("_")[0]), deconv_sizes=(14,), convs=1,
                          branch_parameters=10, iterations=5, train_seconds_per_iteration=0.5, mean_fbeta=fbeta,
-                         fbeta={"grasp": fbeta}, map50=1.0, seconds_per_image=0.1)
+                         fbeta={"grasp": fbeta}, map50=1.0, seconds_per_image=0.1, resolution_ceiling=0.9)
 
 
 def test_spearman_of_orders():
@@ -133,10 +133,31 @@ def test_rewriting_the_doc_keeps_the_reading(tmp_path):
     write_doc(rows, doc, command="python -m perception.ablation_mask_size ...", split="test",
               init=tmp_path / "w.pt", plot=None)
     text = doc.read_text()
-    assert "| AffordanceNet14 | 14 |" in text and "**80.00** | 73.35" in text
+    assert "| AffordanceNet14 | 14 |" in text and "**80.00** | 73.35 | 90.00" in text
     doc.write_text(text.replace("_No reading yet._", "The trend holds, by a person."))
     write_doc(rows[::-1], doc, command="x", split="test", init=tmp_path / "w.pt", plot=None)
     text = doc.read_text()
     assert text.count(READING_START) == 1 and "The trend holds, by a person." in text
     assert text.index(READING_START) < text.index("by a person") < text.index(READING_END)
     assert np.isfinite(rows[0].mean_fbeta)
+
+
+def test_the_resolution_ceiling_is_perfect_at_full_size_and_loses_thin_parts_at_14():
+    """Ground truth through a map as large as the box is itself; through 14x14 a 2-pixel stripe is lost."""
+    from perception.ablation_mask_size import resolution_ceiling
+    from perception.dataset import Sample
+    from scenes.iit_aff import AFFORDANCE_ID, OBJECT_ID
+
+    aff = np.zeros((120, 160), np.uint8)
+    inst = np.zeros((120, 160), np.uint8)
+    aff[20:100, 40:112] = AFFORDANCE_ID["grasp"]
+    aff[20:100, 60:62] = AFFORDANCE_ID["cut"]  # a 2-pixel-wide part in a 72-pixel box
+    inst[20:100, 40:112] = 1
+    sample = Sample(sample_id="s", image=np.zeros((120, 160, 3), np.uint8),
+                    boxes=np.array([[40, 20, 112, 100]], np.float32), labels=np.array([OBJECT_ID["knife"]]),
+                    affordance_map=aff, instance_masks=inst)
+    full = resolution_ceiling([sample], 80)  # the box's own height: no information lost
+    assert full["grasp"] == pytest.approx(1.0) and full["cut"] == pytest.approx(1.0, abs=0.02)
+    coarse = resolution_ceiling([sample], 14)
+    assert coarse["cut"] < 0.6 < coarse["grasp"]
+    assert coarse["mean"] == pytest.approx((coarse["cut"] + coarse["grasp"]) / 2)
