@@ -96,15 +96,16 @@ def test_a_grasp_that_misses_a_bottle_moved_as_the_arm_sets_off_is_retried_after
     lines = [t[0] if isinstance(t, list) else t for chunk in rc.RrdReader(tmp_path / "retried.rrd").store().stream()
              if chunk.entity_path == "/log/phases" for rb in [chunk.to_record_batch()]
              for t in rb.column("TextLog:text").to_pylist()]
-    assert any("attempt 1 failed in verify: grasp_failed" in t for t in lines)  # the recording shows each attempt
+    first, second = closed.result.attempts
+    # the miss shows when the fingers close (nothing between them) or in the lift check (the edge slips out)
+    assert first.failure_reason == "grasp_failed" and first.phase in ("grasp", "verify") and not first.looked_again
+    assert any(f"attempt 1 failed in {first.phase}: grasp_failed" in t for t in lines)  # the recording shows it
     assert any("attempt 2: holding the bottle" in t and "after a new look" in t for t in lines)
     assert any("phase back_off" in t for t in lines)
     # the open loop closes where the bottle stood: on its edge, and the bottle slips out as it is lifted
     assert open_loop.failure_reason in ("grasp_failed", "grasp_slipped") and len(open_loop.result.attempts) == 1
     assert "verify" not in open_loop.phase_times and "back_off" not in open_loop.phase_times
     assert closed.success, (closed.failure_reason, closed.failure_detail)
-    first, second = closed.result.attempts
-    assert first.failure_reason == "grasp_failed" and not first.looked_again
     assert second.failure_reason is None and second.looked_again
     assert closed.looks == 3  # the first, the one after the failed attempt, the one before the pour
     assert closed.phase_times["back_off"] > 0
