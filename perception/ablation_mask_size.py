@@ -36,6 +36,10 @@ from perception.affordancenet.config import MASK_SIZE_VARIANTS, deconv_output_si
 PAPER_FBETA: dict[str, float] = {"14": 57.71, "28": 66.13, "56": 71.54, "112": 72.52, "244": 73.35,
                                  "14_6conv": 60.27}
 READING_START, READING_END = "<!-- reading -->", "<!-- /reading -->"
+# The hammer head's affordance, the rarest part in the kitchen data: a fresh branch learns it late or, within a
+# short budget, not at all (0 to 78 F_beta^w across the branches at 2000 iterations), which swings a branch's
+# mean by up to 13 points; the report shows the mean without it beside the paper's mean.
+RARE_AFFORDANCE = "pound"
 
 
 @dataclass(frozen=True)
@@ -233,15 +237,16 @@ def write_doc(results: Sequence[VariantResult], doc: Path, *, command: str, spli
         "ground truth sent through the map and pasted back (`resolution_ceiling`), the cost of the resolution alone.",
         "",
         "| branch | map | sizes after each deconvolution | convs | branch parameters | iterations | train s/it "
-        "| F_beta^w here (%) | the paper (%) | ceiling here (%) | mAP50 (%) |",
-        "|---|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|",
+        f"| F_beta^w here (%) | the paper (%) | ceiling here (%) | without {RARE_AFFORDANCE} (%) | mAP50 (%) |",
+        "|---|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for r in results:
+        rest = [v for a, v in r.fbeta.items() if a != RARE_AFFORDANCE]
         lines.append(
             f"| AffordanceNet{r.variant} | {r.mask_size} | 7 -> {' -> '.join(map(str, r.deconv_sizes))} | {r.convs} "
             f"| {r.branch_parameters:,} | {r.iterations} | {r.train_seconds_per_iteration:.2f} "
             f"| **{100 * r.mean_fbeta:.2f}** | {PAPER_FBETA[r.variant]:.2f} | {100 * r.resolution_ceiling:.2f} "
-            f"| {100 * r.map50:.2f} |")
+            f"| {100 * float(np.mean(rest)):.2f} | {100 * r.map50:.2f} |")
     lines += ["", "F_beta^w (%) per affordance:", "",
               "| branch | " + " | ".join(affs) + " |", "|---|" + "---:|" * len(affs)]
     for r in results:
@@ -261,18 +266,22 @@ def plot_results(results: Sequence[VariantResult], path: Path) -> None:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import matplotlib.ticker
 
     plain = [r for r in results if r.variant != "14_6conv"]
     fig, ax = plt.subplots(figsize=(6.4, 4.0))
     xs = [r.mask_size for r in plain]
     ax.plot(xs, [100 * r.mean_fbeta for r in plain], "o-", label="here (synthetic kitchen, lite branch)")
     ax.plot(xs, [PAPER_FBETA[r.variant] for r in plain], "s--", label="the paper (IIT-AFF, VGG16)")
+    ax.plot(xs, [100 * r.resolution_ceiling for r in plain], ":", color="grey",
+            label="ground truth through the map (ceiling)")
     for r in results:
         if r.variant == "14_6conv":
             ax.plot([14], [100 * r.mean_fbeta], "o", mfc="none", ms=10, color="C0", label="14_6Conv here")
             ax.plot([14], [PAPER_FBETA["14_6conv"]], "s", mfc="none", ms=10, color="C1", label="14_6Conv, paper")
     ax.set_xscale("log")
     ax.set_xticks([14, 28, 56, 112, 244], ["14", "28", "56", "112", "244"])
+    ax.xaxis.set_minor_locator(matplotlib.ticker.NullLocator())
     ax.set_xlabel("affordance map side (pixels)")
     ax.set_ylabel("mean F_beta^w (%)")
     ax.grid(alpha=0.3)
