@@ -15,6 +15,7 @@ import run_demo
 from pour.cli import _is_single_episode, _verdict
 from pour.evaluate import summarise
 from pour.exit_codes import ExitCode
+from tests.child_process import sigint_default
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -50,6 +51,7 @@ def test_output_paths_of_the_wrong_kind_or_unwritable_fail_first(capsys, tmp_pat
     # /proc/1 exists and takes no new files, even for root (a read-only folder does not stop root)
     code, err = _run(capsys, "--episodes", "2", "--perception", "oracle", "--report", "/proc/1/eval.json")
     assert code == ExitCode.ENVIRONMENT and "cannot write there" in _one_line(err)
+
 
 
 @pytest.mark.parametrize("content, reason", [(None, "no AffordanceNet weights at"), (b"", "file is empty"),
@@ -175,7 +177,8 @@ def test_ctrl_c_during_an_evaluation_prints_the_resume_command_and_a_rerun_resum
     argv = ["--episodes", "6", "--perception", "oracle", "--workers", "2", "--no-record", "--report", str(report)]
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     proc = subprocess.Popen([sys.executable, str(ROOT / "run_demo.py"), *argv], cwd=ROOT, env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
+                            preexec_fn=sigint_default)
     results = report.with_suffix(".jsonl")
     deadline = time.monotonic() + 240
     while time.monotonic() < deadline and not (results.exists() and results.read_text().count("\n") >= 1):

@@ -17,6 +17,7 @@ from pour.evaluate import (
     summarise,
     wilson_interval,
 )
+from tests.child_process import sigint_default
 
 FAKE = "tests.fake_episodes:run"
 
@@ -223,6 +224,7 @@ except EvaluationInterrupted as err:
 
 
 # the worker pool in the fast loop; the in-process runner (one worker) in the full run
+
 @pytest.mark.parametrize("workers", [pytest.param(1, marks=pytest.mark.slow), 2])
 def test_ctrl_c_stops_within_seconds_and_keeps_every_finished_result(tmp_path, workers):
     import os
@@ -236,7 +238,8 @@ def test_ctrl_c_stops_within_seconds_and_keeps_every_finished_result(tmp_path, w
     root = Path(__file__).resolve().parent.parent
     proc = subprocess.Popen([sys.executable, "-c", CTRL_C_SCRIPT, str(path), str(workers)], cwd=root,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env={**os.environ, "PYTHONPATH": str(root)}, start_new_session=True)
+                            env={**os.environ, "PYTHONPATH": str(root)}, start_new_session=True,
+                            preexec_fn=sigint_default)
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline and (not path.exists() or len(path.read_text().splitlines()) < 2):
         time.sleep(0.1)
