@@ -78,8 +78,8 @@ def test_the_decision_rule_on_made_up_counts():
     for family_set, mode in CI_BATCHES:
         successes, episodes = _baseline(family_set, mode)
         assert episodes == 100 and 1 <= tolerated_failures(len(CI_SEEDS), successes, episodes) <= 3
-    # seeds 1000-1099, 2000-2099, ... 8000-8099, 8100-8199 and 8200-8299 (evaluations while developing)
-    development_seeds = {s for first in (*range(1000, 9000, 1000), 8100, 8200) for s in range(first, first + 100)}
+    # seeds 1000-1099, 2000-2099, ... 8000-8099, 8100-8199, 8200-8299 and 8300-8399 (evaluations while developing)
+    development_seeds = {s for first in (*range(1000, 9000, 1000), 8100, 8200, 8300) for s in range(first, first + 100)}
     assert not set(CI_SEEDS) & development_seeds
 
 
