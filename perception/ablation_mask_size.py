@@ -83,16 +83,17 @@ def run_variant(variant: str, data: Path, split: str, init: Path, iters: int, ou
     import torch
 
     from perception.affordancenet import AffordanceNet, AffordancePredictor
+    from perception.affordancenet.checkpoint import read_checkpoint
     from perception.dataset import AffordanceDataset
     from perception.evaluate import evaluate
     from perception.train import AFFORDANCE_BRANCH, SCHEDULES, train
 
     vdir = out / variant
     cfg = variant_config(variant)
+    torch.manual_seed(seed)  # the fresh branch starts from the same draw in every run
+    model = AffordanceNet(cfg)
     if not (vdir / "model.pt").is_file():
         print(f"== AffordanceNet{variant}: training {iters} iterations into {vdir}")
-        torch.manual_seed(seed)  # the fresh branch starts from the same draw in every run
-        model = AffordanceNet(cfg)
         resume = (vdir / "checkpoint.pt").is_file()
         train(model, AffordanceDataset(data, "train"), iters, vdir, schedule=SCHEDULES["lite"], seed=seed,
               resume=resume, init_from=init, fresh=(AFFORDANCE_BRANCH,), train_only=AFFORDANCE_BRANCH)
@@ -109,9 +110,8 @@ def run_variant(variant: str, data: Path, split: str, init: Path, iters: int, ou
         ceiling = resolution_ceiling(AffordanceDataset(data, split), cfg.mask_size, cfg.robust_alpha, limit)
         ceiling_path.write_text(json.dumps(ceiling, indent=2) + "\n")
     ceiling = json.loads(ceiling_path.read_text())
-    model = AffordanceNet(cfg)
-    head = model.roi_heads.affordance_head
-    meta = torch.load(vdir / "model.pt", map_location="cpu", weights_only=True).get("metadata", {})
+    head = model.roi_heads.affordance_head  # its layout and size, whatever weights it holds
+    meta = read_checkpoint(vdir / "model.pt").get("metadata", {})
     return VariantResult(
         variant=variant,
         mask_size=cfg.mask_size,

@@ -53,7 +53,6 @@ def test_output_paths_of_the_wrong_kind_or_unwritable_fail_first(capsys, tmp_pat
     assert code == ExitCode.ENVIRONMENT and "cannot write there" in _one_line(err)
 
 
-
 @pytest.mark.parametrize("content, reason", [(None, "no AffordanceNet weights at"), (b"", "file is empty"),
                                              (b"PK\x03\x04 truncated", "cannot be read safely")])
 def test_unusable_weights_are_a_checkpoint_error_with_the_fix(capsys, tmp_path, content, reason):

@@ -224,7 +224,6 @@ except EvaluationInterrupted as err:
 
 
 # the worker pool in the fast loop; the in-process runner (one worker) in the full run
-
 @pytest.mark.parametrize("workers", [pytest.param(1, marks=pytest.mark.slow), 2])
 def test_ctrl_c_stops_within_seconds_and_keeps_every_finished_result(tmp_path, workers):
     import os

@@ -100,11 +100,11 @@ class AffordanceNetConfig:
     paste_uncertain: str = "nearest"  # pasting: ambiguous pixels take the likeliest label, or "background"
 
     def __post_init__(self) -> None:
-        if deconv_output_sizes(self.roi_size, self.mask_deconvs)[-1:] != [self.mask_size]:
+        sizes = deconv_output_sizes(self.roi_size, self.mask_deconvs)
+        if sizes[-1:] != [self.mask_size]:
             raise ValueError(
-                f"mask_deconvs {self.mask_deconvs} turn the {self.roi_size}x{self.roi_size} RoI into "
-                f"{deconv_output_sizes(self.roi_size, self.mask_deconvs)}, not mask_size {self.mask_size}; "
-                "change one to match the other")
+                f"mask_deconvs {self.mask_deconvs} turn the {self.roi_size}x{self.roi_size} RoI into {sizes}, not "
+                f"mask_size {self.mask_size}; change one to match the other")
 
     @property
     def feature_stride(self) -> int:
