@@ -169,6 +169,15 @@ class DifferentialIK:
     def release_bottle(self) -> None:
         self.carrying = False
 
+    def carried_bottle(self) -> tuple[np.ndarray, np.ndarray, float, float] | None:
+        """The carried-bottle cylinder as `set_carried_bottle` took it (position and wxyz quaternion in the hand
+        frame, radius and half length, m), or None when not carrying."""
+        if not self.carrying:
+            return None
+        gid = self.model.geom(CARRIED_GEOM).id
+        return (self.model.geom_pos[gid].copy(), self.model.geom_quat[gid].copy(),
+                float(self.model.geom_size[gid][0]), float(self.model.geom_size[gid][1]))
+
     # ------------------------------------------------------------------ state
     @property
     def q(self) -> np.ndarray:

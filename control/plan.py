@@ -33,3 +33,5 @@ class PourPlan:
     base_in_tool: np.ndarray  # (3,) bottle base centre in the tool frame
     approach_pitch: float = 0.0  # rad below horizontal, of the candidate this plan was made for
     approach_yaw: float = 0.0  # rad from the radial base -> bottle direction
+    grasp_height: float = 0.0  # m above the bottle's base, of the fingers' centre
+    grasp_width: float = 0.0  # m, the body's measured diameter at that height (what the fingers close on)

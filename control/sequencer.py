@@ -66,6 +66,8 @@ class SequencerParams:
     pour_raise_steps: tuple[float, ...]
     approach_pitches: tuple[float, ...]
     approach_yaws: tuple[float, ...]
+    grasp_raises: tuple[float, ...]
+    grasp_top_clearance: float
     grasp_attempts: int
     verify_lift: float
     pour_replan_distance: float
@@ -131,18 +133,38 @@ class PickAndPour:
         q[0] += signed_yaw(np.array([0.0, 1.0, 0.0]), direction)
         return q
 
+    def grasp_heights(self) -> list[float]:
+        """Heights above the bottle's base (m) at which the fingers may close, best first: the targets' grasp
+        height, then each of `grasp_raises` above it that keeps the fingers `grasp_top_clearance` below the top of
+        the body (a neighbour lower than the bottle can block every approach at the chosen height)."""
+        g, b, p = self.targets.grasp, self.targets.bottle, self.params
+        top = float(b.shoulder_z - b.bottom_z) - p.grasp_top_clearance
+        return [float(g.height) + r for r in p.grasp_raises if r == 0.0 or float(g.height) + r <= top]
+
+    def _grasp_width(self, height: float) -> float:
+        """The body's diameter at `height` above its base (m): the measured profile, or the targets' width."""
+        g, b = self.targets.grasp, self.targets.bottle
+        if len(b.profile_z) == 0:
+            return float(g.width)
+        return 2 * float(np.interp(b.bottom_z + height, b.profile_z, b.profile_radius))
+
     def plans(self) -> Iterator[PourPlan]:
-        """The feasible plans for the current targets, best first (approach pitches in order, for each the yaws),
-        each made when asked for; raises PlanInfeasible naming the first failures once none (more) is feasible."""
+        """The feasible plans for the current targets, best first (grasp heights in order, for each the approach
+        pitches in order, for each the yaws), each made when asked for; raises PlanInfeasible naming the first
+        failures once none (more) is feasible."""
         errors = []
-        for pitch in self.params.approach_pitches:
-            for yaw in self.params.approach_yaws:
-                try:
-                    plan = self._plan(pitch, yaw)
-                except PlanInfeasible as err:
-                    errors.append(f"pitch {math.degrees(pitch):.0f} yaw {math.degrees(yaw):.0f} deg: {err.detail}")
-                    continue
-                yield plan
+        heights = self.grasp_heights()
+        for height in heights:
+            for pitch in self.params.approach_pitches:
+                for yaw in self.params.approach_yaws:
+                    try:
+                        plan = self._plan(pitch, yaw, height)
+                    except PlanInfeasible as err:
+                        at = f" at {100 * height:.1f} cm" if len(heights) > 1 else ""
+                        errors.append(f"pitch {math.degrees(pitch):.0f} yaw {math.degrees(yaw):.0f} deg{at}: "
+                                      f"{err.detail}")
+                        continue
+                    yield plan
         if not errors:
             raise PlanInfeasible("no other approach is feasible")
         raise PlanInfeasible("; ".join(errors[:3]) + f" (and {max(len(errors) - 3, 0)} more)")
@@ -232,31 +254,46 @@ class PickAndPour:
 
     def _rehearse(self, motion: PourMotion, q_from: np.ndarray) -> float | None:
         """Run the differential IK through `motion` as the tilt will (at the control rate, with the hand's
-        collision limits) from the configuration that reaches its start; the smallest joint-limit margin (rad)
-        along the way, or None when the start or the end is not reached within the skills' tolerance."""
+        collision limits) from the configuration that reaches its start, and back upright as the untilt will;
+        the smallest joint-limit margin (rad) along the way, or None when the start, the end or the start again
+        is not reached within the skills' tolerance."""
         ik, sp = self.ik, self.skills.params
         lo, hi = ik.model.jnt_range[:, 0], ik.model.jnt_range[:, 1]
         ik.reset(q_from)
         if not ik.solve(motion.pose_at(0.0), max_iterations=400, collision=True).converged:
             return None
-        margin = np.inf
-        steps = int(np.ceil(motion.duration / sp.control_dt))
-        for k in range(1, steps + 1):
-            q = ik.step(motion.pose(k * sp.control_dt), sp.control_dt)
-            margin = min(margin, float(np.min(np.minimum(q - lo, hi - q))))
-        goal = motion.pose(motion.duration)
-        for _ in range(int(round(self.params.tilt_settle / sp.control_dt))):
-            ik.step(goal, sp.control_dt)
-        dp, dr = pose_error(ik.tool_pose(), goal)
-        return margin if dp <= sp.ik_position_tolerance and dr <= sp.ik_rotation_tolerance else None
 
-    def _plan(self, pitch: float, yaw: float = 0.0) -> PourPlan:
+        def run(leg: PourMotion, settle: float) -> float | None:
+            """The leg's smallest joint margin, or None when its end is not reached after `settle` s there."""
+            leg_margin = np.inf
+            for k in range(1, int(np.ceil(leg.duration / sp.control_dt)) + 1):
+                q = ik.step(leg.pose(k * sp.control_dt), sp.control_dt)
+                leg_margin = min(leg_margin, float(np.min(np.minimum(q - lo, hi - q))))
+            goal = leg.pose(leg.duration)
+            for _ in range(int(round(settle / sp.control_dt))):
+                ik.step(goal, sp.control_dt)
+            dp, dr = pose_error(ik.tool_pose(), goal)
+            return leg_margin if dp <= sp.ik_position_tolerance and dr <= sp.ik_rotation_tolerance else None
+
+        tilt = run(motion, self.params.tilt_settle)
+        if tilt is None:
+            return None
+        # and back upright: the arm comes back in another configuration, where the bottle or the hand can meet
+        # something the way in did not (seed 8207: the bottle 7.5 mm from the robot's base, 10.2 mm short)
+        untilt = run(motion.reversed(self.params.untilt_time), self.params.untilt_settle)
+        return None if untilt is None else min(tilt, untilt)
+
+    def _plan(self, pitch: float, yaw: float = 0.0, height: float | None = None) -> PourPlan:
+        """The plan for one candidate: approach pitch and yaw (rad), fingers `height` m above the bottle's base
+        (None: the targets' grasp height). Raises PlanInfeasible."""
         t, p = self.targets, self.params
         g, b, pour = t.grasp, t.bottle, t.pour
+        height = float(g.height) if height is None else float(height)
         a0 = yaw_rotation(yaw).apply(horizontal(np.asarray(g.approach)))
         r_grasp = tool_rotation(a0, np.cross([0.0, 0.0, 1.0], a0), pitch)
         z_tool = r_grasp.as_matrix()[:, 2]
-        site_grasp = np.asarray(g.position, dtype=float) - z_tool * self.franka.pad_centre_depth
+        on_axis = np.asarray(g.position, dtype=float) + [0.0, 0.0, height - float(g.height)]
+        site_grasp = on_axis - z_tool * self.franka.pad_centre_depth
         grasp = mink.SE3.from_rotation_and_translation(r_grasp, site_grasp)
         pre = mink.SE3.from_rotation_and_translation(
             r_grasp, site_grasp - z_tool * p.pregrasp_distance + [0, 0, p.pregrasp_lift])
@@ -285,24 +322,32 @@ class PickAndPour:
                                          f"{math.degrees(rep.rotation_error):.0f} deg)")
                 qs[name] = rep.q
             ik.set_posture(qs["pregrasp_high"])  # the posture the approach sets (`_approach`) for the rehearsal
+            self._carried_geom(mouth_tool, base_tool)  # the pour is rehearsed with the bottle in the hand
             over, start, pour_motion = self._plan_pour(grasp, lift, mouth_tool, qs["grasp"], ik.q)
         return PourPlan(pregrasp_high=pre_high, pregrasp=pre, grasp=grasp, lift=lift, over=over, pour_start=start,
                         pour=pour_motion, place=place, retreat=retreat, approach_q=qs["pregrasp_high"],
                         grasp_q=qs["grasp"], mouth_in_tool=mouth_tool, base_in_tool=base_tool,
-                        approach_pitch=pitch, approach_yaw=yaw)
+                        approach_pitch=pitch, approach_yaw=yaw, grasp_height=height,
+                        grasp_width=self._grasp_width(height))
 
     @contextlib.contextmanager
     def _ik_kept(self) -> Iterator[None]:
-        """Planning runs the IK through poses the arm is not at: afterwards its configuration and posture target
-        are what they were, whether the plan was made or not."""
+        """Planning runs the IK through poses the arm is not at, holding the bottle as the plan would: afterwards
+        its configuration, posture target and carried bottle are what they were, whether the plan was made or
+        not."""
         ik = self.ik
         q_saved, posture_saved = ik.q, ik.posture_task.target_q
+        carried_saved = ik.carried_bottle()
         try:
             yield
         finally:
             ik.reset(q_saved)
             if posture_saved is not None:
                 ik.set_posture(posture_saved)
+            if carried_saved is None:
+                ik.release_bottle()
+            else:
+                ik.set_carried_bottle(*carried_saved)
 
     def _plan_pour(self, grasp: mink.SE3, lift: mink.SE3, mouth_tool: np.ndarray, q_grasp: np.ndarray,
                    q_lift: np.ndarray) -> tuple[mink.SE3, mink.SE3, PourMotion]:
@@ -342,14 +387,15 @@ class PickAndPour:
         self.phase_times[name] = self.phase_times.get(name, 0.0) + float(self.robot.data.time) - t0
         return res
 
-    def _carried_geom(self, plan: PourPlan) -> None:
-        """Tell the IK model where the bottle sits in the hand (a cylinder along the bottle axis)."""
+    def _carried_geom(self, mouth_in_tool: np.ndarray, base_in_tool: np.ndarray) -> None:
+        """Tell the IK model where the bottle sits in the hand (a cylinder along the bottle axis), from its mouth
+        and base centres in the tool frame (m); the hand's collision limits include it from now on."""
         b = self.targets.bottle
         cfg = self.ik.configuration
         site = cfg.get_transform_frame_to_world(self.franka.tool_site, "site")
         hand = cfg.get_transform_frame_to_world(self.franka.hand_body, "body")
-        mouth_w = site.apply(plan.mouth_in_tool)
-        base_w = site.apply(plan.base_in_tool)
+        mouth_w = site.apply(mouth_in_tool)
+        base_w = site.apply(base_in_tool)
         centre_w = (mouth_w + base_w) / 2 + (mouth_w - base_w) / np.linalg.norm(mouth_w - base_w) * 0.005
         axis_w = (mouth_w - base_w) / np.linalg.norm(mouth_w - base_w)
         # A rotation taking z to axis_w, expressed in the hand frame.
@@ -420,7 +466,7 @@ class PickAndPour:
                 return None, replace(failure, detail=f"{failure.detail}; then {err.detail}")
             phase, res = self._try_grasp(plan)
             attempt = GraspAttempt(number, math.degrees(plan.approach_pitch), math.degrees(plan.approach_yaw),
-                                   float(self.targets.grasp.height), phase, None if res.ok else res.reason,
+                                   plan.grasp_height, phase, None if res.ok else res.reason,
                                    res.detail, looked_again)
             self.attempts.append(attempt)
             self.observer.on_attempt(attempt)
@@ -527,10 +573,10 @@ class PickAndPour:
 
     def _grasp(self, plan: PourPlan) -> SkillResult:
         sk = self.skills
-        res = sk.close_gripper(self.targets.grasp.width)
+        res = sk.close_gripper(plan.grasp_width)
         if not res.ok:
             return res
-        self._carried_geom(plan)
+        self._carried_geom(plan.mouth_in_tool, plan.base_in_tool)
         sk.monitor = sk.slip_monitor
         return SkillResult.success()
 

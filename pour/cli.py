@@ -64,8 +64,8 @@ def format_summary(outcome: dict) -> str:
     for name, value in targets.items():
         lines.append(f"  {name:<22s} {value}")
     for a in outcome.get("attempts") or []:
-        how = f"pitch {a['approach_pitch_deg']:.0f} yaw {a['approach_yaw_deg']:.0f} deg" + \
-            (", after a new look" if a.get("looked_again") else "")
+        how = (f"pitch {a['approach_pitch_deg']:.0f} yaw {a['approach_yaw_deg']:.0f} deg, "
+               f"grasp {100 * a['grasp_height_m']:.1f} cm up" + (", after a new look" if a.get("looked_again") else ""))
         ended = "holding" if a["failure_reason"] is None else f"{a['failure_reason']} in {a['phase']}: {a['detail']}"
         lines.append(f"  attempt {a['number']} ({how}): {ended}")
     if outcome.get("pour_target_shift_m") is not None:

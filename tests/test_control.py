@@ -9,7 +9,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from control import LinearMotion, PickAndPour, min_jerk
+from control import LinearMotion, PickAndPour, PlanInfeasible, min_jerk
 from control.ik import DifferentialIK, pose_error
 from control.ik_model import build_ik_model, ik_model_builder
 from control.motion import PourMotion, trapezoid
@@ -122,19 +122,24 @@ def test_ik_reaches_random_reachable_poses_within_limits(ik_model):
     assert solved == 12
 
 
+def oracle_sequencer(sim: KitchenSim) -> PickAndPour:
+    """A sequencer for the reset `sim`'s scene, on targets from the oracle's masks, ready to plan and run."""
+    frame = sim.render(rgb=False)
+    base = np.asarray(sim.config.robot.base_position)
+    targets = targets_from_frame(frame, oracle_objects(frame.labels), sim.scene.target, base, GEOMETRY)
+    ik = DifferentialIK(build_ik_model(sim.scene.spec, FRANKA, obstacles=targets.obstacles), CONTROL.ik, FRANKA,
+                        q0=sim.arm_qpos(),
+                        velocity_limits=actuator_velocity_limits(sim.model, FRANKA,
+                                                                 CONTROL.ik.actuator_speed_headroom))
+    return PickAndPour(sim, ik, targets, base, CONTROL.sequencer, CONTROL.skills, FRANKA)
+
+
 @pytest.fixture(scope="module")
 def pick_scene():
     """Seed-1 scene (a cup) with targets from oracle masks and a sequencer ready to run."""
     sim = KitchenSim()
     sim.reset(1, target="cup")
-    frame = sim.render(rgb=False)
-    base = np.asarray(sim.config.robot.base_position)
-    targets = targets_from_frame(frame, oracle_objects(frame.labels), "cup", base, GEOMETRY)
-    ik = DifferentialIK(build_ik_model(sim.scene.spec, FRANKA, obstacles=targets.obstacles), CONTROL.ik, FRANKA,
-                        q0=sim.arm_qpos(),
-                        velocity_limits=actuator_velocity_limits(sim.model, FRANKA,
-                                                                 CONTROL.ik.actuator_speed_headroom))
-    seq = PickAndPour(sim, ik, targets, base, CONTROL.sequencer, CONTROL.skills, FRANKA)
+    seq = oracle_sequencer(sim)
     return sim, seq, seq.plan()
 
 
@@ -231,14 +236,7 @@ def test_a_held_bellied_jar_stays_put_in_the_fingers():
     sim = KitchenSim()
     sim.reset(8140)
     assert sim.scene.objects[0].family == "jar"
-    frame = sim.render(rgb=False)
-    base = np.asarray(sim.config.robot.base_position)
-    targets = targets_from_frame(frame, oracle_objects(frame.labels), sim.scene.target, base, GEOMETRY)
-    ik = DifferentialIK(build_ik_model(sim.scene.spec, FRANKA, obstacles=targets.obstacles), CONTROL.ik, FRANKA,
-                        q0=sim.arm_qpos(),
-                        velocity_limits=actuator_velocity_limits(sim.model, FRANKA,
-                                                                 CONTROL.ik.actuator_speed_headroom))
-    seq = PickAndPour(sim, ik, targets, base, CONTROL.sequencer, CONTROL.skills, FRANKA)
+    seq = oracle_sequencer(sim)
     plan = seq.plan()
     sk = seq.skills
     assert seq._approach(plan).ok and seq._grasp(plan).ok
@@ -252,3 +250,33 @@ def test_a_held_bellied_jar_stays_put_in_the_fingers():
     assert sk.hold(6.0).ok
     assert sk.held_body() == sim.model.body("bottle").id
     assert np.linalg.norm(bottle_in_hand() - start) < 0.003, (start, bottle_in_hand())
+
+
+@pytest.mark.slow
+def test_a_pour_whose_untilt_cannot_come_back_is_refused_before_the_arm_moves():
+    """Seed 8207: held by the level approach, the wine bottle tilts into the cup beside the robot, but on the way
+    back upright the arm takes another configuration and the bottle stops 7.5 mm from the robot's base, 10 mm
+    short of the pour's start (ik_infeasible in the untilt, after a full pour). The plan's rehearsal now holds
+    the bottle in the hand and runs the untilt too: the level approach is refused and the plan chosen instead
+    comes back upright within the skills' tolerance."""
+    sim = KitchenSim()
+    sim.reset(8207)
+    assert sim.scene.target == "cup" and sim.scene.objects[0].family == "wine"
+    seq = oracle_sequencer(sim)
+    ik = seq.ik
+    with pytest.raises(PlanInfeasible, match="no tilt direction"):
+        seq._plan(0.0, 0.0)
+    plan = seq.plan()
+    assert (plan.approach_pitch, plan.approach_yaw) != (0.0, 0.0)
+    assert not ik.carrying  # planning leaves the IK as it found it
+    # the chosen plan's tilt and untilt through the IK with the bottle in the hand, as the episode runs them
+    ik.reset(plan.grasp_q)
+    seq._carried_geom(plan.mouth_in_tool, plan.base_in_tool)
+    assert ik.solve(plan.pour.pose_at(0.0), max_iterations=400).converged
+    dt = CONTROL.skills.control_dt
+    for motion in (plan.pour, plan.pour.reversed(CONTROL.sequencer.untilt_time)):
+        for k in range(1, int(np.ceil(motion.duration / dt)) + 1):
+            ik.step(motion.pose(k * dt), dt)
+    for _ in range(int(round(CONTROL.sequencer.untilt_settle / dt))):
+        ik.step(plan.pour_start, dt)
+    assert pose_error(ik.tool_pose(), plan.pour_start)[0] <= CONTROL.skills.ik_position_tolerance

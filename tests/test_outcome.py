@@ -69,6 +69,12 @@ class StubIK:
     def reset(self, q: np.ndarray) -> None:
         self.q = np.asarray(q, dtype=float)
 
+    def carried_bottle(self) -> None:
+        return None  # not carrying
+
+    def release_bottle(self) -> None:
+        pass
+
 
 @pytest.fixture(scope="module")
 def kitchen() -> KitchenSim:
@@ -83,6 +89,7 @@ class StubPlan:
 
     approach_pitch: float = 0.0
     approach_yaw: float = 0.0
+    grasp_height: float = 0.0  # m above the bottle's base
 
 
 @dataclass(frozen=True)
@@ -130,7 +137,7 @@ def scripted(kitchen: KitchenSim, results: dict[str, SkillResult | list[SkillRes
         if plan_error is not None:
             raise PlanInfeasible(plan_error)
         for k in range(plans):
-            yield StubPlan(approach_yaw=0.1 * k)
+            yield StubPlan(approach_yaw=0.1 * k, grasp_height=seq.targets.grasp.height)
         raise PlanInfeasible("no other approach is feasible")
 
     def phase(name: str, _fn) -> SkillResult:
@@ -465,3 +472,58 @@ def test_the_look_before_the_pour_plans_it_again_only_when_the_opening_moved(kit
         assert seq._pour_plan.grasp == "old"  # the held bottle's grasp and the place stay
     else:
         assert planned == [] and moved_to == [] and seq._pour_plan is plan
+
+
+# ------------------------------------------------------------------ grasp heights as plan candidates
+@dataclass(frozen=True)
+class ProfiledBottle:
+    """A bottle standing on z = 0 whose measured radius narrows from 3.3 cm at its foot to 2.8 cm at 12 cm."""
+
+    bottom_z: float = 0.0
+    shoulder_z: float = 0.12
+    profile_z: tuple[float, ...] = (0.0, 0.12)
+    profile_radius: tuple[float, ...] = (0.033, 0.028)
+
+
+@dataclass(frozen=True)
+class RaisedGrasp:
+    height: float = 0.07
+    width: float = 2 * (0.033 - 0.005 * 0.07 / 0.12)  # the profile's diameter at 7 cm
+    position: tuple[float, ...] = (0.3, 0.5, 0.07)
+
+
+@dataclass(frozen=True)
+class BottleTargets:
+    bottle: Any = ProfiledBottle()
+    grasp: Any = RaisedGrasp()
+
+
+def test_grasp_heights_go_up_the_body_from_perceptions_choice_and_stop_below_the_shoulder(kitchen):
+    assert PARAMS.grasp_raises == (0.0, 0.025, 0.05) and PARAMS.grasp_top_clearance == 0.02
+    seq = PickAndPour(FakeRobot(kitchen), StubIK(), targets=BottleTargets(), robot_base=np.zeros(3), params=PARAMS,
+                      skill_params=CONTROL.skills, franka=FRANKA)
+    # 7 cm, 9.5 cm; 12 cm would put the fingers on the shoulder (top of the body 12 cm, less 2 cm)
+    assert seq.grasp_heights() == pytest.approx([0.07, 0.095])
+    assert seq._grasp_width(0.07) == pytest.approx(RaisedGrasp.width)  # the targets' own width at their height
+    assert seq._grasp_width(0.095) == pytest.approx(2 * (0.033 - 0.005 * 0.095 / 0.12))  # narrower up the body
+
+
+def test_a_blocked_grasp_height_gives_way_to_a_higher_one_only_when_no_approach_is_feasible(kitchen):
+    seq = PickAndPour(FakeRobot(kitchen), StubIK(), targets=BottleTargets(), robot_base=np.zeros(3), params=PARAMS,
+                      skill_params=CONTROL.skills, franka=FRANKA)
+    tried = []
+
+    def plan(pitch, yaw, height):
+        tried.append((pitch, yaw, round(height, 4)))
+        if height < 0.08 or yaw != 0.0:  # a hammer's head beside the bottle blocks every approach at 7 cm
+            raise PlanInfeasible("grasp pose unreachable (13 mm, 0 deg)")
+        return StubPlan(pitch, yaw, height)
+
+    seq._plan = plan
+    first = next(seq.plans())
+    per_height = len(PARAMS.approach_pitches) * len(PARAMS.approach_yaws)
+    assert len(tried) == per_height + 1  # every pitch and yaw at 7 cm first, then the first one at 9.5 cm
+    assert {h for _, _, h in tried[:per_height]} == {0.07} and first.grasp_height == pytest.approx(0.095)
+    with pytest.raises(PlanInfeasible, match=r"at 7\.0 cm: grasp pose unreachable"):
+        seq._plan = lambda pitch, yaw, height: (_ for _ in ()).throw(PlanInfeasible("grasp pose unreachable"))
+        next(seq.plans())
