@@ -182,6 +182,12 @@ sequencer:
   # Approach yaw offsets from the radial base -> bottle direction, tried for each pitch: swinging the approach
   # sideways moves the wrist away from the robot's base for bottles close to it.
   approach_yaws: [0.0, 0.5, -0.5, 0.8, -0.8]
+  # Grasp heights above the one perception chose (m), each tried with every pitch and yaw once no plan at the
+  # lower ones is feasible: a neighbour lower than the bottle (a hammer's head beside it) can block every
+  # approach at the chosen height. A raise that brings the fingers within grasp_top_clearance of the top of
+  # the body (the shoulder) is not tried.
+  grasp_raises: [0.0, 0.025, 0.05]
+  grasp_top_clearance: 0.02
   # Picking up (closed loop): at most grasp_attempts tries, each ending with a short lift of verify_lift that the
   # bottle must follow; a failed one opens the hand, backs off, looks again and takes the next plan. The open
   # loop (`--closed-loop off`) makes one attempt without the lift check.
@@ -531,6 +537,18 @@ objects:
         handle_length: [0.1, 0.13]
         handle_width: [0.018, 0.024]
         handle_thickness: [0.014, 0.02]
+      carving:
+        split: train
+        shape: tool
+        head: blade
+        head_length: [0.16, 0.2]      # a long narrow slicer
+        head_width: [0.024, 0.032]
+        head_thickness: 0.003
+        tip_drop: [0.5, 0.8]
+        handle_section: [round, square]
+        handle_length: [0.1, 0.13]
+        handle_width: [0.018, 0.024]
+        handle_thickness: [0.014, 0.02]
       cleaver:
         split: novel
         shape: tool
@@ -554,6 +572,18 @@ objects:
         handle_length: [0.075, 0.09]
         handle_width: [0.016, 0.02]
         handle_thickness: [0.013, 0.017]
+      butter:
+        split: novel
+        shape: tool
+        head: paddle                  # a narrow blade with a rounded end: a spatula's outline on a knife
+        head_length: [0.08, 0.1]
+        head_width: [0.018, 0.024]
+        head_thickness: 0.002
+        end_depth: [0.3, 0.5]
+        handle_section: [oval]
+        handle_length: [0.085, 0.1]
+        handle_width: [0.016, 0.02]
+        handle_thickness: [0.012, 0.016]
 
   spatula:
     class: spatula
@@ -591,6 +621,18 @@ objects:
         end_depth: [0.15, 0.35]       # the rounded end's depth, fraction of the head's length
         handle_section: [round, square]
         handle_length: [0.15, 0.18]
+        handle_width: [0.018, 0.022]
+        handle_thickness: [0.01, 0.016]
+      server:
+        split: train
+        shape: tool
+        head: blade                   # a pie server: a pointed, knife-like outline on a spatula
+        head_length: [0.08, 0.1]
+        head_width: [0.05, 0.065]
+        head_thickness: 0.003
+        tip_drop: [0.4, 0.6]
+        handle_section: [round, square]
+        handle_length: [0.14, 0.17]
         handle_width: [0.018, 0.022]
         handle_thickness: [0.01, 0.016]
       round:
