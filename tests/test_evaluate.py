@@ -240,3 +240,22 @@ def test_predictor_ranked_detections_are_a_superset_and_default_is_unchanged():
     for d in full.detections:  # every selected detection is in the ranked list
         hit = (r.labels == d.object_class) & np.isclose(r.scores, d.score)
         assert hit.any() and np.allclose(r.boxes_xyxy[hit][0], d.box_xyxy, atol=1e-4)
+
+
+def test_family_scores_average_each_familys_own_affordances_over_the_images_that_show_it():
+    from perception.family_scores import family_scores, to_markdown
+
+    per_image = [{"id": "a", "fbeta_w": {"cut": 0.4, "grasp": 0.8, "contain": 0.9}},
+                 {"id": "b", "fbeta_w": {"cut": 0.6, "grasp": 0.6, "support": 0.5, "contain": 0.7}},
+                 {"id": "c", "fbeta_w": {"support": 0.9, "contain": 1.0}}]
+    families_of = {"a": [("bottle", "flask"), ("knife", "cleaver"), ("knife", "cleaver")],
+                   "b": [("bottle", "flask"), ("knife", "paring"), ("spatula", "fish")],
+                   "c": [("bottle", "flask"), ("spatula", "fish")]}
+    rows = {(r.object_class, r.family): r for r in family_scores(
+        per_image, families_of, {"knife": ["cut", "grasp"], "spatula": ["support", "grasp"], "bottle": ["contain"]})}
+    assert rows[("knife", "cleaver")].images == 1  # two cleavers in one image: one image
+    assert rows[("knife", "cleaver")].fbeta_w == {"cut": 0.4, "grasp": 0.8}
+    assert rows[("bottle", "flask")].images == 3 and rows[("bottle", "flask")].fbeta_w["contain"] == pytest.approx(2.6 / 3)
+    # image c has no grasp in its ground truth: the fish's grasp is image b's alone
+    assert rows[("spatula", "fish")].fbeta_w == {"grasp": 0.6, "support": pytest.approx(0.7)}
+    assert "| knife | paring | 1 |  | 60.0 | 60.0 |" in to_markdown(list(rows.values()), "made up")
