@@ -304,10 +304,13 @@ def test_a_tool_beside_the_bottle_is_bounded_by_its_own_footprint(scenes):
     ob = next(ob for ob in tt.obstacles if ob.class_id == tool.class_id)
     assert ob.is_box
     pts = backproject(tool.mask, frame.depth, frame.intrinsics, frame.world_from_camera)
+    # what stands above the counter's margin: a head thinner than it (this scene's 3 mm pie server) lies below
+    # any hand pose and is not an obstacle
+    pts = pts[pts[:, 2] >= ob.bottom_z + GEOMETRY.obstacle_surface_margin]
     rot = np.array([[np.cos(ob.yaw), -np.sin(ob.yaw)], [np.sin(ob.yaw), np.cos(ob.yaw)]])
     local = (pts[:, :2] - ob.centre_xy) @ rot
     inside = (np.abs(local) <= ob.half_extents_xy + 0.002).all(axis=1)
-    assert inside.mean() > 0.97  # the box holds the tool
+    assert len(pts) > 300 and inside.mean() > 0.97  # the box holds the tool
     assert 4 * np.prod(ob.half_extents_xy) < 0.5 * np.pi * ob.radius**2  # and is far smaller than a cylinder
     bottle_local = np.abs((tt.bottle.axis_xy - ob.centre_xy) @ rot) - ob.half_extents_xy
     assert bottle_local.max() > tt.bottle.radius  # the bottle stands clear of it
@@ -342,6 +345,9 @@ def test_a_tool_pasted_into_a_less_sure_neighbours_mask_stays_the_surer_ones(sce
     tool = _tool(objs)
     rows, cols = np.nonzero(tool.mask)
     pts = backproject(tool.mask, frame.depth, frame.intrinsics, frame.world_from_camera)
+    # the part that stands above the counter's margin (a flat head thinner than it is no obstacle)
+    standing = pts[:, 2] >= _tool_obstacle(tt, tool.class_id).bottom_z + GEOMETRY.obstacle_surface_margin
+    rows, cols, pts = rows[standing], cols[standing], pts[standing]
     far_end = np.zeros_like(tool.mask)
     along = (pts[:, :2] - pts[:, :2].mean(axis=0)) @ np.linalg.eigh(np.cov(pts[:, :2].T))[1][:, 1]
     beyond = along > along.min() + 0.7 * np.ptp(along)  # the far 30% of its length

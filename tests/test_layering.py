@@ -1,6 +1,6 @@
 """The package layering (README, Layout): `sim`, `perception` (model code) and `control` do not import each other;
-`perception.generate` (the dataset generator) and `perception.overview` (a labelled picture of a rendered scene) may
-use `sim`; `pour` sits above all; `scenes` (data and label
+`perception.generate` (the dataset generator), `perception.overview` (a labelled picture of a rendered scene) and
+`perception.family_scores` (which rebuilds a test image's scene to name its families) may use `sim`; `pour` sits above all; `scenes` (data and label
 tables) is below all. Checked on the source, every import statement (those inside functions included), and on a
 fresh interpreter for what `control` and `perception.geometry` load.
 """
@@ -22,6 +22,7 @@ MAY_IMPORT = {
     "perception": {"scenes"},
     "perception.generate": {"scenes", "sim"},
     "perception.overview": {"scenes", "sim"},
+    "perception.family_scores": {"scenes", "sim"},
     "pour": {"scenes", "sim", "perception", "control"},
 }
 
