@@ -4,8 +4,8 @@ it names).
 
 Batches: every (family set, mode) of the baseline file's `ci` list: the learned mode on `train` and both modes
 on `novel` (the mesh families; the file's `primitives` entry keeps the first sessions' baseline for reference).
-Seeds: 100000-100005 in each. They lie outside the baselines' samples (seeds 5000-5099 for the CI batches; the
-primitives' and earlier baselines, kept in the file for reference, used 1000-1099 to 4000-4099) and outside every
+Seeds: 100000-100005 in each. They lie outside the baselines' samples (seeds 8400-8499 for the CI batches; the
+primitives' and earlier baselines, kept in the file for reference, used 1000-1099 to 5000-5099) and outside every
 range used in development, so
 each batch is an independent sample that no tuning has seen.
 
@@ -78,8 +78,9 @@ def test_the_decision_rule_on_made_up_counts():
     for family_set, mode in CI_BATCHES:
         successes, episodes = _baseline(family_set, mode)
         assert episodes == 100 and 1 <= tolerated_failures(len(CI_SEEDS), successes, episodes) <= 3
-    # seeds 1000-1099, 2000-2099, ... 8000-8099, 8100-8199, 8200-8299 and 8300-8399 (evaluations while developing)
-    development_seeds = {s for first in (*range(1000, 9000, 1000), 8100, 8200, 8300) for s in range(first, first + 100)}
+    # seeds 1000-1099, 2000-2099, ... 8000-8099, then every block of 100 up to 8899 (evaluations while developing)
+    development_seeds = {s for first in (*range(1000, 9000, 1000), *range(8100, 8900, 100))
+                         for s in range(first, first + 100)}
     assert not set(CI_SEEDS) & development_seeds
 
 
