@@ -87,18 +87,22 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"error: {msg}", file=sys.stderr)
         return 2
 
+    from perception.dataset import AffordanceDataset, DatasetError
+
     try:
         report = json.loads(args.report.read_text())
-        meta = json.loads((Path(report["data"]) / report["split"] / "meta.json").read_text())
-    except (OSError, ValueError, KeyError, TypeError) as e:
+        meta = AffordanceDataset(Path(report["data"]), report["split"]).meta or {}
+        family_set = meta["object_families"]
+    except (OSError, ValueError, KeyError, TypeError, DatasetError) as e:
         return fail(f"cannot read the report {args.report} and its split's meta.json ({e}); pass a JSON written "
-                    "by `python -m perception.evaluate --out` whose dataset is still there")
+                    "by `python -m perception.evaluate --out` whose dataset (rendered by perception.generate) is "
+                    "still there")
     from tqdm import tqdm
 
     from sim.config import TaskConfig
 
     cfg = TaskConfig.load()
-    families_of = {r["id"]: scene_families(int(r["id"]), meta["object_families"], cfg)
+    families_of = {r["id"]: scene_families(int(r["id"]), family_set, cfg)
                    for r in tqdm(report["per_image"], desc="scenes", unit="img", dynamic_ncols=True)}
     class_affordances = {cls: list(dict.fromkeys(block.get("affordances", {}).values()))
                          for cls, block in cfg.objects.items()}
