@@ -352,7 +352,9 @@ def _radius_profile(points: np.ndarray, axis_xy: np.ndarray, bottom: float, top:
     step = slice_height or params.profile_slice
     edges = np.arange(bottom, top + step, step)
     which = np.digitize(points[:, 2], edges) - 1
-    counts = np.bincount(np.clip(which, 0, len(edges)), minlength=len(edges) + 1)
+    # points below `bottom` (which -1) or above the last slice count in no slice
+    inside = (which >= 0) & (which < len(edges) - 1)
+    counts = np.bincount(which[inside], minlength=len(edges) - 1)
     good = [k for k in range(len(edges) - 1) if counts[k] >= params.profile_min_points]
     if not good:
         return np.asarray(axis_xy, float), np.zeros(0), np.zeros(0)

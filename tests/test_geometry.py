@@ -209,6 +209,24 @@ def test_a_bottle_mask_short_of_the_base_still_stands_on_the_counter(scenes):
     assert np.allclose(tt_short.grasp.position, tt.grasp.position, atol=0.002)
 
 
+def test_stray_points_below_the_base_leave_the_body_radius_measured():
+    """Learned primitives seeds 8809, 8819, 8823, 8851, 8880: the wrap-grasp mask stops a few mm above the counter
+    and takes a few pixels below it. With the base put on the counter the lowest profile slice held none of the
+    body's points, the strays below the base were counted in it, and its radius (so the body's) was NaN: every
+    pour rehearsal that carried the bottle then failed. The radius is the body's, and every slice is finite."""
+    rng = np.random.default_rng(3)
+    radius, surface_z = 0.03, 1.0
+    angle = rng.uniform(-np.pi / 2, np.pi / 2, 3000)  # the half facing a camera on -y
+    z = rng.uniform(surface_z + 0.006, surface_z + 0.20, 3000)  # the mask stops 6 mm above the counter
+    body = np.stack([radius * np.sin(angle), -radius * np.cos(angle), z], axis=1)
+    strays = np.stack([np.zeros(30), np.full(30, -radius), np.full(30, surface_z - 0.01)], axis=1)
+    bottle = estimate_bottle(np.concatenate([body, strays]), None, GEOMETRY, surface_z=surface_z)
+    assert bottle.bottom_z == surface_z
+    assert np.all(np.isfinite(bottle.profile_radius)) and len(bottle.profile_radius) > 10
+    assert abs(bottle.radius - radius) < BOTTLE_RADIUS_TOL
+    assert bottle.profile_z.min() > surface_z + 0.005  # no slice below the body's lowest point
+
+
 def test_missing_bottle_or_target_mask_raises_geometry_error(scenes):
     tt, _, _, _, _, frame, objs, sim = scenes[0]
     no_bottle = [o for o in objs if o.class_id != OBJECT_ID["bottle"]]
