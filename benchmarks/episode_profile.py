@@ -107,6 +107,9 @@ class TaskPhaseTimer:
     def on_attempt(self, attempt) -> None:
         pass
 
+    def on_pour_placement(self, placement) -> None:
+        pass
+
 
 def raw_physics_rtf(seed: int, seconds: float) -> dict:
     """mj_step alone on a fresh reset of the same seed's scene, for `seconds` of simulated time."""

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Protocol
 
-from control.outcome import GraspAttempt
+from control.outcome import GraspAttempt, PourPlacement
 
 
 class EpisodeObserver(Protocol):
@@ -22,6 +22,9 @@ class EpisodeObserver(Protocol):
     def on_attempt(self, attempt: GraspAttempt) -> None:
         """A try at picking the bottle up has ended (held, or failed and about to be retried or given up)."""
 
+    def on_pour_placement(self, placement: PourPlacement) -> None:
+        """The tilt is about to begin from this placement (the plan's, or the one planned again at the look)."""
+
 
 class NullObserver:
     """Watches nothing."""
@@ -36,6 +39,9 @@ class NullObserver:
         pass
 
     def on_attempt(self, attempt: GraspAttempt) -> None:
+        pass
+
+    def on_pour_placement(self, placement: PourPlacement) -> None:
         pass
 
 
@@ -60,3 +66,7 @@ class ObserverGroup:
     def on_attempt(self, attempt: GraspAttempt) -> None:
         for o in self.observers:
             o.on_attempt(attempt)
+
+    def on_pour_placement(self, placement: PourPlacement) -> None:
+        for o in self.observers:
+            o.on_pour_placement(placement)

@@ -40,11 +40,37 @@ class PlanInfeasible(Exception):
         self.detail = detail
 
 
+class PourInfeasible(PlanInfeasible):
+    """The bottle can be picked up this way, but no pour placement tried so far is reachable and clear."""
+
+
+@dataclass(frozen=True)
+class PourPlacement:
+    """Where and how the bottle pours: the yaw of the hand at the pour start from the radial robot base ->
+    container direction (deg; the tilt axis turns with it, so the bottle's body swings out over another side of
+    the container), the signed tilt about that axis (deg), and how far the pour point was raised above the
+    targets' (m) to keep the tilt reachable."""
+
+    yaw_deg: float
+    tilt_deg: float
+    raise_m: float
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"yaw_deg": round(float(self.yaw_deg), 2), "tilt_deg": round(float(self.tilt_deg), 2),
+                "raise_m": round(float(self.raise_m), 4)}
+
+    def describe(self) -> str:
+        return (f"pour from yaw {self.yaw_deg:.0f} deg, tilt {self.tilt_deg:+.0f} deg, "
+                f"pour point raised {100 * self.raise_m:.1f} cm")
+
+
 @dataclass(frozen=True)
 class GraspAttempt:
     """One try at picking the bottle up: the plan it ran (approach pitch and yaw, deg; grasp height above the
     bottle's base, m), where it ended (`phase`: approach, grasp or verify) and why (None: the bottle is held),
-    and whether the targets came from a new look made after the previous attempt failed."""
+    whether the targets came from a new look made after the previous attempt failed, how far from the targets'
+    bottle the wrist camera saw it at the approach's first pose (m; None: no such look, or it saw no usable
+    bottle) and whether the attempt was planned again from that look."""
 
     number: int
     approach_pitch_deg: float
@@ -54,12 +80,33 @@ class GraspAttempt:
     failure_reason: FailureReason | None = None
     detail: str = ""
     looked_again: bool = False
+    wrist_shift_m: float | None = None
+    wrist_replanned: bool = False
 
     def to_dict(self) -> dict[str, Any]:
         out = asdict(self)
         out["failure_reason"] = None if self.failure_reason is None else FailureReason(self.failure_reason).value
         for key in ("approach_pitch_deg", "approach_yaw_deg", "grasp_height_m"):
             out[key] = round(float(out[key]), 4)
+        if self.wrist_shift_m is not None:
+            out["wrist_shift_m"] = round(float(self.wrist_shift_m), 4)
+        return out
+
+    @staticmethod
+    def from_dict(raw: dict[str, Any]) -> "GraspAttempt":
+        """The attempt of a record's `to_dict()`."""
+        return GraspAttempt(**raw)
+
+    def describe_plan(self) -> str:
+        """What the attempt ran, in words: its approach, grasp height and looks."""
+        out = (f"approach pitch {self.approach_pitch_deg:.0f} deg, yaw {self.approach_yaw_deg:.0f} deg, "
+               f"grasp {100 * self.grasp_height_m:.1f} cm up")
+        if self.looked_again:
+            out += ", after a new look"
+        if self.wrist_shift_m is not None:
+            out += f", wrist camera saw the bottle {100 * self.wrist_shift_m:.1f} cm from the plan's"
+            if self.wrist_replanned:
+                out += " and planned again"
         return out
 
 
@@ -76,7 +123,7 @@ class PourResult:
     run's (s). `attempts` lists every try at picking the bottle up, in order (empty when no plan was feasible);
     `pour_target_shift_m` is how far the container's opening had moved (horizontally, m) when the controller
     looked again before the pour (None: it did not look), and `pour_replanned` whether the pour was planned again
-    from that look.
+    from that look; `pour_placement` where the pour that ran was placed (None: no pour was planned).
     """
 
     success: bool
@@ -93,6 +140,7 @@ class PourResult:
     attempts: tuple[GraspAttempt, ...] = ()
     pour_target_shift_m: float | None = None
     pour_replanned: bool = False
+    pour_placement: PourPlacement | None = None
 
     def __post_init__(self):
         if self.success != (self.failure_reason is None):
@@ -107,6 +155,7 @@ class PourResult:
         if self.failure_reason is not None:
             out["failure_reason"] = self.failure_reason.value
         out["attempts"] = [a.to_dict() for a in self.attempts]
+        out["pour_placement"] = None if self.pour_placement is None else self.pour_placement.to_dict()
         if self.pour_target_shift_m is not None:
             out["pour_target_shift_m"] = round(float(self.pour_target_shift_m), 4)
         return out

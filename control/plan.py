@@ -12,6 +12,7 @@ import mink
 import numpy as np
 
 from control.motion import PourMotion
+from control.outcome import PourPlacement
 
 
 @dataclass(frozen=True)
@@ -35,3 +36,4 @@ class PourPlan:
     approach_yaw: float = 0.0  # rad from the radial base -> bottle direction
     grasp_height: float = 0.0  # m above the bottle's base, of the fingers' centre
     grasp_width: float = 0.0  # m, the body's measured diameter at that height (what the fingers close on)
+    pour_placement: PourPlacement = PourPlacement(0.0, 0.0, 0.0)  # the side and the tilt `pour` runs

@@ -3,8 +3,9 @@ approach -> grasp -> verify -> lift -> transport -> pour (tilt, hold until the f
 retreat.
 
 Picking up is a bounded loop (`grasp_attempts`): the candidate plans (approach pitches, then yaws) are ranked and
-each checked for reachability before the arm moves; after the fingers close, a short lift (`verify_lift`) checks
-that the bottle follows the hand. A failed attempt opens the hand, backs off to the approach's start, looks again
+each checked for reachability before the arm moves. A closed loop looks at the bottle with the wrist camera from
+the approach's first pose and plans again when it stands elsewhere (`grasp_replan_distance`); after the fingers
+close, a short lift (`verify_lift`) checks that the bottle follows the hand. A failed attempt opens the hand, backs off to the approach's start, looks again
 when a `Lookout` is given (a closed loop) and tries the next plan. After the lift a closed loop looks once more and
 plans the pour again when the container's opening has moved (`pour_replan_distance`).
 
@@ -32,7 +33,7 @@ from control.ik import DifferentialIK, pose_error
 from control.ik_model import move_obstacle
 from control.motion import PourMotion, horizontal, signed_yaw, yaw_rotation
 from control.observer import EpisodeObserver, NullObserver
-from control.outcome import FailureReason, GraspAttempt, PlanInfeasible, PourResult
+from control.outcome import FailureReason, GraspAttempt, PlanInfeasible, PourInfeasible, PourPlacement, PourResult
 from control.plan import PourPlan
 from control.pour_path import MouthHeights, bottle_outline, clear_mouth_heights
 from control.robot import RobotInterface
@@ -64,12 +65,14 @@ class SequencerParams:
     pour_rim_margin: float
     pour_radius_margin: float
     pour_raise_steps: tuple[float, ...]
+    pour_yaws: tuple[float, ...]
     approach_pitches: tuple[float, ...]
     approach_yaws: tuple[float, ...]
     grasp_raises: tuple[float, ...]
     grasp_top_clearance: float
     grasp_attempts: int
     verify_lift: float
+    grasp_replan_distance: float
     pour_replan_distance: float
     pour_look_gate: float
     pour_look_size_gate: float
@@ -126,6 +129,7 @@ class PickAndPour:
         self.pour_replanned = False
         self._pour_plan: PourPlan | None = None  # the plan whose pour runs: replaced when the look moves it
         self._start_q: np.ndarray | None = None  # the arm where the run began: where a failed attempt backs off to
+        self._candidates: Iterator[PourPlan] | None = None  # the pick-up plans not tried yet, for the current targets
 
     # ------------------------------------------------------------------ planning
     def _seed(self, direction: np.ndarray) -> np.ndarray:
@@ -149,22 +153,30 @@ class PickAndPour:
         return 2 * float(np.interp(b.bottom_z + height, b.profile_z, b.profile_radius))
 
     def plans(self) -> Iterator[PourPlan]:
-        """The feasible plans for the current targets, best first (grasp heights in order, for each the approach
-        pitches in order, for each the yaws), each made when asked for; raises PlanInfeasible naming the first
-        failures once none (more) is feasible."""
+        """The feasible plans for the current targets, best first, each made when asked for: every pick-up
+        candidate (grasp heights in order, for each the approach pitches in order, for each the yaws) pouring
+        from the first of `pour_yaws`; then the candidates that picked the bottle up but found no pour, pouring
+        from each later pour yaw in turn (the pour then swings the bottle out over another side of the
+        container). Raises PlanInfeasible naming the first failures once none (more) is feasible."""
         errors = []
         heights = self.grasp_heights()
-        for height in heights:
-            for pitch in self.params.approach_pitches:
-                for yaw in self.params.approach_yaws:
-                    try:
-                        plan = self._plan(pitch, yaw, height)
-                    except PlanInfeasible as err:
-                        at = f" at {100 * height:.1f} cm" if len(heights) > 1 else ""
-                        errors.append(f"pitch {math.degrees(pitch):.0f} yaw {math.degrees(yaw):.0f} deg{at}: "
-                                      f"{err.detail}")
-                        continue
-                    yield plan
+        candidates = [(h, pitch, yaw) for h in heights for pitch in self.params.approach_pitches
+                      for yaw in self.params.approach_yaws]
+        for n, pour_yaw in enumerate(self.params.pour_yaws):
+            no_pour = []
+            for height, pitch, yaw in candidates:
+                try:
+                    plan = self._plan(pitch, yaw, height, pour_yaw)
+                except PlanInfeasible as err:
+                    at = f" at {100 * height:.1f} cm" if len(heights) > 1 else ""
+                    pour = f", pour yaw {math.degrees(pour_yaw):.0f} deg" if n else ""
+                    errors.append(f"pitch {math.degrees(pitch):.0f} yaw {math.degrees(yaw):.0f} deg{at}{pour}: "
+                                  f"{err.detail}")
+                    if isinstance(err, PourInfeasible):
+                        no_pour.append((height, pitch, yaw))
+                    continue
+                yield plan
+            candidates = no_pour
         if not errors:
             raise PlanInfeasible("no other approach is feasible")
         raise PlanInfeasible("; ".join(errors[:3]) + f" (and {max(len(errors) - 3, 0)} more)")
@@ -233,10 +245,12 @@ class PickAndPour:
         return (np.vstack(corners) - grasp.translation()) @ grasp.rotation().as_matrix()
 
     def _choose_pour(self, start: mink.SE3, mouth_tool: np.ndarray, axis: np.ndarray, mouth0: np.ndarray,
-                     mouth1: np.ndarray, q_lift: np.ndarray, held: dict[float, np.ndarray]) -> PourMotion:
-        """The pour to run: the lowest pour point (raised by `pour_raise_steps`) from which a tilt direction's
-        rehearsal reaches its end (a short bottle poured into a wide pan brings the wrist down over the pan, and
-        a wrist roll may run into its limit); of the two directions, the one with more joint margin."""
+                     mouth1: np.ndarray, q_lift: np.ndarray, held: dict[float, np.ndarray]
+                     ) -> tuple[PourMotion, float]:
+        """The pour to run and its pour point's raise (m): the lowest pour point (raised by `pour_raise_steps`)
+        from which a tilt direction's rehearsal reaches its end (a short bottle poured into a wide pan brings the
+        wrist down over the pan, and a wrist roll may run into its limit); of the two directions, the one with
+        more joint margin. Raises PourInfeasible."""
         p = self.params
         for raise_z in p.pour_raise_steps:
             end = np.asarray(mouth1, dtype=float) + [0.0, 0.0, raise_z]
@@ -249,8 +263,8 @@ class PickAndPour:
                 if margin is not None and (best is None or margin > best[0]):
                     best = (margin, motion)
             if best is not None:
-                return best[1]
-        raise PlanInfeasible("no tilt direction keeps the pour reachable and clear")
+                return best[1], float(raise_z)
+        raise PourInfeasible("no tilt direction keeps the pour reachable and clear")
 
     def _rehearse(self, motion: PourMotion, q_from: np.ndarray) -> float | None:
         """Run the differential IK through `motion` as the tilt will (at the control rate, with the hand's
@@ -283,9 +297,11 @@ class PickAndPour:
         untilt = run(motion.reversed(self.params.untilt_time), self.params.untilt_settle)
         return None if untilt is None else min(tilt, untilt)
 
-    def _plan(self, pitch: float, yaw: float = 0.0, height: float | None = None) -> PourPlan:
+    def _plan(self, pitch: float, yaw: float = 0.0, height: float | None = None,
+              pour_yaw: float = 0.0) -> PourPlan:
         """The plan for one candidate: approach pitch and yaw (rad), fingers `height` m above the bottle's base
-        (None: the targets' grasp height). Raises PlanInfeasible."""
+        (None: the targets' grasp height), the hand turned by `pour_yaw` (rad) from the radial direction at the
+        pour start. Raises PlanInfeasible (PourInfeasible when the bottle is reachable but the pour is not)."""
         t, p = self.targets, self.params
         g, b, pour = t.grasp, t.bottle, t.pour
         height = float(g.height) if height is None else float(height)
@@ -323,12 +339,13 @@ class PickAndPour:
                 qs[name] = rep.q
             ik.set_posture(qs["pregrasp_high"])  # the posture the approach sets (`_approach`) for the rehearsal
             self._carried_geom(mouth_tool, base_tool)  # the pour is rehearsed with the bottle in the hand
-            over, start, pour_motion = self._plan_pour(grasp, lift, mouth_tool, qs["grasp"], ik.q)
+            over, start, pour_motion, placement = self._plan_pour(grasp, lift, mouth_tool, qs["grasp"], ik.q,
+                                                                  pour_yaw)
         return PourPlan(pregrasp_high=pre_high, pregrasp=pre, grasp=grasp, lift=lift, over=over, pour_start=start,
                         pour=pour_motion, place=place, retreat=retreat, approach_q=qs["pregrasp_high"],
                         grasp_q=qs["grasp"], mouth_in_tool=mouth_tool, base_in_tool=base_tool,
                         approach_pitch=pitch, approach_yaw=yaw, grasp_height=height,
-                        grasp_width=self._grasp_width(height))
+                        grasp_width=self._grasp_width(height), pour_placement=placement)
 
     @contextlib.contextmanager
     def _ik_kept(self) -> Iterator[None]:
@@ -350,16 +367,19 @@ class PickAndPour:
                 ik.set_carried_bottle(*carried_saved)
 
     def _plan_pour(self, grasp: mink.SE3, lift: mink.SE3, mouth_tool: np.ndarray, q_grasp: np.ndarray,
-                   q_lift: np.ndarray) -> tuple[mink.SE3, mink.SE3, PourMotion]:
+                   q_lift: np.ndarray, pour_yaw: float = 0.0
+                   ) -> tuple[mink.SE3, mink.SE3, PourMotion, PourPlacement]:
         """The pour's poses for the bottle held as at `grasp` and lifted to `lift` (configurations `q_grasp`,
-        `q_lift`) over the current pour target: (over, pour_start, the tilt). Raises PlanInfeasible."""
+        `q_lift`) over the current pour target, the hand turned by `pour_yaw` (rad) from the radial direction:
+        (over, pour_start, the tilt, its placement). Raises PourInfeasible."""
         t, p = self.targets, self.params
         b, pour = t.bottle, t.pour
         r_grasp = grasp.rotation()
         a0 = horizontal(r_grasp.as_matrix()[:, 2])
         carry_bottom = float(lift.translation()[2]) - (float(grasp.translation()[2]) - b.bottom_z)
-        # Pour start: upright, approach turned to the radial direction of the container.
-        a1 = horizontal(np.asarray(pour.centre) - self.base)
+        # Pour start: upright, approach turned to the radial direction of the container and by `pour_yaw` from it
+        # (the tilt axis is the approach's: the yaw picks the side of the container the body swings out over).
+        a1 = yaw_rotation(pour_yaw).apply(horizontal(np.asarray(pour.centre) - self.base))
         r_pour = yaw_rotation(signed_yaw(a0, a1)) @ r_grasp
         mouth1 = np.asarray(pour.mouth_point, dtype=float)  # where the mouth sits at full tilt
         # The hand tilts with the bottle: its points, offset from the mouth at the pour start, in each tilt's frame.
@@ -371,7 +391,8 @@ class PickAndPour:
         start = mink.SE3.from_rotation_and_translation(r_pour, mouth0 - r_pour.apply(mouth_tool))
         over = mink.SE3.from_rotation_and_translation(r_pour, np.array([*start.translation()[:2],
                                                                          lift.translation()[2]]))
-        return over, start, self._choose_pour(start, mouth_tool, a1, mouth0, mouth1, q_lift, held)
+        motion, raise_z = self._choose_pour(start, mouth_tool, a1, mouth0, mouth1, q_lift, held)
+        return over, start, motion, PourPlacement(math.degrees(pour_yaw), math.degrees(motion.angle), raise_z)
 
     # ------------------------------------------------------------------ execution
     def _phase(self, name: str, fn) -> SkillResult:
@@ -423,7 +444,7 @@ class PickAndPour:
             steps.append(("look", lambda: self._look_before_pour(plan)))
         steps += [
             ("transport", lambda: self._transport(self._pour_plan)),
-            ("tilt", lambda: sk.follow(self._pour_plan.pour, settle=p.tilt_settle)),
+            ("tilt", lambda: self._tilt(self._pour_plan)),
             ("hold", lambda: self._hold_until_flow_stops()),
             ("untilt", lambda: sk.follow(self._pour_plan.pour.reversed(p.untilt_time), settle=p.untilt_settle)),
             ("return", lambda: self._return(self._pour_plan)),
@@ -450,7 +471,7 @@ class PickAndPour:
         failure to report, its detail prefixed with the phase it happened in)."""
         p, sk = self.params, self.skills
         self._start_q = self.robot.arm_qpos()
-        candidates = self.plans()
+        self._candidates = self.plans()
         failure: SkillResult | None = None
         looked_again = False
         for number in range(1, p.grasp_attempts + 1):
@@ -459,15 +480,16 @@ class PickAndPour:
                 sk.deadline += started - attempt_started
             attempt_started = started
             try:
-                plan = next(candidates)
+                plan = next(self._candidates)
             except PlanInfeasible as err:
                 if failure is None:
                     return None, SkillResult.failure(err.reason, err.detail)
                 return None, replace(failure, detail=f"{failure.detail}; then {err.detail}")
-            phase, res = self._try_grasp(plan)
+            self._wrist_shift, self._wrist_replanned = None, False
+            phase, res, plan = self._try_grasp(plan)
             attempt = GraspAttempt(number, math.degrees(plan.approach_pitch), math.degrees(plan.approach_yaw),
                                    plan.grasp_height, phase, None if res.ok else res.reason,
-                                   res.detail, looked_again)
+                                   res.detail, looked_again, self._wrist_shift, self._wrist_replanned)
             self.attempts.append(attempt)
             self.observer.on_attempt(attempt)
             if res.ok:
@@ -485,22 +507,30 @@ class PickAndPour:
                     return None, replace(failure, detail=f"{failure.detail}; then the new look found no "
                                                          "graspable bottle")
                 # the bottle may stand elsewhere now: plan from scratch
-                self.targets, candidates, looked_again = fresh, self.plans(), True
+                self.targets, self._candidates, looked_again = fresh, self.plans(), True
         if len(self.attempts) > 1:
             failure = replace(failure, detail=f"attempt {len(self.attempts)} of {len(self.attempts)}: {failure.detail}")
         return None, failure
 
-    def _try_grasp(self, plan: PourPlan) -> tuple[str, SkillResult]:
-        """Approach, close, verify: the phase the attempt ended in and its result."""
-        steps = [("approach", lambda: self._approach(plan)), ("grasp", lambda: self._grasp(plan))]
+    def _try_grasp(self, plan: PourPlan) -> tuple[str, SkillResult, PourPlan]:
+        """Approach, close, verify: the phase the attempt ended in, its result, and the plan it ran (another
+        than `plan` when the wrist camera's look in the approach planned again)."""
+        current = plan
+
+        def approach() -> SkillResult:
+            nonlocal current
+            res, current = self._approach(current)
+            return res
+
+        steps = [("approach", approach), ("grasp", lambda: self._grasp(current))]
         if self.params.verify_lift > 0:  # zero: no check (the open loop's single attempt)
-            steps.append(("verify", lambda: self._verify(plan)))
+            steps.append(("verify", lambda: self._verify(current)))
         res = SkillResult.success()
         for name, fn in steps:
             res = self._phase(name, fn)
             if not res.ok:
-                return name, res
-        return steps[-1][0], res
+                return name, res, current
+        return steps[-1][0], res, current
 
     def _verify(self, plan: PourPlan) -> SkillResult:
         """A short lift: the bottle must follow the hand (the fingers still on it at the expected gap)."""
@@ -548,28 +578,67 @@ class PickAndPour:
             return SkillResult.success()
         self.targets = fresh
         move_obstacle(self.ik.model, 0, np.asarray(fresh.obstacles[0].centre_xy))
-        try:
-            with self._ik_kept():
-                over, start, pour_motion = self._plan_pour(plan.grasp, plan.lift, plan.mouth_in_tool, plan.grasp_q,
-                                                           self.ik.q)
-        except PlanInfeasible as err:
-            return SkillResult.failure(err.reason, f"the container moved {shift * 100:.1f} cm: {err.detail}")
-        self._pour_plan = replace(plan, over=over, pour_start=start, pour=pour_motion)
+        # the plan's pour yaw first, then the others
+        chosen = math.radians(plan.pour_placement.yaw_deg)
+        yaws = [chosen] + [y for y in self.params.pour_yaws if not math.isclose(y, chosen, abs_tol=1e-9)]
+        failed = []
+        for pour_yaw in yaws:
+            try:
+                with self._ik_kept():
+                    over, start, pour_motion, placement = self._plan_pour(plan.grasp, plan.lift, plan.mouth_in_tool,
+                                                                          plan.grasp_q, self.ik.q, pour_yaw)
+                break
+            except PlanInfeasible as err:
+                failed.append(f"pour yaw {math.degrees(pour_yaw):.0f} deg: {err.detail}")
+        else:
+            return SkillResult.failure(FailureReason.IK_INFEASIBLE,
+                                       f"the container moved {shift * 100:.1f} cm: {'; '.join(failed)}")
+        self._pour_plan = replace(plan, over=over, pour_start=start, pour=pour_motion, pour_placement=placement)
         self.pour_replanned = True
         return SkillResult.success()
 
-    def _approach(self, plan: PourPlan) -> SkillResult:
+    def _approach(self, plan: PourPlan) -> tuple[SkillResult, PourPlan]:
+        """To the approach's first pose, a look with the wrist camera (closed loop), then along the approach line
+        to the grasp: the result and the plan it followed (a new one when the look planned again)."""
         sk = self.skills
         res = sk.move_joints(plan.approach_q)
         if not res.ok:
-            return res
+            return res, plan
         sk.ik.set_posture(plan.approach_q)
         res = sk.move_to(plan.pregrasp_high)
         if not res.ok:
-            return res
+            return res, plan
+        if self.lookout is not None:
+            seen, plan = plan, self._look_at_pregrasp(plan)
+            if isinstance(plan, SkillResult):
+                return plan, seen
+            if plan is not seen:
+                sk.ik.set_posture(plan.approach_q)
+                res = sk.move_to(plan.pregrasp_high)
+                if not res.ok:
+                    return res, plan
         res = sk.move_to(plan.pregrasp, max_speed=self.params.approach_speed)
-        return res if not res.ok else sk.move_to(plan.grasp, max_speed=self.params.grasp_speed,
-                                                 settle=self.params.grasp_settle)
+        return (res if not res.ok else sk.move_to(plan.grasp, max_speed=self.params.grasp_speed,
+                                                  settle=self.params.grasp_settle)), plan
+
+    def _look_at_pregrasp(self, plan: PourPlan) -> PourPlan | SkillResult:
+        """The wrist camera's look at the bottle from the approach's first pose: `plan` when it sees the bottle
+        within `grasp_replan_distance` of where the targets put it (or sees no usable bottle); else the best plan
+        for the bottle where it stands now (the remaining candidates are planned for it too), or the failure
+        when no plan reaches it there."""
+        fresh = self.lookout.at_pregrasp(self.targets)
+        if fresh is None:
+            return plan
+        shift = float(np.linalg.norm(np.asarray(fresh.bottle.axis_xy) - np.asarray(self.targets.bottle.axis_xy)))
+        self._wrist_shift = shift
+        if shift < self.params.grasp_replan_distance:
+            return plan
+        self.targets, self._candidates, self._wrist_replanned = fresh, self.plans(), True
+        try:
+            return next(self._candidates)
+        except PlanInfeasible as err:
+            return SkillResult.failure(err.reason, f"the wrist camera saw the bottle {100 * shift:.1f} cm from "
+                                                   f"the plan's: {err.detail}")
 
     def _grasp(self, plan: PourPlan) -> SkillResult:
         sk = self.skills
@@ -585,6 +654,10 @@ class PickAndPour:
         res = sk.move_to(plan.over)
         return res if not res.ok else sk.move_to(plan.pour_start, max_speed=self.params.pour_start_speed,
                                                  settle=self.params.pour_start_settle)
+
+    def _tilt(self, plan: PourPlan) -> SkillResult:
+        self.observer.on_pour_placement(plan.pour_placement)
+        return self.skills.follow(plan.pour, settle=self.params.tilt_settle)
 
     def _hold_until_flow_stops(self) -> SkillResult:
         p = self.params
@@ -639,4 +712,5 @@ class PickAndPour:
             phase_times=dict(self.phase_times), tracking=self.skills.tracking.summary(),
             ik_time_ms=self.ik.timer.summary(), bottle_dropped=dropped,
             wall_time=time.perf_counter() - wall0, attempts=tuple(self.attempts),
-            pour_target_shift_m=self.pour_target_shift, pour_replanned=self.pour_replanned)
+            pour_target_shift_m=self.pour_target_shift, pour_replanned=self.pour_replanned,
+            pour_placement=None if self._pour_plan is None else self._pour_plan.pour_placement)

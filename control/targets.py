@@ -64,6 +64,11 @@ class Lookout(Protocol):
         """Everything again, the bottle where it stands now: after a failed grasp, before the next attempt."""
         ...
 
+    def at_pregrasp(self, targets: TargetsLike) -> TargetsLike | None:
+        """`targets` with the bottle (and its grasp) where the wrist camera sees it from the approach's first
+        pose, the rest kept: before the arm closes in on the bottle."""
+        ...
+
     def before_pour(self, targets: TargetsLike) -> TargetsLike | None:
         """`targets` with the container's opening and its obstacle where they are now (the bottle is in the hand
         and keeps its estimate): after the lift, before the transport."""

@@ -14,7 +14,7 @@ fit to the horizontal projection of its body points, a container's opening by a 
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Callable, Protocol, Sequence
 
 import cv2
@@ -277,6 +277,8 @@ class GeometryParams:
     surface_ring_px: tuple[int, int]  # the counter around the bottle: pixels this many from its mask (inner, outer)
     base_surface_max_gap: float  # the counter there is the bottle's base when within this of its lowest points
     obstacle_surface_margin: float  # a neighbour's points less than this above the counter are the counter's
+    remeasure_gate: float  # a second view's points farther than radius + this from the known axis are not the bottle's
+    remeasure_max_residual: float  # a second view's fit whose median residual exceeds this saw something else
 
 
 def surface_around(mask: np.ndarray, occupied: np.ndarray, cloud: Callable[[np.ndarray], np.ndarray],
@@ -337,6 +339,57 @@ def estimate_bottle(grasp_points: np.ndarray, neck_points: np.ndarray | None,
             # nearer): its upper percentile
             neck_radius = float(np.percentile(off_axis[near], 90.0))
     return BottleEstimate(centre, bottom, top, radius, shoulder, profile_z, profile_r, neck_radius)
+
+
+def remeasure_bottle(points: np.ndarray, bottle: BottleEstimate, params: GeometryParams) -> BottleEstimate:
+    """The bottle where a second view sees it now (the wrist camera's depth at the approach): its axis fitted
+    again to `points` (world, m; every pixel of that view, no mask), its shape (base, profile, neck) kept from
+    `bottle`, since a bottle that slid on the counter is the same bottle.
+
+    The candidate points lie in the body's band (as `estimate_bottle` fits it) within `remeasure_gate` beyond
+    the body's radius of the known axis; the axis is the one whose distances to them best match the known
+    profile's radius at each point's height (a grid search over the gate, then Gauss-Newton on the axis alone,
+    trimmed at 3 robust sigmas). Raises GeometryError when too few points are there or their median residual exceeds
+    `remeasure_max_residual` (not the bottle: a neighbour, the hand).
+    """
+    pts = np.asarray(points, dtype=np.float64)
+    pts = pts[np.all(np.isfinite(pts), axis=1)]
+    low = bottle.bottom_z + params.body_band_base_margin
+    high = bottle.shoulder_z - params.body_band_shoulder_margin
+    pts = pts[(pts[:, 2] > low) & (pts[:, 2] < max(high, low + params.profile_slice))]
+    pts = pts[_near_axis_xy(pts, bottle.axis_xy, bottle.radius + params.remeasure_gate)]
+    if len(pts) < MIN_POINTS:
+        raise GeometryError(f"the second view has {len(pts)} points about the bottle's body (< {MIN_POINTS})")
+    if len(bottle.profile_z):
+        radii = np.interp(pts[:, 2], bottle.profile_z, bottle.profile_radius)
+    else:
+        radii = np.full(len(pts), bottle.radius)
+    # Start from the best of a 5 mm grid over the gate (median residual of a subsample): Gauss-Newton from the
+    # known axis alone settles on a wrong circle when the bottle slid by more than its radius.
+    known = np.asarray(bottle.axis_xy, dtype=np.float64)[:2]
+    offsets = np.arange(-params.remeasure_gate, params.remeasure_gate + 1e-9, 0.005)
+    grid = known + np.stack(np.meshgrid(offsets, offsets), axis=-1).reshape(-1, 2)
+    sub = np.random.default_rng(0).choice(len(pts), min(len(pts), 1500), replace=False)
+    spread = np.abs(np.linalg.norm(pts[sub, None, :2] - grid[None], axis=2) - radii[sub, None])
+    centre = grid[int(np.argmin(np.median(spread, axis=0)))].copy()
+    keep = np.ones(len(pts), dtype=bool)
+    for _ in range(20):
+        diff = pts[keep, :2] - centre
+        dist = np.maximum(np.linalg.norm(diff, axis=1), 1e-9)
+        step, *_ = np.linalg.lstsq(-diff / dist[:, None], -(dist - radii[keep]), rcond=None)
+        centre += step
+        residual = np.abs(np.linalg.norm(pts[:, :2] - centre, axis=1) - radii)
+        sigma = max(1.4826 * float(np.median(residual[keep])), 5e-4)
+        keep = residual <= 3 * sigma
+        if keep.sum() < MIN_POINTS:
+            raise GeometryError("the second view's bottle fit kept too few points")
+        if np.linalg.norm(step) < 1e-7:
+            break
+    residual = np.abs(np.linalg.norm(pts[:, :2] - centre, axis=1) - radii)
+    if float(np.median(residual)) > params.remeasure_max_residual:
+        raise GeometryError(f"the second view's points fit the bottle's shape to {1000 * np.median(residual):.1f} mm "
+                            f"(> {1000 * params.remeasure_max_residual:.1f}): something else")
+    return replace(bottle, axis_xy=centre)
 
 
 def _radius_profile(points: np.ndarray, axis_xy: np.ndarray, bottom: float, top: float, params: GeometryParams,

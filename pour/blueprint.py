@@ -3,7 +3,7 @@
 Layout (tabs, one click apart, are marked |):
 
     +---------------------------------+--------------------------------------------+
-    | Workspace 3D | Whole kitchen 3D | Camera + detections + affordances | Depth  |
+    | Workspace 3D | Whole kitchen 3D | Camera + detections + affordances | Depth | Wrist camera |
     |                                 +----------------------+---------------------+
     |                                 | Predicted            | Ground truth        |
     |                                 +----------------------+---------------------+
@@ -55,6 +55,7 @@ SERIES: dict[str, tuple[str, tuple[int, int, int]]] = {
 WORKSPACE_VIEW = "Workspace (3D)"
 KITCHEN_VIEW = "Whole kitchen (3D)"
 CAMERA_VIEW = "Camera: detections + predicted affordances"
+WRIST_VIEW = "Wrist camera at the approach"
 OVERLAY_OPACITY = 0.55  # of the predicted affordances over the camera image
 
 
@@ -107,11 +108,14 @@ def _perception_views(perception_time: float | None) -> list[rrb.Container | rrb
         contents=["camera/rgb", "camera/rgb/detections", "camera/affordance_pred"],
         overrides={"camera/affordance_pred": rr.SegmentationImage.from_fields(opacity=OVERLAY_OPACITY)})
     depth = rrb.Spatial2DView(name="Depth (m)" + seen, origin="camera/depth")
+    # the closed loop's look from the approach's first pose (its depth is what the bottle is fitted to)
+    wrist = rrb.Horizontal(rrb.Spatial2DView(name=WRIST_VIEW, origin="wrist/rgb"),
+                           rrb.Spatial2DView(name="Wrist camera depth (m)", origin="wrist/depth"))
     predicted = rrb.Spatial2DView(name="Predicted affordances", origin="camera/affordance_pred")
     truth = rrb.Spatial2DView(name="Ground-truth affordances", origin="camera/affordance_gt")
     legend = rrb.Spatial2DView(name="Affordance colours", origin="camera/legend",
                                visual_bounds=rrb.VisualBounds2D(x_range=[50.0, 950.0], y_range=[-12.0, 34.0]))
-    return [rrb.Tabs(camera, depth, active_tab=0), rrb.Horizontal(predicted, truth), legend]
+    return [rrb.Tabs(camera, depth, wrist, active_tab=0), rrb.Horizontal(predicted, truth), legend]
 
 
 def _phase_log() -> rrb.TextLogView:

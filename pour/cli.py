@@ -63,14 +63,18 @@ def format_summary(outcome: dict) -> str:
     targets = outcome.get("targets") or {}
     for name, value in targets.items():
         lines.append(f"  {name:<22s} {value}")
-    for a in outcome.get("attempts") or []:
-        how = (f"pitch {a['approach_pitch_deg']:.0f} yaw {a['approach_yaw_deg']:.0f} deg, "
-               f"grasp {100 * a['grasp_height_m']:.1f} cm up" + (", after a new look" if a.get("looked_again") else ""))
-        ended = "holding" if a["failure_reason"] is None else f"{a['failure_reason']} in {a['phase']}: {a['detail']}"
-        lines.append(f"  attempt {a['number']} ({how}): {ended}")
+    if outcome.get("attempts") or outcome.get("pour_placement"):
+        # the record of an episode that ran: the controller's own words for its attempts and its pour
+        from control.outcome import GraspAttempt, PourPlacement
+
+        for a in outcome.get("attempts") or []:
+            ended = "holding" if a["failure_reason"] is None else f"{a['failure_reason']} in {a['phase']}: {a['detail']}"
+            lines.append(f"  attempt {a['number']} ({GraspAttempt.from_dict(a).describe_plan()}): {ended}")
     if outcome.get("pour_target_shift_m") is not None:
         lines.append(f"  look before the pour: opening moved {100 * outcome['pour_target_shift_m']:.1f} cm"
                      + (", pour planned again" if outcome.get("pour_replanned") else ""))
+    if outcome.get("pour_placement"):
+        lines.append(f"  {PourPlacement(**outcome['pour_placement']).describe()}")
     for phase, seconds in (outcome.get("phase_times") or {}).items():
         lines.append(f"  phase {phase:<16s} {seconds:6.2f} s")
     lines.append(f"  poured {outcome.get('poured_fraction', 0):.2f}  spilled {outcome.get('spilled_fraction', 0):.2f}  "

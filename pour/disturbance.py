@@ -9,12 +9,14 @@ in the episode record and drawn in the recording:
     container_shift  the target container slides `strength` m across the counter (a free spot, random direction)
     bottle_shift     the bottle (with its liquid) slides `strength` m
     depth_noise      every depth image the perception sees gets Gaussian noise of `strength` m per pixel
-    camera_offset    the camera's pose the perception believes is off by `strength` m (a random direction): a
-                     calibration error, which looking again does not remove
+    camera_offset    the scene camera's pose the perception believes is off by `strength` m (a random direction):
+                     a calibration error, which looking again with that camera does not remove (the wrist
+                     camera, placed by the arm's own kinematics, does not share it)
 
 When (`DisturbanceMoment`, the shifts only; noise and offsets act on every look): `first_look` right after the
 first perception (a look before the grasp sees it), `approach` as the arm sets off towards the bottle (after
-every look before the grasp: only a failed grasp and a new look recover), `lift` as the held bottle is lifted
+every scene-camera look before the grasp: the wrist camera's look at the approach, or a failed grasp and a new
+look, recover), `lift` as the held bottle is lifted
 (the container moves: only the look before the pour recovers).
 """
 
@@ -146,15 +148,16 @@ class DisturbanceRun:
         self.applied = replace(self.applied, moved_object=name, offset_m=tuple(float(v) for v in offset))
         return self.applied
 
-    def perceived(self, frame: Frame) -> Frame:
-        """The frame as the perception gets it: noisy depth, or the camera pose it believes."""
+    def perceived(self, frame: Frame, hand_camera: bool = False) -> Frame:
+        """The frame as the perception gets it: noisy depth, or the camera pose it believes (the scene camera's
+        only: a `hand_camera` frame gets the noise but keeps its pose)."""
         d = self.disturbance
         if not d.active:
             return frame
         if d.kind is DisturbanceKind.DEPTH_NOISE and frame.depth is not None:
             noise = self._rng.normal(0.0, d.strength, size=frame.depth.shape).astype(np.float32)
             return replace(frame, depth=np.where(frame.depth > 0, frame.depth + noise, frame.depth))
-        if d.kind is DisturbanceKind.CAMERA_OFFSET:
+        if d.kind is DisturbanceKind.CAMERA_OFFSET and not hand_camera:
             pose = frame.world_from_camera.copy()
             pose[:3, 3] += self._camera_offset
             return replace(frame, world_from_camera=pose)

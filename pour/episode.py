@@ -29,8 +29,11 @@ from perception.geometry import (
     NoGraspTarget,
     PerceivedObject,
     TaskTargets,
+    backproject,
     compute_container_targets,
     compute_task_targets,
+    grasp_from_bottle,
+    remeasure_bottle,
 )
 from pour.disturbance import Disturbance, DisturbanceMoment, DisturbanceRun
 from pour.perception import OraclePerception, Perception, PerceptionResult
@@ -141,6 +144,19 @@ def run_episode(seed: int, perception: str = "oracle", target: str | None = None
             recording.log_perception(recorder, frame, objects, seen)
         return frame, seen, objects
 
+    def wrist_look() -> Frame | None:
+        """Render the wrist camera's depth (and its RGB for a recording), or None when the scene mounts none.
+        Not counted in `looks` (the scene camera's perceptions): each attempt's record says what it saw."""
+        if sim.wrist_camera is None:
+            return None
+        if recorder is not None:
+            recorder.set_time(float(sim.data.time))
+        frame = disturbing.perceived(sim.render(sim.wrist_camera, rgb=recorder is not None, depth=True,
+                                                labels=False), hand_camera=True)
+        if recorder is not None:
+            recording.log_wrist_frame(recorder, frame)
+        return frame
+
     def disturb() -> None:
         applied = disturbing.disturb_scene(sim)
         if recorder is not None:
@@ -203,7 +219,7 @@ def run_episode(seed: int, perception: str = "oracle", target: str | None = None
     sequencer = params.sequencer
     lookout = None
     if closed_loop:
-        lookout = EpisodeLookout(look, kind, base, geometry, recorder)
+        lookout = EpisodeLookout(look, wrist_look, kind, base, geometry, recorder)
     else:  # today's open loop: one attempt, no lift check, no new look
         sequencer = replace(sequencer, grasp_attempts=1, verify_lift=0.0)
 
@@ -217,12 +233,15 @@ def run_episode(seed: int, perception: str = "oracle", target: str | None = None
 
 
 class EpisodeLookout:
-    """The closed loop's new looks (`control.targets.Lookout`) through the episode's `look`: every look is
-    perceived, recorded and counted like the first; a look that gives no target leaves the controller's."""
+    """The closed loop's new looks (`control.targets.Lookout`) through the episode's `look` (the scene camera,
+    perceived) and `wrist_look` (the wrist camera's depth): every look is recorded and counted like the first; a
+    look that gives no target leaves the controller's."""
 
-    def __init__(self, look: Callable[..., tuple[Frame, PerceptionResult, list[PerceivedObject]]], kind: str,
-                 robot_base: np.ndarray, params: GeometryParams, recorder=None) -> None:
-        self._look, self._kind, self._base, self._params, self._recorder = look, kind, robot_base, params, recorder
+    def __init__(self, look: Callable[..., tuple[Frame, PerceptionResult, list[PerceivedObject]]],
+                 wrist_look: Callable[[], Frame | None], kind: str, robot_base: np.ndarray, params: GeometryParams,
+                 recorder=None) -> None:
+        self._look, self._wrist_look = look, wrist_look
+        self._kind, self._base, self._params, self._recorder = kind, robot_base, params, recorder
         if recorder is not None:
             from pour import recording  # loaded already: the episode that gave the recorder started it
 
@@ -237,6 +256,25 @@ class EpisodeLookout:
         if self._recorder is not None:
             self._recording.log_targets(self._recorder, targets)
         return targets
+
+    def at_pregrasp(self, targets: TaskTargets) -> TaskTargets | None:
+        # the network has only seen the scene camera's view: the wrist camera's depth is fitted with the bottle's
+        # known shape instead (`remeasure_bottle`), for the learned and the oracle perception alike
+        frame = self._wrist_look()
+        if frame is None:
+            return None
+        points = backproject(frame.depth > 0, frame.depth, frame.intrinsics, frame.world_from_camera)
+        try:
+            bottle = remeasure_bottle(points, targets.bottle, self._params)
+        except GeometryError as err:
+            if self._recorder is not None:
+                self._recorder.log_text(f"{frame.time:6.2f} s  wrist camera: no bottle fit ({err})", level="WARN")
+            return None
+        fresh = replace(targets, bottle=bottle, grasp=grasp_from_bottle(bottle, self._base[:2], self._params))
+        if self._recorder is not None:
+            self._recording.log_wrist_bottle(self._recorder, targets.bottle, bottle)
+            self._recording.log_targets(self._recorder, fresh)
+        return fresh
 
     def before_pour(self, targets: TaskTargets) -> TaskTargets | None:
         # confident detections only: with the arm and the bottle over the counter the container may be hidden,

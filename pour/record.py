@@ -36,7 +36,7 @@ class EpisodeRecord:
     perception_precision: str | None = None
     wall_time: float = 0.0
     closed_loop: bool = True  # looked again before the grasp when the world had moved on since the first look
-    looks: int = 1  # perceptions made
+    looks: int = 1  # perceptions of the scene camera (the wrist camera's looks are in each attempt)
     disturbance: dict[str, Any] | None = None  # pour.disturbance.AppliedDisturbance.to_dict(); None: none asked
 
     # the result's fields, read through the record (properties, not fields)

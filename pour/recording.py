@@ -413,9 +413,7 @@ class EpisodeRecorder:
 
     def log_attempt(self, attempt) -> None:
         """One pick-up attempt: which approach it took, where it ended and why."""
-        how = (f"approach pitch {attempt.approach_pitch_deg:.0f} deg, yaw {attempt.approach_yaw_deg:.0f} deg, "
-               f"grasp {100 * attempt.grasp_height_m:.1f} cm up" + (", after a new look" if attempt.looked_again
-                                                                   else ""))
+        how = attempt.describe_plan()
         if attempt.failure_reason is None:
             self.log_text(f"{self._time:6.2f} s  attempt {attempt.number}: holding the bottle ({how})")
         else:
@@ -478,6 +476,11 @@ class RecordedRobot:
         """A pick-up attempt (`control.outcome.GraspAttempt`) ended: a phase-log line (a warning when it failed)."""
         self.recorder.set_time(self.data.time)
         self.recorder.log_attempt(attempt)
+
+    def on_pour_placement(self, placement) -> None:
+        """The tilt begins from `placement` (`control.outcome.PourPlacement`): a phase-log line."""
+        self.recorder.set_time(self.data.time)
+        self.recorder.log_text(f"{self.data.time:6.2f} s  {placement.describe()}")
 
     def step(self, n_steps: int = 1) -> None:
         for _ in range(int(n_steps)):
@@ -549,6 +552,30 @@ def log_targets(recorder: EpisodeRecorder, targets: TaskTargets) -> None:
     recorder.log_obstacles(targets.obstacles)
     recorder.hide_when_moved("bottle", bottle)
     recorder.hide_when_moved(OBJECT_CLASSES[targets.pour.class_id], container)
+
+
+def log_wrist_frame(recorder: EpisodeRecorder, frame: Frame) -> None:
+    """A look of the wrist camera: its pose and pinhole in 3D (it moves with the hand), its images in 2D."""
+    k, pose = frame.intrinsics, frame.world_from_camera
+    recorder.rec.log("world/wrist_camera", rr.Transform3D(translation=pose[:3, 3], mat3x3=pose[:3, :3]))
+    recorder.rec.log("world/wrist_camera", rr.Pinhole(focal_length=[k.fx, k.fy], principal_point=[k.cx, k.cy],
+                                                      width=k.width, height=k.height,
+                                                      camera_xyz=rr.ViewCoordinates.RUB, image_plane_distance=0.05))
+    if frame.rgb is not None:
+        recorder.rec.log("wrist/rgb", rr.Image(frame.rgb))
+    recorder.rec.log("wrist/depth", rr.DepthImage(frame.depth, meter=1.0))
+
+
+def log_wrist_bottle(recorder: EpisodeRecorder, planned, seen) -> None:
+    """The bottle's axis as the plan had it and as the wrist camera sees it (`BottleEstimate`s): a phase-log line
+    and both axes in 3D, from base to shoulder."""
+    shift = float(np.linalg.norm(np.asarray(seen.axis_xy) - np.asarray(planned.axis_xy)))
+    recorder.log_text(f"{recorder.time:6.2f} s  wrist camera: bottle {100 * shift:.1f} cm from the plan's")
+    strips = [[[*b.axis_xy, b.bottom_z], [*b.axis_xy, b.shoulder_z]] for b in (planned, seen)]
+    recorder.rec.log("world/targets/wrist_look", rr.LineStrips3D(strips, colors=[[150, 150, 150], [255, 200, 0]],
+                                                                 labels=["bottle (plan)", "bottle (wrist camera)"],
+                                                                 radii=0.003))
+    recorder.hide_when_moved("bottle", ["world/targets/wrist_look"])
 
 
 def log_pour_target(recorder: EpisodeRecorder, pour) -> None:

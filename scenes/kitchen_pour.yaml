@@ -151,6 +151,12 @@ geometry:
   # takes counter pixels around a tool, which widened hammer obstacles from 4.5 to 9.5 cm across the bottle's
   # approach (learned seeds 8039, 8068: ik_infeasible).
   obstacle_surface_margin: 0.005
+  # The closed loop's wrist camera measures the bottle again from the approach's first pose, without a mask: the
+  # points of its body band within remeasure_gate beyond the body's radius of the axis the scene camera gave
+  # (a bottle that slid 3 cm is still inside), fitted with the body's measured profile. A fit whose median
+  # residual exceeds remeasure_max_residual saw something else (a neighbour, the hand) and is not used.
+  remeasure_gate: 0.05
+  remeasure_max_residual: 0.003
 
 # The pick-and-pour sequencer (control/sequencer.py): distances m, speeds m/s, times s, angles rad.
 sequencer:
@@ -176,6 +182,12 @@ sequencer:
   pour_rim_margin: 0.01
   pour_radius_margin: 0.005
   pour_raise_steps: [0.0, 0.02, 0.04, 0.06]   # raises of the pour point tried when the full tilt is not reachable
+  # The hand's yaw at the pour start from the radial robot base -> container direction (rad; 0, +30, -30, -60,
+  # +45, -90 deg), tried in order: the tilt axis turns with the hand, so each yaw swings the bottle's body out over
+  # another side of the container (at -90 towards or away from the robot). The later yaws are tried only for the
+  # pick-up plans whose pour found no reachable, clear tilt at the earlier ones (a neighbour, the wrist's roll
+  # limit, the robot's own base). Positive yaws beyond 45 deg reached no pour on the development seeds tried.
+  pour_yaws: [0.0, 0.5235987755982988, -0.5235987755982988, -1.0471975511965976, 0.7853981633974483, -1.5707963267948966]
   # Approach pitches (tool axis below horizontal; 0, 20 and 35 degrees), tried in order: a close bottle needs a
   # pitched approach so that the wrist stays clear of the robot's own base.
   approach_pitches: [0.0, 0.3490658503988659, 0.6108652381980153]
@@ -193,6 +205,9 @@ sequencer:
   # loop (`--closed-loop off`) makes one attempt without the lift check.
   grasp_attempts: 3
   verify_lift: 0.02
+  # The closed loop looks at the bottle with the wrist camera from the approach's first pose: a bottle seen this
+  # far (m) from where the plan put it is planned for again (a few mm are the two cameras' scatter).
+  grasp_replan_distance: 0.01
   # The closed loop looks at the container again after the lift; it plans the pour again when the opening
   # moved this far (m): a few mm are the estimate's own scatter between two looks. An opening seen farther than
   # pour_look_gate from where it was is taken for another object (a misdetection) and ignored.

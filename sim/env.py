@@ -18,7 +18,7 @@ import numpy as np
 from sim import gl
 from sim.config import SceneConfigError, TaskConfig
 from sim.families import FamilySet
-from sim.kitchen import BOTTLE_MOCAP, BOTTLE_WELD, BuiltScene, ObjectInstance, build_scene, shifted_placement
+from sim.kitchen import BOTTLE_MOCAP, BOTTLE_WELD, WRIST_CAMERA, BuiltScene, ObjectInstance, build_scene, shifted_placement
 
 MIN_BOX_PIXELS = 30  # an instance with fewer visible pixels gets no box
 
@@ -192,6 +192,12 @@ class KitchenSim:
     def time(self) -> float:
         self._require_reset()
         return float(self.data.time)
+
+    @property
+    def wrist_camera(self) -> str | None:
+        """The name of the camera on the hand (`camera.wrist_camera` in the YAML), None when the scene has none."""
+        self._require_reset()
+        return WRIST_CAMERA if WRIST_CAMERA in self.scene.cameras else None
 
     @property
     def objects(self) -> list[ObjectInstance]:

@@ -280,3 +280,114 @@ def test_a_pour_whose_untilt_cannot_come_back_is_refused_before_the_arm_moves():
     for _ in range(int(round(CONTROL.sequencer.untilt_settle / dt))):
         ik.step(plan.pour_start, dt)
     assert pose_error(ik.tool_pose(), plan.pour_start)[0] <= CONTROL.skills.ik_position_tolerance
+
+
+@pytest.fixture(scope="module")
+def cup_scene():
+    """Seed-1 scene (a cup) and a sequencer on its oracle targets, for planning only."""
+    sim = KitchenSim()
+    sim.reset(1, target="cup")
+    return sim, oracle_sequencer(sim)
+
+
+def _swing(plan, base_xy: np.ndarray) -> tuple[float, float]:
+    """At full tilt, the bottle base's horizontal offset from the mouth: (along the radial robot base ->
+    container direction, across it), m."""
+    full = plan.pour.pose_at(1.0)
+    offset = (full.apply(plan.base_in_tool) - full.apply(plan.mouth_in_tool))[:2]
+    radial = np.asarray(plan.pour.mouth_end)[:2] - base_xy
+    radial /= np.linalg.norm(radial)
+    return float(offset @ radial), float(abs(radial[0] * offset[1] - radial[1] * offset[0]))
+
+
+def test_a_turned_pour_swings_the_bottle_out_over_another_side_of_the_container(cup_scene):
+    """The pour yaw turns the hand, and the tilt axis with it: at yaw 0 the bottle's body swings out across the
+    robot's line to the container; turned 90 degrees it swings along that line (towards or away from the robot)."""
+    sim, seq = cup_scene
+    base_xy = np.asarray(sim.config.robot.base_position)[:2]
+    radial_plan = seq._plan(0.0, 0.0, None, 0.0)
+    turned = seq._plan(0.0, 0.0, None, -math.pi / 2)
+    assert radial_plan.pour_placement.yaw_deg == 0.0 and turned.pour_placement.yaw_deg == pytest.approx(-90.0)
+    along, across = _swing(radial_plan, base_xy)
+    assert across > 0.05 and abs(along) < 0.01
+    along, across = _swing(turned, base_xy)
+    assert abs(along) > 0.05 and across < 0.01
+    # the mouth ends over the opening either way
+    for plan in (radial_plan, turned):
+        assert np.asarray(plan.pour.mouth_end)[:2] == pytest.approx(np.asarray(seq.targets.pour.centre)[:2], abs=1e-6)
+
+
+def test_pick_ups_whose_pour_is_blocked_pour_from_the_next_yaw_only_after_every_radial_plan_failed(cup_scene,
+                                                                                                    monkeypatch):
+    """With every radial pour refused, every pick-up candidate is tried at the radial yaw first, then the first
+    one that could pick the bottle up pours from the next of `pour_yaws` (+30 deg); a candidate whose pick-up
+    failed is not tried again."""
+    from control.outcome import PourInfeasible
+
+    sim, seq = cup_scene
+    base_xy = np.asarray(sim.config.robot.base_position)[:2]
+    radial = horizontal_unit(np.asarray(seq.targets.pour.centre)[:2] - base_xy)
+    choose, plan_one, calls = seq._choose_pour, seq._plan, []
+
+    def choose_blocked(start, mouth_tool, axis, *args):
+        if abs(float(np.asarray(axis)[:2] @ radial)) > 0.999:
+            raise PourInfeasible("blocked for the test")
+        return choose(start, mouth_tool, axis, *args)
+
+    def plan_logged(pitch, yaw, height, pour_yaw):
+        try:
+            plan = plan_one(pitch, yaw, height, pour_yaw)
+        except PlanInfeasible as err:
+            calls.append((pitch, yaw, height, pour_yaw, type(err).__name__))
+            raise
+        calls.append((pitch, yaw, height, pour_yaw, "ok"))
+        return plan
+
+    monkeypatch.setattr(seq, "_choose_pour", choose_blocked)
+    monkeypatch.setattr(seq, "_plan", plan_logged)
+    plan = seq.plan()
+    p = CONTROL.sequencer
+    n_candidates = len(seq.grasp_heights()) * len(p.approach_pitches) * len(p.approach_yaws)
+    first_pass = calls[:n_candidates]
+    assert all(c[3] == 0.0 for c in first_pass) and all(c[4] != "ok" for c in first_pass)
+    assert calls[n_candidates:] == [(*next(c[:3] for c in first_pass if c[4] == "PourInfeasible"), p.pour_yaws[1], "ok")]
+    assert plan.pour_placement.yaw_deg == pytest.approx(math.degrees(p.pour_yaws[1])) == pytest.approx(30.0)
+    axis = np.asarray(plan.pour.axis)[:2]
+    assert float(axis @ radial) == pytest.approx(math.cos(math.radians(30.0)), abs=1e-6)
+
+
+def horizontal_unit(v: np.ndarray) -> np.ndarray:
+    return np.asarray(v, dtype=float) / np.linalg.norm(v)
+
+
+@pytest.mark.parametrize("family_set, seed", [("train", 0), pytest.param("train", 2, marks=pytest.mark.slow),
+                                              pytest.param("novel", 1, marks=pytest.mark.slow),
+                                              pytest.param("novel", 3, marks=pytest.mark.slow)])
+def test_the_wrist_camera_at_the_approach_finds_the_bottle_where_it_stands(family_set, seed):
+    """The closed loop's look from the approach's first pose (`EpisodeLookout.at_pregrasp`, the wrist camera's
+    depth fitted with the bottle's known shape): where the scene camera put it, and 3 cm away after it slid,
+    the axis to 2 mm of the simulator's, and the grasp moved with it."""
+    from pour.episode import EpisodeLookout
+
+    sim = KitchenSim(family_set=family_set)
+    sim.reset(seed)
+    seq = oracle_sequencer(sim)
+    plan = seq.plan()
+    arm = [sim.model.joint(j).qposadr[0] for j in sim.config.robot.arm_joints]
+    sim.data.qpos[arm] = plan.approach_q
+    mujoco.mj_forward(sim.model, sim.data)
+    base = np.asarray(sim.config.robot.base_position)
+    lookout = EpisodeLookout(None, lambda: sim.render(sim.wrist_camera, rgb=False, depth=True, labels=False),
+                             sim.scene.target, base, GEOMETRY)
+    targets = seq.targets
+    still = lookout.at_pregrasp(targets)
+    truth = sim.object_pose("source")[0][:2]
+    assert np.linalg.norm(still.bottle.axis_xy - truth) < 0.002
+    moved = sim.shift_object("source", 0.03, np.random.default_rng(seed))
+    assert moved is not None
+    mujoco.mj_forward(sim.model, sim.data)
+    slid = lookout.at_pregrasp(targets)
+    truth = sim.object_pose("source")[0][:2]
+    assert np.linalg.norm(slid.bottle.axis_xy - truth) < 0.002
+    assert slid.grasp.position[:2] == pytest.approx(slid.bottle.axis_xy) and slid.pour is targets.pour
+    assert slid.grasp.height == pytest.approx(targets.grasp.height)  # the same bottle: the same grasp height

@@ -68,6 +68,10 @@ def test_depth_noise_and_camera_offset_change_only_what_perception_sees(sim):
     assert np.array_equal(off.world_from_camera[:3, :3], frame.world_from_camera[:3, :3])
     assert np.array_equal(off.depth, frame.depth)
     assert DisturbanceRun(Disturbance(), seed=3).perceived(frame) is frame
+    # the camera on the hand is placed by the arm's kinematics: it does not share the scene camera's offset
+    assert np.array_equal(run.perceived(frame, hand_camera=True).world_from_camera, frame.world_from_camera)
+    noisy_hand = DisturbanceRun(Disturbance("depth_noise", 0.004), seed=3).perceived(frame, hand_camera=True)
+    assert np.std((noisy_hand.depth - frame.depth)[valid]) == pytest.approx(0.004, rel=0.05)
 
 
 def test_a_shift_happens_at_its_moment_once_and_only_shifts_have_a_moment(sim):
@@ -85,30 +89,34 @@ def test_a_shift_happens_at_its_moment_once_and_only_shifts_have_a_moment(sim):
 
 
 @pytest.mark.slow
-def test_a_grasp_that_misses_a_bottle_moved_as_the_arm_sets_off_is_retried_after_a_new_look(tmp_path):
+def test_a_bottle_moved_as_the_arm_sets_off_is_seen_by_the_wrist_camera_and_grasped_where_it_stands(tmp_path):
+    """Seed 5: the bottle slides 3 cm as the approach begins, after every scene-camera look before the grasp. The
+    open loop closes where it stood; the closed loop's wrist camera sees it from the approach's first pose, the
+    grasp is planned again there and the first attempt holds (before the wrist look, that attempt failed and a
+    second one after backing off and looking again was needed)."""
     import rerun.chunk as rc
 
     from pour.episode import run_episode
 
-    shift = Disturbance("bottle_shift", 0.03, "approach")  # after every look before the grasp
+    shift = Disturbance("bottle_shift", 0.03, "approach")
     open_loop = run_episode(5, perception="oracle", disturbance=shift, closed_loop=False)
-    closed = run_episode(5, perception="oracle", disturbance=shift, record_path=tmp_path / "retried.rrd")
-    lines = [t[0] if isinstance(t, list) else t for chunk in rc.RrdReader(tmp_path / "retried.rrd").store().stream()
-             if chunk.entity_path == "/log/phases" for rb in [chunk.to_record_batch()]
-             for t in rb.column("TextLog:text").to_pylist()]
-    first, second = closed.result.attempts
-    # the miss shows when the fingers close (nothing between them) or in the lift check (the edge slips out)
-    assert first.failure_reason == "grasp_failed" and first.phase in ("grasp", "verify") and not first.looked_again
-    assert any(f"attempt 1 failed in {first.phase}: grasp_failed" in t for t in lines)  # the recording shows it
-    assert any("attempt 2: holding the bottle" in t and "after a new look" in t for t in lines)
-    assert any("phase back_off" in t for t in lines)
+    closed = run_episode(5, perception="oracle", disturbance=shift, record_path=tmp_path / "wrist.rrd")
+    store = list(rc.RrdReader(tmp_path / "wrist.rrd").store().stream())
+    lines = [t[0] if isinstance(t, list) else t for chunk in store if chunk.entity_path == "/log/phases"
+             for rb in [chunk.to_record_batch()] for t in rb.column("TextLog:text").to_pylist()]
     # the open loop closes where the bottle stood: on its edge, and the bottle slips out as it is lifted
     assert open_loop.failure_reason in ("grasp_failed", "grasp_slipped") and len(open_loop.result.attempts) == 1
     assert "verify" not in open_loop.phase_times and "back_off" not in open_loop.phase_times
     assert closed.success, (closed.failure_reason, closed.failure_detail)
-    assert second.failure_reason is None and second.looked_again
-    assert closed.looks == 3  # the first, the one after the failed attempt, the one before the pour
-    assert closed.phase_times["back_off"] > 0
+    (attempt,) = closed.result.attempts
+    moved = float(np.linalg.norm(closed.disturbance["offset_m"][:2]))
+    assert attempt.wrist_replanned and attempt.wrist_shift_m == pytest.approx(moved, abs=0.003)
+    assert "back_off" not in closed.phase_times
+    assert closed.looks == 2  # the scene camera's: the first, the one before the pour
+    # the recording shows the wrist camera's look and what it made of it
+    assert {"/wrist/depth", "/world/wrist_camera", "/world/targets/wrist_look"} <= {c.entity_path for c in store}
+    assert any(f"wrist camera: bottle {100 * attempt.wrist_shift_m:.1f} cm from the plan's" in t for t in lines)
+    assert any("attempt 1: holding the bottle" in t and "and planned again" in t for t in lines)
 
 
 @pytest.mark.slow
@@ -137,8 +145,10 @@ def test_the_closed_loop_grasps_a_bottle_that_moved_after_the_first_look(tmp_pat
     entities = {chunk.entity_path for chunk in rc.RrdReader(tmp_path / "shifted.rrd").store().stream()}
     assert "/world/disturbance" in entities  # the recording draws the shift
     assert open_loop.failure_reason == "grasp_failed" and open_loop.looks == 1  # closed on where it stood
-    # the first look, the one before the grasp (the world moved on), the one before the pour
+    # the first look, the one before the grasp (the world moved on), the one before the pour; and the wrist
+    # camera's, which saw the bottle where that look put it
     assert closed.success and closed.looks == 3, (closed.failure_reason, closed.failure_detail)
+    assert closed.result.attempts[0].wrist_shift_m < 0.005 and not closed.result.attempts[0].wrist_replanned
     assert len(closed.result.attempts) == 1 and closed.result.pour_target_shift_m < 0.01
     assert closed.disturbance["kind"] == "bottle_shift" and closed.disturbance["moved_object"] == "bottle"
     assert closed.to_dict()["disturbance"] == open_loop.to_dict()["disturbance"]  # the same seeded shift

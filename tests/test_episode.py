@@ -30,6 +30,9 @@ class PhaseLog:
     def on_attempt(self, attempt) -> None:
         self.events.append(("attempt", str(attempt.number)))
 
+    def on_pour_placement(self, placement) -> None:
+        self.events.append(("pour_placement", placement.describe()))
+
 
 SEED0_LOG = PhaseLog()
 
@@ -53,12 +56,17 @@ def test_seeded_oracle_episodes_succeed(seed0):
         assert outcome.tracking["rest_pos_mean_m"] < 0.005
         assert outcome.ik_time_ms["count"] > 100
     # the observer heard every phase begin and end, in order, and the tracking of the Cartesian steps
-    events = [e for e in SEED0_LOG.events if e[0] != "attempt"]
+    events = [e for e in SEED0_LOG.events if e[0] not in ("attempt", "pour_placement")]
     assert events[0::2] == [("begin", name) for name in seed0.phase_times]
     assert events[1::2] == [("end", name) for name in seed0.phase_times]
     # the one attempt is reported after its last phase (the lift check) and before the lift
     at = SEED0_LOG.events.index(("attempt", "1"))
     assert SEED0_LOG.events[at - 1:at + 2] == [("end", "verify"), ("attempt", "1"), ("begin", "lift")]
+    # the placement the tilt runs is reported as the tilt begins, and is the result's
+    placed = [i for i, e in enumerate(SEED0_LOG.events) if e[0] == "pour_placement"]
+    assert len(placed) == 1 and SEED0_LOG.events[placed[0] - 1] == ("begin", "tilt")
+    assert SEED0_LOG.events[placed[0]][1] == seed0.result.pour_placement.describe()
+    assert abs(seed0.result.pour_placement.tilt_deg) == pytest.approx(140.0)
     assert SEED0_LOG.tracking > 100
 
 

@@ -19,6 +19,7 @@ from perception.geometry import (
     fit_circle_xy,
     obstacle_from_points,
     reject_outliers,
+    remeasure_bottle,
 )
 from pour.episode import load_geometry_params
 from pour.oracle import oracle_objects
@@ -225,6 +226,40 @@ def test_stray_points_below_the_base_leave_the_body_radius_measured():
     assert np.all(np.isfinite(bottle.profile_radius)) and len(bottle.profile_radius) > 10
     assert abs(bottle.radius - radius) < BOTTLE_RADIUS_TOL
     assert bottle.profile_z.min() > surface_z + 0.005  # no slice below the body's lowest point
+
+
+def _half_body(centre_xy, radius_at, z_range, n, rng, facing=(0.0, -1.0)) -> np.ndarray:
+    """Points on the half of a vertical body of revolution facing `facing` (xy), radius `radius_at(z)`."""
+    z = rng.uniform(*z_range, n)
+    base = np.arctan2(facing[1], facing[0])
+    angle = base + rng.uniform(-np.pi / 2, np.pi / 2, n)
+    r = radius_at(z)
+    return np.stack([centre_xy[0] + r * np.cos(angle), centre_xy[1] + r * np.sin(angle), z], axis=1)
+
+
+def test_a_second_view_finds_a_bottle_that_slid_and_refuses_what_is_not_it():
+    """`remeasure_bottle`: a tapered bottle (3.2 cm radius at its foot, 2.6 at 15 cm) known at (0, 0) that slid
+    3 cm, seen from another side, among counter points and a neighbour's wall: its axis is found to 1 mm with
+    its shape kept; too few points, or points of another shape, are refused."""
+    from perception.geometry import BottleEstimate, GeometryError
+
+    rng = np.random.default_rng(5)
+    z_prof = np.linspace(1.005, 1.15, 30)
+    r_prof = 0.032 - 0.006 * (z_prof - 1.0) / 0.15
+    known = BottleEstimate(np.zeros(2), 1.0, 1.2, 0.032, 1.16, z_prof, r_prof, None)
+    moved = np.array([0.021, -0.0215])  # 3.0 cm
+    body = _half_body(moved, lambda z: np.interp(z, z_prof, r_prof), (1.0, 1.16), 4000, rng, facing=(-1.0, -0.3))
+    counter = np.column_stack([rng.uniform(-0.2, 0.2, (3000, 2)), np.full(3000, 1.0)])
+    wall = np.column_stack([np.full(300, 0.075), rng.uniform(-0.05, 0.05, 300), rng.uniform(1.02, 1.1, 300)])
+    seen = remeasure_bottle(np.concatenate([body, counter, wall]), known, GEOMETRY)
+    assert np.linalg.norm(seen.axis_xy - moved) < 0.001
+    assert (seen.bottom_z, seen.shoulder_z, seen.radius) == (known.bottom_z, known.shoulder_z, known.radius)
+    assert seen.profile_radius is known.profile_radius
+    with pytest.raises(GeometryError, match="points about the bottle"):
+        remeasure_bottle(body[:10], known, GEOMETRY)
+    box = np.column_stack([rng.uniform(-0.03, 0.03, 2000), np.full(2000, -0.02), rng.uniform(1.02, 1.1, 2000)])
+    with pytest.raises(GeometryError, match="something else"):
+        remeasure_bottle(box, known, GEOMETRY)
 
 
 def test_missing_bottle_or_target_mask_raises_geometry_error(scenes):

@@ -16,6 +16,7 @@ import pytest
 
 from control import FAILURE_REASONS, FailureReason, PickAndPour, PlanInfeasible, SkillResult
 from control.ik import IKTimer
+from control.outcome import PourPlacement
 from pour.episode import franka_spec, load_control_params
 from sim import KitchenSim, TaskConfig
 
@@ -90,6 +91,7 @@ class StubPlan:
     approach_pitch: float = 0.0
     approach_yaw: float = 0.0
     grasp_height: float = 0.0  # m above the bottle's base
+    pour_placement: PourPlacement = PourPlacement(0.0, 140.0, 0.0)
 
 
 @dataclass(frozen=True)
@@ -309,6 +311,9 @@ def test_an_episode_record_is_frozen_and_flattens_its_result():
     assert flat["failure_reason"] == "spilled" and flat["seed"] == 7 and flat["families"] == {"bottle": "wine"}
     assert flat["wall_time"] == 9.0  # the whole episode's, not the controller's
     assert set(flat) >= {"phase_times", "tracking", "ik_time_ms", "detections", "targets", "objects"}
+    assert flat["pour_placement"] is None  # no pour planned
+    placed = replace(result, pour_placement=PourPlacement(-30.0, 140.0, 0.02)).to_dict()["pour_placement"]
+    assert placed == {"yaw_deg": -30.0, "tilt_deg": 140.0, "raise_m": 0.02}
 
 
 # ------------------------------------------------------------------ picking up: attempts, retries, new looks
@@ -457,9 +462,9 @@ def test_the_look_before_the_pour_plans_it_again_only_when_the_opening_moved(kit
     seq.ik.q = np.zeros(7)
     seq.ik.model = None
 
-    def plan_pour(grasp, lift, mouth, q_grasp, q_lift):
+    def plan_pour(grasp, lift, mouth, q_grasp, q_lift, pour_yaw):
         planned.append(seq.targets.pour.centre[:2].tolist())  # planned over the new look's opening
-        return "over", "start", "tilt"
+        return "over", "start", "tilt", PourPlacement(np.degrees(pour_yaw), 140.0, 0.0)
 
     seq._plan_pour = plan_pour
     plan = sequencer.PourPlan(*(["old"] * 9), approach_q=None, grasp_q=None, mouth_in_tool=None, base_in_tool=None)
@@ -472,6 +477,43 @@ def test_the_look_before_the_pour_plans_it_again_only_when_the_opening_moved(kit
         assert seq._pour_plan.grasp == "old"  # the held bottle's grasp and the place stay
     else:
         assert planned == [] and moved_to == [] and seq._pour_plan is plan
+
+
+@pytest.mark.parametrize("feasible_yaws_deg, placed_deg", [((-30.0, 0.0, 30.0), -30.0), ((0.0, 45.0), 0.0),
+                                                             ((45.0,), 45.0), ((), None)])
+def test_a_pour_planned_again_keeps_its_side_and_turns_only_when_that_side_is_blocked(kitchen, monkeypatch,
+                                                                                      feasible_yaws_deg, placed_deg):
+    """The plan poured from -30 deg; planned again after the container moved 3 cm, the pour keeps -30 when it
+    can, otherwise takes the first feasible of `pour_yaws`; with none feasible the episode fails ik_infeasible
+    naming every yaw tried."""
+    import control.sequencer as sequencer
+    from control.outcome import PourInfeasible
+
+    monkeypatch.setattr(sequencer, "move_obstacle", lambda model, index, xy: None)
+    seq = PickAndPour(FakeRobot(kitchen), PostureIK(), targets=PourTargets(Pour((0.1, 0.5)), (Container((0.1, 0.5)),)),
+                      robot_base=np.zeros(3), params=PARAMS, skill_params=CONTROL.skills, franka=FRANKA,
+                      lookout=PourLookout((0.1, 0.53), 0.05, 0.8))
+    seq.ik.q, seq.ik.model = np.zeros(7), None
+    tried = []
+
+    def plan_pour(grasp, lift, mouth, q_grasp, q_lift, pour_yaw):
+        tried.append(round(float(np.degrees(pour_yaw)), 6))
+        if tried[-1] not in feasible_yaws_deg:
+            raise PourInfeasible("blocked")
+        return "over", "start", "tilt", PourPlacement(tried[-1], 140.0, 0.0)
+
+    seq._plan_pour = plan_pour
+    plan = sequencer.PourPlan(*(["old"] * 9), approach_q=None, grasp_q=None, mouth_in_tool=None, base_in_tool=None,
+                              pour_placement=PourPlacement(-30.0, -140.0, 0.0))
+    seq._pour_plan = plan
+    res = seq._look_before_pour(plan)
+    every = [-30.0] + [round(float(np.degrees(y)), 6) for y in PARAMS.pour_yaws if not np.isclose(np.degrees(y), -30)]
+    if placed_deg is None:
+        assert not res.ok and res.reason is FailureReason.IK_INFEASIBLE and tried == every
+        assert all(f"pour yaw {y:.0f} deg" in res.detail for y in every)
+    else:
+        assert res.ok and seq._pour_plan.pour_placement.yaw_deg == placed_deg
+        assert tried == every[:every.index(placed_deg) + 1]
 
 
 # ------------------------------------------------------------------ grasp heights as plan candidates
@@ -513,7 +555,7 @@ def test_a_blocked_grasp_height_gives_way_to_a_higher_one_only_when_no_approach_
                       skill_params=CONTROL.skills, franka=FRANKA)
     tried = []
 
-    def plan(pitch, yaw, height):
+    def plan(pitch, yaw, height, pour_yaw):
         tried.append((pitch, yaw, round(height, 4)))
         if height < 0.08 or yaw != 0.0:  # a hammer's head beside the bottle blocks every approach at 7 cm
             raise PlanInfeasible("grasp pose unreachable (13 mm, 0 deg)")
@@ -525,5 +567,5 @@ def test_a_blocked_grasp_height_gives_way_to_a_higher_one_only_when_no_approach_
     assert len(tried) == per_height + 1  # every pitch and yaw at 7 cm first, then the first one at 9.5 cm
     assert {h for _, _, h in tried[:per_height]} == {0.07} and first.grasp_height == pytest.approx(0.095)
     with pytest.raises(PlanInfeasible, match=r"at 7\.0 cm: grasp pose unreachable"):
-        seq._plan = lambda pitch, yaw, height: (_ for _ in ()).throw(PlanInfeasible("grasp pose unreachable"))
+        seq._plan = lambda pitch, yaw, height, pour_yaw: (_ for _ in ()).throw(PlanInfeasible("grasp pose unreachable"))
         next(seq.plans())
