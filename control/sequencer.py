@@ -5,8 +5,8 @@ retreat.
 Picking up is a bounded loop (`grasp_attempts`): the candidate plans (approach pitches, then yaws) are ranked and
 each checked for reachability before the arm moves. A closed loop looks at the bottle with the wrist camera from
 the approach's first pose and plans again when it stands elsewhere (`grasp_replan_distance`); after the fingers
-close, a short lift (`verify_lift`) checks that the bottle follows the hand. A failed attempt opens the hand, backs off to the approach's start, looks again
-when a `Lookout` is given (a closed loop) and tries the next plan. After the lift a closed loop looks once more and
+close, a short lift (`verify_lift`) checks that the bottle follows the hand. A failed attempt opens the hand, backs
+off to the approach's start, looks again when a `Lookout` is given (a closed loop) and tries the next plan. After the lift a closed loop looks once more and
 plans the pour again when the container's opening has moved (`pour_replan_distance`).
 
 Pour geometry: the bottle is carried upright to a pose whose mouth lies above the opening centre at rim + bottle

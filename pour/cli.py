@@ -68,7 +68,8 @@ def format_summary(outcome: dict) -> str:
         from control.outcome import GraspAttempt, PourPlacement
 
         for a in outcome.get("attempts") or []:
-            ended = "holding" if a["failure_reason"] is None else f"{a['failure_reason']} in {a['phase']}: {a['detail']}"
+            ended = "holding" if a["failure_reason"] is None else \
+                f"{a['failure_reason']} in {a['phase']}: {a['detail']}"
             lines.append(f"  attempt {a['number']} ({GraspAttempt.from_dict(a).describe_plan()}): {ended}")
     if outcome.get("pour_target_shift_m") is not None:
         lines.append(f"  look before the pour: opening moved {100 * outcome['pour_target_shift_m']:.1f} cm"

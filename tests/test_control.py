@@ -350,7 +350,8 @@ def test_pick_ups_whose_pour_is_blocked_pour_from_the_next_yaw_only_after_every_
     n_candidates = len(seq.grasp_heights()) * len(p.approach_pitches) * len(p.approach_yaws)
     first_pass = calls[:n_candidates]
     assert all(c[3] == 0.0 for c in first_pass) and all(c[4] != "ok" for c in first_pass)
-    assert calls[n_candidates:] == [(*next(c[:3] for c in first_pass if c[4] == "PourInfeasible"), p.pour_yaws[1], "ok")]
+    first_picked_up = next(c[:3] for c in first_pass if c[4] == "PourInfeasible")
+    assert calls[n_candidates:] == [(*first_picked_up, p.pour_yaws[1], "ok")]
     assert plan.pour_placement.yaw_deg == pytest.approx(math.degrees(p.pour_yaws[1])) == pytest.approx(30.0)
     axis = np.asarray(plan.pour.axis)[:2]
     assert float(axis @ radial) == pytest.approx(math.cos(math.radians(30.0)), abs=1e-6)

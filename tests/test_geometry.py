@@ -214,7 +214,7 @@ def test_stray_points_below_the_base_leave_the_body_radius_measured():
     """Learned primitives seeds 8809, 8819, 8823, 8851, 8880: the wrap-grasp mask stops a few mm above the counter
     and takes a few pixels below it. With the base put on the counter the lowest profile slice held none of the
     body's points, the strays below the base were counted in it, and its radius (so the body's) was NaN: every
-    pour rehearsal that carried the bottle then failed. The radius is the body's, and every slice is finite."""
+    plan that carried the bottle in the IK's hand then failed. The radius is the body's, and every slice is finite."""
     rng = np.random.default_rng(3)
     radius, surface_z = 0.03, 1.0
     angle = rng.uniform(-np.pi / 2, np.pi / 2, 3000)  # the half facing a camera on -y
