@@ -20,6 +20,8 @@ pour are both in sight; the whole-kitchen tab frames everything.
 
 from __future__ import annotations
 
+import enum
+
 import rerun as rr
 import rerun.blueprint as rrb
 from rerun.blueprint.encodings import TextLogColumn, TextLogColumnKind, TimelineColumn
@@ -57,6 +59,18 @@ KITCHEN_VIEW = "Whole kitchen (3D)"
 CAMERA_VIEW = "Camera: detections + predicted affordances"
 WRIST_VIEW = "Wrist camera at the approach"
 OVERLAY_OPACITY = 0.55  # of the predicted affordances over the camera image
+
+
+class CameraTab(str, enum.Enum):
+    """The tabs of the camera views, in their order: the one a blueprint opens on."""
+
+    CAMERA = "camera"
+    DEPTH = "depth"
+    WRIST = "wrist"
+
+    @property
+    def index(self) -> int:
+        return list(CameraTab).index(self)
 
 
 def affordance_display_colors() -> list[tuple[int, int, int]]:
@@ -101,7 +115,8 @@ def _scene_views() -> rrb.Tabs:
     return rrb.Tabs(workspace, kitchen, active_tab=0)
 
 
-def _perception_views(perception_time: float | None) -> list[rrb.Container | rrb.View]:
+def _perception_views(perception_time: float | None, tab: CameraTab = CameraTab.CAMERA
+                      ) -> list[rrb.Container | rrb.View]:
     seen = f" at t = {perception_time:.2f} s" if perception_time is not None else ""
     camera = rrb.Spatial2DView(
         name=CAMERA_VIEW + seen, origin="camera",
@@ -110,12 +125,13 @@ def _perception_views(perception_time: float | None) -> list[rrb.Container | rrb
     depth = rrb.Spatial2DView(name="Depth (m)" + seen, origin="camera/depth")
     # the closed loop's look from the approach's first pose (its depth is what the bottle is fitted to)
     wrist = rrb.Horizontal(rrb.Spatial2DView(name=WRIST_VIEW, origin="wrist/rgb"),
-                           rrb.Spatial2DView(name="Wrist camera depth (m)", origin="wrist/depth"))
+                           rrb.Spatial2DView(name="Wrist camera depth (m)", origin="wrist/depth"),
+                           name="Wrist camera")
     predicted = rrb.Spatial2DView(name="Predicted affordances", origin="camera/affordance_pred")
     truth = rrb.Spatial2DView(name="Ground-truth affordances", origin="camera/affordance_gt")
     legend = rrb.Spatial2DView(name="Affordance colours", origin="camera/legend",
                                visual_bounds=rrb.VisualBounds2D(x_range=[50.0, 950.0], y_range=[-12.0, 34.0]))
-    return [rrb.Tabs(camera, depth, wrist, active_tab=0), rrb.Horizontal(predicted, truth), legend]
+    return [rrb.Tabs(camera, depth, wrist, active_tab=tab.index), rrb.Horizontal(predicted, truth), legend]
 
 
 def _phase_log() -> rrb.TextLogView:
@@ -130,17 +146,18 @@ def _phase_log() -> rrb.TextLogView:
         format_options=rrb.TextLogFormat(monospace_body=True))
 
 
-def default_blueprint(perception_time: float | None = None, time_panel: rrb.TimePanel | None = None
-                      ) -> rrb.Blueprint:
+def default_blueprint(perception_time: float | None = None, time_panel: rrb.TimePanel | None = None,
+                      camera_tab: CameraTab = CameraTab.CAMERA) -> rrb.Blueprint:
     """The layout sketched in the module docstring; `perception_time` (s) names when the camera views were seen,
-    `time_panel` sets the time panel (the screenshot script makes it follow the latest data)."""
+    `time_panel` sets the time panel (the screenshot script makes it follow the latest data), `camera_tab` the
+    camera tab it opens on."""
     left = rrb.Vertical(
         _scene_views(),
         rrb.Horizontal(_plot("Liquid (fraction of particles)", "metrics", (-0.02, 1.45), rrb.Corner2D.LeftTop),
                        _phase_log(), column_shares=[1, 1]),
         row_shares=[7, 4])
     right = rrb.Vertical(
-        *_perception_views(perception_time),
+        *_perception_views(perception_time, camera_tab),
         _joint_plots(),
         rrb.Horizontal(_plot("Gripper width (m)", "robot/gripper_width", (0.0, 0.085), legend=None),
                        _plot("Tool position error (mm)", "control/tool_position_error_mm", legend=None),

@@ -554,6 +554,9 @@ def log_targets(recorder: EpisodeRecorder, targets: TaskTargets) -> None:
     recorder.hide_when_moved(OBJECT_CLASSES[targets.pour.class_id], container)
 
 
+WRIST_DEPTH_RANGE = (0.05, 0.6)  # m: the wrist camera's depth colour map
+
+
 def log_wrist_frame(recorder: EpisodeRecorder, frame: Frame) -> None:
     """A look of the wrist camera: its pose and pinhole in 3D (it moves with the hand), its images in 2D."""
     k, pose = frame.intrinsics, frame.world_from_camera
@@ -563,18 +566,24 @@ def log_wrist_frame(recorder: EpisodeRecorder, frame: Frame) -> None:
                                                       camera_xyz=rr.ViewCoordinates.RUB, image_plane_distance=0.05))
     if frame.rgb is not None:
         recorder.rec.log("wrist/rgb", rr.Image(frame.rgb))
-    recorder.rec.log("wrist/depth", rr.DepthImage(frame.depth, meter=1.0))
+    # the hand's surroundings, not the kitchen's far walls, span the colour map
+    recorder.rec.log("wrist/depth", rr.DepthImage(frame.depth, meter=1.0, depth_range=WRIST_DEPTH_RANGE))
 
 
 def log_wrist_bottle(recorder: EpisodeRecorder, planned, seen) -> None:
-    """The bottle's axis as the plan had it and as the wrist camera sees it (`BottleEstimate`s): a phase-log line
-    and both axes in 3D, from base to shoulder."""
+    """The bottle as the plan had it and as the wrist camera sees it (`BottleEstimate`s): a phase-log line and, in
+    3D, a ring around each body (5 mm outside it, at the base and the shoulder), grey where the plan had it and
+    yellow where the wrist camera sees it."""
     shift = float(np.linalg.norm(np.asarray(seen.axis_xy) - np.asarray(planned.axis_xy)))
     recorder.log_text(f"{recorder.time:6.2f} s  wrist camera: bottle {100 * shift:.1f} cm from the plan's")
-    strips = [[[*b.axis_xy, b.bottom_z], [*b.axis_xy, b.shoulder_z]] for b in (planned, seen)]
-    recorder.rec.log("world/targets/wrist_look", rr.LineStrips3D(strips, colors=[[150, 150, 150], [255, 200, 0]],
-                                                                 labels=["bottle (plan)", "bottle (wrist camera)"],
-                                                                 radii=0.003))
+    a = np.linspace(0, 2 * np.pi, 49)
+    rings, colors = [], []
+    for b, color in ((planned, (150, 150, 150)), (seen, (255, 200, 0))):
+        r = b.radius + 0.005
+        for z in (b.bottom_z + 0.01, b.shoulder_z):
+            rings.append(np.stack([b.axis_xy[0] + r * np.cos(a), b.axis_xy[1] + r * np.sin(a), np.full_like(a, z)], 1))
+            colors.append(color)
+    recorder.rec.log("world/targets/wrist_look", rr.LineStrips3D(rings, colors=colors, radii=0.002))
     recorder.hide_when_moved("bottle", ["world/targets/wrist_look"])
 
 

@@ -29,7 +29,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 import rerun.chunk as rc
 
-from pour.blueprint import TIMELINE, default_blueprint
+from pour.blueprint import TIMELINE, CameraTab, default_blueprint
 
 WINDOW = (1920, 1080)  # the viewer window, in points
 VIEWER_TIMEOUT_S = 300  # the software renderer draws a few frames per second; loading takes ~30 s
@@ -54,15 +54,15 @@ def _perception_time(chunks: list[rc.Chunk]) -> float | None:
     return None
 
 
-def cut_recording(path: Path, until_s: float, out: Path) -> Path:
+def cut_recording(path: Path, until_s: float, out: Path, camera_tab: CameraTab = CameraTab.CAMERA) -> Path:
     """Write the part of recording `path` up to `until_s` (s of simulated time) to `out`, with the default
-    blueprint set to follow the latest data."""
+    blueprint set to follow the latest data and open on `camera_tab`."""
     chunks = list(rc.RrdReader(path).store().stream())
     until = timedelta(seconds=until_s)
     rec = rr.RecordingStream("affordance_pour", recording_id=f"screenshot-{path.stem}")
     rec.save(str(out))
     following = rrb.TimePanel(state="collapsed", play_state=rrb.components.PlayState.Following)
-    rec.send_blueprint(default_blueprint(_perception_time(chunks), time_panel=following))
+    rec.send_blueprint(default_blueprint(_perception_time(chunks), time_panel=following, camera_tab=camera_tab))
     rec.send_chunks([part for chunk in chunks if not chunk.entity_path.startswith("/__properties")
                      for part in _cut_chunk(chunk, until)])
     rec.flush()
@@ -121,13 +121,15 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--time", type=float, default=19.6, help="simulated time (s) the viewer shows")
     parser.add_argument("--out", type=Path, default=Path("docs/viewer.png"), help="output PNG")
     parser.add_argument("--width", type=int, default=1600, help="width of the saved PNG (pixels)")
+    parser.add_argument("--tab", choices=[t.value for t in CameraTab], default=CameraTab.CAMERA.value,
+                        help="the camera tab shown (wrist: the wrist camera's look at the approach)")
     args = parser.parse_args(argv)
     if not args.recording.is_file():
         raise SystemExit(f"error: no recording at {args.recording}; write one with python run_demo.py")
     xvfb = _start_display()
     try:
         with tempfile.TemporaryDirectory() as tmp:
-            cut = cut_recording(args.recording, args.time, Path(tmp) / "cut.rrd")
+            cut = cut_recording(args.recording, args.time, Path(tmp) / "cut.rrd", CameraTab(args.tab))
             raw = viewer_screenshot(cut, Path(tmp) / "viewer.png")
             print(f"wrote {shrink(raw, args.out, args.width)}")
     finally:
