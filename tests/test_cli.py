@@ -191,3 +191,30 @@ def test_ctrl_c_during_an_evaluation_prints_the_resume_command_and_a_rerun_resum
     assert 1 <= kept < 6
     assert not report.exists()  # no report of a run that did not finish
 
+
+
+def test_the_episode_summary_says_what_each_attempt_and_the_pour_did():
+    """One episode's summary names each attempt's approach, the wrist camera's finding and its end, and the pour's
+    side, tilt and raise, from the record alone (an older record without the wrist fields still prints)."""
+    from control import PourResult
+    from control.outcome import FailureReason, GraspAttempt, PourPlacement
+    from pour.cli import format_summary
+    from pour.record import EpisodeRecord
+
+    attempts = (GraspAttempt(1, 20.0, -29.0, 0.072, "grasp", FailureReason.GRASP_FAILED, "finger gap 0 mm",
+                             wrist_shift_m=0.004),
+                GraspAttempt(2, 0.0, 0.0, 0.097, "verify", looked_again=True, wrist_shift_m=0.0301,
+                             wrist_replanned=True))
+    result = PourResult(True, 0.98, 0.0, 0.02, attempts=attempts, pour_placement=PourPlacement(-30.0, -140.0, 0.02))
+    text = format_summary(EpisodeRecord(5, "cup", "oracle", "train", result).to_dict())
+    assert ("attempt 1 (approach pitch 20 deg, yaw -29 deg, grasp 7.2 cm up, wrist camera saw the bottle 0.4 cm "
+            "from the plan's): grasp_failed in grasp: finger gap 0 mm") in text
+    assert ("attempt 2 (approach pitch 0 deg, yaw 0 deg, grasp 9.7 cm up, after a new look, wrist camera saw the "
+            "bottle 3.0 cm from the plan's and planned again): holding") in text
+    assert "pour from yaw -30 deg, tilt -140 deg, pour point raised 2.0 cm" in text
+    old = EpisodeRecord(5, "cup", "oracle", "train", result).to_dict()
+    for a in old["attempts"]:
+        del a["wrist_shift_m"], a["wrist_replanned"]
+    del old["pour_placement"]
+    assert "attempt 2 (approach pitch 0 deg, yaw 0 deg, grasp 9.7 cm up, after a new look): holding" in \
+        format_summary(old)
