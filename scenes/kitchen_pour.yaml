@@ -182,12 +182,16 @@ sequencer:
   pour_rim_margin: 0.01
   pour_radius_margin: 0.005
   pour_raise_steps: [0.0, 0.02, 0.04, 0.06]   # raises of the pour point tried when the full tilt is not reachable
-  # The hand's yaw at the pour start from the radial robot base -> container direction (rad; 0, +30, -30, -60,
-  # +45, -90 deg), tried in order: the tilt axis turns with the hand, so each yaw swings the bottle's body out over
-  # another side of the container (at -90 towards or away from the robot). The later yaws are tried only for the
-  # pick-up plans whose pour found no reachable, clear tilt at the earlier ones (a neighbour, the wrist's roll
-  # limit, the robot's own base). Positive yaws beyond 45 deg reached no pour on the development seeds tried.
-  pour_yaws: [0.0, 0.5235987755982988, -0.5235987755982988, -1.0471975511965976, 0.7853981633974483, -1.5707963267948966]
+  # The hand's yaw at the pour start from the radial robot base -> container direction (rad), tried in order:
+  # the tilt axis turns with the hand, so each yaw swings the bottle's body out over another side of the
+  # container (at -90 deg towards or away from the robot). A later yaw is tried only for the pick-up plans
+  # whose pour found no reachable, clear tilt at the earlier ones. Only the radial pour is on: with the hand
+  # turned, the tilt passes where the arm must turn fast, the arm falls behind the path (seed 2 into a cup,
+  # turned 30 deg: 50 mm mid-tilt, as the velocity-limited IK of the rehearsal does) and the stream misses a
+  # cup (oracle, development seeds 1 and 2 into cups with only +30 deg allowed: 0.10 and 0.25 poured; into
+  # pans, seeds 0 and 2-5: 5 of 5 filled). Positive yaws beyond 45 deg reached no pour on those seeds; a list
+  # such as [0.0, 0.5236, -0.5236, -1.0472, 0.7854, -1.5708] turns the others on.
+  pour_yaws: [0.0]
   # Approach pitches (tool axis below horizontal; 0, 20 and 35 degrees), tried in order: a close bottle needs a
   # pitched approach so that the wrist stays clear of the robot's own base.
   approach_pitches: [0.0, 0.3490658503988659, 0.6108652381980153]

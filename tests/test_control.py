@@ -147,7 +147,7 @@ def pick_scene():
 def test_servo_tracks_within_5mm_at_rest_grasp_holds_through_transport_and_pour_fills_the_cup(pick_scene):
     sim, seq, plan = pick_scene
     sk = seq.skills
-    assert seq._approach(plan).ok
+    assert seq._approach(plan)[0].ok  # no lookout: the plan it followed is `plan`
     # At rest before the grasp: the measured tool is within 5 mm of the commanded pose.
     assert sk.hold(0.5).ok
     dp, _ = pose_error(sk.measured_tool_pose(), plan.grasp)
@@ -239,7 +239,7 @@ def test_a_held_bellied_jar_stays_put_in_the_fingers():
     seq = oracle_sequencer(sim)
     plan = seq.plan()
     sk = seq.skills
-    assert seq._approach(plan).ok and seq._grasp(plan).ok
+    assert seq._approach(plan)[0].ok and seq._grasp(plan).ok
     assert sk.move_to(plan.lift, max_speed=0.15).ok
 
     def bottle_in_hand() -> np.ndarray:
@@ -290,6 +290,10 @@ def cup_scene():
     return sim, oracle_sequencer(sim)
 
 
+# every pour yaw the YAML's comment lists (the shipped tuning pours radially only): 0, +30, -30, -60, +45, -90 deg
+TURNED_POUR_YAWS = tuple(math.radians(d) for d in (0.0, 30.0, -30.0, -60.0, 45.0, -90.0))
+
+
 def _swing(plan, base_xy: np.ndarray) -> tuple[float, float]:
     """At full tilt, the bottle base's horizontal offset from the mouth: (along the radial robot base ->
     container direction, across it), m."""
@@ -324,10 +328,13 @@ def test_pick_ups_whose_pour_is_blocked_pour_from_the_next_yaw_only_after_every_
     failed is not tried again."""
     from control.outcome import PourInfeasible
 
+    from dataclasses import replace
+
     sim, seq = cup_scene
     base_xy = np.asarray(sim.config.robot.base_position)[:2]
     radial = horizontal_unit(np.asarray(seq.targets.pour.centre)[:2] - base_xy)
     choose, plan_one, calls = seq._choose_pour, seq._plan, []
+    monkeypatch.setattr(seq, "params", replace(seq.params, pour_yaws=TURNED_POUR_YAWS))
 
     def choose_blocked(start, mouth_tool, axis, *args):
         if abs(float(np.asarray(axis)[:2] @ radial)) > 0.999:
@@ -346,7 +353,7 @@ def test_pick_ups_whose_pour_is_blocked_pour_from_the_next_yaw_only_after_every_
     monkeypatch.setattr(seq, "_choose_pour", choose_blocked)
     monkeypatch.setattr(seq, "_plan", plan_logged)
     plan = seq.plan()
-    p = CONTROL.sequencer
+    p = seq.params
     n_candidates = len(seq.grasp_heights()) * len(p.approach_pitches) * len(p.approach_yaws)
     first_pass = calls[:n_candidates]
     assert all(c[3] == 0.0 for c in first_pass) and all(c[4] != "ok" for c in first_pass)

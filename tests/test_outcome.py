@@ -490,8 +490,9 @@ def test_a_pour_planned_again_keeps_its_side_and_turns_only_when_that_side_is_bl
     from control.outcome import PourInfeasible
 
     monkeypatch.setattr(sequencer, "move_obstacle", lambda model, index, xy: None)
+    params = replace(PARAMS, pour_yaws=tuple(np.radians([0.0, 30.0, -30.0, -60.0, 45.0, -90.0])))
     seq = PickAndPour(FakeRobot(kitchen), PostureIK(), targets=PourTargets(Pour((0.1, 0.5)), (Container((0.1, 0.5)),)),
-                      robot_base=np.zeros(3), params=PARAMS, skill_params=CONTROL.skills, franka=FRANKA,
+                      robot_base=np.zeros(3), params=params, skill_params=CONTROL.skills, franka=FRANKA,
                       lookout=PourLookout((0.1, 0.53), 0.05, 0.8))
     seq.ik.q, seq.ik.model = np.zeros(7), None
     tried = []
@@ -507,7 +508,7 @@ def test_a_pour_planned_again_keeps_its_side_and_turns_only_when_that_side_is_bl
                               pour_placement=PourPlacement(-30.0, -140.0, 0.0))
     seq._pour_plan = plan
     res = seq._look_before_pour(plan)
-    every = [-30.0] + [round(float(np.degrees(y)), 6) for y in PARAMS.pour_yaws if not np.isclose(np.degrees(y), -30)]
+    every = [-30.0] + [round(float(np.degrees(y)), 6) for y in params.pour_yaws if not np.isclose(np.degrees(y), -30)]
     if placed_deg is None:
         assert not res.ok and res.reason is FailureReason.IK_INFEASIBLE and tried == every
         assert all(f"pour yaw {y:.0f} deg" in res.detail for y in every)
