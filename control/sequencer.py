@@ -70,6 +70,8 @@ class SequencerParams:
     approach_yaws: tuple[float, ...]
     grasp_raises: tuple[float, ...]
     grasp_top_clearance: float
+    grasp_raise_max_narrowing: float
+    grasp_pad_half_height: float
     grasp_attempts: int
     verify_lift: float
     grasp_replan_distance: float
@@ -140,10 +142,27 @@ class PickAndPour:
     def grasp_heights(self) -> list[float]:
         """Heights above the bottle's base (m) at which the fingers may close, best first: the targets' grasp
         height, then each of `grasp_raises` above it that keeps the fingers `grasp_top_clearance` below the top of
-        the body (a neighbour lower than the bottle can block every approach at the chosen height)."""
+        the body (a neighbour lower than the bottle can block every approach at the chosen height) where the
+        measured body narrows upwards over the pads' height by at most `grasp_raise_max_narrowing` (a squeeze
+        on a body that narrows above the fingers pushes it down through them)."""
         g, b, p = self.targets.grasp, self.targets.bottle, self.params
         top = float(b.shoulder_z - b.bottom_z) - p.grasp_top_clearance
-        return [float(g.height) + r for r in p.grasp_raises if r == 0.0 or float(g.height) + r <= top]
+        heights = [float(g.height)]
+        for raise_m in p.grasp_raises:
+            h = float(g.height) + raise_m
+            if raise_m == 0.0 or h > top or self._narrowing(h) > p.grasp_raise_max_narrowing:
+                continue
+            heights.append(h)
+        return heights
+
+    def _narrowing(self, height: float) -> float:
+        """How much the measured body's radius shrinks (m) from the pads' bottom to their top with the fingers'
+        centre `height` above the base; 0 without a measured profile."""
+        b, half = self.targets.bottle, self.params.grasp_pad_half_height
+        if len(b.profile_z) == 0:
+            return 0.0
+        below, above = np.interp(b.bottom_z + height + np.array([-half, half]), b.profile_z, b.profile_radius)
+        return float(below - above)
 
     def _grasp_width(self, height: float) -> float:
         """The body's diameter at `height` above its base (m): the measured profile, or the targets' width."""

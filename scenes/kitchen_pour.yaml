@@ -204,6 +204,13 @@ sequencer:
   # the body (the shoulder) is not tried.
   grasp_raises: [0.0, 0.025, 0.05]
   grasp_top_clearance: 0.02
+  # A raised grasp is tried only where the measured body narrows upwards by at most this (m of radius) over the
+  # finger pads' height (their centre +- grasp_pad_half_height, as geometry.finger_pad_half_height): the squeeze
+  # on a body that narrows above the fingers pushes it down through them. A round flask raised 2.5 cm above its
+  # chosen grasp narrows by 4.8-4.9 mm there and slid 2.8 cm down the fingers in the transport, its base knocking
+  # the cup over (novel seeds 9044 and 9066, both modes: 1.00 spilled); straight bodies narrow by 0.0-0.1 mm.
+  grasp_raise_max_narrowing: 0.002
+  grasp_pad_half_height: 0.01
   # Picking up (closed loop): at most grasp_attempts tries, each ending with a short lift of verify_lift that the
   # bottle must follow; a failed one opens the hand, backs off, looks again and takes the next plan. The open
   # loop (`--closed-loop off`) makes one attempt without the lift check.

@@ -551,6 +551,29 @@ def test_grasp_heights_go_up_the_body_from_perceptions_choice_and_stop_below_the
     assert seq._grasp_width(0.095) == pytest.approx(2 * (0.033 - 0.005 * 0.095 / 0.12))  # narrower up the body
 
 
+@dataclass(frozen=True)
+class RoundBottle:
+    """A round flask's measured body on z = 0: 3.2 cm radius up to 8 cm, narrowing 2.5 mm per cm above it."""
+
+    bottom_z: float = 0.0
+    shoulder_z: float = 0.16
+    profile_z: tuple[float, ...] = (0.0, 0.08, 0.16)
+    profile_radius: tuple[float, ...] = (0.032, 0.032, 0.012)
+
+
+def test_a_raise_onto_a_body_that_narrows_above_the_fingers_is_not_tried(kitchen):
+    """Novel seeds 9044 and 9066: a flask grasped 2.5 cm above its chosen height, where the body narrows by ~5 mm
+    over the pads, slid down the fingers and knocked the cup over. Raises go only where it narrows by at most
+    `grasp_raise_max_narrowing` (2 mm) over the pads (+-1 cm): here 7 cm (perception's choice) and 7.5 cm stay
+    (0 and 1.25 mm), 10.5 and 13 cm do not (5 mm)."""
+    assert (PARAMS.grasp_raise_max_narrowing, PARAMS.grasp_pad_half_height) == (0.002, 0.01)
+    params = replace(PARAMS, grasp_raises=(0.0, 0.005, 0.035, 0.06))
+    seq = PickAndPour(FakeRobot(kitchen), StubIK(), targets=BottleTargets(RoundBottle()), robot_base=np.zeros(3),
+                      params=params, skill_params=CONTROL.skills, franka=FRANKA)
+    assert seq.grasp_heights() == pytest.approx([0.07, 0.075])
+    assert seq._narrowing(0.105) == pytest.approx(0.005) and seq._narrowing(0.06) == pytest.approx(0.0)
+
+
 def test_a_blocked_grasp_height_gives_way_to_a_higher_one_only_when_no_approach_is_feasible(kitchen):
     seq = PickAndPour(FakeRobot(kitchen), StubIK(), targets=BottleTargets(), robot_base=np.zeros(3), params=PARAMS,
                       skill_params=CONTROL.skills, franka=FRANKA)
