@@ -6,8 +6,9 @@ Picking up is a bounded loop (`grasp_attempts`): the candidate plans (approach p
 each checked for reachability before the arm moves. A closed loop looks at the bottle with the wrist camera from
 the approach's first pose and plans again when it stands elsewhere (`grasp_replan_distance`); after the fingers
 close, a short lift (`verify_lift`) checks that the bottle follows the hand. A failed attempt opens the hand, backs
-off to the approach's start, looks again when a `Lookout` is given (a closed loop) and tries the next plan. After the lift a closed loop looks once more and
-plans the pour again when the container's opening has moved (`pour_replan_distance`).
+off to the approach's start, looks again when a `Lookout` is given (a closed loop) and tries the next plan. After
+the lift a closed loop looks once more and plans the pour again when the container's opening has moved
+(`pour_replan_distance`).
 
 Pour geometry: the bottle is carried upright to a pose whose mouth lies above the opening centre at rim + bottle
 height + `pour_start_clearance`; it then tilts about the horizontal axis through the mouth that is parallel to the
@@ -132,6 +133,10 @@ class PickAndPour:
         self._pour_plan: PourPlan | None = None  # the plan whose pour runs: replaced when the look moves it
         self._start_q: np.ndarray | None = None  # the arm where the run began: where a failed attempt backs off to
         self._candidates: Iterator[PourPlan] | None = None  # the pick-up plans not tried yet, for the current targets
+        # the current attempt's wrist-camera look: how far it saw the bottle from the plan's (m), and whether it
+        # planned again
+        self._wrist_shift: float | None = None
+        self._wrist_replanned = False
 
     # ------------------------------------------------------------------ planning
     def _seed(self, direction: np.ndarray) -> np.ndarray:

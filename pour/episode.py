@@ -234,8 +234,8 @@ def run_episode(seed: int, perception: str = "oracle", target: str | None = None
 
 class EpisodeLookout:
     """The closed loop's new looks (`control.targets.Lookout`) through the episode's `look` (the scene camera,
-    perceived) and `wrist_look` (the wrist camera's depth): every look is recorded and counted like the first; a
-    look that gives no target leaves the controller's."""
+    perceived, recorded and counted in `looks` like the first) and `wrist_look` (the wrist camera's depth,
+    recorded; each attempt's record says what it saw); a look that gives no target leaves the controller's."""
 
     def __init__(self, look: Callable[..., tuple[Frame, PerceptionResult, list[PerceivedObject]]],
                  wrist_look: Callable[[], Frame | None], kind: str, robot_base: np.ndarray, params: GeometryParams,

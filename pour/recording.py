@@ -134,6 +134,12 @@ def scene_body_of_class(frame: Frame, class_id: int) -> str | None:
     return None
 
 
+def horizontal_ring(centre_xy: np.ndarray, radius: float, z: float, n: int = 48) -> np.ndarray:
+    """(n + 1, 3) world points of a closed horizontal circle of `radius` (m) about `centre_xy` at height `z`."""
+    a = np.linspace(0, 2 * np.pi, n + 1)
+    return np.stack([centre_xy[0] + radius * np.cos(a), centre_xy[1] + radius * np.sin(a), np.full_like(a, z)], 1)
+
+
 def _pose_changed(pose: np.ndarray, last: np.ndarray) -> bool:
     """Whether a pose (x y z qx qy qz qw) differs from `last` beyond POSE_TOLERANCE (q and -q are the same)."""
     if np.max(np.abs(pose[:3] - last[:3])) > POSE_TOLERANCE:
@@ -368,10 +374,9 @@ class EpisodeRecorder:
         return path
 
     def log_circle(self, name: str, centre: np.ndarray, radius: float, n: int = 48) -> str:
-        a = np.linspace(0, 2 * np.pi, n + 1)
-        ring = np.stack([centre[0] + radius * np.cos(a), centre[1] + radius * np.sin(a), np.full_like(a, centre[2])], 1)
         path = f"world/targets/{name}"
-        self.rec.log(path, rr.LineStrips3D([ring], radii=0.002, colors=[(205, 0, 0)]))
+        self.rec.log(path, rr.LineStrips3D([horizontal_ring(centre[:2], radius, centre[2], n)], radii=0.002,
+                                           colors=[(205, 0, 0)]))
         return path
 
     def log_disturbance(self, label: str, origin: np.ndarray, vector: np.ndarray) -> str:
@@ -576,12 +581,10 @@ def log_wrist_bottle(recorder: EpisodeRecorder, planned, seen) -> None:
     yellow where the wrist camera sees it."""
     shift = float(np.linalg.norm(np.asarray(seen.axis_xy) - np.asarray(planned.axis_xy)))
     recorder.log_text(f"{recorder.time:6.2f} s  wrist camera: bottle {100 * shift:.1f} cm from the plan's")
-    a = np.linspace(0, 2 * np.pi, 49)
     rings, colors = [], []
     for b, color in ((planned, (150, 150, 150)), (seen, (255, 200, 0))):
-        r = b.radius + 0.005
         for z in (b.bottom_z + 0.01, b.shoulder_z):
-            rings.append(np.stack([b.axis_xy[0] + r * np.cos(a), b.axis_xy[1] + r * np.sin(a), np.full_like(a, z)], 1))
+            rings.append(horizontal_ring(b.axis_xy, b.radius + 0.005, z))
             colors.append(color)
     recorder.rec.log("world/targets/wrist_look", rr.LineStrips3D(rings, colors=colors, radii=0.002))
     recorder.hide_when_moved("bottle", ["world/targets/wrist_look"])
