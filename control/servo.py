@@ -32,9 +32,13 @@ class JointServo:
         m = robot.model
         self.robot = robot
         self.dof = np.array([m.jnt_dofadr[m.joint(j).id] for j in franka.arm_joints])
+        # a slice reads the state without the copy of fancy indexing, once per physics step
+        contiguous = np.array_equal(self.dof, np.arange(self.dof[0], self.dof[0] + len(self.dof)))
+        self._dofs = slice(int(self.dof[0]), int(self.dof[-1]) + 1) if contiguous else self.dof
         act = np.array([m.actuator(a).id for a in franka.arm_actuators])
         self.kp = m.actuator_gainprm[act, 0].copy()
         self.ctrl_range = m.actuator_ctrlrange[act].copy()
+        self._ctrl_low, self._ctrl_high = self.ctrl_range[:, 0].copy(), self.ctrl_range[:, 1].copy()
         self.damping = m.dof_damping[self.dof].copy()
         self.timestep = float(m.opt.timestep)
         self.gripper_width = franka.finger_open_width
@@ -42,7 +46,7 @@ class JointServo:
     def feedforward(self, qd_des: np.ndarray) -> np.ndarray:
         """Joint torque (N m) the position loop must add: damping at qd_des plus uncompensated bias forces."""
         d = self.robot.data
-        return self.damping * qd_des + d.qfrc_bias[self.dof] - d.qfrc_gravcomp[self.dof]
+        return self.damping * qd_des + d.qfrc_bias[self._dofs] - d.qfrc_gravcomp[self._dofs]
 
     def track(self, q_from: np.ndarray, q_to: np.ndarray, duration: float) -> None:
         """Move the target from q_from to q_to over `duration` s (linear), stepping physics meanwhile."""
@@ -56,5 +60,5 @@ class JointServo:
     def send(self, q_des: np.ndarray, qd_des: np.ndarray) -> None:
         """Write one actuator command for the desired joint state (rad, rad/s)."""
         ctrl = q_des + self.feedforward(qd_des) / self.kp
-        ctrl = np.clip(ctrl, self.ctrl_range[:, 0], self.ctrl_range[:, 1])
+        ctrl = np.minimum(np.maximum(ctrl, self._ctrl_low), self._ctrl_high)
         self.robot.set_control(ctrl, self.gripper_width)

@@ -92,6 +92,9 @@ class Skills:
         m = robot.model
         self._site = m.site(franka.tool_site).id
         self._fingers = [m.body(b).id for b in franka.finger_bodies]
+        self._free_body = np.zeros(m.nbody, dtype=bool)  # bodies on a free joint (what a hand can hold)
+        jointed = m.body_jntnum > 0
+        self._free_body[jointed] = m.jnt_type[m.body_jntadr[jointed]] == mujoco.mjtJoint.mjJNT_FREE
         self.tracking = TrackingStats()
         self.q_cmd = robot.arm_qpos()
         self.ik.reset(self.q_cmd)
@@ -109,15 +112,11 @@ class Skills:
     def held_body(self) -> int | None:
         """Id of a free body touched by both fingers, or None."""
         m, d = self.robot.model, self.robot.data
-        touched: list[set[int]] = [set(), set()]
-        for i in range(d.ncon):
-            c = d.contact[i]
-            b1, b2 = int(m.geom_bodyid[c.geom1]), int(m.geom_bodyid[c.geom2])
-            for k, f in enumerate(self._fingers):
-                other = b2 if b1 == f else b1 if b2 == f else None
-                if other is not None and m.body_jntnum[other] > 0 and \
-                        m.jnt_type[m.body_jntadr[other]] == mujoco.mjtJoint.mjJNT_FREE:
-                    touched[k].add(other)
+        bodies = m.geom_bodyid[d.contact.geom[:d.ncon]]  # (ncon, 2)
+        touched: list[set[int]] = []
+        for f in self._fingers:
+            other = np.concatenate([bodies[bodies[:, 0] == f, 1], bodies[bodies[:, 1] == f, 0]])
+            touched.append(set(other[self._free_body[other]].tolist()))
         common = touched[0] & touched[1]
         if not common:
             return None

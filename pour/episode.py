@@ -22,6 +22,7 @@ from control.config import ControlParams
 from control.params import params_from_mapping
 from control.ik import DifferentialIK
 from control.ik_model import ik_model_builder
+from control.sequencer import CARRIED_UPRIGHT
 from control.servo import actuator_velocity_limits
 from perception.geometry import (
     GeometryError,
@@ -223,12 +224,19 @@ def run_episode(seed: int, perception: str = "oracle", target: str | None = None
     else:  # today's open loop: one attempt, no lift check, no new look
         sequencer = replace(sequencer, grasp_attempts=1, verify_lift=0.0)
 
+    ride = sim.config.liquid.ride_while_carried
+
     def before_phase(name: str) -> None:
         if disturbing.due(name):
             disturb()
+        if ride and name in CARRIED_UPRIGHT:
+            sim.ride_liquid()
+        else:
+            sim.release_liquid()
 
     result = PickAndPour(robot, ik, targets, base, sequencer, params.skills, franka,
                          observer=ObserverGroup(*watchers), lookout=lookout, before_phase=before_phase).run()
+    sim.release_liquid()
     return finish(result, target_summary)
 
 

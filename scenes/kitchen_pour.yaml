@@ -31,9 +31,12 @@ physics:
   impratio: 1.0
   # Islands of bodies that stay slower than this (m/s) fall asleep until an awake body touches them: the bottle
   # and its liquid while the arm approaches, the poured liquid once it rests, spilled spheres that would slide on
-  # the frictionless counter for ever. The arm (actuated) never sleeps, nor anything it holds. 0.01 m/s is a fifth
-  # of the speed below which the liquid metrics count a sphere as landed. null keeps everything awake.
-  sleep_tolerance: 0.01
+  # the frictionless counter for ever. The arm (actuated) never sleeps, nor anything it holds. Poured into a
+  # container, a few frictionless spheres slide about its floor at 0.01-0.04 m/s for 10 s and more and keep the
+  # whole container awake (seed 0: through the untilt, return and place, 2 s of physics); 0.03 m/s, below the
+  # 0.05 at which the liquid metrics count a sphere as landed, lets it sleep after the untilt. null keeps
+  # everything awake.
+  sleep_tolerance: 0.03
 
 robot:
   base_position: [0.0, 0.0, 1.8]   # panda0_link0 in the world frame (from the kitchen MJCF)
@@ -106,6 +109,10 @@ liquid:
   # 0.02 s a 5 mm sphere falling at 1.5 m/s sinks through a 5 mm floor before the contact pushes it back.
   solref: [0.004, 1.0]
   settle_time: 0.3                 # s of physics run by reset() so that the scene starts at rest
+  # Carried upright after a verified grasp (lift, look, transport), the liquid moves rigidly with the bottle and
+  # its weight hangs on it (sim/liquid_ride.py): its ~140 contacts made those phases cost 15x the arm's physics.
+  # false simulates the liquid throughout.
+  ride_while_carried: true
 
 # Target estimation from the perceived masks and depth (perception/geometry.py GeometryParams): metres unless
 # said.

@@ -43,6 +43,12 @@ def _sleep_tolerance(value: Any, path: Path) -> float | None:
                            f"body awake; got {value!r}")
 
 
+def _flag(value: Any, key: str, path: Path) -> bool:
+    if isinstance(value, bool):
+        return value
+    raise SceneConfigError(f"{path}: {key} must be true or false, got {value!r}")
+
+
 @dataclass(frozen=True)
 class KitchenConfig:
     package: str
@@ -134,6 +140,7 @@ class LiquidConfig:
     spawn_gap: float
     solref: tuple[float, float]
     settle_time: float
+    ride_while_carried: bool  # carried upright, the liquid moves rigidly with the bottle (sim.liquid_ride)
 
 
 @dataclass(frozen=True)
@@ -219,7 +226,8 @@ class TaskConfig:
             liquid=LiquidConfig(int(lq["particle_count"]), float(lq["particle_radius"]), float(lq["particle_mass"]),
                                 int(lq["particle_condim"]),
                                 tuple(lq["particle_friction"]), tuple(lq["particle_rgba"]), float(lq["spawn_gap"]),
-                                tuple(lq["solref"]), float(lq["settle_time"])),
+                                tuple(lq["solref"]), float(lq["settle_time"]),
+                                _flag(lq["ride_while_carried"], "liquid.ride_while_carried", path)),
             metrics=MetricsConfig(float(m["bottle_upright_max_tilt"]),
                                   float(m["unstable_velocity"]), float(m["in_flight_speed"])),
             task=TaskSpec(t["source"], tuple(t["targets"]), tuple(t["distractors"]),

@@ -18,6 +18,7 @@ import numpy as np
 from sim import gl
 from sim.config import SceneConfigError, TaskConfig
 from sim.families import FamilySet
+from sim.liquid_ride import LiquidRide
 from sim.kitchen import BOTTLE_MOCAP, BOTTLE_WELD, WRIST_CAMERA, BuiltScene, ObjectInstance, build_scene, shifted_placement
 
 MIN_BOX_PIXELS = 30  # an instance with fewer visible pixels gets no box
@@ -137,6 +138,7 @@ class KitchenSim:
         self._particle_ids = np.array([m.body(b).id for b in self.scene.particle_bodies], dtype=int)
         self._particle_linear_dofs = m.jnt_dofadr[m.body_jntadr[self._particle_ids]][:, None] + np.arange(3)
         self._build_contact_tables()
+        self._liquid_ride = LiquidRide(m, m.body(self.scene.objects[0].name).id, self._particle_ids)
         free = np.nonzero(m.jnt_type == mujoco.mjtJoint.mjJNT_FREE)[0]
         self._free_linear_dofs = (m.jnt_dofadr[free][:, None] + np.arange(3)).ravel()
         self._build_label_tables()
@@ -250,16 +252,40 @@ class KitchenSim:
         """Joint position targets for the 7 arm actuators (rad) and the finger gap target (m)."""
         self._require_reset()
         arm_targets = np.asarray(arm_targets, dtype=float)
-        if arm_targets.shape != (7,) or not np.all(np.isfinite(arm_targets)):
+        # the sum is finite exactly when every angle is (NaN and inf propagate): one check per physics step
+        if arm_targets.shape != (7,) or not math.isfinite(float(arm_targets.sum())):
             raise ValueError(f"arm_targets must be 7 finite joint angles (rad), got {arm_targets!r}")
         self.data.ctrl[self._arm_act] = arm_targets
-        self.data.ctrl[self._finger_act] = np.clip(gripper_width / 2, 0.0, self.config.robot.finger_open_width / 2)
+        self.data.ctrl[self._finger_act] = min(max(gripper_width / 2, 0.0), self.config.robot.finger_open_width / 2)
 
     def step(self, n_steps: int = 1) -> None:
         """Advance physics by n_steps timesteps (model.opt.timestep each)."""
         self._require_reset()
-        for _ in range(int(n_steps)):
-            mujoco.mj_step(self.model, self.data)
+        m, d, ride = self.model, self.data, self._liquid_ride
+        if ride.active:
+            for _ in range(int(n_steps)):  # after each step, so that the state between steps is a rigid carry's
+                mujoco.mj_step(m, d)
+                ride.carry(d)
+        else:
+            for _ in range(int(n_steps)):
+                mujoco.mj_step(m, d)
+
+    @property
+    def liquid_rides(self) -> bool:
+        """Whether the liquid is carried rigidly with the bottle (`ride_liquid`) instead of simulated."""
+        self._require_reset()
+        return self._liquid_ride.active
+
+    def ride_liquid(self) -> None:
+        """Carry the liquid rigidly with the bottle from now on (`sim.liquid_ride`): for while it is held upright
+        and nothing can make it flow. The physics then costs about what the arm's does."""
+        self._require_reset()
+        self._liquid_ride.start(self.data)
+
+    def release_liquid(self) -> None:
+        """Simulate the liquid again from where the ride carried it (nothing happens when it is not riding)."""
+        self._require_reset()
+        self._liquid_ride.stop(self.data)
 
     def instability(self) -> str | None:
         """Why the simulation is unstable (NaN, exploding velocities, MuJoCo warnings), or None when it is fine."""

@@ -280,3 +280,91 @@ def test_resting_bodies_sleep_and_the_arm_never_does(tmp_path):
     path.write_text(yaml.safe_dump(raw))
     with pytest.raises(SceneConfigError, match=r"awake\.yaml: physics\.sleep_tolerance must be a positive speed"):
         KitchenSim(path)
+
+
+def _bottle_frame(sim, points: np.ndarray) -> np.ndarray:
+    """World points (N, 3) in the bottle body's frame."""
+    body = sim.model.body(sim.object("bottle").name).id
+    rot = sim.data.xmat[body].reshape(3, 3)
+    return (points - sim.data.xpos[body]) @ rot
+
+
+def _particle_geoms(sim) -> np.ndarray:
+    m = sim.model
+    return np.array([g for i in range(sim.config.liquid.particle_count)
+                     for b in [m.body(f"liquid/{i}").id]
+                     for g in range(m.body_geomadr[b], m.body_geomadr[b] + m.body_geomnum[b])])
+
+
+def test_riding_liquid_keeps_its_place_in_a_moving_bottle_and_flows_again_when_released():
+    """While the liquid rides, the bottle is carried up 8 cm and tipped 25 degrees: every particle keeps its
+    place in the bottle's frame (to a micrometre), none is in a contact, and the bottle carries their weight;
+    released, the particles collide again and stay in the bottle, nothing blows up."""
+    sim = KitchenSim(target="cup", distractor_count=0)
+    sim.reset(1)
+    m, d = sim.model, sim.data
+    geoms = _particle_geoms(sim)
+    contype = m.geom_contype[geoms].copy()
+    bottle = m.body(sim.object("bottle").name).id
+    sim.hold_bottle_kinematically(True)
+    start_pos, start_quat = d.xpos[bottle].copy(), d.xquat[bottle].copy()
+    sim.ride_liquid()
+    assert sim.liquid_rides
+    local0 = _bottle_frame(sim, sim.particle_positions())
+    tip = np.empty(4)
+    steps = 400
+    for k in range(1, steps + 1):
+        s = k / steps
+        mujoco.mju_axisAngle2Quat(tip, np.array([1.0, 0.0, 0.0]), math.radians(25.0) * s)
+        quat = np.empty(4)
+        mujoco.mju_mulQuat(quat, tip, start_quat)
+        sim.set_bottle_mocap(start_pos + np.array([0.0, 0.0, 0.08 * s]), quat)
+        sim.step(1)
+    mujoco.mj_kinematics(m, d)
+    assert float(np.linalg.norm(d.xpos[bottle] - start_pos)) > 0.07  # the bottle did move
+    local = _bottle_frame(sim, sim.particle_positions())
+    assert float(np.abs(local - local0).max()) < 1e-6
+    in_contact = set(d.contact.geom[:d.ncon].ravel().tolist())
+    assert not in_contact & set(geoms.tolist())
+    weight = sim.config.liquid.particle_mass * sim.config.liquid.particle_count * 9.81
+    assert d.xfrc_applied[bottle, 2] == pytest.approx(-weight, rel=1e-3)
+    assert sim.liquid_metrics().in_bottle_fraction == 1.0
+    sim.release_liquid()
+    assert not sim.liquid_rides
+    np.testing.assert_array_equal(m.geom_contype[geoms], contype)
+    assert np.all(d.xfrc_applied[bottle] == 0.0)
+    sim.step(250)
+    assert set(d.contact.geom[:d.ncon].ravel().tolist()) & set(geoms.tolist())  # resting on the bottle again
+    assert sim.instability() is None
+    assert sim.liquid_metrics().in_bottle_fraction == 1.0
+
+
+def test_the_counter_carries_the_riding_liquids_weight():
+    """A free bottle standing on the counter with its liquid riding: the counter's contact forces hold up the
+    bottle and the liquid together (the weight hangs on the bottle), as they do with the liquid simulated."""
+    def counter_load(ride: bool) -> float:
+        sim = KitchenSim(target="cup", distractor_count=0)
+        sim.reset(1)
+        m, d = sim.model, sim.data
+        bottle = m.body(sim.object("bottle").name).id
+        m.tree_sleep_policy[m.body_treeid[bottle]] = int(mujoco.mjtSleepPolicy.mjSLEEP_NEVER)
+        if ride:
+            sim.ride_liquid()
+        sim.step(200)
+        force, total = np.zeros(6), 0.0
+        for i in range(d.ncon):
+            c = d.contact[i]
+            bodies = {int(m.geom_bodyid[c.geom1]), int(m.geom_bodyid[c.geom2])}
+            if bottle in bodies and not bodies & set(sim._particle_ids.tolist()):
+                mujoco.mj_contactForce(m, d, i, force)
+                total += abs(float(c.frame[2])) * force[0]  # the normal force's vertical part
+        return total
+
+    g = 9.81
+    bottle_weight = KitchenSim(target="cup", distractor_count=0)
+    bottle_weight.reset(1)
+    mass = float(bottle_weight.model.body_mass[bottle_weight.model.body(bottle_weight.object("bottle").name).id])
+    liquid = bottle_weight.config.liquid.particle_mass * bottle_weight.config.liquid.particle_count
+    riding, simulated = counter_load(True), counter_load(False)
+    assert riding == pytest.approx((mass + liquid) * g, rel=0.02)
+    assert riding == pytest.approx(simulated, rel=0.02)
