@@ -10,6 +10,7 @@ learned detector from AffordanceNet, and any other plugs in at the same point (`
 
 from __future__ import annotations
 
+import threading
 import time
 from dataclasses import replace
 from typing import Callable, Sequence
@@ -39,6 +40,7 @@ from perception.geometry import (
 from pour.disturbance import Disturbance, DisturbanceMoment, DisturbanceRun
 from pour.perception import OraclePerception, Perception, PerceptionResult
 from pour.record import EpisodeRecord
+from scenes import DEFAULT_TASK_CONFIG
 from scenes.iit_aff import OBJECT_ID
 from sim import Frame, KitchenSim, SceneConfigError, TaskConfig
 from sim.families import FamilySet
@@ -51,6 +53,25 @@ def make_perception(perception: str = "oracle", weights=None, precision: str = "
     from pour.learned import DEFAULT_WEIGHTS, AffordanceNetDetector
 
     return AffordanceNetDetector(weights or DEFAULT_WEIGHTS, precision=precision)
+
+
+_WARM = threading.local()  # per thread: an EGL context is current in one thread only
+
+
+def warm_sim(objects: FamilySet | str = FamilySet.TRAIN) -> KitchenSim:
+    """The simulator of the default scene YAML that this thread reuses for every episode drawing from `objects`.
+
+    A reset rebuilds the whole scene, so reuse changes no outcome; it saves building the simulator and its
+    renderer's GPU resources again (about 1 s of each episode, see `sim.rendering`). A changed YAML gets a new one.
+    """
+    stat = DEFAULT_TASK_CONFIG.stat()
+    key = (FamilySet.parse(objects), stat.st_mtime_ns, stat.st_size)
+    sims: dict = _WARM.__dict__.setdefault("sims", {})
+    if key not in sims:
+        for stale in [k for k in sims if k[0] == key[0]]:
+            sims.pop(stale).close()
+        sims[key] = KitchenSim(family_set=key[0])
+    return sims[key]
 
 
 def perceive(perceiver: Perception, frame: Frame, required_classes: Sequence[int]) -> PerceptionResult:
@@ -119,7 +140,7 @@ def run_episode(seed: int, perception: str = "oracle", target: str | None = None
     wall0 = time.perf_counter()
     perceiver = OraclePerception() if perception == "oracle" else \
         detector or make_perception(perception, weights, precision)
-    sim = sim or KitchenSim(family_set=objects)
+    sim = sim or warm_sim(objects)
     sim.reset(seed, target=target)
     kind = sim.scene.target
     recorder = None

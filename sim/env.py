@@ -19,6 +19,7 @@ from sim import gl
 from sim.config import SceneConfigError, TaskConfig
 from sim.families import FamilySet
 from sim.liquid_ride import LiquidRide
+from sim.rendering import SceneRenderer
 from sim.kitchen import BOTTLE_MOCAP, BOTTLE_WELD, WRIST_CAMERA, BuiltScene, ObjectInstance, build_scene, shifted_placement
 
 MIN_BOX_PIXELS = 30  # an instance with fewer visible pixels gets no box
@@ -114,12 +115,11 @@ class KitchenSim:
         self.model: mujoco.MjModel | None = None
         self.data: mujoco.MjData | None = None
         self.seed: int | None = None
-        self._renderers: dict[tuple[int, int], mujoco.Renderer] = {}
+        self._renderers: dict[tuple[int, int], SceneRenderer] = {}
 
     # ------------------------------------------------------------------ building
     def reset(self, seed: int, target: str | None = None, distractor_count: int | None = None) -> BuiltScene:
         """Build the scene for `seed`, put the robot at home with the gripper open, and let the liquid settle."""
-        self.close()
         rng = np.random.default_rng(seed)
         target = target if target is not None else self._default_target
         n = distractor_count if distractor_count is not None else self._default_distractors
@@ -128,6 +128,8 @@ class KitchenSim:
         self.seed = seed
         self.model = self.scene.model
         self.data = mujoco.MjData(self.model)
+        for renderer in self._renderers.values():  # keeps the kitchen's textures uploaded (sim.rendering)
+            renderer.use_model(self.model)
         m = self.model
         robot = self.config.robot
         self._arm_qpos = np.array([m.jnt_qposadr[m.joint(j).id] for j in robot.arm_joints])
@@ -322,11 +324,11 @@ class KitchenSim:
         self.data.mocap_quat[mid] = quat_wxyz
 
     # ------------------------------------------------------------------ rendering
-    def _renderer(self, width: int, height: int) -> mujoco.Renderer:
+    def _renderer(self, width: int, height: int) -> SceneRenderer:
         key = (width, height)
         if key not in self._renderers:
             with gl.creating_context():
-                self._renderers[key] = mujoco.Renderer(self.model, height=height, width=width)
+                self._renderers[key] = SceneRenderer(self.model, height=height, width=width)
         return self._renderers[key]
 
     def camera_intrinsics(self, camera: str) -> CameraIntrinsics:

@@ -7,7 +7,11 @@ import dataclasses
 import numpy as np
 import pytest
 
-from pour.episode import run_episode
+import pour.episode as episode_module
+from pour.episode import run_episode, warm_sim
+from scenes import DEFAULT_TASK_CONFIG
+from sim import KitchenSim
+from sim.families import FamilySet
 from scenes.iit_aff import OBJECT_ID
 
 
@@ -72,8 +76,23 @@ def test_seeded_oracle_episodes_succeed(seed0):
 
 @pytest.mark.slow
 def test_same_seed_gives_the_same_outcome(seed0):
+    """Again on this thread's warm simulator (which ran seed 1 since), and on a simulator of its own."""
+    run_episode(1, perception="oracle")
     again = run_episode(0, perception="oracle")
     assert again.key() == seed0.key()
+    own = KitchenSim()
+    assert run_episode(0, perception="oracle", sim=own).key() == seed0.key()
+    own.close()
+
+
+def test_episodes_reuse_one_simulator_per_family_set_until_the_yaml_changes(monkeypatch, tmp_path):
+    train, novel = warm_sim("train"), warm_sim(FamilySet.NOVEL)
+    assert warm_sim(FamilySet.TRAIN) is train and warm_sim("novel") is novel and train is not novel
+    assert (train.family_set, novel.family_set) == (FamilySet.TRAIN, FamilySet.NOVEL)
+    edited = tmp_path / "kitchen_pour.yaml"
+    edited.write_text(DEFAULT_TASK_CONFIG.read_text())
+    monkeypatch.setattr(episode_module, "DEFAULT_TASK_CONFIG", edited)
+    assert warm_sim("train") is not train
 
 
 @pytest.mark.slow

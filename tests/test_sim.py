@@ -368,3 +368,29 @@ def test_the_counter_carries_the_riding_liquids_weight():
     riding, simulated = counter_load(True), counter_load(False)
     assert riding == pytest.approx((mass + liquid) * g, rel=0.02)
     assert riding == pytest.approx(simulated, rel=0.02)
+
+
+def test_a_reset_keeps_the_renderer_and_draws_what_a_fresh_simulator_draws():
+    """The renderer outlives a reset (sim.rendering keeps the kitchen's uploaded textures and uploads the new
+    objects' meshes): the next scene's RGB, depth and labels, from the scene and the wrist camera, are those of a
+    simulator built for that scene alone, pixel for pixel. (Novel seed 4 has 57 meshes, seed 8 54: they fit the
+    first scene's context, which is kept.)"""
+    from sim.kitchen import WRIST_CAMERA
+
+    reused = KitchenSim(family_set="novel")
+    reused.reset(4)
+    reused.render(labels=False)
+    renderers = dict(reused._renderers)
+    reused.reset(8)
+    fresh = KitchenSim(family_set="novel")
+    fresh.reset(8)
+    assert reused._renderers == renderers
+    for camera in (None, WRIST_CAMERA):
+        a, b = reused.render(camera), fresh.render(camera)
+        np.testing.assert_array_equal(a.rgb, b.rgb)
+        np.testing.assert_array_equal(a.depth, b.depth)
+        np.testing.assert_array_equal(a.labels.instance_map, b.labels.instance_map)
+        np.testing.assert_array_equal(a.labels.affordance_map, b.labels.affordance_map)
+    assert [r.contexts_made for r in reused._renderers.values()] == [1]
+    fresh.close()
+    reused.close()
