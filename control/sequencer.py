@@ -43,10 +43,10 @@ from control.targets import Lookout, TargetsLike
 
 # failures of a pick-up attempt that another attempt may recover from (a sim blow-up or the deadline may not)
 RETRYABLE = (FailureReason.IK_INFEASIBLE, FailureReason.GRASP_FAILED, FailureReason.GRASP_SLIPPED)
-# The phases in which the hand carries a verified grasp with the bottle upright: nothing in them makes the liquid
-# flow (a simulator may carry it rigidly with the bottle then). The verify before them is not one: it is where a
-# grasp that does not hold shows, and the bottle may tip.
-CARRIED_UPRIGHT = frozenset({"lift", "look", "transport"})
+# The phases from the fingers' closing to the tilt, in which the hand keeps the bottle upright: nothing in them
+# makes the liquid flow, so a simulator may carry it rigidly with the bottle then, as long as the bottle stays
+# upright (a grasp that knocks it over, or a verify lift it falls from, is where the liquid flows again).
+LIQUID_STILL = frozenset({"grasp", "verify", "lift", "look", "transport"})
 
 @dataclass(frozen=True)
 class SequencerParams:

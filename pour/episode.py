@@ -23,7 +23,7 @@ from control.config import ControlParams
 from control.params import params_from_mapping
 from control.ik import DifferentialIK
 from control.ik_model import ik_model_builder
-from control.sequencer import CARRIED_UPRIGHT
+from control.sequencer import LIQUID_STILL
 from control.servo import actuator_velocity_limits
 from perception.geometry import (
     GeometryError,
@@ -159,7 +159,7 @@ def run_episode(seed: int, perception: str = "oracle", target: str | None = None
         if recorder is not None:
             recorder.set_time(float(sim.data.time))
         frame = disturbing.perceived(sim.render(rgb=perceiver.needs_rgb or recorder is not None, depth=True,
-                                                labels=True))
+                                                labels=perceiver.needs_labels or recorder is not None))
         seen = perceive(perceiver, frame, (OBJECT_ID["bottle"], OBJECT_ID[kind]) if keep_unsure else ())
         objects = list(seen.objects) if object_filter is None else object_filter(list(seen.objects))
         if recorder is not None:
@@ -245,12 +245,12 @@ def run_episode(seed: int, perception: str = "oracle", target: str | None = None
     else:  # today's open loop: one attempt, no lift check, no new look
         sequencer = replace(sequencer, grasp_attempts=1, verify_lift=0.0)
 
-    ride = sim.config.liquid.ride_while_carried
+    ride = sim.config.liquid.ride_while_still
 
     def before_phase(name: str) -> None:
         if disturbing.due(name):
             disturb()
-        if ride and name in CARRIED_UPRIGHT:
+        if ride and name in LIQUID_STILL:
             sim.ride_liquid()
         else:
             sim.release_liquid()

@@ -41,6 +41,7 @@ class AffordanceNetDetector:
 
     name = "affordancenet"
     needs_rgb = True
+    needs_labels = False
 
     def __init__(self, weights: Path | str = DEFAULT_WEIGHTS, device: str = "cpu",
                  required_classes: tuple[int, ...] = (), precision: str = "auto"):

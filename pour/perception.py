@@ -54,11 +54,13 @@ class PerceptionResult:
 
 
 class Perception(Protocol):
-    """A source of perceived objects. `name` is the episode record's perception mode; `needs_rgb`: whether the
-    frame must carry its RGB image (the network's input) or depth and labels suffice."""
+    """A source of perceived objects. `name` is the episode record's perception mode; `needs_rgb` and
+    `needs_labels`: whether the frame must carry its RGB image (the network's input) and its ground-truth labels
+    (the oracle's); an episode renders only what its perception and its recording use."""
 
     name: str
     needs_rgb: bool
+    needs_labels: bool
 
     def perceive(self, frame: Frame, required_classes: Sequence[int] = ()) -> PerceptionResult:
         """The objects of `frame`; `required_classes` (object ids the task needs) may be kept below the usual
@@ -77,6 +79,7 @@ class OraclePerception:
 
     name = "oracle"
     needs_rgb = False
+    needs_labels = True
 
     def perceive(self, frame: Frame, required_classes: Sequence[int] = ()) -> PerceptionResult:
         if frame.labels is None:

@@ -109,10 +109,11 @@ liquid:
   # 0.02 s a 5 mm sphere falling at 1.5 m/s sinks through a 5 mm floor before the contact pushes it back.
   solref: [0.004, 1.0]
   settle_time: 0.3                 # s of physics run by reset() so that the scene starts at rest
-  # Carried upright after a verified grasp (lift, look, transport), the liquid moves rigidly with the bottle and
-  # its weight hangs on it (sim/liquid_ride.py): its ~140 contacts made those phases cost 15x the arm's physics.
-  # false simulates the liquid throughout.
-  ride_while_carried: true
+  # From the fingers' closing to the tilt (grasp, verify, lift, look, transport: control.sequencer.LIQUID_STILL),
+  # while the bottle stays within metrics.bottle_upright_max_tilt of upright, the liquid moves rigidly with it
+  # and its weight hangs on it (sim/liquid_ride.py): its ~140 contacts made those phases cost 3-15x the arm's
+  # physics. false simulates the liquid throughout.
+  ride_while_still: true
 
 # Target estimation from the perceived masks and depth (perception/geometry.py GeometryParams): metres unless
 # said.

@@ -140,7 +140,7 @@ class LiquidConfig:
     spawn_gap: float
     solref: tuple[float, float]
     settle_time: float
-    ride_while_carried: bool  # carried upright, the liquid moves rigidly with the bottle (sim.liquid_ride)
+    ride_while_still: bool  # held upright and still, the liquid moves rigidly with the bottle (sim.liquid_ride)
 
 
 @dataclass(frozen=True)
@@ -227,7 +227,7 @@ class TaskConfig:
                                 int(lq["particle_condim"]),
                                 tuple(lq["particle_friction"]), tuple(lq["particle_rgba"]), float(lq["spawn_gap"]),
                                 tuple(lq["solref"]), float(lq["settle_time"]),
-                                _flag(lq["ride_while_carried"], "liquid.ride_while_carried", path)),
+                                _flag(lq["ride_while_still"], "liquid.ride_while_still", path)),
             metrics=MetricsConfig(float(m["bottle_upright_max_tilt"]),
                                   float(m["unstable_velocity"]), float(m["in_flight_speed"])),
             task=TaskSpec(t["source"], tuple(t["targets"]), tuple(t["distractors"]),

@@ -140,7 +140,8 @@ class KitchenSim:
         self._particle_ids = np.array([m.body(b).id for b in self.scene.particle_bodies], dtype=int)
         self._particle_linear_dofs = m.jnt_dofadr[m.body_jntadr[self._particle_ids]][:, None] + np.arange(3)
         self._build_contact_tables()
-        self._liquid_ride = LiquidRide(m, m.body(self.scene.objects[0].name).id, self._particle_ids)
+        self._liquid_ride = LiquidRide(m, m.body(self.scene.objects[0].name).id, self._particle_ids,
+                                       self.config.metrics.bottle_upright_max_tilt)
         free = np.nonzero(m.jnt_type == mujoco.mjtJoint.mjJNT_FREE)[0]
         self._free_linear_dofs = (m.jnt_dofadr[free][:, None] + np.arange(3)).ravel()
         self._build_label_tables()
@@ -280,7 +281,8 @@ class KitchenSim:
 
     def ride_liquid(self) -> None:
         """Carry the liquid rigidly with the bottle from now on (`sim.liquid_ride`): for while it is held upright
-        and nothing can make it flow. The physics then costs about what the arm's does."""
+        and nothing can make it flow. The physics then costs about what the arm's does. The ride ends by itself
+        when the bottle tilts beyond `metrics.bottle_upright_max_tilt`."""
         self._require_reset()
         self._liquid_ride.start(self.data)
 

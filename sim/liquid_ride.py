@@ -7,7 +7,9 @@ motion carries them, at the bottle's rigid velocity, from where they sat in the 
 began; their weight pulls on the bottle (an external force at their centre of mass) so that the grip carries
 the same load. Their inertia (20 g against the bottle's 150 g and more) and their sloshing are what is not
 simulated. When the ride ends the spheres are put in place once more and touch things again, moving with the
-bottle, so the pour starts from the state a rigid carry gives.
+bottle, so the pour starts from the state a rigid carry gives. A ride ends by itself the moment the bottle
+tilts beyond `max_tilt` (knocked over, or falling from a grasp that did not hold): liquid that could flow then
+is simulated.
 """
 
 from __future__ import annotations
@@ -23,8 +25,10 @@ class LiquidRide:
     velocity in the body frame.
     """
 
-    def __init__(self, model: mujoco.MjModel, bottle_body: int, particle_bodies: np.ndarray):
+    def __init__(self, model: mujoco.MjModel, bottle_body: int, particle_bodies: np.ndarray, max_tilt: float):
+        """`max_tilt` (rad): the tilt of the bottle's axis (its body z) from vertical that ends a ride."""
         m = model
+        self._min_axis_z = float(np.cos(max_tilt))
         self._model = m
         self._bottle = int(bottle_body)
         joint = m.body_jntadr[self._bottle]
@@ -72,12 +76,18 @@ class LiquidRide:
         self.carry(data)
 
     def carry(self, data: mujoco.MjData) -> None:
-        """Put the riding particles where the bottle carries them, at its velocity, and hang their weight on it."""
-        local = self._local
-        if local is None:
+        """Put the riding particles where the bottle carries them, at its velocity, and hang their weight on it;
+        end the ride when the bottle has tilted beyond `max_tilt`."""
+        if self._local is None:
             return
         position, rot = self._bottle_pose(data)
-        offsets = local @ rot.T  # bottle origin -> particle, world frame
+        if rot[2, 2] < self._min_axis_z:
+            self.stop(data)
+        else:
+            self._place(data, position, rot)
+
+    def _place(self, data: mujoco.MjData, position: np.ndarray, rot: np.ndarray) -> None:
+        offsets = self._local @ rot.T  # bottle origin -> particle, world frame
         data.qpos[self._particle_pos] = position + offsets
         v = data.qvel[self._bottle_dof:self._bottle_dof + 6]
         w = rot @ v[3:6]  # angular velocity, world frame
@@ -96,7 +106,7 @@ class LiquidRide:
         """Put the particles in place one last time and give them back their contacts and their own weight."""
         if self._local is None:
             return
-        self.carry(data)
+        self._place(data, *self._bottle_pose(data))
         m = self._model
         m.geom_contype[self._geoms] = self._contype
         m.geom_conaffinity[self._geoms] = self._conaffinity

@@ -297,7 +297,7 @@ def _particle_geoms(sim) -> np.ndarray:
 
 
 def test_riding_liquid_keeps_its_place_in_a_moving_bottle_and_flows_again_when_released():
-    """While the liquid rides, the bottle is carried up 8 cm and tipped 25 degrees: every particle keeps its
+    """While the liquid rides, the bottle is carried up 8 cm and tipped 15 degrees: every particle keeps its
     place in the bottle's frame (to a micrometre), none is in a contact, and the bottle carries their weight;
     released, the particles collide again and stay in the bottle, nothing blows up."""
     sim = KitchenSim(target="cup", distractor_count=0)
@@ -315,7 +315,7 @@ def test_riding_liquid_keeps_its_place_in_a_moving_bottle_and_flows_again_when_r
     steps = 400
     for k in range(1, steps + 1):
         s = k / steps
-        mujoco.mju_axisAngle2Quat(tip, np.array([1.0, 0.0, 0.0]), math.radians(25.0) * s)
+        mujoco.mju_axisAngle2Quat(tip, np.array([1.0, 0.0, 0.0]), math.radians(15.0) * s)
         quat = np.empty(4)
         mujoco.mju_mulQuat(quat, tip, start_quat)
         sim.set_bottle_mocap(start_pos + np.array([0.0, 0.0, 0.08 * s]), quat)
@@ -336,6 +336,38 @@ def test_riding_liquid_keeps_its_place_in_a_moving_bottle_and_flows_again_when_r
     sim.step(250)
     assert set(d.contact.geom[:d.ncon].ravel().tolist()) & set(geoms.tolist())  # resting on the bottle again
     assert sim.instability() is None
+    assert sim.liquid_metrics().in_bottle_fraction == 1.0
+
+
+def test_a_ride_ends_by_itself_when_the_bottle_tips_past_upright():
+    """Tipping the riding bottle slowly about x, to twice metrics.bottle_upright_max_tilt: the ride holds to the
+    limit and ends on the first step beyond it, the particles colliding again from their places in the bottle."""
+    sim = KitchenSim(target="cup", distractor_count=0)
+    sim.reset(1)
+    m, d = sim.model, sim.data
+    geoms = _particle_geoms(sim)
+    contype = m.geom_contype[geoms].copy()
+    bottle = m.body(sim.object("bottle").name).id
+    sim.hold_bottle_kinematically(True)
+    start_pos, start_quat = d.xpos[bottle].copy(), d.xquat[bottle].copy()
+    sim.ride_liquid()
+    limit = sim.config.metrics.bottle_upright_max_tilt
+    tip, quat = np.empty(4), np.empty(4)
+    tilt_at_end = None
+    for k in range(1, 1501):  # the weld pulls the bottle after the mocap body with a lag
+        mujoco.mju_axisAngle2Quat(tip, np.array([1.0, 0.0, 0.0]), 2.0 * limit * min(k / 300, 1.0))
+        mujoco.mju_mulQuat(quat, tip, start_quat)
+        sim.set_bottle_mocap(start_pos + np.array([0.0, 0.0, 0.1 * min(k / 300, 1.0)]), quat)  # clear of the counter
+        sim.step(1)
+        mujoco.mj_kinematics(m, d)  # xmat of the state after the step
+        tilt = float(np.arccos(np.clip(d.xmat[bottle].reshape(3, 3)[2, 2], -1.0, 1.0)))
+        if not sim.liquid_rides:
+            tilt_at_end = tilt
+            break
+        assert tilt <= limit + 1e-9
+    assert tilt_at_end is not None and limit < tilt_at_end < limit + 0.01
+    np.testing.assert_array_equal(m.geom_contype[geoms], contype)
+    assert np.all(d.xfrc_applied[bottle] == 0.0)
     assert sim.liquid_metrics().in_bottle_fraction == 1.0
 
 
