@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 import mujoco
 import numpy as np
 import pytest
@@ -296,29 +297,50 @@ def _particle_geoms(sim) -> np.ndarray:
                      for g in range(m.body_geomadr[b], m.body_geomadr[b] + m.body_geomnum[b])])
 
 
-def test_riding_liquid_keeps_its_place_in_a_moving_bottle_and_flows_again_when_released():
-    """While the liquid rides, the bottle is carried up 8 cm and tipped 15 degrees: every particle keeps its
-    place in the bottle's frame (to a micrometre), none is in a contact, and the bottle carries their weight;
-    released, the particles collide again and stay in the bottle, nothing blows up."""
+class RidingBottle(NamedTuple):
+    sim: KitchenSim
+    geoms: np.ndarray  # the particles' geoms
+    contype: np.ndarray  # their contype before the ride
+    bottle: int  # body id
+    start_pos: np.ndarray
+    start_quat: np.ndarray
+
+
+def _riding_bottle() -> RidingBottle:
+    """Seed 1's cup scene, the bottle welded to the mocap body where it stands, and its liquid riding."""
     sim = KitchenSim(target="cup", distractor_count=0)
     sim.reset(1)
     m, d = sim.model, sim.data
     geoms = _particle_geoms(sim)
-    contype = m.geom_contype[geoms].copy()
     bottle = m.body(sim.object("bottle").name).id
+    ride = RidingBottle(sim, geoms, m.geom_contype[geoms].copy(), bottle, d.xpos[bottle].copy(),
+                        d.xquat[bottle].copy())
     sim.hold_bottle_kinematically(True)
-    start_pos, start_quat = d.xpos[bottle].copy(), d.xquat[bottle].copy()
     sim.ride_liquid()
+    return ride
+
+
+def _tipped_about_x(quat: np.ndarray, angle: float) -> np.ndarray:
+    """The orientation `quat` (wxyz) turned by `angle` (rad) about the world x axis."""
+    tip, out = np.empty(4), np.empty(4)
+    mujoco.mju_axisAngle2Quat(tip, np.array([1.0, 0.0, 0.0]), angle)
+    mujoco.mju_mulQuat(out, tip, quat)
+    return out
+
+
+def test_riding_liquid_keeps_its_place_in_a_moving_bottle_and_flows_again_when_released():
+    """While the liquid rides, the bottle is carried up 8 cm and tipped 15 degrees: every particle keeps its
+    place in the bottle's frame (to a micrometre), none is in a contact, and the bottle carries their weight;
+    released, the particles collide again and stay in the bottle, nothing blows up."""
+    sim, geoms, contype, bottle, start_pos, start_quat = _riding_bottle()
+    m, d = sim.model, sim.data
     assert sim.liquid_rides
     local0 = _bottle_frame(sim, sim.particle_positions())
-    tip = np.empty(4)
     steps = 400
     for k in range(1, steps + 1):
         s = k / steps
-        mujoco.mju_axisAngle2Quat(tip, np.array([1.0, 0.0, 0.0]), math.radians(15.0) * s)
-        quat = np.empty(4)
-        mujoco.mju_mulQuat(quat, tip, start_quat)
-        sim.set_bottle_mocap(start_pos + np.array([0.0, 0.0, 0.08 * s]), quat)
+        sim.set_bottle_mocap(start_pos + np.array([0.0, 0.0, 0.08 * s]),
+                             _tipped_about_x(start_quat, math.radians(15.0) * s))
         sim.step(1)
     mujoco.mj_kinematics(m, d)
     assert float(np.linalg.norm(d.xpos[bottle] - start_pos)) > 0.07  # the bottle did move
@@ -342,25 +364,17 @@ def test_riding_liquid_keeps_its_place_in_a_moving_bottle_and_flows_again_when_r
 def test_a_ride_ends_by_itself_when_the_bottle_tips_past_upright():
     """Tipping the riding bottle slowly about x, to twice metrics.bottle_upright_max_tilt: the ride holds to the
     limit and ends on the first step beyond it, the particles colliding again from their places in the bottle."""
-    sim = KitchenSim(target="cup", distractor_count=0)
-    sim.reset(1)
+    sim, geoms, contype, bottle, start_pos, start_quat = _riding_bottle()
     m, d = sim.model, sim.data
-    geoms = _particle_geoms(sim)
-    contype = m.geom_contype[geoms].copy()
-    bottle = m.body(sim.object("bottle").name).id
-    sim.hold_bottle_kinematically(True)
-    start_pos, start_quat = d.xpos[bottle].copy(), d.xquat[bottle].copy()
-    sim.ride_liquid()
     limit = sim.config.metrics.bottle_upright_max_tilt
-    tip, quat = np.empty(4), np.empty(4)
     tilt_at_end = None
     for k in range(1, 1501):  # the weld pulls the bottle after the mocap body with a lag
-        mujoco.mju_axisAngle2Quat(tip, np.array([1.0, 0.0, 0.0]), 2.0 * limit * min(k / 300, 1.0))
-        mujoco.mju_mulQuat(quat, tip, start_quat)
-        sim.set_bottle_mocap(start_pos + np.array([0.0, 0.0, 0.1 * min(k / 300, 1.0)]), quat)  # clear of the counter
+        s = min(k / 300, 1.0)
+        sim.set_bottle_mocap(start_pos + np.array([0.0, 0.0, 0.1 * s]),  # clear of the counter
+                             _tipped_about_x(start_quat, 2.0 * limit * s))
         sim.step(1)
         mujoco.mj_kinematics(m, d)  # xmat of the state after the step
-        tilt = float(np.arccos(np.clip(d.xmat[bottle].reshape(3, 3)[2, 2], -1.0, 1.0)))
+        tilt = sim.liquid_metrics().bottle_tilt
         if not sim.liquid_rides:
             tilt_at_end = tilt
             break
