@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from typing import Sequence
 
 import mink
 import mujoco
@@ -107,9 +108,8 @@ class DifferentialIK:
             self._collision_kw = dict(minimum_distance_from_collisions=params.min_distance,
                                       collision_detection_distance=params.detection_distance,
                                       gain=params.collision_gain)
-            self._carry_pairs = [(hand + carried, env)]
-            self._collision_free = mink.CollisionAvoidanceLimit(model, [(hand, env)], **self._collision_kw)
-            self._collision_carry = mink.CollisionAvoidanceLimit(model, self._carry_pairs, **self._collision_kw)
+            self._hand, self._carried = hand, carried
+            self._make_collision_limits(env)
         self.timer = IKTimer()
         self._tool_id = model.site(franka.tool_site).id
 
@@ -152,6 +152,19 @@ class DifferentialIK:
             if r > 0 and np.all(p + r >= lo) and np.all(p - r <= hi):
                 out.append(g)
         return out
+
+    def _make_collision_limits(self, env: list[int]) -> None:
+        self._env = env
+        self._carry_pairs = [(self._hand + self._carried, env)]
+        self._collision_free = mink.CollisionAvoidanceLimit(self.model, [(self._hand, env)], **self._collision_kw)
+        self._collision_carry = mink.CollisionAvoidanceLimit(self.model, self._carry_pairs, **self._collision_kw)
+
+    def drop_obstacles(self, indices: Sequence[int]) -> None:
+        """Stop avoiding the obstacles of these indices (of the tuple the IK model was built from) from now on."""
+        if self._collision_free is None:
+            return
+        dropped = {self.model.geom(f"{OBSTACLE_PREFIX}{i}").id for i in indices}
+        self._make_collision_limits([g for g in self._env if g not in dropped])
 
     def set_carried_bottle(self, pos_in_hand: np.ndarray, quat_in_hand: np.ndarray, radius: float,
                            half_length: float) -> None:

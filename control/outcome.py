@@ -70,7 +70,8 @@ class GraspAttempt:
     bottle's base, m), where it ended (`phase`: approach, grasp or verify) and why (None: the bottle is held),
     whether the targets came from a new look made after the previous attempt failed, how far from the targets'
     bottle the wrist camera saw it at the approach's first pose (m; None: no such look, or it saw no usable
-    bottle) and whether the attempt was planned again from that look."""
+    bottle), whether the attempt was planned again from that look, and whether its plan was made without the
+    container's handle among the obstacles (no plan clear of it was feasible: the hand may brush it)."""
 
     number: int
     approach_pitch_deg: float
@@ -82,6 +83,7 @@ class GraspAttempt:
     looked_again: bool = False
     wrist_shift_m: float | None = None
     wrist_replanned: bool = False
+    may_touch_target_handle: bool = False
 
     def to_dict(self) -> dict[str, Any]:
         out = asdict(self)
@@ -107,6 +109,8 @@ class GraspAttempt:
             out += f", wrist camera saw the bottle {100 * self.wrist_shift_m:.1f} cm from the plan's"
             if self.wrist_replanned:
                 out += " and planned again"
+        if self.may_touch_target_handle:
+            out += ", past the container's handle (no plan clear of it)"
         return out
 
 

@@ -37,3 +37,4 @@ class PourPlan:
     grasp_height: float = 0.0  # m above the bottle's base, of the fingers' centre
     grasp_width: float = 0.0  # m, the body's measured diameter at that height (what the fingers close on)
     pour_placement: PourPlacement = PourPlacement(0.0, 0.0, 0.0)  # the side and the tilt `pour` runs
+    may_touch_target_handle: bool = False  # planned without the container's handle: no plan avoiding it was found

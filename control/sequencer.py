@@ -39,7 +39,7 @@ from control.plan import PourPlan
 from control.pour_path import MouthHeights, bottle_outline, clear_mouth_heights
 from control.robot import RobotInterface
 from control.skills import SkillParams, SkillResult, Skills
-from control.targets import Lookout, TargetsLike
+from control.targets import Lookout, ObstacleLike, TargetsLike
 
 # failures of a pick-up attempt that another attempt may recover from (a sim blow-up or the deadline may not)
 RETRYABLE = (FailureReason.IK_INFEASIBLE, FailureReason.GRASP_FAILED, FailureReason.GRASP_SLIPPED)
@@ -141,6 +141,10 @@ class PickAndPour:
         # planned again
         self._wrist_shift: float | None = None
         self._wrist_replanned = False
+        # the IK model's obstacles are the first look's: the container's handle among them is what the plans may
+        # stop avoiding when none avoids it (`plans`)
+        self._target_handle = [i for i, o in enumerate(targets.obstacles) if o.of_target][1:]
+        self._handle_dropped = False
 
     # ------------------------------------------------------------------ planning
     def _seed(self, direction: np.ndarray) -> np.ndarray:
@@ -186,7 +190,22 @@ class PickAndPour:
         from the first of `pour_yaws`; then the candidates that picked the bottle up but found no pour, pouring
         from each later pour yaw in turn (the pour then swings the bottle out over another side of the
         container). Raises PlanInfeasible naming the first failures once none (more) is feasible."""
-        errors = []
+        errors: list[str] = []
+        yield from self._plans(errors)
+        # the container's handle (its obstacles after the body's): a bottle standing against a handle's end can
+        # be reached only with the hand over or beside the handle; the old open loop took such grasps, brushing
+        # it (learned seed 89: a pan's handle 1 cm from a jar, pushed by the hand through the grasp), and a touch
+        # beats giving up
+        if self._target_handle and not self._handle_dropped:
+            self.ik.drop_obstacles(self._target_handle)
+            self._handle_dropped = True
+            yield from (replace(plan, may_touch_target_handle=True) for plan in self._plans(errors))
+        if not errors:
+            raise PlanInfeasible("no other approach is feasible")
+        raise PlanInfeasible("; ".join(errors[:3]) + f" (and {max(len(errors) - 3, 0)} more)")
+
+    def _plans(self, errors: list[str]) -> Iterator[PourPlan]:
+        """`plans` under the IK's obstacles as they are, adding each failure to `errors`."""
         heights = self.grasp_heights()
         candidates = [(h, pitch, yaw) for h in heights for pitch in self.params.approach_pitches
                       for yaw in self.params.approach_yaws]
@@ -205,9 +224,6 @@ class PickAndPour:
                     continue
                 yield plan
             candidates = no_pour
-        if not errors:
-            raise PlanInfeasible("no other approach is feasible")
-        raise PlanInfeasible("; ".join(errors[:3]) + f" (and {max(len(errors) - 3, 0)} more)")
 
     def plan(self) -> PourPlan:
         """The best feasible plan; raises PlanInfeasible naming the first failures."""
@@ -222,12 +238,20 @@ class PickAndPour:
         t, p = self.targets, self.params
         centre = np.asarray(t.pour.centre)[:2]
         reach = t.bottle.height + t.bottle.radius
-        dist = [float(np.linalg.norm(np.asarray(o.centre_xy) - centre)) for o in t.obstacles]
-        near = [o for o, d in zip(t.obstacles, dist) if d - o.radius < reach]
+        # the container's handle is left to the IK's collision limits: counted here it would lift every pour over
+        # a pan as high as its handle rises (up to 5 cm above the rim)
+        def distance(o: ObstacleLike) -> float:
+            return float(np.linalg.norm(np.asarray(o.centre_xy) - centre))
+
+        parts = [o for o in t.obstacles if o.of_target]
+        container = min(parts, key=distance) if parts else None
+        body = [o for o in t.obstacles if not o.of_target or o is container]
+        dist = [distance(o) for o in body]
+        near = [o for o, d in zip(body, dist) if d - o.radius < reach]
         over_wall = max([t.pour.rim_z] + [o.top_z for o in near]) + p.pour_tilt_clearance
         if not dist or min(dist) > t.pour.radius:
             return over_wall, None, None
-        own = t.obstacles[int(np.argmin(dist))]
+        own = body[int(np.argmin(dist))]
         beyond = max([own.bottom_z] + [o.top_z for o in near if o is not own]) + p.pour_tilt_clearance
         return over_wall, float(own.radius), beyond
 
@@ -517,7 +541,8 @@ class PickAndPour:
             phase, res, plan = self._try_grasp(plan)
             attempt = GraspAttempt(number, math.degrees(plan.approach_pitch), math.degrees(plan.approach_yaw),
                                    plan.grasp_height, phase, None if res.ok else res.reason,
-                                   res.detail, looked_again, self._wrist_shift, self._wrist_replanned)
+                                   res.detail, looked_again, self._wrist_shift, self._wrist_replanned,
+                                   plan.may_touch_target_handle)
             self.attempts.append(attempt)
             self.observer.on_attempt(attempt)
             if res.ok:
@@ -605,7 +630,9 @@ class PickAndPour:
         if size_change > self.params.pour_look_size_gate:
             return SkillResult.success()
         self.targets = fresh
-        move_obstacle(self.ik.model, 0, np.asarray(fresh.obstacles[0].centre_xy))
+        for i, o in enumerate(fresh.obstacles):
+            if o.of_target:
+                move_obstacle(self.ik.model, i, np.asarray(o.centre_xy))
         # the plan's pour yaw first, then the others
         chosen = math.radians(plan.pour_placement.yaw_deg)
         yaws = [chosen] + [y for y in self.params.pour_yaws if not math.isclose(y, chosen, abs_tol=1e-9)]

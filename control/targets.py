@@ -47,6 +47,7 @@ class ObstacleLike(Protocol):
     top_z: float
     half_extents_xy: np.ndarray | None  # set: a box of these half extents, turned by yaw about z (rad)
     yaw: float
+    of_target: bool  # a part of the container poured into (its body about the opening, or its handle)
 
 
 class TargetsLike(Protocol):

@@ -224,6 +224,9 @@ class Obstacle:
     extents rotated by ``yaw`` (about z, from the world x axis to the box's first axis): a tool lying on the
     counter is long and thin, and its bounding cylinder would reach far beyond it (a 30 cm hammer's covered a
     bottle 10 cm from its centre). ``radius`` always bounds the footprint.
+
+    ``of_target``: a part of the container poured into (its body, about the opening, or its handle), which moves
+    with the opening when the container moves and is not one of the neighbours the tilting bottle clears.
     """
 
     centre_xy: np.ndarray
@@ -233,6 +236,7 @@ class Obstacle:
     class_id: int
     half_extents_xy: np.ndarray | None = None
     yaw: float = 0.0
+    of_target: bool = False
 
     @property
     def is_box(self) -> bool:
@@ -551,8 +555,15 @@ def _best_container(objects: Sequence[PerceivedObject], target_class: int) -> Pe
 
 
 def _container(c: PerceivedObject, cloud: Callable[[np.ndarray], np.ndarray], surface_z: float,
-               params: GeometryParams) -> tuple[PourTarget, Obstacle]:
-    """The pour target of container `c` and its obstacle (standing on `surface_z`); raises NoPourTarget."""
+               params: GeometryParams, others: np.ndarray | None = None) -> tuple[PourTarget, tuple[Obstacle, ...]]:
+    """The pour target of container `c` and its obstacles (standing on `surface_z`): the body about the opening,
+    then the rest of the container (its handle) when its points reach beyond the body, both `of_target`; raises
+    NoPourTarget. `others`: a pixel mask of other objects, whose pixels are not the container's.
+
+    The body's cylinder bounds the wall only: a mug's handle or a pan's reaches 3-16 cm beyond it, and without an
+    obstacle of its own the arm swept through it (learned seed 9048: the wrist knocked a mug 3.8 cm in the
+    approach). The handle is what lies beyond the wall whatever its label: the network labels a mug's handle
+    `w-grasp` as often as `grasp` (9048: no `grasp` pixel at all)."""
     try:
         contain_pts = cloud(c.region(AFF_CONTAIN))
         if len(contain_pts) < MIN_POINTS:
@@ -562,15 +573,25 @@ def _container(c: PerceivedObject, cloud: Callable[[np.ndarray], np.ndarray], su
         raise
     except GeometryError as err:
         raise NoPourTarget(f"container: {err}") from err
-    return pour, Obstacle(pour.centre[:2].copy(), pour.radius + params.wall_thickness_prior, surface_z,
-                          pour.rim_z, c.class_id)
+    body = Obstacle(pour.centre[:2].copy(), pour.radius + params.wall_thickness_prior, surface_z, pour.rim_z,
+                    c.class_id, of_target=True)
+    pts = cloud(c.mask if others is None else c.mask & ~others)
+    beyond = pts[~_near_axis_xy(pts, pour.centre, body.radius + params.container_axis_margin)]
+    beyond = beyond[beyond[:, 2] >= surface_z + params.obstacle_surface_margin]
+    handle = obstacle_from_points(beyond, c.class_id, surface_z)
+    if handle is None:
+        return pour, (body,)
+    # a handle leaves the counter free below it: a pan's 4-6 cm up, where the fingers of a grasp on a bottle
+    # beside its end pass (seed 89: 1 cm from the bottle; from the counter up it refused every grasp)
+    bottom = float(np.percentile(beyond[:, 2], params.extreme_percentile))
+    return pour, (body, replace(handle, bottom_z=min(bottom, handle.top_z), of_target=True))
 
 
 def compute_container_targets(objects: Sequence[PerceivedObject], depth: np.ndarray, intrinsics: Intrinsics,
                               world_from_camera: np.ndarray, target_class: int, surface_z: float,
-                              params: GeometryParams) -> tuple[PourTarget, Obstacle]:
-    """The pour target and the obstacle of the best-scoring container of `target_class` alone (the bottle may be
-    in the hand): what a look before the pour updates. Raises NoPourTarget."""
+                              params: GeometryParams) -> tuple[PourTarget, tuple[Obstacle, ...]]:
+    """The pour target and the obstacles (`_container`) of the best-scoring container of `target_class` alone
+    (the bottle may be in the hand): what a look before the pour updates. Raises NoPourTarget."""
     return _container(_best_container(objects, target_class),
                       lambda mask: backproject(mask, depth, intrinsics, world_from_camera), surface_z, params)
 
@@ -602,8 +623,8 @@ def compute_task_targets(objects: Sequence[PerceivedObject], depth: np.ndarray, 
         raise
     except GeometryError as err:
         raise NoGraspTarget(f"bottle: {err}") from err
-    pour, container = _container(c, cloud, bottle.bottom_z, params)
-    obstacles = [container]
+    pour, container = _container(c, cloud, bottle.bottom_z, params, others=b.mask)
+    obstacles = list(container)
     # a pixel belongs to one object: the bottle and the target claim theirs first, so a neighbour's mask that
     # bleeds onto the bottle (learned masks are pasted into overlapping boxes) does not wall the bottle in; the
     # pixels of the bottle or the container that their own masks missed are caught in 3D, inside the fitted

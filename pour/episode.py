@@ -317,7 +317,12 @@ class EpisodeLookout:
             return None
         if self._recorder is not None:
             self._recording.log_pour_target(self._recorder, pour)
-        return replace(targets, pour=pour, obstacles=(container, *targets.obstacles[1:]))
+        # the IK model holds one geom per obstacle of the first look: the container's body takes its fresh
+        # cylinder and its other parts (the handle) move with the opening, so that the tuple keeps its layout
+        shift = np.asarray(pour.centre[:2]) - np.asarray(targets.pour.centre[:2])
+        obstacles = tuple(container[0] if i == 0 else replace(o, centre_xy=np.asarray(o.centre_xy) + shift)
+                          if o.of_target else o for i, o in enumerate(targets.obstacles))
+        return replace(targets, pour=pour, obstacles=obstacles)
 
 
 def _targets_summary(targets: TaskTargets) -> dict:

@@ -394,7 +394,7 @@ class EpisodeRecorder:
         cylinders = [o for o in obstacles if o.half_extents_xy is None]
 
         def label(o) -> str:
-            return f"obstacle: {OBJECT_CLASSES[int(o.class_id)]}"
+            return f"obstacle: {OBJECT_CLASSES[int(o.class_id)]}{' (the target)' if o.of_target else ''}"
 
         def centre(o) -> list[float]:
             return [float(o.centre_xy[0]), float(o.centre_xy[1]), (o.bottom_z + o.top_z) / 2]

@@ -134,6 +134,28 @@ def oracle_sequencer(sim: KitchenSim) -> PickAndPour:
     return PickAndPour(sim, ik, targets, base, CONTROL.sequencer, CONTROL.skills, FRANKA)
 
 
+def test_the_ik_stops_avoiding_only_the_obstacles_it_is_told_to_drop():
+    """The mug of seed 1 has a handle obstacle (the target's second): dropped, the hand and the carried bottle no
+    longer keep clear of it; the mug's body and the counter stay obstacles."""
+    sim = KitchenSim()
+    sim.reset(1, target="cup")
+    ik = oracle_sequencer(sim).ik
+    parts = [i for i, o in enumerate(oracle_sequencer(sim).targets.obstacles) if o.of_target]
+    assert len(parts) == 2
+    body, handle = (ik.model.geom(f"ik_obstacle/{i}").id for i in parts)
+
+    def avoided() -> tuple[set[int], set[int]]:
+        return tuple({g for pair in limit.geom_id_pairs for g in pair}
+                     for limit in (ik._collision_free, ik._collision_carry))
+
+    before = avoided()
+    assert all({body, handle} <= geoms for geoms in before)
+    ik.drop_obstacles([parts[1]])
+    after = avoided()
+    assert all(body in geoms and handle not in geoms for geoms in after)
+    assert all(b - a == {handle} for b, a in zip(before, after))
+
+
 @pytest.fixture(scope="module")
 def pick_scene():
     """Seed-1 scene (a cup) with targets from oracle masks and a sequencer ready to run."""

@@ -4,10 +4,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import mujoco
 import numpy as np
 import pytest
 
 from perception.geometry import (
+    AFF_GRASP,
     AFF_WRAP_GRASP,
     GeometryError,
     NoGraspTarget,
@@ -180,6 +182,48 @@ def test_bottle_axis_mouth_and_grasp_match_ground_truth(scenes):
 def test_container_opening_matches_ground_truth(scenes):
     for scene in scenes:
         check_container(scene)
+
+
+def _inside_footprint(xy: np.ndarray, ob, margin: float) -> np.ndarray:
+    """Whether each world point (N, 2) lies within an obstacle's footprint grown by `margin` (m)."""
+    d = np.asarray(xy, dtype=float) - np.asarray(ob.centre_xy)
+    if ob.half_extents_xy is None:
+        return np.linalg.norm(d, axis=1) <= ob.radius + margin
+    c, s = np.cos(ob.yaw), np.sin(ob.yaw)
+    local = d @ np.array([[c, -s], [s, c]])  # the box's axes as columns
+    return np.all(np.abs(local) <= np.asarray(ob.half_extents_xy) + margin, axis=1)
+
+
+def test_a_container_handle_gets_an_obstacle_of_its_own_whatever_its_label(scenes):
+    """A mug's handle and a pan's reach beyond the wall's cylinder (learned seed 9048: the wrist knocked a mug by
+    its handle). Each handle geom lies inside a second obstacle of the target, the same when the network calls the
+    handle w-grasp (as it did on 9048); a bowl has none, and its one obstacle is the wall's."""
+    for scene, kind in zip(scenes, ("bowl", "cup", "pan")):
+        tt, _, _, cg, _, frame, objs, sim = scene
+        parts = [ob for ob in tt.obstacles if ob.of_target]
+        assert parts[0] is tt.obstacles[0] and parts[0].half_extents_xy is None
+        assert np.allclose(parts[0].centre_xy, tt.pour.centre[:2])
+        m, d = sim.model, sim.data
+        handle = [g for g in range(m.ngeom) if m.geom(g).name.startswith(f"{kind}/handle/")]
+        if not handle:
+            assert len(parts) == 1, cg.family
+            continue
+        assert len(parts) == 2, cg.family
+        # the handle's geoms beyond the wall (those where it joins the wall lie within the wall's cylinder plus
+        # the margin that is left to the IK's own): the second obstacle covers them, the first does not
+        assert (m.geom_type[handle] == mujoco.mjtGeom.mjGEOM_CAPSULE).all()
+        along = np.linspace(-1.0, 1.0, 9)[:, None, None] * m.geom_size[handle, 1][None, :, None]
+        xy = (d.geom_xpos[handle] + along * d.geom_xmat[handle][:, [2, 5, 8]]).reshape(-1, 3)[:, :2]  # on the axes
+        out = ~_inside_footprint(xy, parts[0], margin=GEOMETRY.container_axis_margin)
+        assert out.sum() >= 5, cg.family
+        assert _inside_footprint(xy[out], parts[1], margin=0.003).all(), cg.family
+        relabelled = [PerceivedObject(o.class_id, o.mask, np.where(o.affordance == AFF_GRASP, AFF_WRAP_GRASP,
+                                                                   o.affordance), o.score)
+                      if o.class_id == OBJECT_ID[kind] else o for o in objs]
+        again = compute_task_targets(relabelled, frame.depth, frame.intrinsics, frame.world_from_camera,
+                                     OBJECT_ID[kind], sim.config.robot.base_position[:2], GEOMETRY)
+        assert np.allclose(again.obstacles[1].centre_xy, parts[1].centre_xy, atol=0.003), cg.family
+        assert np.allclose(again.obstacles[1].half_extents_xy, parts[1].half_extents_xy, atol=0.003), cg.family
 
 
 @pytest.mark.slow

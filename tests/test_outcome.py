@@ -92,6 +92,7 @@ class StubPlan:
     approach_yaw: float = 0.0
     grasp_height: float = 0.0  # m above the bottle's base
     pour_placement: PourPlacement = PourPlacement(0.0, 140.0, 0.0)
+    may_touch_target_handle: bool = False
 
 
 @dataclass(frozen=True)
@@ -99,6 +100,7 @@ class StubTargets:
     """What the pick-up loop reads of the targets: the grasp's height (m above the bottle's base)."""
 
     grasp: Any
+    obstacles: tuple = ()
 
 
 class Grasp:
@@ -416,8 +418,11 @@ class Pour:
 
 
 class Container:
-    def __init__(self, centre_xy):
+    """An obstacle of the target (its body, or its handle) or, `of_target` false, a neighbour's."""
+
+    def __init__(self, centre_xy, of_target=True):
         self.centre_xy = np.asarray(centre_xy, dtype=float)
+        self.of_target = of_target
 
 
 @dataclass(frozen=True)
@@ -434,7 +439,10 @@ class PourLookout:
         return None
 
     def before_pour(self, targets):
-        return PourTargets(Pour(self.centre_xy, self.radius, self.rim_z), (Container(self.centre_xy),))
+        # the body at the new opening, its handle 6 cm to one side of it, and a neighbour that stayed
+        handle = np.asarray(self.centre_xy) + [0.06, 0.0]
+        return PourTargets(Pour(self.centre_xy, self.radius, self.rim_z),
+                           (Container(self.centre_xy), Container(handle), Container((0.4, 0.4), of_target=False)))
 
 
 class PostureIK(StubIK):
@@ -472,7 +480,9 @@ def test_the_look_before_the_pour_plans_it_again_only_when_the_opening_moved(kit
     assert seq._look_before_pour(plan).ok
     assert seq.pour_target_shift == pytest.approx(shift) and seq.pour_replanned is replanned
     if replanned:
-        assert planned == [pytest.approx([0.1, 0.5 + shift])] and moved_to == [(0, pytest.approx((0.1, 0.5 + shift)))]
+        # the target's body and its handle move in the IK model, the neighbour does not
+        assert planned == [pytest.approx([0.1, 0.5 + shift])]
+        assert moved_to == [(0, pytest.approx((0.1, 0.5 + shift))), (1, pytest.approx((0.16, 0.5 + shift)))]
         assert (seq._pour_plan.over, seq._pour_plan.pour_start, seq._pour_plan.pour) == ("over", "start", "tilt")
         assert seq._pour_plan.grasp == "old"  # the held bottle's grasp and the place stay
     else:
@@ -539,6 +549,7 @@ class RaisedGrasp:
 class BottleTargets:
     bottle: Any = ProfiledBottle()
     grasp: Any = RaisedGrasp()
+    obstacles: tuple = ()
 
 
 def test_grasp_heights_go_up_the_body_from_perceptions_choice_and_stop_below_the_shoulder(kitchen):
@@ -593,3 +604,45 @@ def test_a_blocked_grasp_height_gives_way_to_a_higher_one_only_when_no_approach_
     with pytest.raises(PlanInfeasible, match=r"at 7\.0 cm: grasp pose unreachable"):
         seq._plan = lambda pitch, yaw, height, pour_yaw: (_ for _ in ()).throw(PlanInfeasible("grasp pose unreachable"))
         next(seq.plans())
+
+
+class HandleIK(StubIK):
+    """Plans are feasible only once the container's handle is no longer avoided (a bottle against its end)."""
+
+    def __init__(self):
+        super().__init__()
+        self.dropped: list[int] = []
+
+    def drop_obstacles(self, indices):
+        self.dropped.extend(indices)
+
+
+def test_plans_touch_the_containers_handle_only_when_no_plan_clear_of_it_is_feasible(kitchen):
+    """Learned seed 89: a jar 1 cm from a pan handle's end, reachable only with the hand over the handle. Every
+    candidate is tried clear of the handle first; then the handle (the target's obstacle after its body, and not a
+    neighbour's) is dropped from the IK's obstacles, once, and the plans made so say so; clear plans are taken
+    as before."""
+    body, handle, knife = Container((0.1, 0.5)), Container((0.16, 0.5)), Container((0.4, 0.4), of_target=False)
+    targets = replace(BottleTargets(), obstacles=(body, knife, handle))
+    per_height = len(PARAMS.approach_pitches) * len(PARAMS.approach_yaws)
+    for handle_blocks in (True, False):
+        ik = HandleIK()
+        seq = PickAndPour(FakeRobot(kitchen), ik, targets=targets, robot_base=np.zeros(3), params=PARAMS,
+                          skill_params=CONTROL.skills, franka=FRANKA)
+        tried = []
+
+        def plan(pitch, yaw, height, pour_yaw):
+            tried.append(bool(ik.dropped))
+            if handle_blocks and not ik.dropped:
+                raise PlanInfeasible("grasp pose unreachable (28 mm, 1 deg)")
+            return StubPlan(pitch, yaw, height)
+
+        seq._plan = plan
+        plans = seq.plans()
+        first = next(plans)
+        if handle_blocks:
+            assert tried == [False] * (per_height * len(seq.grasp_heights())) + [True]
+            assert ik.dropped == [2] and first.may_touch_target_handle
+            assert next(plans).may_touch_target_handle and ik.dropped == [2]  # dropped once
+        else:
+            assert tried == [False] and ik.dropped == [] and not first.may_touch_target_handle
