@@ -6,6 +6,7 @@ is set once the grasp is known (``DifferentialIK.set_carried_bottle``).
 
 from __future__ import annotations
 
+import copy
 from typing import Sequence
 
 import mujoco
@@ -28,7 +29,7 @@ class IKModelBuilder:
     The reduction removes free and mocap bodies, equality constraints, keys, actuators, sensors and tendons, and
     freezes every non-arm joint (each finger at half of ``franka.finger_open_width``, i.e. open). It works on a copy; the
     given spec is left untouched. Deleting from an MjSpec costs ~20 ms per element, so reducing the kitchen takes
-    ~0.5 s while :meth:`build` (copy, add cylinders, compile) takes ~0.15 s.
+    ~0.5 s, and compiling the reduced scene ~0.2 s, once per builder; :meth:`build` copies a compiled model.
     """
 
     def __init__(self, spec: mujoco.MjSpec, franka: FrankaSpec):
@@ -51,23 +52,32 @@ class IKModelBuilder:
             elif joint.name not in keep:
                 sp.delete(joint)
         self._reduced = sp
+        self._compiled: dict[int, mujoco.MjModel] = {}  # compiled IK models by obstacle count
 
     def build(self, obstacles: Sequence[ObstacleLike] = ()) -> mujoco.MjModel:
         """The IK model: the reduced scene plus one static cylinder or box per obstacle and a (disabled-until-grasp)
-        carried-bottle cylinder on the hand."""
-        sp = self._reduced.copy()
+        carried-bottle cylinder on the hand.
+
+        Compiling the reduced kitchen costs ~0.2 s, every episode: instead one model per obstacle count is
+        compiled, once, with that many obstacle geoms (``ik_obstacle/i``), and each episode gets a copy (a memory
+        copy) whose geom i is shaped as obstacle i. A geom's type, size and bounds are model fields that the IK's
+        distance queries read at run time, so the copy is the model a compile of these obstacles makes, geom ids
+        included (the IK's collision pairs and their order depend on the ids)."""
+        model = self._compiled.get(len(obstacles))
+        if model is None:
+            model = self._compiled[len(obstacles)] = self._compile(len(obstacles))
+        model = copy.copy(model)
         for i, ob in enumerate(obstacles):
+            shape_obstacle(model, model.geom(f"{OBSTACLE_PREFIX}{i}").id, ob)
+        return model
+
+    def _compile(self, obstacle_count: int) -> mujoco.MjModel:
+        sp = self._reduced.copy()
+        for i in range(obstacle_count):  # shaped by `build`
             g = sp.worldbody.add_geom()
             g.name = f"{OBSTACLE_PREFIX}{i}"
-            half = max((ob.top_z - ob.bottom_z) / 2, 0.005)
-            if ob.half_extents_xy is not None:
-                g.type = mujoco.mjtGeom.mjGEOM_BOX
-                g.size = [float(ob.half_extents_xy[0]), float(ob.half_extents_xy[1]), half]
-                g.quat = [float(np.cos(ob.yaw / 2)), 0.0, 0.0, float(np.sin(ob.yaw / 2))]
-            else:
-                g.type = mujoco.mjtGeom.mjGEOM_CYLINDER
-                g.size = [float(ob.radius), half, 0.0]
-            g.pos = [float(ob.centre_xy[0]), float(ob.centre_xy[1]), float(ob.bottom_z + half)]
+            g.type = mujoco.mjtGeom.mjGEOM_CYLINDER
+            g.size = [0.01, 0.01, 0.0]
             g.contype, g.conaffinity = 0, 1
         hand = sp.body(self.franka.hand_body)
         g = hand.add_geom()
@@ -81,6 +91,27 @@ class IKModelBuilder:
         if model.nv != len(self.franka.arm_joints):
             raise RuntimeError(f"IK model has {model.nv} dofs, expected {len(self.franka.arm_joints)}")
         return model
+
+
+def shape_obstacle(model: mujoco.MjModel, geom: int, ob: ObstacleLike) -> None:
+    """Make world geom `geom` of an IK model the static prism of `ob` (a vertical cylinder, or a box turned by its
+    yaw about z), set as compiling it would: type, size, pose, bounding sphere and box, and contacts on."""
+    half = max((ob.top_z - ob.bottom_z) / 2, 0.005)
+    if ob.half_extents_xy is not None:
+        size = [float(ob.half_extents_xy[0]), float(ob.half_extents_xy[1]), half]
+        model.geom_type[geom] = mujoco.mjtGeom.mjGEOM_BOX
+        model.geom_quat[geom] = [np.cos(ob.yaw / 2), 0.0, 0.0, np.sin(ob.yaw / 2)]
+        model.geom_rbound[geom] = np.linalg.norm(size)
+        model.geom_aabb[geom] = [0.0, 0.0, 0.0, *size]
+    else:
+        size = [float(ob.radius), half, 0.0]
+        model.geom_type[geom] = mujoco.mjtGeom.mjGEOM_CYLINDER
+        model.geom_quat[geom] = [1.0, 0.0, 0.0, 0.0]
+        model.geom_rbound[geom] = np.hypot(size[0], size[1])
+        model.geom_aabb[geom] = [0.0, 0.0, 0.0, size[0], size[0], size[1]]
+    model.geom_size[geom] = size
+    model.geom_pos[geom] = [float(ob.centre_xy[0]), float(ob.centre_xy[1]), float(ob.bottom_z + half)]
+    model.geom_contype[geom], model.geom_conaffinity[geom] = 0, 1
 
 
 def move_obstacle(model: mujoco.MjModel, index: int, centre_xy: np.ndarray) -> None:

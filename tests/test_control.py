@@ -30,6 +30,26 @@ def ik_model():
     return build_ik_model(sim.scene.spec, FRANKA)
 
 
+def _compiled_with_obstacles(builder, obstacles) -> mujoco.MjModel:
+    """The reduced scene with the obstacles' geoms compiled in (what building once did every episode)."""
+    sp = builder._reduced.copy()
+    for i, ob in enumerate(obstacles):
+        g = sp.worldbody.add_geom()
+        g.name = f"ik_obstacle/{i}"
+        half = max((ob.top_z - ob.bottom_z) / 2, 0.005)
+        if ob.half_extents_xy is not None:
+            g.type, g.size = mujoco.mjtGeom.mjGEOM_BOX, [*map(float, ob.half_extents_xy), half]
+            g.quat = [np.cos(ob.yaw / 2), 0.0, 0.0, np.sin(ob.yaw / 2)]
+        else:
+            g.type, g.size = mujoco.mjtGeom.mjGEOM_CYLINDER, [float(ob.radius), half, 0.0]
+        g.pos = [float(ob.centre_xy[0]), float(ob.centre_xy[1]), float(ob.bottom_z + half)]
+        g.contype, g.conaffinity = 0, 1
+    g = sp.body(FRANKA.hand_body).add_geom()
+    g.name, g.type, g.size = "ik_carried_bottle", mujoco.mjtGeom.mjGEOM_CYLINDER, [0.035, 0.1, 0.0]
+    g.contype, g.conaffinity, g.mass, g.density = 1, 0, 0.0, 0.0
+    return sp.compile()
+
+
 @pytest.mark.slow
 def test_cached_ik_builder_matches_a_fresh_reduction_and_adds_each_episodes_obstacles(ik_model):
     sim = KitchenSim()
@@ -39,21 +59,28 @@ def test_cached_ik_builder_matches_a_fresh_reduction_and_adds_each_episodes_obst
     assert ik_model_builder(sim.scene.robot_spec, FRANKA) is builder  # every reset shares the reduced kitchen
     plain = builder.build()
     assert plain.nv == 7 and plain.ngeom == ik_model.ngeom  # same model as reducing the full scene
-    obstacles = targets_from_frame(sim.render(rgb=False), oracle_objects(sim.render(rgb=False).labels), sim.scene.target,
+    frame = sim.render(rgb=False)
+    obstacles = targets_from_frame(frame, oracle_objects(frame.labels), sim.scene.target,
                                    np.asarray(sim.config.robot.base_position), GEOMETRY).obstacles
-    assert len(obstacles) >= 1
+    assert len(obstacles) >= 2 and {o.half_extents_xy is None for o in obstacles} == {True, False}
+    builder.build(obstacles[::-1])  # another episode with as many obstacles: its shapes must not stay
     with_obstacles = builder.build(obstacles)
-    assert with_obstacles.ngeom == plain.ngeom + len(obstacles)
-    for i, ob in enumerate(obstacles):
-        g = with_obstacles.geom(f"ik_obstacle/{i}")
-        assert g.pos[:2] == pytest.approx(np.asarray(ob.centre_xy))
-        assert g.size[2 if ob.half_extents_xy is not None else 1] == pytest.approx(max((ob.top_z - ob.bottom_z) / 2, 0.005))
-        if ob.half_extents_xy is not None:  # a box turned by yaw about z
-            assert g.type == mujoco.mjtGeom.mjGEOM_BOX and g.size[:2] == pytest.approx(np.asarray(ob.half_extents_xy))
-            assert g.quat == pytest.approx([np.cos(ob.yaw / 2), 0, 0, np.sin(ob.yaw / 2)], abs=1e-6)
-        else:
-            assert g.type == mujoco.mjtGeom.mjGEOM_CYLINDER and g.size[0] == pytest.approx(ob.radius)
-    assert builder.build().ngeom == plain.ngeom  # an episode's obstacles do not leak into the next one
+    compiled = _compiled_with_obstacles(builder, obstacles)
+    assert with_obstacles.ngeom == plain.ngeom + len(obstacles) == compiled.ngeom
+    for i in range(len(obstacles)):  # each obstacle's geom is the one a compile makes, with the same id
+        g = compiled.geom(f"ik_obstacle/{i}").id
+        assert with_obstacles.geom(f"ik_obstacle/{i}").id == g
+        for field in ("type", "size", "pos", "quat", "rbound", "aabb", "contype", "conaffinity"):
+            ours, theirs = (getattr(m, f"geom_{field}")[g] for m in (with_obstacles, compiled))
+            assert np.array_equal(ours, theirs), (i, field, ours, theirs)
+    # so the IK avoids the same geom pairs, in the same order, and solves the same steps to the last bit
+    q0 = sim.arm_qpos()
+    iks = [DifferentialIK(m, CONTROL.ik, FRANKA, q0=q0) for m in (with_obstacles, compiled)]
+    assert iks[0]._collision_free.geom_id_pairs == iks[1]._collision_free.geom_id_pairs
+    goal = iks[0].tool_pose()
+    goal = mink.SE3.from_rotation_and_translation(goal.rotation(), goal.translation() + np.array([0.0, 0.05, -0.3]))
+    steps = [np.array([ik.step(goal, 0.02) for _ in range(20)]) for ik in iks]
+    assert np.array_equal(steps[0], steps[1]) and np.abs(steps[0][-1] - q0).max() > 0.05
 
 
 def test_min_jerk_and_trapezoid_profiles():
