@@ -166,8 +166,9 @@ def test_the_ik_stops_avoiding_only_the_obstacles_it_is_told_to_drop():
     longer keep clear of it; the mug's body and the counter stay obstacles."""
     sim = KitchenSim()
     sim.reset(1, target="cup")
-    ik = oracle_sequencer(sim).ik
-    parts = [i for i, o in enumerate(oracle_sequencer(sim).targets.obstacles) if o.of_target]
+    seq = oracle_sequencer(sim)
+    ik = seq.ik
+    parts = [i for i, o in enumerate(seq.targets.obstacles) if o.of_target]
     assert len(parts) == 2
     body, handle = (ik.model.geom(f"ik_obstacle/{i}").id for i in parts)
 
