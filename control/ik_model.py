@@ -111,12 +111,17 @@ def shape_obstacle(model: mujoco.MjModel, geom: int, ob: ObstacleLike) -> None:
         model.geom_aabb[geom] = [0.0, 0.0, 0.0, size[0], size[0], size[1]]
     model.geom_size[geom] = size
     model.geom_pos[geom] = [float(ob.centre_xy[0]), float(ob.centre_xy[1]), float(ob.bottom_z + half)]
+    # how the kinematics places the geom: a compile marks a geom that sits at its body's frame (as the geoms of
+    # the compiled model do) and positions are then never read; off it, turned or not, as a compile would
+    turned = bool(np.any(model.geom_quat[geom, 1:]))
+    model.geom_sameframe[geom] = mujoco.mjtSameFrame.mjSAMEFRAME_NONE if turned else mujoco.mjtSameFrame.mjSAMEFRAME_BODYROT
     model.geom_contype[geom], model.geom_conaffinity[geom] = 0, 1
 
 
 def move_obstacle(model: mujoco.MjModel, index: int, centre_xy: np.ndarray) -> None:
     """Move obstacle `index` of an IK model built by `IKModelBuilder.build` to `centre_xy` (world m), in place:
-    a container that moved after the model was built (its obstacle is index 0 of `TaskTargets.obstacles`)."""
+    a part of the container that moved after the model was built (`shape_obstacle` made the geom one whose
+    position the kinematics reads)."""
     g = model.geom(f"{OBSTACLE_PREFIX}{index}").id
     model.geom_pos[g, :2] = np.asarray(centre_xy, dtype=float)[:2]
 

@@ -70,12 +70,23 @@ def test_cached_ik_builder_matches_a_fresh_reduction_and_adds_each_episodes_obst
     for i in range(len(obstacles)):  # each obstacle's geom is the one a compile makes, with the same id
         g = compiled.geom(f"ik_obstacle/{i}").id
         assert with_obstacles.geom(f"ik_obstacle/{i}").id == g
-        for field in ("type", "size", "pos", "quat", "rbound", "aabb", "contype", "conaffinity"):
+        for field in ("type", "size", "pos", "quat", "rbound", "aabb", "sameframe", "contype", "conaffinity"):
             ours, theirs = (getattr(m, f"geom_{field}")[g] for m in (with_obstacles, compiled))
             assert np.array_equal(ours, theirs), (i, field, ours, theirs)
-    # so the IK avoids the same geom pairs, in the same order, and solves the same steps to the last bit
+    # each obstacle stands where it was perceived, and the arm's geoms are as far from it as in the compiled model
     q0 = sim.arm_qpos()
     iks = [DifferentialIK(m, CONTROL.ik, FRANKA, q0=q0) for m in (with_obstacles, compiled)]
+    distances = []
+    for m, ik in zip((with_obstacles, compiled), iks):
+        d = mujoco.MjData(m)
+        d.qpos[:] = q0
+        mujoco.mj_kinematics(m, d)
+        for i, ob in enumerate(obstacles):
+            assert d.geom_xpos[m.geom(f"ik_obstacle/{i}").id][:2] == pytest.approx(np.asarray(ob.centre_xy))
+        distances.append([mujoco.mj_geomDistance(m, d, a, m.geom(f"ik_obstacle/{i}").id, 5.0, None)
+                          for a in ik._hand for i in range(len(obstacles))])
+    assert distances[0] == distances[1] and max(distances[0]) < 5.0
+    # so the IK avoids the same geom pairs, in the same order, and solves the same steps to the last bit
     assert iks[0]._collision_free.geom_id_pairs == iks[1]._collision_free.geom_id_pairs
     goal = iks[0].tool_pose()
     goal = mink.SE3.from_rotation_and_translation(goal.rotation(), goal.translation() + np.array([0.0, 0.05, -0.3]))
