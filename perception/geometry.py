@@ -555,27 +555,39 @@ def _best_container(objects: Sequence[PerceivedObject], target_class: int) -> Pe
 
 
 def _container(c: PerceivedObject, cloud: Callable[[np.ndarray], np.ndarray], surface_z: float,
-               params: GeometryParams, others: np.ndarray | None = None) -> tuple[PourTarget, tuple[Obstacle, ...]]:
+               params: GeometryParams, bottle: tuple[PerceivedObject, BottleEstimate] | None = None
+               ) -> tuple[PourTarget, tuple[Obstacle, ...]]:
     """The pour target of container `c` and its obstacles (standing on `surface_z`): the body about the opening,
     then the rest of the container (its handle) when its points reach beyond the body, both `of_target`; raises
-    NoPourTarget. `others`: a pixel mask of other objects, whose pixels are not the container's.
+    NoPourTarget. `bottle`: the bottle's detection and fitted body, whose pixels and points are not the
+    container's (a learned container mask pasted into a box over the bottle takes some of it: learned seed 9318,
+    a pan's "opening" fitted to the bottle's mouth, the highest of its contain points).
 
     The body's cylinder bounds the wall only: a mug's handle or a pan's reaches 3-16 cm beyond it, and without an
     obstacle of its own the arm swept through it (learned seed 9048: the wrist knocked a mug 3.8 cm in the
     approach). The handle is what lies beyond the wall whatever its label: the network labels a mug's handle
     `w-grasp` as often as `grasp` (9048: no `grasp` pixel at all)."""
+    if bottle is not None:
+        seen, body_fit = bottle
+        mask = c.mask & ~seen.mask
+
+        def own(region: np.ndarray) -> np.ndarray:
+            pts = cloud(region & mask)
+            return pts[~_near_axis_xy(pts, body_fit.axis_xy, body_fit.radius + params.bottle_axis_margin)]
+    else:
+        mask, own = c.mask, cloud
     try:
-        contain_pts = cloud(c.region(AFF_CONTAIN))
+        contain_pts = own(c.region(AFF_CONTAIN))
         if len(contain_pts) < MIN_POINTS:
             raise NoPourTarget(f"container contain region has {len(contain_pts)} valid points (< {MIN_POINTS})")
-        pour = estimate_pour(contain_pts, cloud(c.mask & (c.affordance != AFF_GRASP)), c.class_id, params)
+        pour = estimate_pour(contain_pts, own(c.mask & (c.affordance != AFF_GRASP)), c.class_id, params)
     except NoPourTarget:
         raise
     except GeometryError as err:
         raise NoPourTarget(f"container: {err}") from err
     body = Obstacle(pour.centre[:2].copy(), pour.radius + params.wall_thickness_prior, surface_z, pour.rim_z,
                     c.class_id, of_target=True)
-    pts = cloud(c.mask if others is None else c.mask & ~others)
+    pts = own(mask)
     beyond = pts[~_near_axis_xy(pts, pour.centre, body.radius + params.container_axis_margin)]
     beyond = beyond[beyond[:, 2] >= surface_z + params.obstacle_surface_margin]
     handle = obstacle_from_points(beyond, c.class_id, surface_z)
@@ -623,7 +635,7 @@ def compute_task_targets(objects: Sequence[PerceivedObject], depth: np.ndarray, 
         raise
     except GeometryError as err:
         raise NoGraspTarget(f"bottle: {err}") from err
-    pour, container = _container(c, cloud, bottle.bottom_z, params, others=b.mask)
+    pour, container = _container(c, cloud, bottle.bottom_z, params, bottle=(b, bottle))
     obstacles = list(container)
     # a pixel belongs to one object: the bottle and the target claim theirs first, so a neighbour's mask that
     # bleeds onto the bottle (learned masks are pasted into overlapping boxes) does not wall the bottle in; the

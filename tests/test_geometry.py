@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from perception.geometry import (
+    AFF_CONTAIN,
     AFF_GRASP,
     AFF_WRAP_GRASP,
     GeometryError,
@@ -224,6 +225,24 @@ def test_a_container_handle_gets_an_obstacle_of_its_own_whatever_its_label(scene
                                      OBJECT_ID[kind], sim.config.robot.base_position[:2], GEOMETRY)
         assert np.allclose(again.obstacles[1].centre_xy, parts[1].centre_xy, atol=0.003), cg.family
         assert np.allclose(again.obstacles[1].half_extents_xy, parts[1].half_extents_xy, atol=0.003), cg.family
+
+
+def test_a_container_mask_that_takes_the_bottle_keeps_its_opening(scenes):
+    """Learned seed 9318: the pan's mask, pasted into a box over the bottle, took the bottle's pixels, and the pan's
+    opening was fitted to the bottle's mouth (the highest contain points), 20 cm from the pan. Here the container's
+    mask takes the whole bottle, labelled contain: the bottle's pixels and the points about its axis are not the
+    container's, and the opening stays where ground truth has it."""
+    for scene in scenes:
+        tt, _, _, cg, _, frame, objs, sim = scene
+        bottle = next(o for o in objs if o.class_id == OBJECT_ID["bottle"])
+        container = next(o for o in objs if o.class_id == cg.class_id)
+        greedy = PerceivedObject(container.class_id, container.mask | bottle.mask,
+                                 np.where(bottle.mask, AFF_CONTAIN, container.affordance), container.score)
+        taken = [greedy if o is container else o for o in objs]
+        again = compute_task_targets(taken, frame.depth, frame.intrinsics, frame.world_from_camera, cg.class_id,
+                                     sim.config.robot.base_position[:2], GEOMETRY)
+        check_container((again, *scene[1:]))
+        assert np.allclose(again.pour.centre, tt.pour.centre, atol=1e-9), cg.family
 
 
 @pytest.mark.slow
