@@ -111,10 +111,12 @@ def shape_obstacle(model: mujoco.MjModel, geom: int, ob: ObstacleLike) -> None:
         model.geom_aabb[geom] = [0.0, 0.0, 0.0, size[0], size[0], size[1]]
     model.geom_size[geom] = size
     model.geom_pos[geom] = [float(ob.centre_xy[0]), float(ob.centre_xy[1]), float(ob.bottom_z + half)]
-    # how the kinematics places the geom: a compile marks a geom that sits at its body's frame (as the geoms of
-    # the compiled model do) and positions are then never read; off it, turned or not, as a compile would
+    # How the kinematics places the geom. The copied geom was compiled at the world's origin, and a compile marks
+    # a geom at its body's frame so that its position is never read again: mark it as a compile of this pose does
+    # (off the body's frame; turned, or only shifted).
     turned = bool(np.any(model.geom_quat[geom, 1:]))
-    model.geom_sameframe[geom] = mujoco.mjtSameFrame.mjSAMEFRAME_NONE if turned else mujoco.mjtSameFrame.mjSAMEFRAME_BODYROT
+    frame = mujoco.mjtSameFrame
+    model.geom_sameframe[geom] = frame.mjSAMEFRAME_NONE if turned else frame.mjSAMEFRAME_BODYROT
     model.geom_contype[geom], model.geom_conaffinity[geom] = 0, 1
 
 
