@@ -39,7 +39,7 @@ from control.plan import PourPlan
 from control.pour_path import MouthHeights, bottle_outline, clear_mouth_heights
 from control.robot import RobotInterface
 from control.skills import SkillParams, SkillResult, Skills
-from control.targets import Lookout, ObstacleLike, TargetsLike
+from control.targets import Lookout, TargetsLike, target_handle
 
 # failures of a pick-up attempt that another attempt may recover from (a sim blow-up or the deadline may not)
 RETRYABLE = (FailureReason.IK_INFEASIBLE, FailureReason.GRASP_FAILED, FailureReason.GRASP_SLIPPED)
@@ -143,7 +143,7 @@ class PickAndPour:
         self._wrist_replanned = False
         # the IK model's obstacles are the first look's: the container's handle among them is what the plans may
         # stop avoiding when none avoids it (`plans`)
-        self._target_handle = [i for i, o in enumerate(targets.obstacles) if o.of_target][1:]
+        self._target_handle = target_handle(targets.obstacles)
         self._handle_dropped = False
 
     # ------------------------------------------------------------------ planning
@@ -240,13 +240,9 @@ class PickAndPour:
         reach = t.bottle.height + t.bottle.radius
         # the container's handle is left to the IK's collision limits: counted here it would lift every pour over
         # a pan as high as its handle rises (up to 5 cm above the rim)
-        def distance(o: ObstacleLike) -> float:
-            return float(np.linalg.norm(np.asarray(o.centre_xy) - centre))
-
-        parts = [o for o in t.obstacles if o.of_target]
-        container = min(parts, key=distance) if parts else None
-        body = [o for o in t.obstacles if not o.of_target or o is container]
-        dist = [distance(o) for o in body]
+        handle = set(target_handle(t.obstacles))
+        body = [o for i, o in enumerate(t.obstacles) if i not in handle]
+        dist = [float(np.linalg.norm(np.asarray(o.centre_xy) - centre)) for o in body]
         near = [o for o, d in zip(body, dist) if d - o.radius < reach]
         over_wall = max([t.pour.rim_z] + [o.top_z for o in near]) + p.pour_tilt_clearance
         if not dist or min(dist) > t.pour.radius:

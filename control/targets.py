@@ -50,6 +50,12 @@ class ObstacleLike(Protocol):
     of_target: bool  # a part of the container poured into (its body about the opening, or its handle)
 
 
+def target_handle(obstacles: Sequence[ObstacleLike]) -> list[int]:
+    """Indices of the container's parts other than its body: the `of_target` obstacles after the first (the body
+    about the opening always comes first, `perception.geometry._container`)."""
+    return [i for i, o in enumerate(obstacles) if o.of_target][1:]
+
+
 class TargetsLike(Protocol):
     bottle: BottleLike
     grasp: GraspLike

@@ -546,6 +546,12 @@ def obstacle_from_points(points: np.ndarray, class_id: int, surface_z: float,
     return Obstacle(c, r, surface_z, top, class_id)
 
 
+def _on_bottle(points: np.ndarray, bottle: BottleEstimate, params: GeometryParams) -> np.ndarray:
+    """Mask of the points within the fitted bottle's radius + `bottle_axis_margin` of its axis: the bottle's, whatever
+    other object's mask they came in."""
+    return _near_axis_xy(points, bottle.axis_xy, bottle.radius + params.bottle_axis_margin)
+
+
 def _best_container(objects: Sequence[PerceivedObject], target_class: int) -> PerceivedObject:
     """The best-scoring perceived object of `target_class`; raises NoPourTarget when there is none."""
     containers = sorted((o for o in objects if o.class_id == target_class), key=lambda o: -o.score)
@@ -573,7 +579,7 @@ def _container(c: PerceivedObject, cloud: Callable[[np.ndarray], np.ndarray], su
 
         def own(region: np.ndarray) -> np.ndarray:
             pts = cloud(region & mask)
-            return pts[~_near_axis_xy(pts, body_fit.axis_xy, body_fit.radius + params.bottle_axis_margin)]
+            return pts[~_on_bottle(pts, body_fit, params)]
     else:
         mask, own = c.mask, cloud
     try:
@@ -650,7 +656,7 @@ def compute_task_targets(objects: Sequence[PerceivedObject], depth: np.ndarray, 
     for o in sorted((o for o in objects if o is not b and o is not c), key=lambda o: -o.score):
         pts = cloud(o.mask & ~claimed)
         claimed = claimed | o.mask
-        on_bottle = _near_axis_xy(pts, bottle.axis_xy, bottle.radius + params.bottle_axis_margin)
+        on_bottle = _on_bottle(pts, bottle, params)
         on_container = _near_axis_xy(pts, pour.centre, container_reach)
         obs = obstacle_from_points(pts[~(on_bottle | on_container)], o.class_id, bottle.bottom_z,
                                    params.obstacle_surface_margin)
