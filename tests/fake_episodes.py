@@ -15,12 +15,13 @@ class FakeOutcome:
     target: str | None = None
     objects: str | None = None
     families: dict = field(default_factory=dict)
+    precision: str | None = None  # the precision the runner was handed
 
     def to_dict(self) -> dict:
         return dict(self.__dict__)
 
 
-def run(seed: int, perception: str = "oracle", target=None, objects: str = "train", **_):
+def run(seed: int, perception: str = "oracle", target=None, objects: str = "train", precision: str = "auto", **_):
     """Succeeds except on seeds divisible by 4 (which spill); seed 7 with perception 'crash' kills its worker,
     seed 5 with 'raise' and every seed with 'broken' raise, and 'slow' takes 0.5 s per episode. Even seeds pour
     from a 'wine' bottle into a 'mug' cup, odd seeds from a 'jar' into a 'straight' bowl."""
@@ -32,7 +33,7 @@ def run(seed: int, perception: str = "oracle", target=None, objects: str = "trai
         time.sleep(0.5)
     kind = "cup" if seed % 2 == 0 else "bowl"
     families = {"bottle": "wine", "cup": "mug"} if seed % 2 == 0 else {"bottle": "jar", "bowl": "straight"}
-    scene = {"target": kind, "objects": objects, "families": {**families, "knife_2": "chef"}}
+    scene = {"target": kind, "objects": objects, "families": {**families, "knife_2": "chef"}, "precision": precision}
     if seed % 4 == 0:
         return FakeOutcome(False, 0.3, 0.6, "spilled", {"pour": 3.0}, **scene)
     return FakeOutcome(True, 0.9 + 0.01 * (seed % 3), 0.02, None, {"pour": 2.0}, **scene)

@@ -142,6 +142,29 @@ def test_a_learned_identity_names_the_weights_by_content_and_the_resolved_precis
     assert identity_of(EpisodeJob(0, "affordancenet", weights=str(weights), precision="fp32")).precision == "fp32"
 
 
+def test_a_learned_run_resolves_its_precision_once_without_torch_and_hands_it_to_the_episodes(tmp_path):
+    import subprocess
+    import sys
+
+    from perception.affordancenet.precision import resolve_precision
+    from perception.precision_choice import kernel_cpu_flags
+
+    weights = tmp_path / "w.pt"
+    weights.write_bytes(b"weights")
+    jobs = [EpisodeJob(s, "affordancenet", weights=str(weights), runner=FAKE) for s in (1, 2)]
+    records = run_evaluation(jobs, tmp_path / "eval.jsonl", progress=False)
+    assert {r["precision"] for r in records} == {r["identity"]["precision"] for r in records} == {
+        resolve_precision("auto", "cpu")}
+    assert [r["precision"] for r in run_evaluation(
+        [EpisodeJob(3, "affordancenet", weights=str(weights), precision="fp32", runner=FAKE)],
+        tmp_path / "fp32.jsonl", progress=False)] == ["fp32"]
+    if kernel_cpu_flags() is not None:  # Linux: the identity reads the kernel's CPU flags, torch stays unloaded
+        code = ("import sys; from pour.evaluate import EpisodeJob, identity_of; "
+                "print(identity_of(EpisodeJob(0, 'affordancenet')).precision, 'torch' in sys.modules)")
+        out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+        assert out.split() == [resolve_precision("auto", "cpu"), "False"]
+
+
 def test_errors_are_not_results_a_rerun_retries_them(tmp_path):
     path = tmp_path / "eval.jsonl"
     jobs = [EpisodeJob(s, "broken", runner=FAKE) for s in range(3)]

@@ -13,6 +13,7 @@ from perception.affordancenet import AffordanceNet, AffordancePredictor, get_con
 from perception.affordancenet.heads import AffordanceHead
 from perception.affordancenet import precision
 from perception.affordancenet.precision import cpu_has_native_bf16, enable_bf16_compute, resolve_precision
+from perception.precision_choice import cpu_has_native_bf16_without_torch, kernel_cpu_flags
 from pour.learned import DEFAULT_WEIGHTS
 
 torch.set_num_threads(min(2, torch.get_num_threads()))  # 1 under pytest-xdist (conftest)
@@ -40,15 +41,6 @@ def test_fused_last_deconvolution_equals_deconvolution_then_score():
         assert torch.allclose(fused, reference, atol=1e-4 * reference.abs().max())
 
 
-def _cpu_flags() -> set[str]:
-    """The CPU feature flags the Linux kernel reports (empty where /proc/cpuinfo does not exist)."""
-    cpuinfo = Path("/proc/cpuinfo")
-    if not cpuinfo.is_file():
-        return set()
-    return {flag for line in cpuinfo.read_text().splitlines() if line.startswith("flags")
-            for flag in line.partition(":")[2].split()}
-
-
 def test_precision_names_and_devices(monkeypatch):
     assert resolve_precision("fp32", "cpu") == "fp32" and resolve_precision("bf16", "cpu") == "bf16"
     # "auto" follows the hardware: bf16 exactly where the CPU computes bfloat16 natively
@@ -57,10 +49,12 @@ def test_precision_names_and_devices(monkeypatch):
         assert resolve_precision("auto", "cpu") == expected
         assert resolve_precision("auto", "cuda") == "fp32"
     monkeypatch.undo()
-    flags = _cpu_flags()
+    flags = kernel_cpu_flags()
     if flags:  # the probe agrees with what the kernel says this CPU has (AMX tiles or AVX-512 BF16)
         assert cpu_has_native_bf16() == bool(flags & {"amx_tile", "avx512_bf16"}), sorted(flags & {
             "amx_tile", "amx_bf16", "avx512_bf16"})
+    # what an evaluation names in its identity without torch is what torch's probe finds
+    assert cpu_has_native_bf16_without_torch() == cpu_has_native_bf16()
     assert resolve_precision("auto", "cpu") == ("bf16" if cpu_has_native_bf16() else "fp32")
     assert resolve_precision("auto", "cuda") == "fp32"
     with pytest.raises(ValueError, match="unknown inference precision 'fp16'"):

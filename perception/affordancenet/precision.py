@@ -27,7 +27,8 @@ from typing import Any
 import torch
 from torch import nn
 
-PRECISIONS: tuple[str, ...] = ("auto", "fp32", "bf16")
+from perception.precision_choice import PRECISIONS, choose_precision
+
 
 # dotted paths (from AffordanceNet) of the modules whose forward runs in bfloat16 under "bf16"
 BF16_MODULES: tuple[str, ...] = (
@@ -51,14 +52,7 @@ def resolve_precision(precision: str, device: torch.device | str) -> str:
     Raises ``ValueError`` for an unknown name, and for ``"bf16"`` on a device other than the CPU (the
     autocast policy here is the CPU's).
     """
-    if precision not in PRECISIONS:
-        raise ValueError(f"unknown inference precision {precision!r}; choose one of {list(PRECISIONS)}")
-    device = torch.device(device)
-    if precision == "auto":
-        return "bf16" if device.type == "cpu" and cpu_has_native_bf16() else "fp32"
-    if precision == "bf16" and device.type != "cpu":
-        raise ValueError(f"precision 'bf16' is implemented for the CPU only, not {device}; use 'fp32' there")
-    return precision
+    return choose_precision(precision, torch.device(device).type, cpu_has_native_bf16)
 
 
 def _cast_floats(x: Any, dtype: torch.dtype) -> Any:

@@ -112,16 +112,17 @@ def package_version() -> str:
 
 def identity_of(job: EpisodeJob) -> RunIdentity:
     """The identity of the run `job` belongs to. For learned jobs this reads the weights file and resolves the
-    precision on this machine ("auto" becomes "bf16" or "fp32"), which imports torch (not torchvision)."""
+    precision on this machine ("auto" becomes "bf16" or "fp32"; without importing torch where the kernel lists the
+    CPU's features)."""
     from scenes import DEFAULT_TASK_CONFIG
 
     weights_sha = precision = None
     if job.learned:
-        from perception.affordancenet.precision import resolve_precision
+        from perception.precision_choice import choose_precision, cpu_has_native_bf16_without_torch
         from perception.shipped import DEFAULT_WEIGHTS
 
         weights_sha = file_sha256(job.weights or DEFAULT_WEIGHTS)
-        precision = resolve_precision(job.precision, "cpu")
+        precision = choose_precision(job.precision, "cpu", cpu_has_native_bf16_without_torch)
     disturbance = "none" if job.disturbance == "none" or job.disturbance_strength <= 0 else \
         f"{job.disturbance} {job.disturbance_strength:g}" + \
         ("" if job.disturbance_at == "first_look" else f" at {job.disturbance_at}")

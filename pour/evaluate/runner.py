@@ -15,6 +15,7 @@ import signal
 import threading
 from collections import deque
 from contextlib import contextmanager
+from dataclasses import replace
 from multiprocessing.connection import Connection, wait
 from typing import Any, Callable, Iterable, Iterator
 
@@ -200,6 +201,8 @@ def run_evaluation(jobs: Iterable[EpisodeJob], results_path, workers: int = 1, b
     stored_before = len(store.read()[0])
     todo = [job for job in jobs if job.key() not in records]
     job_of = {job.key(): job for job in todo}
+    # the workers run the precision the identity names ("auto" was resolved here, once)
+    todo = [replace(job, precision=identities[job].precision) if job.learned else job for job in todo]
     bar = tqdm(total=len(todo), desc="episodes", unit="ep", disable=not progress)
 
     def on_result(record: dict[str, Any]) -> None:
