@@ -40,14 +40,15 @@ class JointServo:
         self.ctrl_range = m.actuator_ctrlrange[act].copy()
         self._ctrl_low, self._ctrl_high = self.ctrl_range[:, 0].copy(), self.ctrl_range[:, 1].copy()
         self.damping = m.dof_damping[self.dof].copy()
-        self.timestep = float(m.opt.timestep)
         self.gripper_width = franka.finger_open_width
 
     def track(self, q_from: np.ndarray, q_to: np.ndarray, duration: float) -> None:
-        """Move the target from q_from to q_to over `duration` s (linear), stepping physics meanwhile."""
-        n = max(1, int(round(duration / self.timestep)))
+        """Move the target from q_from to q_to over `duration` s (linear), stepping physics meanwhile (at the
+        model's timestep when the call begins: the simulator may change it between phases)."""
+        timestep = float(self.robot.model.opt.timestep)
+        n = max(1, int(round(duration / timestep)))
         q_from, q_to = np.asarray(q_from, dtype=float), np.asarray(q_to, dtype=float)
-        qd = (q_to - q_from) / (n * self.timestep)
+        qd = (q_to - q_from) / (n * timestep)
         damping = self.damping * qd  # fixed through the period: a physics step then costs one bias read
         for i in range(1, n + 1):
             self.send(q_from + (q_to - q_from) * (i / n), damping)

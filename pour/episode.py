@@ -23,7 +23,7 @@ from control.config import ControlParams
 from control.params import params_from_mapping
 from control.ik import DifferentialIK
 from control.ik_model import ik_model_builder
-from control.sequencer import LIQUID_AT_REST, LIQUID_STILL, TILT_PHASE
+from control.sequencer import LIQUID_AT_REST, LIQUID_QUIET, LIQUID_STILL, TILT_PHASE
 from control.servo import actuator_velocity_limits
 from perception.geometry import (
     GeometryError,
@@ -247,6 +247,7 @@ def run_episode(seed: int, perception: str = "oracle", target: str | None = None
 
     liquid = sim.config.liquid
     ride, rest = liquid.ride_while_still, liquid.rest_after_pour
+    quiet_timestep = sim.config.physics.quiet_timestep
 
     def before_phase(name: str) -> None:
         if disturbing.due(name):
@@ -259,10 +260,12 @@ def run_episode(seed: int, perception: str = "oracle", target: str | None = None
             sim.rest_liquid()
         else:
             sim.release_liquid()
+        sim.set_timestep(quiet_timestep if name in LIQUID_QUIET else None)
 
     result = PickAndPour(robot, ik, targets, base, sequencer, params.skills, franka,
                          observer=ObserverGroup(*watchers), lookout=lookout, before_phase=before_phase).run()
     sim.release_liquid()
+    sim.set_timestep(None)
     return finish(result, target_summary)
 
 

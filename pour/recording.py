@@ -459,8 +459,8 @@ class RecordedRobot:
         self.recorder = recorder
         self.model, self.data = sim.model, sim.data
         self._tool_site = sim.model.site(tool_site).id
-        self._steps_per_log = max(1, int(round(period / sim.model.opt.timestep)))
-        self._step_count = 0
+        self._period = period
+        self._next_log = sim.data.time + period  # simulated s: the timestep may change between phases
         self._tracking: tuple[float, float] | None = None
 
     def __getattr__(self, name):  # set_control, arm_qpos, gripper_width, instability, liquid_metrics, ...
@@ -490,8 +490,9 @@ class RecordedRobot:
     def step(self, n_steps: int = 1) -> None:
         for _ in range(int(n_steps)):
             self._sim.step(1)
-            self._step_count += 1
-            if self._step_count % self._steps_per_log == 0:
+            if self.data.time >= self._next_log - 1e-9:
+                while self._next_log <= self.data.time + 1e-9:
+                    self._next_log += self._period
                 self.log_now()
 
     def log_now(self) -> None:

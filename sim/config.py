@@ -45,6 +45,21 @@ def _sleep_tolerance(value: Any, path: Path) -> float | None:
                            f"body awake; got {value!r}")
 
 
+def _quiet_timestep(value: Any, control_dt: Any, path: Path) -> float | None:
+    """None, or a positive timestep (s) that divides the control period (`skills.control_dt`) into whole steps."""
+    if value is None:
+        return None
+    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and value > 0
+    if ok and isinstance(control_dt, (int, float)):
+        steps = control_dt / value
+        ok = steps >= 1 and abs(steps - round(steps)) < 1e-9
+    if ok:
+        return float(value)
+    raise SceneConfigError(f"{path}: physics.quiet_timestep must be a positive timestep in s that divides "
+                           f"skills.control_dt ({control_dt}) into whole steps, or null to keep the model's; "
+                           f"got {value!r}")
+
+
 def _tilt(value: Any, key: str, path: Path) -> float:
     if not isinstance(value, bool) and isinstance(value, (int, float)) and 0.0 <= value < math.pi / 2:
         return float(value)
@@ -83,6 +98,8 @@ class PhysicsConfig:
     cone: str  # friction cone, one of CONES
     impratio: float  # frictional / normal constraint impedance ratio (> 1: stiffer friction, less creep)
     sleep_tolerance: float | None = None  # m/s; set: islands at rest below it sleep (MuJoCo's mjENBL_SLEEP)
+    # s; set: the physics timestep of the episode phases in which no liquid moves (control.sequencer.LIQUID_QUIET)
+    quiet_timestep: float | None = None
 
 
 @dataclass(frozen=True)
@@ -215,7 +232,9 @@ class TaskConfig:
                                   int(k["offsamples"]), tuple(k["offscreen_size"])),
             physics=PhysicsConfig(ph["solver"], int(ph["iterations"]), float(ph["tolerance"]),
                                   int(ph["ls_iterations"]), ph["cone"], float(ph["impratio"]),
-                                  _sleep_tolerance(ph.get("sleep_tolerance"), path)),
+                                  _sleep_tolerance(ph.get("sleep_tolerance"), path),
+                                  _quiet_timestep(ph.get("quiet_timestep"), raw.get("skills", {}).get("control_dt"),
+                                                  path)),
             robot=RobotConfig(tuple(r["base_position"]), tuple(float(q) for q in r["home_qpos"]),
                               bool(r["gravity_compensation"]), r["tool_site"], float(r["finger_open_width"]),
                               tuple(r["arm_joints"]), tuple(r["finger_joints"]), tuple(r["arm_actuators"]),

@@ -128,6 +128,7 @@ class KitchenSim:
         self.seed = seed
         self.model = self.scene.model
         self.data = mujoco.MjData(self.model)
+        self._model_timestep = float(self.model.opt.timestep)
         for renderer in self._renderers.values():  # keeps the kitchen's textures uploaded (sim.rendering)
             renderer.use_model(self.model)
         m = self.model
@@ -276,6 +277,17 @@ class KitchenSim:
         else:
             for _ in range(int(n_steps)):
                 mujoco.mj_step(m, d)
+
+    @property
+    def timestep(self) -> float:
+        """The physics timestep now (s)."""
+        self._require_reset()
+        return float(self.model.opt.timestep)
+
+    def set_timestep(self, seconds: float | None) -> None:
+        """Step physics `seconds` at a time from now on; None: the model's own timestep (what a reset starts with)."""
+        self._require_reset()
+        self.model.opt.timestep = self._model_timestep if seconds is None else float(seconds)
 
     def _ride(self, carrier: ObjectInstance, particle_bodies: np.ndarray) -> LiquidRide:
         return LiquidRide(self.model, self.model.body(carrier.name).id, particle_bodies,

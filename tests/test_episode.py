@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 import pour.episode as episode_module
+from control.sequencer import LIQUID_QUIET
 from pour.episode import run_episode, warm_sim
 from scenes import DEFAULT_TASK_CONFIG
 from sim import KitchenSim
@@ -18,15 +19,23 @@ from scenes.iit_aff import OBJECT_ID
 class PhaseLog:
     """An EpisodeObserver that writes down what it is told."""
 
-    def __init__(self) -> None:
+    def __init__(self, sim: KitchenSim | None = None) -> None:
         self.events: list[tuple[str, str]] = []
         self.tracking = 0
+        self.sim = sim
+        self.steps: list[tuple[str, float, float, float]] = []  # (phase, timestep, begin, end time) with a sim
 
     def on_phase(self, name: str) -> None:
         self.events.append(("begin", name))
+        if self.sim is not None:
+            self.steps.append((name, self.sim.timestep, self.sim.time, float("nan")))
 
     def on_phase_end(self, name: str) -> None:
         self.events.append(("end", name))
+        if self.sim is not None:
+            phase, timestep, begin, _ = self.steps[-1]
+            assert self.sim.timestep == timestep, f"the timestep changed within {phase}"
+            self.steps[-1] = (phase, timestep, begin, self.sim.time)
 
     def on_tracking(self, position_error: float, rotation_error: float) -> None:
         self.tracking += 1
@@ -38,7 +47,7 @@ class PhaseLog:
         self.events.append(("pour_placement", placement.describe()))
 
 
-SEED0_LOG = PhaseLog()
+SEED0_LOG = PhaseLog(warm_sim("train"))
 
 
 @pytest.fixture(scope="module")
@@ -72,6 +81,15 @@ def test_seeded_oracle_episodes_succeed(seed0):
     assert SEED0_LOG.events[placed[0]][1] == seed0.result.pour_placement.describe()
     assert abs(seed0.result.pour_placement.tilt_deg) == pytest.approx(140.0)
     assert SEED0_LOG.tracking > 100
+    # the phases in which no liquid moves step at physics.quiet_timestep, the others at the model's; each runs
+    # a whole number of control periods either way
+    sim = SEED0_LOG.sim
+    quiet, model_dt, control_dt = sim.config.physics.quiet_timestep, 0.002, 0.02
+    assert quiet == 2 * model_dt and sim.timestep == model_dt  # restored when the episode ended
+    for phase, timestep, begin, end in SEED0_LOG.steps:
+        assert timestep == (quiet if phase in LIQUID_QUIET else model_dt), phase
+        assert (end - begin) / control_dt == pytest.approx(round((end - begin) / control_dt), abs=1e-6), phase
+    assert {p for p, *_ in SEED0_LOG.steps} >= LIQUID_QUIET | {"tilt", "hold", "untilt", "transport"}
 
 
 @pytest.mark.slow

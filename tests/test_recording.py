@@ -159,6 +159,16 @@ def test_logged_liquid_fractions_start_in_the_bottle_and_end_at_the_records(reco
     times = [t for t, _ in poured]
     assert times == [t for t, _ in spilled] == [t for t, _ in in_bottle] == [t for t, _ in in_flight]
     assert len(poured) > 100
+    # a tick at the first physics step at or after every 50 ms of simulated time since the reset's settling, in
+    # the phases stepped at physics.quiet_timestep too (4 ms steps do not land on every 50 ms mark)
+    from sim.config import TaskConfig
+    from scenes import DEFAULT_TASK_CONFIG
+
+    config = TaskConfig.load(DEFAULT_TASK_CONFIG)
+    marks = config.liquid.settle_time + 0.05 * np.arange(1, len(times) + 1)
+    late = np.asarray(times) - marks
+    assert late.min() > -1e-9 and late.max() < config.physics.quiet_timestep - 1e-9
+    assert 0.0 < late.max() and np.count_nonzero(late < 1e-9) > len(times) / 4
     for (_, p), (_, s), (_, b), (_, f) in zip(poured, spilled, in_bottle, in_flight):
         assert p + s + b + f == pytest.approx(1.0, abs=1e-9)
     assert max(f for _, f in in_flight) > 0.05  # the stream is in flight, not spilled, while it falls

@@ -488,6 +488,40 @@ def test_a_ride_into_the_tilt_must_be_an_angle_below_a_right_angle(tmp_path, val
         TaskConfig.load(path)
 
 
+@pytest.mark.parametrize("value", [0.0, -0.004, 0.003, 0.04, True, "4 ms"])
+def test_the_quiet_timestep_must_divide_the_control_period(tmp_path, value):
+    import yaml
+
+    from scenes import DEFAULT_TASK_CONFIG
+
+    raw = yaml.safe_load(DEFAULT_TASK_CONFIG.read_text())
+    raw["physics"]["quiet_timestep"] = value
+    path = tmp_path / "quiet.yaml"
+    path.write_text(yaml.safe_dump(raw))
+    with pytest.raises(SceneConfigError, match=r"quiet\.yaml: physics\.quiet_timestep must be a positive timestep in s "
+                                               r"that divides skills\.control_dt \(0\.02\)"):
+        TaskConfig.load(path)
+    raw["physics"]["quiet_timestep"] = None
+    path.write_text(yaml.safe_dump(raw))
+    assert TaskConfig.load(path).physics.quiet_timestep is None
+
+
+def test_the_simulator_steps_at_the_timestep_it_is_set_to_and_a_reset_returns_to_the_models():
+    sim = KitchenSim(target="bowl", distractor_count=0)
+    sim.reset(3)
+    model_dt = sim.timestep
+    t0 = sim.time
+    sim.set_timestep(2 * model_dt)
+    sim.step(10)
+    assert sim.time == pytest.approx(t0 + 20 * model_dt) and sim.instability() is None
+    sim.set_timestep(None)
+    assert sim.timestep == model_dt
+    sim.set_timestep(0.004)
+    sim.reset(4)
+    assert sim.timestep == model_dt
+    sim.close()
+
+
 def test_the_counter_carries_the_riding_liquids_weight():
     """A free bottle standing on the counter with its liquid riding: the counter's contact forces hold up the
     bottle and the liquid together (the weight hangs on the bottle), as they do with the liquid simulated."""
