@@ -9,6 +9,10 @@ is also skipped when the other geom's bounding sphere is farther than the detect
 itself. That distance never exceeds the geoms' true distance, so only pairs that would give no constraint are
 skipped. mink also gives every one of the ~750 pairs a row, `G = 0, h = inf` for those out of range; here the QP
 gets the others only, in mink's order: the same feasible set, the same solution.
+
+The cull's survivors are also reused from one step to the next: culled with the detection distance enlarged by
+`REUSE_SLACK`, they hold every pair within the detection distance for as long as no point of a moving geom has
+moved farther than the slack since (the obstacles stand still), and the narrow phase picks the rows from them.
 """
 
 from __future__ import annotations
@@ -19,12 +23,22 @@ import numpy as np
 from mink.limits.collision_avoidance_limit import compute_contact_normal_jacobian
 
 
+# m a moving geom's points may travel before the cull's survivors are made again (a tool moving at 0.25 m/s
+# covers 5 mm a control step; each extra survivor costs one narrow phase)
+REUSE_SLACK = 0.02
+
+
 class BoxCulledCollisionLimit(mink.CollisionAvoidanceLimit):
     """`mink.CollisionAvoidanceLimit` whose broadphase also tests bounding spheres against boxes."""
 
     def _init_broadphase(self, model: mujoco.MjModel) -> None:
         super()._init_broadphase(model)
         pairs = np.array(self.geom_id_pairs, dtype=int).reshape(-1, 2)
+        in_pairs = np.unique(pairs)
+        self._moving = in_pairs[model.body_weldid[model.geom_bodyid[in_pairs]] != 0]  # not welded to the world
+        self._moving_rbound = model.geom_rbound[self._moving].copy()
+        self._reusable: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # moving xpos, xmat; survivors
+        self.culls = 0  # how many times the survivors were made (the rest of the steps reused them)
         is_box = model.geom_type == mujoco.mjtGeom.mjGEOM_BOX
         g1, g2 = pairs[:, 0], pairs[:, 1]
         # The box side of each pair (the larger one when both are boxes), -1 where neither is one.
@@ -56,12 +70,34 @@ class BoxCulledCollisionLimit(mink.CollisionAvoidanceLimit):
         keep[boxed_at[far]] = False
         return survivors[keep]
 
+    def _reused_survivors(self, data: mujoco.MjData) -> np.ndarray:
+        """Sorted pair indices holding every pair within the detection distance now: the survivors culled at the
+        detection distance plus `REUSE_SLACK`, made again once a moving geom's point may have moved farther (its
+        centre's displacement plus its bounding radius times the Frobenius norm of its rotation's change bounds
+        the displacement of each of its points)."""
+        xpos, xmat = data.geom_xpos[self._moving], data.geom_xmat[self._moving]
+        if self._reusable is not None:
+            xpos0, xmat0, survivors = self._reusable
+            moved = np.sqrt(((xpos - xpos0) ** 2).sum(axis=1)) + self._moving_rbound * np.sqrt(
+                ((xmat - xmat0) ** 2).sum(axis=1))
+            if moved.max(initial=0.0) <= REUSE_SLACK:
+                return survivors
+        detection = self.collision_detection_distance
+        self.collision_detection_distance = detection + REUSE_SLACK  # both culls read it as their margin
+        try:
+            survivors = np.sort(self._broadphase_survivors(data))
+        finally:
+            self.collision_detection_distance = detection
+        self._reusable = (xpos.copy(), xmat.copy(), survivors)
+        self.culls += 1
+        return survivors
+
     def compute_qp_inequalities(self, configuration: mink.Configuration, dt: float) -> mink.Constraint:
         """mink's rows (G dq <= h, the velocity damper on each pair's gap) for the pairs within the detection
         distance, in the order of `geom_id_pairs`; inactive when there are none."""
         model, data = self.model, configuration.data
         if self.broadphase and self.max_num_contacts >= self.broadphase_min_pairs:
-            candidates = np.sort(self._broadphase_survivors(data))
+            candidates = self._reused_survivors(data)
         else:
             candidates = range(self.max_num_contacts)
         distmax, min_dist = self.collision_detection_distance, self.minimum_distance_from_collisions

@@ -125,6 +125,7 @@ def test_box_cull_gives_the_collision_rows_mink_gives_with_fewer_narrow_phases_a
         fewer += len(ours._broadphase_survivors(ik.configuration.data)) < len(theirs._broadphase_survivors(
             ik.configuration.data))
     assert active > 0 and fewer > 30
+    assert 0 < ours.culls < 120  # 240 calls (two a step): the survivors were mostly reused, made again as it moved
 
 
 def test_min_jerk_and_trapezoid_profiles():
