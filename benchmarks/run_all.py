@@ -194,15 +194,20 @@ def _throughput_ab() -> list[str]:
     if r is None:
         return []
     rows = [[mode, m["before_episodes_per_hour"], m["after_episodes_per_hour"], f"{m['ratio']:.2f}x",
-             ", ".join(f"{x:.2f}" for x in m["round_ratios"])] for mode, m in r["modes"].items()]
+             ", ".join(f"{x:.2f}" for x in m["round_ratios"]),
+             f"{m['before_cpu_s_per_episode']:.2f} -> {m['after_cpu_s_per_episode']:.2f} ({m['cpu_ratio']:.2f}x)"
+             if "cpu_ratio" in m else "-"] for mode, m in r["modes"].items()]
     mach = r["machine"]
     return ["## Before and after, alternating rounds", "",
             f"`python benchmarks/throughput_ab.py --before {r['before']} --rounds {r['rounds']} --episodes "
             f"{r['episodes']} --workers {r['workers']}` on {mach['date']} ({mach['cpu']}, {mach['cores']} cores): "
             f"before = `{r['before']}` ({r['before_commit']}) in a temporary worktree. Each round runs every mode "
             "before and after (before first in even rounds, after first in odd ones); episodes per hour are pooled "
-            "over the rounds (all episodes / all wall time), each round's own ratio shows the spread.", ""] + _table(
-        ["perception", "before episodes/h", "after episodes/h", "ratio (pooled)", "per-round ratios"], rows)
+            "over the rounds (all episodes / all wall time), each round's own ratio shows the spread. CPU seconds "
+            "per episode: what the run's processes used (user + system, the workers included), pooled the same way; "
+            "a VM's stolen time is not in it, so it drifts less than the wall time.", ""] + _table(
+        ["perception", "before episodes/h", "after episodes/h", "ratio (pooled)", "per-round ratios",
+         "CPU s/episode before -> after"], rows)
 
 
 def _fmt(x, digits: int = 2) -> str:

@@ -8,7 +8,10 @@ single before-then-after pair can be off by a third either way. Here each round 
 evaluation (`benchmarks/eval_scaling.py` with `--workers N` only, on seeds 0 .. episodes-1) at REV, checked out
 into a temporary worktree, and in the working tree, in the order before, after in even rounds and after,
 before in odd ones, so that a steady drift weighs on both sides alike. The figure per side is pooled over the
-rounds (all episodes / all wall time); each round's own ratio is kept to show the spread.
+rounds (all episodes / all wall time); each round's own ratio is kept to show the spread. Beside it, the CPU
+seconds each run's processes used (the evaluation and its workers, user + system, from the children's resource
+usage) per episode, pooled the same way: a VM's stolen time counts in the wall time but not there, so that ratio
+drifts less with the host's load (it also counts the evaluation process's start-up, which the wall time leaves out).
 
 Prints a table and writes JSON to benchmarks/results/throughput_ab.json (`python benchmarks/run_all.py
 --docs-only` puts it in docs/benchmarks.md).
@@ -19,6 +22,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -37,11 +41,14 @@ def _evaluate(tree: Path, perception: str, episodes: int, workers: int, out: Pat
     """One `eval_scaling` run in `tree` (its own modules); its result for `workers`."""
     cmd = [sys.executable, "-m", "benchmarks.eval_scaling", "--perception", perception, "--episodes", str(episodes),
            "--workers", str(workers), "--out", str(out)]
+    used = resource.getrusage(resource.RUSAGE_CHILDREN)
     subprocess.run(cmd, cwd=tree, check=True, env={**os.environ, "PYTHONPATH": str(tree)},
                    stdout=subprocess.DEVNULL)
+    now = resource.getrusage(resource.RUSAGE_CHILDREN)  # includes the workers the evaluation waited for
     run = json.loads(out.read_text())["runs"][str(workers)]
     return {"wall_s": run["wall_s"], "episodes": run["episodes"], "successes": run["successes"],
-            "episodes_per_hour": run["episodes_per_hour"]}
+            "episodes_per_hour": run["episodes_per_hour"],
+            "cpu_s": round(now.ru_utime + now.ru_stime - used.ru_utime - used.ru_stime, 2)}
 
 
 def main() -> None:
@@ -83,16 +90,20 @@ def main() -> None:
                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     print(f"\n{args.workers} workers, {args.episodes} episodes, {args.rounds} rounds; before = {args.before} "
           f"({results['before_commit']})")
-    print(f"{'mode':14s} {'before ep/h':>11s} {'after ep/h':>10s} {'ratio':>6s}  per-round ratios")
+    print(f"{'mode':14s} {'before ep/h':>11s} {'after ep/h':>10s} {'ratio':>6s}  {'CPU s/ep before':>15s} "
+          f"{'after':>6s} {'ratio':>6s}  per-round ratios (episodes/h)")
     for mode, sides in runs.items():
         pooled = {side: 3600.0 * sum(r["episodes"] for r in rs) / sum(r["wall_s"] for r in rs)
                   for side, rs in sides.items()}
+        cpu = {side: sum(r["cpu_s"] for r in rs) / sum(r["episodes"] for r in rs) for side, rs in sides.items()}
         per_round = [a["episodes_per_hour"] / b["episodes_per_hour"] for b, a in zip(sides["before"], sides["after"])]
         results["modes"][mode] = {
             "before_episodes_per_hour": round(pooled["before"], 1), "after_episodes_per_hour": round(pooled["after"], 1),
             "ratio": round(pooled["after"] / pooled["before"], 3), "round_ratios": [round(r, 3) for r in per_round],
-            "runs": sides}
+            "before_cpu_s_per_episode": round(cpu["before"], 2), "after_cpu_s_per_episode": round(cpu["after"], 2),
+            "cpu_ratio": round(cpu["before"] / cpu["after"], 3), "runs": sides}
         print(f"{mode:14s} {pooled['before']:11.0f} {pooled['after']:10.0f} {pooled['after'] / pooled['before']:6.2f}"
+              f"  {cpu['before']:15.2f} {cpu['after']:6.2f} {cpu['before'] / cpu['after']:6.2f}"
               f"  {', '.join(f'{r:.2f}' for r in per_round)}")
     write_json("throughput_ab.json", results, args.out)
 
