@@ -7,12 +7,15 @@ counter, the cabinets and the containers.
 from __future__ import annotations
 
 import time
+from ctypes import c_int
 from dataclasses import dataclass, field
 from typing import Sequence
 
+import daqp
 import mink
 import mujoco
 import numpy as np
+from mink.solve_ik import _compute_qp_objective  # mink is pinned (pyproject.toml): the QP is built as it builds it
 
 from control.collision_limit import BoxCulledCollisionLimit
 from control.franka import FrankaSpec
@@ -100,6 +103,8 @@ class DifferentialIK:
         vmax = franka.velocity_limits if velocity_limits is None else velocity_limits
         self.velocity_limit = mink.VelocityLimit(model, {j: float(v) for j, v in zip(franka.arm_joints, vmax)})
         self.limits: list[mink.Limit] = [mink.ConfigurationLimit(model), self.velocity_limit]
+        self._tasks = [self.frame_task, self.posture_task]
+        self._velocity_rows: dict[float, mink.Constraint] = {}  # the velocity limit's rows per dt (constant)
         self._collision_free = self._collision_carry = None
         self.carrying = False
         if collision:
@@ -215,14 +220,43 @@ class DifferentialIK:
         return self.limits + ([col] if col is not None else [])
 
     # ------------------------------------------------------------------ solving
+    def _velocity(self, limits: Sequence[mink.Limit], dt: float) -> np.ndarray | None:
+        """The tangent velocity (rad/s) of `mink.solve_ik` for the frame and posture tasks under `limits`, or None
+        where the QP has no solution. With DAQP the QP is mink's bit for bit (its objective, the limits' rows
+        stacked in order) and goes to `daqp.solve` as qpsolvers hands it over, without qpsolvers' problem and
+        solution objects; the velocity limit's rows, constant for a dt, are made once. Other solvers go through
+        mink."""
+        cfg = self.configuration
+        if self.solver != "daqp":
+            try:
+                return mink.solve_ik(cfg, self._tasks, dt, self.solver, damping=self.params.damping, limits=limits)
+            except mink.NoSolutionFound:
+                return None
+        cfg.check_limits(safety_break=False)
+        H, c = _compute_qp_objective(cfg, self._tasks, self.params.damping)
+        G_parts, h_parts = [], []
+        for limit in limits:
+            if limit is self.velocity_limit:
+                if dt not in self._velocity_rows:
+                    self._velocity_rows[dt] = limit.compute_qp_inequalities(cfg, dt)
+                rows = self._velocity_rows[dt]
+            else:
+                rows = limit.compute_qp_inequalities(cfg, dt)
+            if not rows.inactive:
+                G_parts.append(rows.G)
+                h_parts.append(rows.h)
+        G = np.vstack(G_parts) if G_parts else np.zeros((0, c.size))
+        h = np.hstack(h_parts) if h_parts else np.zeros(0)
+        x, _, exitflag, _ = daqp.solve(H, c, G, h, np.full(h.size, -1e30), np.zeros(h.size, dtype=c_int),
+                                       primal_start=None)
+        return x / dt if exitflag > 0 else None
+
     def step(self, target: mink.SE3, dt: float) -> np.ndarray:
         """One differential-IK step of duration dt (s) towards `target`; returns the new commanded arm q."""
         t0 = time.perf_counter()
         self.frame_task.set_target(target)
-        try:
-            vel = mink.solve_ik(self.configuration, [self.frame_task, self.posture_task], dt, self.solver,
-                                damping=self.params.damping, limits=self._active_limits())
-        except mink.NoSolutionFound:
+        vel = self._velocity(self._active_limits(), dt)
+        if vel is None:
             vel = np.zeros(self.model.nv)
         self.configuration.integrate_inplace(vel, dt)
         self.timer.samples.append(time.perf_counter() - t0)
@@ -235,10 +269,8 @@ class DifferentialIK:
         limits = self._active_limits() if collision else self.limits
         dp = dr = np.inf
         for it in range(1, max_iterations + 1):
-            try:
-                vel = mink.solve_ik(self.configuration, [self.frame_task, self.posture_task], dt, self.solver,
-                                    damping=self.params.damping, limits=limits)
-            except mink.NoSolutionFound:
+            vel = self._velocity(limits, dt)
+            if vel is None:
                 break
             self.configuration.integrate_inplace(vel, dt)
             dp, dr = pose_error(self.tool_pose(), target)

@@ -113,6 +113,12 @@ def test_box_cull_gives_the_collision_rows_mink_gives_with_fewer_narrow_phases_a
     goal = mink.SE3.from_rotation_and_translation(ik.tool_pose().rotation(), np.array([*box.centre_xy, 1.70]))
     active, fewer = 0, 0
     for _ in range(120):
+        # the IK's own QP assembly (DAQP without qpsolvers' objects) gives mink.solve_ik's velocity bit for bit
+        ik.frame_task.set_target(goal)
+        mine = ik._velocity(ik._active_limits(), 0.02)
+        minks = mink.solve_ik(ik.configuration, [ik.frame_task, ik.posture_task], 0.02, "daqp",
+                              damping=CONTROL.ik.damping, limits=ik._active_limits())
+        assert mine is not None and np.array_equal(mine, minks)
         ik.step(goal, 0.02)
         a, b = (lim.compute_qp_inequalities(ik.configuration, 0.02) for lim in (ours, theirs))
         constraining = np.isfinite(b.h)  # mink's other rows are 0 <= inf
