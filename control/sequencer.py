@@ -53,10 +53,10 @@ TILT_PHASE = "tilt"
 # liquid that has come to rest stays where it is, in the container or in the bottle, so a simulator may carry it
 # rigidly with its vessel from the start of each.
 LIQUID_AT_REST = frozenset({"untilt", "return", "place", "retreat"})
-# The phases in which no liquid moves and nothing but the arm (and what it holds) does: the approach, with the
-# liquid asleep in the standing bottle, and those after the untilt, with the poured liquid at rest. Their physics
-# may take coarser steps (the untilt's last drops and the pour's flow stay at the finer one).
-LIQUID_QUIET = frozenset({"approach", "return", "place", "retreat"})
+# The phases in which the liquid does not flow and nothing but the arm (and what it holds) moves fast: the
+# approach, with the liquid asleep in the standing bottle, and those after the flow has stopped. Their physics may
+# take coarser steps (the grasp, the carry and the pour keep the finer one).
+LIQUID_QUIET = LIQUID_AT_REST | {"approach"}
 
 @dataclass(frozen=True)
 class SequencerParams:

@@ -37,12 +37,12 @@ physics:
   # 0.05 at which the liquid metrics count a sphere as landed, lets it sleep after the untilt. null keeps
   # everything awake.
   sleep_tolerance: 0.03
-  # The timestep (s) of the phases in which no liquid moves (control.sequencer.LIQUID_QUIET: the approach, the
-  # return, the place and the retreat); the others keep the MJCF's 0.002. Those phases are ~60% of an episode's
-  # physics steps but hold only the arm, what it carries and liquid at rest. MuJoCo keeps a contact's time
-  # constant at least twice the timestep, so the held bottle's contacts are softer (8 ms) while they last. In
-  # the transport too it moved the grip enough to change the pour (oracle seeds 3 and 7: one sphere fewer
-  # poured), so it is not used there. null keeps the MJCF's timestep throughout.
+  # The timestep (s) of the phases in which the liquid does not flow (control.sequencer.LIQUID_QUIET: the
+  # approach, and the untilt, return, place and retreat after the flow has stopped); the others keep the MJCF's
+  # 0.002. Those phases are two thirds of an episode's physics steps but hold only the arm, what it carries and
+  # liquid at rest. MuJoCo keeps a contact's time constant at least twice the timestep, so the held bottle's
+  # contacts are softer (8 ms) while they last. In the transport too it moved the grip enough to change the pour (oracle
+  # seeds 3 and 7: one sphere fewer poured), so it is not used there. null keeps the MJCF's timestep throughout.
   quiet_timestep: 0.004
 
 robot:
