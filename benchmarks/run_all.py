@@ -205,7 +205,8 @@ def _throughput_ab() -> list[str]:
             "before and after (before first in even rounds, after first in odd ones); episodes per hour are pooled "
             "over the rounds (all episodes / all wall time), each round's own ratio shows the spread. CPU seconds "
             "per episode: what the run's processes used (user + system, the workers included), pooled the same way; "
-            "a VM's stolen time is not in it, so it drifts less than the wall time.", ""] + _table(
+            "a VM's stolen time would not count in it (on the AMD EPYC VM it moved with the wall time all the same: its "
+            "slow spells are slower cores, not stolen time).", ""] + _table(
         ["perception", "before episodes/h", "after episodes/h", "ratio (pooled)", "per-round ratios",
          "CPU s/episode before -> after"], rows)
 
