@@ -10,9 +10,9 @@ into a temporary worktree, and in the working tree, in the order before, after i
 before in odd ones, so that a steady drift weighs on both sides alike. The figure per side is pooled over the
 rounds (all episodes / all wall time); each round's own ratio is kept to show the spread. Beside it, the CPU
 seconds each run's processes used (the evaluation and its workers, user + system, from the children's resource
-usage) per episode, pooled the same way: a VM's stolen time counts in the wall time but not there (on the AMD EPYC
-VM of docs/benchmarks.md the two moved together: its slow spells were slower cores, not stolen time). It also counts the
-evaluation process's start-up, which the wall time leaves out.
+usage) per episode, pooled the same way: a VM's stolen time counts in the wall time but not there (on the AMD
+EPYC VM of docs/benchmarks.md the two moved together: its slow spells were slower cores, not stolen time). It
+also counts the evaluation process's start-up, which the wall time leaves out.
 
 Prints a table and writes JSON to benchmarks/results/throughput_ab.json (`python benchmarks/run_all.py
 --docs-only` puts it in docs/benchmarks.md).
