@@ -8,6 +8,7 @@ BF16, which the kernel lists only when it enabled them); elsewhere the probe is 
 
 from __future__ import annotations
 
+from functools import cache
 from pathlib import Path
 from typing import Callable
 
@@ -27,6 +28,7 @@ def kernel_cpu_flags(cpuinfo: Path = CPUINFO) -> frozenset[str] | None:
     return flags or None
 
 
+@cache  # the CPU does not change under a process; an evaluation asks once per learned job
 def cpu_has_native_bf16_without_torch() -> bool:
     """`precision.cpu_has_native_bf16` from the kernel's flags where it has them, else from torch's probe."""
     flags = kernel_cpu_flags()

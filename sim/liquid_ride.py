@@ -148,7 +148,7 @@ class LiquidRide:
         r = rot @ (self._local_com - self._model.body_ipos[self._carrier])
         f = self._weight
         data.xfrc_applied[self._carrier] = (f[0], f[1], f[2], r[1] * f[2] - r[2] * f[1], r[2] * f[0] - r[0] * f[2],
-                                           r[0] * f[1] - r[1] * f[0])
+                                            r[0] * f[1] - r[1] * f[0])
 
     def stop(self, data: mujoco.MjData) -> None:
         """Put the particles where the carrier carries them, at its velocity (which wakes them), and give them
