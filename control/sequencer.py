@@ -53,10 +53,13 @@ TILT_PHASE = "tilt"
 # liquid that has come to rest stays where it is, in the container or in the bottle, so a simulator may carry it
 # rigidly with its vessel from the start of each.
 LIQUID_AT_REST = frozenset({"untilt", "return", "place", "retreat"})
-# The phases in which the liquid does not flow and nothing but the arm (and what it holds) moves fast: the
-# approach, with the liquid asleep in the standing bottle, and those after the flow has stopped. Their physics may
-# take coarser steps (the grasp, the carry and the pour keep the finer one).
-LIQUID_QUIET = LIQUID_AT_REST | {"approach"}
+# The phases in which the liquid does not flow: the approach (the liquid asleep in the standing bottle), the
+# carry once the fingers hold the bottle (the verify lift, the lift and the transport: the liquid rides), and
+# those after the flow has stopped. Their physics may take coarser steps. The grasp keeps the finer one (the
+# fingers' contacts form in it), and so do the tilt and the hold (the flow). In the carry, 4 ms steps soften the
+# grip's contacts (8 ms time constant) but add at most 0.8 mm to the bottle's 1-11 mm creep down the fingers
+# from the lift to the tilt (oracle seeds 0-7).
+LIQUID_QUIET = LIQUID_AT_REST | {"approach", "verify", "lift", "transport"}
 
 @dataclass(frozen=True)
 class SequencerParams:

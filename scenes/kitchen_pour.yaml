@@ -38,11 +38,12 @@ physics:
   # everything awake.
   sleep_tolerance: 0.03
   # The timestep (s) of the phases in which the liquid does not flow (control.sequencer.LIQUID_QUIET: the
-  # approach, and the untilt, return, place and retreat after the flow has stopped); the others keep the MJCF's
-  # 0.002. Those phases are two thirds of an episode's physics steps but hold only the arm, what it carries and
-  # liquid at rest. MuJoCo keeps a contact's time constant at least twice the timestep, so the held bottle's
-  # contacts are softer (8 ms) while they last. In the transport too it moved the grip enough to change the pour (oracle
-  # seeds 3 and 7: one sphere fewer poured), so it is not used there. null keeps the MJCF's timestep throughout.
+  # approach; the verify lift, lift and transport, the liquid riding in the held bottle; the untilt, return,
+  # place and retreat after the flow has stopped); the grasp, tilt and hold keep the MJCF's 0.002. Those phases
+  # are four fifths of an episode's simulated time but hold only the arm, what it carries and liquid at rest.
+  # MuJoCo keeps a contact's time constant at least twice the timestep, so the held bottle's contacts are softer
+  # (8 ms) while they last: the bottle creeps a little further down the fingers in the carry (0-0.8 mm more than
+  # at 2 ms, oracle seeds 0-7), which can change a pour by a sphere. null keeps the MJCF's timestep throughout.
   quiet_timestep: 0.004
 
 robot:
