@@ -188,17 +188,25 @@ def _before_after() -> list[str]:
     return out + _table(["figure", "before", "after", "improvement"], rows)
 
 
-def _throughput_ab() -> list[str]:
-    """The alternating-rounds comparison of `benchmarks/throughput_ab.py`, when it has been run."""
-    r = _load("throughput_ab.json")
-    if r is None:
-        return []
+def _throughput_abs() -> list[str]:
+    """Every alternating-rounds comparison of `benchmarks/throughput_ab.py` in the results folder
+    (`throughput_ab*.json`: one per workload, for example 8 episodes and the 100 of a full evaluation), fewest
+    episodes first."""
+    runs = [json.loads(path.read_text()) for path in RESULTS.glob("throughput_ab*.json")]
+    out: list[str] = []
+    for r in sorted(runs, key=lambda r: (r["episodes"], r["machine"]["date"])):
+        out += _throughput_ab(r) + [""]
+    return out[:-1]
+
+
+def _throughput_ab(r: dict) -> list[str]:
+    """One alternating-rounds comparison of `benchmarks/throughput_ab.py`."""
     rows = [[mode, m["before_episodes_per_hour"], m["after_episodes_per_hour"], f"{m['ratio']:.2f}x",
              ", ".join(f"{x:.2f}" for x in m["round_ratios"]),
              f"{m['before_cpu_s_per_episode']:.2f} -> {m['after_cpu_s_per_episode']:.2f} ({m['cpu_ratio']:.2f}x)"
              if "cpu_ratio" in m else "-"] for mode, m in r["modes"].items()]
     mach = r["machine"]
-    return ["## Before and after, alternating rounds", "",
+    return [f"## Before and after, alternating rounds of {r['episodes']} episodes", "",
             f"`python benchmarks/throughput_ab.py --before {r['before']} --rounds {r['rounds']} --episodes "
             f"{r['episodes']} --workers {r['workers']}` on {mach['date']} ({mach['cpu']}, {mach['cores']} cores): "
             f"before = `{r['before']}` ({r['before_commit']}) in a temporary worktree. Each round runs every mode "
@@ -380,7 +388,7 @@ def write_docs(path: Path, meta: dict) -> None:
                   "average above a quarter of the cores): they are slower and noisier than an idle machine gives, "
                   "and scaling ratios (2 workers) say little then. Rerun on an idle machine before quoting them.", ""]
     lines += ["## Targets", ""] + _targets(results) + [""]
-    for section in (_throughput_ab(), _before_after()):
+    for section in (_throughput_abs(), _before_after()):
         if section:
             lines += section + [""]
     sections = [("Simulator: render times and physics", "sim_timing", _sim_timing),

@@ -14,8 +14,10 @@ usage) per episode, pooled the same way: a VM's stolen time counts in the wall t
 EPYC VM of docs/benchmarks.md the two moved together: its slow spells were slower cores, not stolen time). It
 also counts the evaluation process's start-up, which the wall time leaves out.
 
-Prints a table and writes JSON to benchmarks/results/throughput_ab.json (`python benchmarks/run_all.py
---docs-only` puts it in docs/benchmarks.md).
+Prints a table and writes JSON to benchmarks/results/throughput_ab.json, or `--out`
+(`python benchmarks/run_all.py --docs-only` puts every benchmarks/results/throughput_ab*.json in
+docs/benchmarks.md: a short workload, whose episodes weigh the workers' start-up heavily, and a full
+100-seed evaluation's can stand side by side).
 """
 
 from __future__ import annotations
