@@ -59,6 +59,29 @@ class ClassFiLM(nn.Module):
         return x * (1 + gamma[:, :, None, None]) + beta[:, :, None, None]
 
 
+def conv_transpose_cropped(x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor | None,
+                           stride: tuple[int, int], padding: tuple[int, int], groups: int = 1) -> torch.Tensor:
+    """``conv_transpose2d(x, weight, bias, stride, padding=padding, groups=groups)``, computed without the padding
+    and cropped by it: the same map, since a transposed convolution's padding only trims its output.
+
+    oneDNN's CPU deconvolution has no fast kernel for the original's stride 4 with padding 1: the 30 -> 122 stage
+    ran 10x slower in bfloat16 than unpadded (55 against 5 ms for 4 RoIs on one AMD EPYC thread) and 2.5x in
+    float32; stride 2 with padding 1 is not affected. The results agree to the rounding of the precision.
+    """
+    out = nn.functional.conv_transpose2d(x, weight, bias, stride=stride, groups=groups)
+    ph, pw = padding
+    return out[:, :, ph:out.shape[2] - ph, pw:out.shape[3] - pw] if ph or pw else out
+
+
+class CroppedConvTranspose2d(nn.ConvTranspose2d):
+    """``nn.ConvTranspose2d`` (the same parameters and output) computed as ``conv_transpose_cropped`` does."""
+
+    def forward(self, x: torch.Tensor, output_size: list[int] | None = None) -> torch.Tensor:
+        if output_size is not None or any(self.output_padding) or self.dilation != (1, 1):
+            return super().forward(x, output_size)
+        return conv_transpose_cropped(x, self.weight, self.bias, self.stride, self.padding, self.groups)
+
+
 class AffordanceHead(nn.Module):
     """Conv-deconv affordance branch.
 
@@ -94,7 +117,7 @@ class AffordanceHead(nn.Module):
                 ksize = 1 if (stage == 0 and j == 0 and convs_per_stage == 2) else 3
                 layers += [nn.Conv2d(c, conv_channels, ksize, padding=ksize // 2), nn.ReLU(inplace=True)]
                 c = conv_channels
-            layers.append(nn.ConvTranspose2d(c, deconv_channels, k, stride=s, padding=p, groups=deconv_groups))
+            layers.append(CroppedConvTranspose2d(c, deconv_channels, k, stride=s, padding=p, groups=deconv_groups))
             c = deconv_channels
         self.body = nn.Sequential(*layers)
         n_convs = sum(isinstance(m, nn.Conv2d) for m in layers)
@@ -153,4 +176,4 @@ class AffordanceHead(nn.Module):
             if self.class_conditioned and isinstance(layer, nn.Conv2d):
                 x = next(films)(x, classes)
         weight, bias = self.scored_last_deconv()
-        return nn.functional.conv_transpose2d(x, weight, bias, stride=deconv.stride, padding=deconv.padding)
+        return conv_transpose_cropped(x, weight, bias, deconv.stride, deconv.padding)
