@@ -43,6 +43,7 @@ def throughput(jobs, workers: int) -> dict:
         "episode_wall_s": round(sum(float(r.get("wall_time", 0.0)) for r in records), 2),
         "per_episode_wall_s": {str(r["seed"]): round(float(r.get("wall_time", 0.0)), 2) for r in records},
         "outcomes": {str(r["seed"]): ("success" if r.get("success") else r.get("failure_reason")) for r in records},
+        "poured_fractions": {str(r["seed"]): round(float(r.get("poured_fraction", 0.0)), 4) for r in records},
         "load_average_start": load0,
         "under_load": under_load(load0),
         **({"first_error": str(errors[0].get("failure_detail", ""))[:500]} if errors else {}),

@@ -201,10 +201,18 @@ def _throughput_abs() -> list[str]:
 
 def _throughput_ab(r: dict) -> list[str]:
     """One alternating-rounds comparison of `benchmarks/throughput_ab.py`."""
+    def outcome(m: dict, side: str) -> str:
+        o = m.get("outcomes", {}).get(side)
+        if o is None:
+            return "-"
+        mean = o["mean_poured_of_successes"]
+        return f"{o['successes']}/{o['episodes']}" + ("" if mean is None else f", {mean:.3f}")
+
     rows = [[mode, m["before_episodes_per_hour"], m["after_episodes_per_hour"], f"{m['ratio']:.2f}x",
              ", ".join(f"{x:.2f}" for x in m["round_ratios"]),
              f"{m['before_cpu_s_per_episode']:.2f} -> {m['after_cpu_s_per_episode']:.2f} ({m['cpu_ratio']:.2f}x)"
-             if "cpu_ratio" in m else "-"] for mode, m in r["modes"].items()]
+             if "cpu_ratio" in m else "-", outcome(m, "before"), outcome(m, "after")]
+            for mode, m in r["modes"].items()]
     mach = r["machine"]
     return [f"## Before and after, alternating rounds of {r['episodes']} episodes", "",
             f"`python benchmarks/throughput_ab.py --before {r['before']} --rounds {r['rounds']} --episodes "
@@ -216,7 +224,7 @@ def _throughput_ab(r: dict) -> list[str]:
             "a VM's stolen time would not count in it (on the AMD EPYC VM it moved with the wall time all the same: its "
             "slow spells are slower cores, not stolen time).", ""] + _table(
         ["perception", "before episodes/h", "after episodes/h", "ratio (pooled)", "per-round ratios",
-         "CPU s/episode before -> after"], rows)
+         "CPU s/episode before -> after", "successes before (mean poured of successes)", "after"], rows)
 
 
 def _fmt(x, digits: int = 2) -> str:

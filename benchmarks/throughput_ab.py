@@ -12,7 +12,8 @@ rounds (all episodes / all wall time); each round's own ratio is kept to show th
 seconds each run's processes used (the evaluation and its workers, user + system, from the children's resource
 usage) per episode, pooled the same way: a VM's stolen time counts in the wall time but not there (on the AMD
 EPYC VM of docs/benchmarks.md the two moved together: its slow spells were slower cores, not stolen time). It
-also counts the evaluation process's start-up, which the wall time leaves out.
+also counts the evaluation process's start-up, which the wall time leaves out. Each side's successes (and, where
+its eval_scaling keeps them, the mean poured fraction of its successes) come from the same runs.
 
 Prints a table and writes JSON to benchmarks/results/throughput_ab.json, or `--out`
 (`python benchmarks/run_all.py --docs-only` puts every benchmarks/results/throughput_ab*.json in
@@ -52,6 +53,18 @@ def _evaluate(tree: Path, perception: str, episodes: int, workers: int, out: Pat
     return {"wall_s": run["wall_s"], "episodes": run["episodes"], "successes": run["successes"],
             "episodes_per_hour": run["episodes_per_hour"],
             "cpu_s": round(now.ru_utime + now.ru_stime - used.ru_utime - used.ru_stime, 2)}
+
+
+def _outcomes(runs: list[dict]) -> dict:
+    """Successes and mean poured fraction of the successes of a side's runs (the same seeds every round: the
+    simulator is deterministic, so `rounds_agree` says whether every round had the same outcomes). A revision
+    whose eval_scaling does not keep the poured fractions gives None for their mean."""
+    first = runs[0]
+    poured = first.get("poured_fractions")
+    won = [seed for seed, outcome in first["outcomes"].items() if outcome == "success"]
+    mean = round(sum(poured[seed] for seed in won) / len(won), 4) if poured and won else None
+    return {"successes": len(won), "episodes": first["episodes"], "mean_poured_of_successes": mean,
+            "rounds_agree": all(r["outcomes"] == first["outcomes"] for r in runs)}
 
 
 def main() -> None:
@@ -104,10 +117,16 @@ def main() -> None:
             "before_episodes_per_hour": round(pooled["before"], 1), "after_episodes_per_hour": round(pooled["after"], 1),
             "ratio": round(pooled["after"] / pooled["before"], 3), "round_ratios": [round(r, 3) for r in per_round],
             "before_cpu_s_per_episode": round(cpu["before"], 2), "after_cpu_s_per_episode": round(cpu["after"], 2),
-            "cpu_ratio": round(cpu["before"] / cpu["after"], 3), "runs": sides}
+            "cpu_ratio": round(cpu["before"] / cpu["after"], 3),
+            "outcomes": {side: _outcomes(rs) for side, rs in sides.items()}, "runs": sides}
         print(f"{mode:14s} {pooled['before']:11.0f} {pooled['after']:10.0f} {pooled['after'] / pooled['before']:6.2f}"
               f"  {cpu['before']:15.2f} {cpu['after']:6.2f} {cpu['before'] / cpu['after']:6.2f}"
               f"  {', '.join(f'{r:.2f}' for r in per_round)}")
+        for side, o in results["modes"][mode]["outcomes"].items():
+            mean = o["mean_poured_of_successes"]
+            mean = "" if mean is None else f", mean poured of successes {mean:.3f}"
+            print(f"{'':14s} {side}: {o['successes']}/{o['episodes']} successes{mean}"
+                  f"{'' if o['rounds_agree'] else ' (the rounds differ)'}")
     write_json("throughput_ab.json", results, args.out)
 
 

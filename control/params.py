@@ -1,11 +1,11 @@
 """Reading tuning sections of the scene YAML (the controller's `sequencer:`, `skills:` and `ik:`; pour reads the
-`geometry:` section with it too) into frozen parameter dataclasses: every field once, numbers or lists of
-numbers, nothing unknown."""
+`geometry:` section with it too) into frozen parameter dataclasses: every field once, numbers, lists of numbers
+or a nested mapping for a field that is itself a parameter dataclass, nothing unknown."""
 
 from __future__ import annotations
 
 import typing
-from dataclasses import fields
+from dataclasses import fields, is_dataclass
 from typing import Any, Mapping, TypeVar
 
 T = TypeVar("T")
@@ -18,7 +18,10 @@ def _number(value: Any, where: str) -> float:
 
 
 def _convert(value: Any, kind: Any, where: str) -> Any:
-    """`value` as the field type `kind`: int, float, or a tuple of floats (or of tuples of floats)."""
+    """`value` as the field type `kind`: int, float, a tuple of floats (or of tuples of floats), or a parameter
+    dataclass (from a mapping)."""
+    if isinstance(kind, type) and is_dataclass(kind):
+        return params_from_mapping(kind, value, where)
     if typing.get_origin(kind) is tuple:
         if not isinstance(value, (list, tuple)):
             raise ValueError(f"{where} must be a list, got {value!r}")

@@ -254,6 +254,63 @@ class TaskTargets:
     surface_z: float = 0.0
 
 
+# -------------------------------------------------------------------------------- has an object moved since a look?
+# A look before the pour asks one question of the container: has it moved since the perception that gave the
+# targets? When its pixels of that perception (its mask) still measure the same depth, it has not, and its targets
+# stand without perceiving it again (for the learned perception: without the RGB image and the network's call). A
+# container that slides or turns changes the depth along its silhouette and its walls; the arm or the bottle
+# passing in front of it makes some pixels much nearer (hidden), which hides nothing of a move as long as enough of
+# it is still seen: the verdict asks for `min_same` of the pixels unchanged and at most `max_changed` changed
+# otherwise (`DepthChangeParams`, from the scene YAML's `geometry.container_unchanged`).
+
+
+@dataclass(frozen=True)
+class DepthChangeParams:
+    """When a region counts as unchanged (m and fractions of the region's pixels that have depth in both
+    images)."""
+
+    tolerance: float  # a pixel whose depth moved by at most this is the same
+    occluder_gap: float  # a pixel nearer by more than this sees something in front (hidden), not the object
+    min_same: float  # unchanged: at least this fraction the same ...
+    max_changed: float  # ... and at most this fraction neither the same nor hidden
+
+
+@dataclass(frozen=True)
+class RegionChange:
+    """How a region's depth changed between two images of one camera: fractions of its `pixels` (those with
+    depth in both) that are the same, hidden (something nearer in front) or changed (the rest: farther, or
+    nearer by less than an occluder's gap)."""
+
+    pixels: int
+    same: float
+    hidden: float
+    changed: float
+
+    def unchanged(self, params: DepthChangeParams) -> bool:
+        """Whether the region shows the same surface as before, by `params`' verdict."""
+        return self.pixels > 0 and self.same >= params.min_same and self.changed <= params.max_changed
+
+    def describe(self) -> str:
+        return (f"{self.pixels} px: {100 * self.same:.1f}% same depth, {100 * self.hidden:.1f}% hidden, "
+                f"{100 * self.changed:.1f}% changed")
+
+
+def region_change(mask: np.ndarray, before: np.ndarray, after: np.ndarray, params: DepthChangeParams
+                  ) -> RegionChange:
+    """The change of depth (m, 0 = no depth) from `before` to `after` over the (H, W) boolean `mask`."""
+    if mask.shape != before.shape or before.shape != after.shape:
+        raise ValueError(f"region_change needs one shape for the mask and both depth images, got {mask.shape}, "
+                         f"{before.shape} and {after.shape}")
+    valid = mask & (before > 0) & (after > 0)
+    n = int(valid.sum())
+    if n == 0:
+        return RegionChange(0, 0.0, 0.0, 0.0)
+    delta = after[valid].astype(np.float64) - before[valid]
+    same = int((np.abs(delta) <= params.tolerance).sum())
+    hidden = int((delta < -params.occluder_gap).sum())
+    return RegionChange(n, same / n, hidden / n, (n - same - hidden) / n)
+
+
 @dataclass(frozen=True)
 class GeometryParams:
     """Tunable constants of target estimation (m unless said), read from the scene YAML's `geometry:` section
@@ -283,6 +340,7 @@ class GeometryParams:
     obstacle_surface_margin: float  # a neighbour's points less than this above the counter are the counter's
     remeasure_gate: float  # a second view's points farther than radius + this from the known axis are not the bottle's
     remeasure_max_residual: float  # a second view's fit whose median residual exceeds this saw something else
+    container_unchanged: DepthChangeParams  # when the container's depth at a look before the pour is as it was
 
 
 def surface_around(mask: np.ndarray, occupied: np.ndarray, cloud: Callable[[np.ndarray], np.ndarray],
@@ -552,7 +610,7 @@ def _on_bottle(points: np.ndarray, bottle: BottleEstimate, params: GeometryParam
     return _near_axis_xy(points, bottle.axis_xy, bottle.radius + params.bottle_axis_margin)
 
 
-def _best_container(objects: Sequence[PerceivedObject], target_class: int) -> PerceivedObject:
+def best_container(objects: Sequence[PerceivedObject], target_class: int) -> PerceivedObject:
     """The best-scoring perceived object of `target_class`; raises NoPourTarget when there is none."""
     containers = sorted((o for o in objects if o.class_id == target_class), key=lambda o: -o.score)
     if not containers:
@@ -610,7 +668,7 @@ def compute_container_targets(objects: Sequence[PerceivedObject], depth: np.ndar
                               params: GeometryParams) -> tuple[PourTarget, tuple[Obstacle, ...]]:
     """The pour target and the obstacles (`_container`) of the best-scoring container of `target_class` alone
     (the bottle may be in the hand): what a look before the pour updates. Raises NoPourTarget."""
-    return _container(_best_container(objects, target_class),
+    return _container(best_container(objects, target_class),
                       lambda mask: backproject(mask, depth, intrinsics, world_from_camera), surface_z, params)
 
 
@@ -628,7 +686,7 @@ def compute_task_targets(objects: Sequence[PerceivedObject], depth: np.ndarray, 
     bottles = sorted((o for o in objects if o.class_id == CLASS_BOTTLE), key=lambda o: -o.score)
     if not bottles:
         raise NoGraspTarget("no bottle among the perceived objects")
-    b, c = bottles[0], _best_container(objects, target_class)
+    b, c = bottles[0], best_container(objects, target_class)
     try:
         grasp_pts = cloud(b.region(AFF_WRAP_GRASP))
         if len(grasp_pts) < MIN_POINTS:

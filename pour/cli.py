@@ -57,7 +57,10 @@ def format_summary(outcome: dict) -> str:
         lines.append(f"  disturbance {disturbance['kind']} {disturbance['strength_m']} m{when}:{moved}"
                      + (f" ({disturbance['note']})" if disturbance.get("note") else ""))
     if "looks" in outcome:
-        lines.append(f"  looked {outcome['looks']} time(s), closed loop {'on' if outcome.get('closed_loop') else 'off'}")
+        unchanged = outcome.get("unchanged_looks", 0)
+        lines.append(f"  looked {outcome['looks']} time(s)"
+                     + (f" and {unchanged} more with depth alone" if unchanged else "")
+                     + f", closed loop {'on' if outcome.get('closed_loop') else 'off'}")
     for det in outcome.get("detections") or []:
         lines.append(f"  detected {det['class_name']:<8s} score {det['score']:.2f}  box {det['box']}")
     targets = outcome.get("targets") or {}
@@ -71,7 +74,9 @@ def format_summary(outcome: dict) -> str:
             ended = "holding" if a["failure_reason"] is None else \
                 f"{a['failure_reason']} in {a['phase']}: {a['detail']}"
             lines.append(f"  attempt {a['number']} ({GraspAttempt.from_dict(a).describe_plan()}): {ended}")
-    if outcome.get("pour_target_shift_m") is not None:
+    if outcome.get("unchanged_looks"):
+        lines.append("  look before the pour: the container's depth as the last perception saw it, targets kept")
+    elif outcome.get("pour_target_shift_m") is not None:
         lines.append(f"  look before the pour: opening moved {100 * outcome['pour_target_shift_m']:.1f} cm"
                      + (", pour planned again" if outcome.get("pour_replanned") else ""))
     if outcome.get("pour_placement"):

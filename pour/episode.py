@@ -29,12 +29,15 @@ from perception.geometry import (
     GeometryError,
     GeometryParams,
     NoGraspTarget,
+    NoPourTarget,
     PerceivedObject,
     TaskTargets,
     backproject,
+    best_container,
     compute_container_targets,
     compute_task_targets,
     grasp_from_bottle,
+    region_change,
     remeasure_bottle,
 )
 from pour.disturbance import Disturbance, DisturbanceMoment, DisturbanceRun
@@ -150,21 +153,35 @@ def run_episode(seed: int, perception: str = "oracle", target: str | None = None
         recorder = recording.start_episode_recording(record_path, seed, perception, sim)
     disturbing = DisturbanceRun(disturbance, seed)
     looks = 0
+    lookout: EpisodeLookout | None = None  # the closed loop's, once the targets are known
 
-    def look(keep_unsure: bool = True) -> tuple[Frame, PerceptionResult, list[PerceivedObject]]:
+    def look(keep_unsure: bool = True, depth_seen: Frame | None = None
+             ) -> tuple[Frame, PerceptionResult, list[PerceivedObject]]:
         """Render the scene camera and perceive what the task needs: the bottle and this container (with
-        `keep_unsure`, the best of each class even below the detector's confidence threshold)."""
+        `keep_unsure`, the best of each class even below the detector's confidence threshold). `depth_seen`: the
+        camera's depth at this instant, already taken (`depth_look`): only the images the perception needs
+        besides it are rendered."""
         nonlocal looks
         looks += 1
         if recorder is not None:
             recorder.set_time(float(sim.data.time))
-        frame = disturbing.perceived(sim.render(rgb=perceiver.needs_rgb or recorder is not None, depth=True,
-                                                labels=perceiver.needs_labels or recorder is not None))
+        rgb, labels = perceiver.needs_rgb or recorder is not None, perceiver.needs_labels or recorder is not None
+        if depth_seen is None:
+            frame = disturbing.perceived(sim.render(rgb=rgb, depth=True, labels=labels))
+        else:
+            images = sim.render(rgb=rgb, depth=False, labels=labels)
+            frame = replace(depth_seen, rgb=images.rgb, labels=images.labels)
         seen = perceive(perceiver, frame, (OBJECT_ID["bottle"], OBJECT_ID[kind]) if keep_unsure else ())
         objects = list(seen.objects) if object_filter is None else object_filter(list(seen.objects))
         if recorder is not None:
             recording.log_perception(recorder, frame, objects, seen)
         return frame, seen, objects
+
+    def depth_look() -> Frame:
+        """The scene camera's depth alone, as the perception gets it: what a look before the pour checks first."""
+        if recorder is not None:
+            recorder.set_time(float(sim.data.time))
+        return disturbing.perceived(sim.render(rgb=False, depth=True, labels=False))
 
     def wrist_look() -> Frame | None:
         """Render the wrist camera's depth (and its RGB for a recording), or None when the scene mounts none.
@@ -202,6 +219,7 @@ def run_episode(seed: int, perception: str = "oracle", target: str | None = None
                                detections=tuple(detections), targets=target_summary or {},
                                perception_precision=seen.precision, wall_time=time.perf_counter() - wall0,
                                closed_loop=closed_loop, looks=looks,
+                               unchanged_looks=lookout.unchanged_looks if lookout is not None else 0,
                                disturbance=disturbing.applied.to_dict() if disturbance.active else None)
         if verbose:
             print(f"seed {seed} {kind}: {'success' if record.success else record.failure_reason} "
@@ -239,9 +257,8 @@ def run_episode(seed: int, perception: str = "oracle", target: str | None = None
     if observer is not None:
         watchers.append(observer)
     sequencer = params.sequencer
-    lookout = None
     if closed_loop:
-        lookout = EpisodeLookout(look, wrist_look, kind, base, geometry, recorder)
+        lookout = EpisodeLookout(look, wrist_look, kind, base, geometry, recorder, depth_look, (frame, objects))
     else:  # today's open loop: one attempt, no lift check, no new look
         sequencer = replace(sequencer, grasp_attempts=1, verify_lift=0.0)
 
@@ -271,14 +288,24 @@ def run_episode(seed: int, perception: str = "oracle", target: str | None = None
 
 class EpisodeLookout:
     """The closed loop's new looks (`control.targets.Lookout`) through the episode's `look` (the scene camera,
-    perceived, recorded and counted in `looks` like the first) and `wrist_look` (the wrist camera's depth,
-    recorded; each attempt's record says what it saw); a look that gives no target leaves the controller's."""
+    perceived, recorded and counted in `looks` like the first), `wrist_look` (the wrist camera's depth,
+    recorded; each attempt's record says what it saw) and `depth_look` (the scene camera's depth alone); a look
+    that gives no target leaves the controller's.
+
+    `seen`: the frame and the objects of the perception that gave the controller's targets (the first look);
+    with it, a look before the pour that finds the container's pixels of it at the same depth in `depth_look`'s
+    image (`region_change`) keeps the targets without perceiving again, counted in `unchanged_looks`; without
+    it, every look before the pour perceives.
+    """
 
     def __init__(self, look: Callable[..., tuple[Frame, PerceptionResult, list[PerceivedObject]]],
                  wrist_look: Callable[[], Frame | None], kind: str, robot_base: np.ndarray, params: GeometryParams,
-                 recorder=None) -> None:
-        self._look, self._wrist_look = look, wrist_look
+                 recorder=None, depth_look: Callable[[], Frame] | None = None,
+                 seen: tuple[Frame, Sequence[PerceivedObject]] | None = None) -> None:
+        self._look, self._wrist_look, self._depth_look = look, wrist_look, depth_look
+        self._seen = seen
         self._kind, self._base, self._params, self._recorder = kind, robot_base, params, recorder
+        self.unchanged_looks = 0
         if recorder is not None:
             from pour import recording  # loaded already: the episode that gave the recorder started it
 
@@ -290,6 +317,7 @@ class EpisodeLookout:
             targets = targets_from_frame(frame, objects, self._kind, self._base, self._params)
         except GeometryError:
             return None
+        self._seen = (frame, objects)
         if self._recorder is not None:
             self._recording.log_targets(self._recorder, targets)
         return targets
@@ -313,10 +341,32 @@ class EpisodeLookout:
             self._recording.log_targets(self._recorder, fresh)
         return fresh
 
+    def _container_unchanged(self, now: Frame) -> bool:
+        """Whether the container's pixels of the perception that gave the targets see the same depth in `now`
+        (counted and, in a recording, said)."""
+        seen_frame, seen_objects = self._seen
+        try:
+            container = best_container(seen_objects, OBJECT_ID[self._kind])
+        except NoPourTarget:  # none in the perception the targets came from: perceive again
+            return False
+        change = region_change(container.mask, seen_frame.depth, now.depth, self._params.container_unchanged)
+        if not change.unchanged(self._params.container_unchanged):
+            return False
+        self.unchanged_looks += 1
+        if self._recorder is not None:
+            self._recorder.log_text(f"{now.time:6.2f} s  look before the pour: the {self._kind} is where it was "
+                                    f"({change.describe()}), its targets kept")
+        return True
+
     def before_pour(self, targets: TaskTargets) -> TaskTargets | None:
+        now = None
+        if self._depth_look is not None and self._seen is not None:
+            now = self._depth_look()
+            if self._container_unchanged(now):
+                return targets
         # confident detections only: with the arm and the bottle over the counter the container may be hidden,
         # and the best unsure "container" is then another object
-        frame, _, objects = self._look(keep_unsure=False)
+        frame, _, objects = self._look(keep_unsure=False, depth_seen=now)
         try:
             pour, container = compute_container_targets(objects, frame.depth, frame.intrinsics,
                                                          frame.world_from_camera, OBJECT_ID[self._kind],

@@ -23,7 +23,8 @@ class EpisodeRecord:
     objects: the family set; families: scene object name -> its shape family; detections: JSON-ready class
     names, scores and boxes (pixels) of the last look; targets: JSON-ready grasp, mouth, pour point and opening
     (m, world; empty when perception gave none); result: what the controller did; wall_time: the whole episode's
-    (s); closed_loop, looks, disturbance: whether it looked again, how often it looked, what disturbed it."""
+    (s); closed_loop, looks, unchanged_looks, disturbance: whether it looked again, how often it perceived, how
+    often a look found the container unmoved, what disturbed it."""
 
     seed: int
     target: str
@@ -37,6 +38,9 @@ class EpisodeRecord:
     wall_time: float = 0.0
     closed_loop: bool = True  # looked again before the grasp when the world had moved on since the first look
     looks: int = 1  # perceptions of the scene camera (the wrist camera's looks are in each attempt)
+    # looks before the pour that found the container's depth as the last perception saw it: targets kept, no
+    # perception (not in `looks`)
+    unchanged_looks: int = 0
     disturbance: dict[str, Any] | None = None  # pour.disturbance.AppliedDisturbance.to_dict(); None: none asked
 
     # the result's fields, read through the record (properties, not fields)
@@ -61,4 +65,4 @@ class EpisodeRecord:
                 "perception": self.perception, "perception_precision": self.perception_precision,
                 "detections": [dict(d) for d in self.detections], "targets": dict(self.targets),
                 "objects": self.objects, "families": dict(self.families), "closed_loop": self.closed_loop,
-                "looks": self.looks, "disturbance": self.disturbance}
+                "looks": self.looks, "unchanged_looks": self.unchanged_looks, "disturbance": self.disturbance}

@@ -184,6 +184,18 @@ geometry:
   # residual exceeds remeasure_max_residual saw something else (a neighbour, the hand) and is not used.
   remeasure_gate: 0.05
   remeasure_max_residual: 0.003
+  # The closed loop's look before the pour renders the scene camera's depth first: when the container's pixels
+  # of the perception that gave the targets (its mask) still measure their depth within `tolerance`, at least
+  # `min_same` of them, and at most `max_changed` of them moved otherwise, the container has not moved and its
+  # targets stand without a new perception (for the learned one, no RGB image and no network call: a third of
+  # its perception time). Pixels nearer by more than `occluder_gap` see the arm or the bottle in front of it.
+  # A slide of 5 mm changes the silhouette and the walls of every container; the renderer is deterministic, so an
+  # undisturbed container's pixels measure exactly what they did, and noisy depth gets a new perception.
+  container_unchanged:
+    tolerance: 0.002
+    occluder_gap: 0.03
+    min_same: 0.5
+    max_changed: 0.01
 
 # The pick-and-pour sequencer (control/sequencer.py): distances m, speeds m/s, times s, angles rad.
 sequencer:

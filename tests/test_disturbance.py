@@ -112,7 +112,9 @@ def test_a_bottle_moved_as_the_arm_sets_off_is_seen_by_the_wrist_camera_and_gras
     moved = float(np.linalg.norm(closed.disturbance["offset_m"][:2]))
     assert attempt.wrist_replanned and attempt.wrist_shift_m == pytest.approx(moved, abs=0.003)
     assert "back_off" not in closed.phase_times
-    assert closed.looks == 2  # the scene camera's: the first, the one before the pour
+    # the scene camera's: the first perceived, the one before the pour found the pan's depth unchanged
+    assert (closed.looks, closed.unchanged_looks) == (1, 1)
+    assert sum("look before the pour: the pan is where it was" in t for t in lines) == 1
     # the recording shows the wrist camera's look and what it made of it
     assert {"/wrist/depth", "/world/wrist_camera", "/world/targets/wrist_look"} <= {c.entity_path for c in store}
     assert any(f"wrist camera: bottle {100 * attempt.wrist_shift_m:.1f} cm from the plan's" in t for t in lines)
@@ -130,6 +132,7 @@ def test_a_container_moved_while_the_bottle_is_lifted_is_seen_before_the_pour():
     assert open_loop.failure_reason == "spilled" and open_loop.result.pour_target_shift_m is None
     assert closed.success, (closed.failure_reason, closed.failure_detail)
     assert closed.result.pour_replanned and closed.result.pour_target_shift_m == pytest.approx(0.05, abs=0.01)
+    assert (closed.looks, closed.unchanged_looks) == (2, 0)  # the cup's depth changed: perceived again
     assert closed.disturbance["at"] == "lift" and closed.disturbance["time_s"] > closed.phase_times["approach"]
 
 
@@ -145,9 +148,10 @@ def test_the_closed_loop_grasps_a_bottle_that_moved_after_the_first_look(tmp_pat
     entities = {chunk.entity_path for chunk in rc.RrdReader(tmp_path / "shifted.rrd").store().stream()}
     assert "/world/disturbance" in entities  # the recording draws the shift
     assert open_loop.failure_reason == "grasp_failed" and open_loop.looks == 1  # closed on where it stood
-    # the first look, the one before the grasp (the world moved on), the one before the pour; and the wrist
-    # camera's, which saw the bottle where that look put it
-    assert closed.success and closed.looks == 3, (closed.failure_reason, closed.failure_detail)
+    # the first look and the one before the grasp (the world moved on) perceived; the one before the pour found
+    # the pan's depth as that one saw it; and the wrist camera's saw the bottle where that look put it
+    assert closed.success and (closed.looks, closed.unchanged_looks) == (2, 1), (closed.failure_reason,
+                                                                                closed.failure_detail)
     assert closed.result.attempts[0].wrist_shift_m < 0.005 and not closed.result.attempts[0].wrist_replanned
     assert len(closed.result.attempts) == 1 and closed.result.pour_target_shift_m < 0.01
     assert closed.disturbance["kind"] == "bottle_shift" and closed.disturbance["moved_object"] == "bottle"

@@ -15,12 +15,15 @@ from perception.geometry import (
     GeometryError,
     NoGraspTarget,
     NoPourTarget,
+    DepthChangeParams,
     PerceivedObject,
     backproject,
+    best_container,
     compute_task_targets,
     estimate_bottle,
     fit_circle_xy,
     obstacle_from_points,
+    region_change,
     reject_outliers,
     remeasure_bottle,
 )
@@ -520,3 +523,58 @@ def test_a_known_sphere_renders_where_backprojection_puts_it():
         assert len(rows_p) > 500 and abs(len(rows_r) / len(rows_p) - 1) < 0.03  # the same size: fx, fy
         offset = (cols_r.mean() - cols_p.mean(), rows_r.mean() - rows_p.mean())
         assert np.all(np.abs(offset) < 0.15), (du, dv, offset)
+
+
+# ------------------------------------------------------------------ has the container moved since a look?
+CHANGE = DepthChangeParams(tolerance=0.002, occluder_gap=0.03, min_same=0.5, max_changed=0.01)
+
+
+def test_region_change_tells_the_same_surface_from_an_occluder_and_a_move():
+    before = np.full((20, 30), 1.2, dtype=np.float32)
+    mask = np.zeros((20, 30), dtype=bool)
+    mask[5:15, 5:25] = True  # 200 pixels
+    same = region_change(mask, before, before + 0.001, CHANGE)
+    assert (same.pixels, same.same, same.hidden, same.changed) == (200, 1.0, 0.0, 0.0) and same.unchanged(CHANGE)
+    after = before.copy()
+    after[5:10, 5:25] = 0.9  # an arm 30 cm in front of half of it: hidden, and the other half the same
+    occluded = region_change(mask, before, after, CHANGE)
+    assert (occluded.same, occluded.hidden, occluded.changed) == (0.5, 0.5, 0.0) and occluded.unchanged(CHANGE)
+    after[10:11, 5:25] = 0.9  # the arm before 60% of it: too little seen to tell
+    assert not region_change(mask, before, after, CHANGE).unchanged(CHANGE)
+    slid = before.copy()
+    slid[5:15, 5:7] = 1.25  # the counter 5 cm behind, seen past the edge where the object stood: 2 of 20 columns
+    change = region_change(mask, before, slid, CHANGE)
+    assert change.changed == pytest.approx(0.1) and not change.unchanged(CHANGE)
+    slid[5:15, 5:7] = 1.19  # 1 cm nearer (the object came towards the camera) is not an occluder
+    assert region_change(mask, before, slid, CHANGE).changed == pytest.approx(0.1)
+    nodepth = np.zeros_like(before)
+    assert region_change(mask, before, nodepth, CHANGE).pixels == 0
+    assert not region_change(mask, before, nodepth, CHANGE).unchanged(CHANGE)
+    noisy = before + np.random.default_rng(0).normal(0.0, 0.003, before.shape).astype(np.float32)
+    assert not region_change(mask, before, noisy, CHANGE).unchanged(CHANGE)  # noisy depth: perceive again
+    with pytest.raises(ValueError, match="one shape"):
+        region_change(mask[:10], before, before, CHANGE)
+
+
+def _slide(sim: KitchenSim, role: str, dx: float) -> None:
+    """Move a resting scene object `dx` m along world x (no physics step), as a disturbance's shift does."""
+    m, d = sim.model, sim.data
+    joint = m.body_jntadr[m.body(sim.object(role).name).id]
+    d.qpos[m.jnt_qposadr[joint]] += dx
+    mujoco.mj_forward(m, d)
+
+
+@pytest.mark.parametrize("seed, target", [(0, "bowl"), (1, "cup"), (2, "pan")])
+def test_the_container_depth_check_sees_a_5_mm_slide_and_nothing_when_it_stands(seed, target):
+    """What the YAML's `geometry.container_unchanged` promises: the scene camera's depth of the container's mask
+    is exactly what it was while nothing moved, and a 5 mm slide changes more of it than the check allows."""
+    assert GEOMETRY.container_unchanged == CHANGE  # the values these tests use are the scene's
+    sim = KitchenSim()
+    sim.reset(seed, target=target)
+    first = sim.render(rgb=False)
+    mask = best_container(oracle_objects(first.labels), OBJECT_ID[target]).mask
+    again = region_change(mask, first.depth, sim.render(rgb=False, labels=False).depth, CHANGE)
+    assert again.same == 1.0 and again.unchanged(CHANGE)
+    _slide(sim, "target", 0.005)
+    slid = region_change(mask, first.depth, sim.render(rgb=False, labels=False).depth, CHANGE)
+    assert slid.changed > 3 * CHANGE.max_changed and not slid.unchanged(CHANGE), slid.describe()

@@ -80,6 +80,9 @@ def test_logged_outcome_and_phases_agree_with_the_outcome_record(recorded):
     # the closed loop's steps: the lift check, one attempt that holds, the look before the pour
     assert any("phase verify" in p for p in phases) and any("phase look" in p for p in phases)
     assert sum("attempt 1: holding the bottle" in p for p in phases) == 1
+    # the look before the pour perceived again, or found the container's depth unchanged and said so
+    assert outcome.looks + outcome.unchanged_looks == 2
+    assert sum("look before the pour: the" in p for p in phases) == outcome.unchanged_looks
 
 
 def _column(batches: list, name: str) -> list:
