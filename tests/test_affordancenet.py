@@ -20,7 +20,7 @@ from perception.affordancenet import (
 )
 from perception.affordancenet.backbone import build_backbone
 from perception.affordancenet.config import ORIGINAL_MASK_DECONVS, AffordanceNetConfig, deconv_output_sizes
-from perception.affordancenet.heads import AffordanceHead
+from perception.affordancenet.heads import AffordanceHead, CroppedConvTranspose2d
 from perception.affordance_map import merge_by_priority
 from perception.affordancenet.mask_targets import build_mask_targets
 from perception.affordancenet.robust_resize import paste_label_mask
@@ -109,6 +109,26 @@ def test_lite_affordance_branch_7_30_122_244():
     assert model.roi_heads.box_predictor.cls_score.out_features == 11
     assert model.roi_heads.box_predictor.bbox_pred.out_features == 44
     assert model.roi_heads.box_roi_pool.output_size == (7, 7)
+
+
+@pytest.mark.parametrize("c_in, c_out, kernel, stride, padding, groups, size",
+                         [(6, 5, 8, 4, 1, 1, 7), (6, 5, 8, 4, 1, 1, 30), (6, 4, 4, 2, 1, 1, 12), (6, 6, 8, 4, 2, 3, 7),
+                          (4, 4, 8, 4, 0, 1, 5)])
+def test_the_cropped_deconvolution_is_the_padded_one(c_in, c_out, kernel, stride, padding, groups, size):
+    """The branch's deconvolutions run unpadded and cropped (a fast oneDNN kernel): the same map, size and
+    gradients as nn.ConvTranspose2d with the padding, for the original's stages, a grouped one and no padding."""
+    torch.manual_seed(0)
+    stock = nn.ConvTranspose2d(c_in, c_out, kernel, stride=stride, padding=padding, groups=groups).double()
+    cropped = CroppedConvTranspose2d(c_in, c_out, kernel, stride=stride, padding=padding, groups=groups).double()
+    cropped.load_state_dict(stock.state_dict())
+    x = torch.randn(2, c_in, size, size, dtype=torch.float64, requires_grad=True)
+    y, z = stock(x), cropped(x)
+    assert z.shape == y.shape == (2, c_out, (size - 1) * stride - 2 * padding + kernel,
+                                  (size - 1) * stride - 2 * padding + kernel)
+    assert torch.allclose(z, y, atol=1e-12)
+    gy = torch.autograd.grad(y.square().sum(), (x, stock.weight))
+    gz = torch.autograd.grad(z.square().sum(), (x, cropped.weight))
+    assert all(torch.allclose(a, b, atol=1e-10) for a, b in zip(gy, gz))
 
 
 def test_roi_context_sees_the_whole_roi_and_widened_init_starts_identical(tmp_path):
