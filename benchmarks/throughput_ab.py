@@ -50,9 +50,10 @@ def _evaluate(tree: Path, perception: str, episodes: int, workers: int, out: Pat
                    stdout=subprocess.DEVNULL)
     now = resource.getrusage(resource.RUSAGE_CHILDREN)  # includes the workers the evaluation waited for
     run = json.loads(out.read_text())["runs"][str(workers)]
+    kept = {key: run[key] for key in ("outcomes", "poured_fractions") if key in run}  # per seed, where recorded
     return {"wall_s": run["wall_s"], "episodes": run["episodes"], "successes": run["successes"],
             "episodes_per_hour": run["episodes_per_hour"],
-            "cpu_s": round(now.ru_utime + now.ru_stime - used.ru_utime - used.ru_stime, 2)}
+            "cpu_s": round(now.ru_utime + now.ru_stime - used.ru_utime - used.ru_stime, 2), **kept}
 
 
 def _outcomes(runs: list[dict]) -> dict:
@@ -60,11 +61,12 @@ def _outcomes(runs: list[dict]) -> dict:
     simulator is deterministic, so `rounds_agree` says whether every round had the same outcomes). A revision
     whose eval_scaling does not keep the poured fractions gives None for their mean."""
     first = runs[0]
-    poured = first.get("poured_fractions")
-    won = [seed for seed, outcome in first["outcomes"].items() if outcome == "success"]
+    poured, outcomes = first.get("poured_fractions"), first.get("outcomes", {})
+    won = [seed for seed, outcome in outcomes.items() if outcome == "success"]
     mean = round(sum(poured[seed] for seed in won) / len(won), 4) if poured and won else None
-    return {"successes": len(won), "episodes": first["episodes"], "mean_poured_of_successes": mean,
-            "rounds_agree": all(r["outcomes"] == first["outcomes"] for r in runs)}
+    return {"successes": first["successes"], "episodes": first["episodes"], "mean_poured_of_successes": mean,
+            "rounds_agree": all(r["successes"] == first["successes"] and r.get("outcomes") == first.get("outcomes")
+                                for r in runs)}
 
 
 def main() -> None:
@@ -101,6 +103,8 @@ def main() -> None:
                 run = _evaluate(where, mode, args.episodes, args.workers, Path(tmp) / f"{side}_{mode}.json")
                 run.update(round=k, load_average_start=load_average())
                 runs[mode][side].append(run)
+                # the runs so far, in case the rest does not finish (the summary below replaces them)
+                write_json("throughput_ab.json", {**results, "partial": True, "runs": runs}, args.out)
         finally:
             subprocess.run(["git", "worktree", "remove", "--force", str(tree)], cwd=ROOT,
                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
