@@ -191,8 +191,8 @@ def _before_after() -> list[str]:
 def _throughput_abs() -> list[str]:
     """Every alternating-rounds comparison of `benchmarks/throughput_ab.py` in the results folder
     (`throughput_ab*.json`: one per workload, for example 8 episodes and the 100 of a full evaluation), fewest
-    episodes first."""
-    runs = [json.loads(path.read_text()) for path in RESULTS.glob("throughput_ab*.json")]
+    episodes first; the runs so far of one that did not finish (`partial`) are not a comparison and are left out."""
+    runs = [r for path in RESULTS.glob("throughput_ab*.json") if not (r := json.loads(path.read_text())).get("partial")]
     out: list[str] = []
     for r in sorted(runs, key=lambda r: (r["episodes"], r["machine"]["date"])):
         out += _throughput_ab(r) + [""]

@@ -15,7 +15,8 @@ EPYC VM of docs/benchmarks.md the two moved together: its slow spells were slowe
 also counts the evaluation process's start-up, which the wall time leaves out. Each side's successes (and, where
 its eval_scaling keeps them, the mean poured fraction of its successes) come from the same runs.
 
-Prints a table and writes JSON to benchmarks/results/throughput_ab.json, or `--out`
+Prints a table and writes JSON to benchmarks/results/throughput_ab.json, or `--out` (after every run the runs so
+far, marked `partial`, which the summary replaces at the end)
 (`python benchmarks/run_all.py --docs-only` puts every benchmarks/results/throughput_ab*.json in
 docs/benchmarks.md: a short workload, whose episodes weigh the workers' start-up heavily, and a full
 100-seed evaluation's can stand side by side).
