@@ -52,7 +52,7 @@ class ObstacleLike(Protocol):
 
 def target_handle(obstacles: Sequence[ObstacleLike]) -> list[int]:
     """Indices of the container's parts other than its body: the `of_target` obstacles after the first (the body
-    about the opening always comes first, `perception.geometry._container`)."""
+    about the opening always comes first, `perception.geometry.container_targets`)."""
     return [i for i, o in enumerate(obstacles) if o.of_target][1:]
 
 

@@ -149,6 +149,9 @@ geometry:
   finger_pad_half_height: 0.01     # the finger pads touch this far above and below the grasp height
   grasp_straightness_tolerance: 0.0005   # radius spread over the pads within this of the best counts
   neck_height_prior: 0.035         # mouth above the wrap-grasp top when the neck is not seen
+  neck_min_points: 10              # neck points near the axis that measure the mouth instead of the prior
+  neck_top_percentile: 99.0        # the mouth's height: this percentile of those points' heights
+  neck_radius_percentile: 90.0     # the neck's outer radius: this percentile of their distances to the axis
   # The mouth's height above the rim at full tilt (the pour point). The stream leaves the mouth with the speed
   # it gained along the neck and drifts sideways as it falls: from 5 cm a long-necked flask overshot cups in 4
   # of 5 oracle episodes, from 3 cm in none.
@@ -174,16 +177,25 @@ geometry:
   # pixels below it.
   surface_ring_px: [4, 12]
   base_surface_max_gap: 0.03
+  surface_max_spread: 0.01         # ring points farther than this from their median height are not the counter
   # A neighbour's points less than this above the counter are the counter: a learned mask pasted into its box
   # takes counter pixels around a tool, which widened hammer obstacles from 4.5 to 9.5 cm across the bottle's
   # approach (learned seeds 8039, 8068: ik_infeasible).
   obstacle_surface_margin: 0.005
+  # Points beyond median + this many robust sigmas (MADs) of their distances to the median point are strays: the
+  # bottle's regions, then a container's and a neighbour's.
+  bottle_outlier_mads: 4.0
+  outlier_mads: 5.0
+  obstacle_radius_percentile: 99.0 # a round obstacle's radius: this percentile of its points' distances
   # The closed loop's wrist camera measures the bottle again from the approach's first pose, without a mask: the
   # points of its body band within remeasure_gate beyond the body's radius of the axis the scene camera gave
   # (a bottle that slid 3 cm is still inside), fitted with the body's measured profile. A fit whose median
   # residual exceeds remeasure_max_residual saw something else (a neighbour, the hand) and is not used.
   remeasure_gate: 0.05
   remeasure_max_residual: 0.003
+  remeasure_grid_step: 0.005       # spacing of the grid of axes that fit starts from (Gauss-Newton alone can lock
+                                   # onto a wrong circle when the bottle slid by more than its radius)
+  remeasure_grid_sample: 1500      # points (a seeded subsample, to bound the search's cost) that score each axis
   # The closed loop's look before the pour renders the scene camera's depth first: when the container's pixels
   # of the perception that gave the targets (its mask) still measure their depth within `tolerance`, at least
   # `min_same` of them, and at most `max_changed` of them moved otherwise, the container has not moved and its

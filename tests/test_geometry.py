@@ -116,7 +116,7 @@ def test_reject_outliers_drops_far_points_and_keeps_the_cloud():
     rng = np.random.default_rng(2)
     pts = rng.normal(0, 0.01, (500, 3))
     pts[:5] += 1.0
-    kept = reject_outliers(pts)
+    kept = reject_outliers(pts, GEOMETRY.bottle_outlier_mads)
     assert len(kept) >= 490 and np.abs(kept).max() < 0.2
 
 
@@ -398,7 +398,7 @@ def test_an_elongated_object_gets_a_box_and_a_round_one_a_cylinder():
     # a 30 x 3 cm tool lying on the counter (z 1.60 .. 1.62) around (0.4, -0.1)
     local = rng.uniform([-0.15, -0.015], [0.15, 0.015], size=(3000, 2))
     tool = np.column_stack([local @ rot.T + [0.4, -0.1], rng.uniform(1.60, 1.62, 3000)])
-    box = obstacle_from_points(tool, OBJECT_ID["knife"], 1.60)
+    box = obstacle_from_points(tool, OBJECT_ID["knife"], 1.60, GEOMETRY)
     assert box is not None and box.is_box
     assert np.allclose(box.centre_xy, [0.4, -0.1], atol=0.005)
     assert np.allclose(box.half_extents_xy, [0.15, 0.015], atol=0.005)
@@ -411,7 +411,7 @@ def test_an_elongated_object_gets_a_box_and_a_round_one_a_cylinder():
     # a cup-like disc of 5 cm keeps its cylinder
     angle, r = rng.uniform(0, 2 * np.pi, 3000), 0.05 * np.sqrt(rng.uniform(0, 1, 3000))
     disc = np.column_stack([0.1 + r * np.cos(angle), 0.2 + r * np.sin(angle), rng.uniform(1.6, 1.7, 3000)])
-    cyl = obstacle_from_points(disc, OBJECT_ID["cup"], 1.60)
+    cyl = obstacle_from_points(disc, OBJECT_ID["cup"], 1.60, GEOMETRY)
     assert cyl is not None and not cyl.is_box and cyl.radius == pytest.approx(0.05, abs=0.003)
 
 

@@ -1,0 +1,51 @@
+"""The prisms that bound what the gripper must not hit: a cylinder for a round object, a box for a long one.
+
+World frame z up, metres, radians.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from perception.geometry.fitting import reject_outliers
+from perception.geometry.params import GeometryParams
+from perception.geometry.types import MIN_POINTS, Obstacle
+
+
+def obstacle_from_points(points: np.ndarray, class_id: int, surface_z: float, params: GeometryParams,
+                         surface_margin: float = 0.0) -> Obstacle | None:
+    """The tighter of two vertical prisms around an object's points, or None when too few points.
+
+    Points less than ``surface_margin`` above ``surface_z`` are the counter, not the object: a learned mask
+    pasted into its box takes counter pixels around a tool (hammer boxes 9.5 cm wide instead of 4.5, across the
+    bottle's approach), and an object's own lowest skin adds no footprint that its higher points do not give (a
+    knife's 3 mm blade lies below any hand pose).
+
+    A cylinder about the median point (`obstacle_radius_percentile` of the distances as radius) or a box along
+    the footprint's principal axes (`extreme_percentile` to 100 minus it along each): the box wins when its
+    footprint is the smaller, i.e. for elongated objects (tools); a round one keeps its cylinder. Both reach from
+    ``surface_z`` to the highest point (100 minus `extreme_percentile`). The box's extents come from all the
+    points, not only those within reach of the median: distance-to-median outlier rejection trims a long tool's
+    ends (6% of a spatula's points, up to 1.5 cm beyond the rest), and the percentiles along each axis already
+    drop stray pixels.
+    """
+    points = points[points[:, 2] >= surface_z + surface_margin]
+    pts = reject_outliers(points, params.outlier_mads)
+    if len(pts) < MIN_POINTS:
+        return None
+    low, high = params.extreme_percentile, 100.0 - params.extreme_percentile
+    xy = pts[:, :2]
+    top = float(np.percentile(pts[:, 2], high))
+    c = np.median(xy, axis=0)
+    r = float(np.percentile(np.linalg.norm(xy - c, axis=1), params.obstacle_radius_percentile))
+    _, axes = np.linalg.eigh(np.cov((xy - xy.mean(axis=0)).T))
+    major = axes[:, 1]  # eigenvalues ascend: the last vector is the long axis
+    yaw = float(np.arctan2(major[1], major[0]))
+    rot = np.array([[np.cos(yaw), -np.sin(yaw)], [np.sin(yaw), np.cos(yaw)]])  # box axes as columns
+    lo, hi = np.percentile(points[:, :2] @ rot, [low, high], axis=0)
+    half = (hi - lo) / 2
+    if 4 * half[0] * half[1] < np.pi * r * r:
+        centre = rot @ ((lo + hi) / 2)
+        bound = float(np.linalg.norm(half))
+        return Obstacle(centre, bound, surface_z, top, class_id, half_extents_xy=half, yaw=yaw)
+    return Obstacle(c, r, surface_z, top, class_id)
