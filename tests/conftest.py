@@ -18,3 +18,12 @@ def recorded_oracle_episode(tmp_path_factory):
 
     path = tmp_path_factory.mktemp("recording") / f"episode_seed{RECORDED_SEED}.rrd"
     return path, run_episode(RECORDED_SEED, perception="oracle", record_path=path)
+
+
+@pytest.fixture(scope="session")
+def geometry_scenes():
+    """The target-estimation tests' fast scenes (tests/geometry_scenes.py): every container kind once, train and
+    novel families; built once per worker."""
+    from tests.geometry_scenes import FAST_SCENES, scene
+
+    return [scene(*s) for s in FAST_SCENES]

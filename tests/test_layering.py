@@ -78,5 +78,6 @@ def test_control_and_geometry_load_neither_sim_nor_pour_nor_torch():
     code = ("import sys, control, perception.geometry; "
             "bad = [m for m in ('sim', 'pour', 'torch') if m in sys.modules]; "
             "assert not bad, bad; "
-            "assert not any(m.startswith('perception.') and not m.startswith('perception.geometry') for m in sys.modules)")
+            "assert not any(m.startswith('perception.') and not m.startswith('perception.geometry')"
+            "               for m in sys.modules)")
     subprocess.run([sys.executable, "-c", code], check=True)
