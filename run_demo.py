@@ -19,7 +19,7 @@ import sys
 from pathlib import Path
 
 from pour.disturbance import Disturbance, DisturbanceKind, DisturbanceMoment
-from pour.exit_codes import EXIT_CODES_HELP, CommandError, ExitCode
+from commandline.exit_codes import EXIT_CODES_HELP, CommandError, ExitCode
 
 TARGETS = ("bowl", "cup", "pan")
 

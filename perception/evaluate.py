@@ -30,6 +30,7 @@ from typing import Any
 
 import numpy as np
 
+from commandline.exit_codes import ExitCode
 from perception.metrics import affordance_fbeta_table, box_ap50, format_paper_table
 from scenes.iit_aff import AFFORDANCES, OBJECT_CLASSES
 
@@ -251,13 +252,13 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """CLI entry point; returns the exit code (2 on bad input, with one message on stderr)."""
+    """CLI entry point; returns a ``commandline.ExitCode`` (one message on stderr for each problem)."""
     args = parse_args(argv)
     from perception.dataset import AffordanceDataset, DatasetError
 
-    def fail(msg: str) -> int:
+    def fail(msg: str, code: ExitCode = ExitCode.USAGE) -> int:
         print(f"error: {msg}", file=sys.stderr)
-        return 2
+        return int(code)
 
     try:
         dataset = AffordanceDataset(args.data, args.split)
@@ -265,7 +266,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return fail(str(e))
     if not args.checkpoint.is_file():  # before importing torch: the common mistake gets a fast answer
         return fail(f"checkpoint {args.checkpoint} not found; pass the model.pt written by "
-                    "`python -m perception.train ... --out runs/NAME` (runs/NAME/model.pt)")
+                    "`python -m perception.train ... --out runs/NAME` (runs/NAME/model.pt)", ExitCode.CHECKPOINT)
 
     import torch
 
@@ -281,12 +282,16 @@ def main(argv: Sequence[str] | None = None) -> int:
                                                             **({} if args.paste is None
                                                                else {"paste_uncertain": args.paste})},
                                                         precision=args.precision)
-    except (CheckpointError, ValueError) as e:  # also an unknown --precision, or bf16 where it is not implemented
+    except CheckpointError as e:
+        return fail(str(e), ExitCode.CHECKPOINT)
+    except ValueError as e:  # an unknown --precision, or bf16 where it is not implemented
         return fail(str(e))
     try:
         report = evaluate(predictor, dataset, args.limit, ap_detections=args.ap_detections,
                           progress=not args.no_progress, checkpoint=str(args.checkpoint))
-    except (CheckpointError, DatasetError) as e:
+    except CheckpointError as e:
+        return fail(str(e), ExitCode.CHECKPOINT)
+    except DatasetError as e:
         return fail(str(e))
     print(report.table())
     print(report.summary())
@@ -300,8 +305,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             args.markdown.write_text(report.to_markdown())
             print(f"wrote {args.markdown}")
     except OSError as e:
-        return fail(f"cannot write the report ({e}); choose a writable --out/--markdown path")
-    return 0
+        return fail(f"cannot write the report ({e}); choose a writable --out/--markdown path", ExitCode.ENVIRONMENT)
+    return int(ExitCode.OK)
 
 
 if __name__ == "__main__":

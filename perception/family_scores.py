@@ -23,6 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
+from commandline.exit_codes import ExitCode
+
 
 @dataclass(frozen=True)
 class FamilyScore:
@@ -83,9 +85,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--out", type=Path, default=None, help="the table as JSON")
     args = p.parse_args(argv)
 
-    def fail(msg: str) -> int:
+    def fail(msg: str, code: ExitCode = ExitCode.USAGE) -> int:
         print(f"error: {msg}", file=sys.stderr)
-        return 2
+        return int(code)
 
     from perception.dataset import AffordanceDataset, DatasetError
 
@@ -113,7 +115,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         args.markdown.write_text(text)
     if args.out is not None:
         args.out.write_text(json.dumps([r.__dict__ for r in rows], indent=2) + "\n")
-    return 0
+    return int(ExitCode.OK)
 
 
 if __name__ == "__main__":

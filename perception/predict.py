@@ -12,7 +12,7 @@ seconds, and notes on any conversion or resizing). Greyscale, grey+alpha, RGBA a
 side to 480, longer side at most 640 for ``lite``), so boxes and masks are in the input image's pixels; the
 record states the resize. The shipped weights were trained on synthetic kitchen scenes only (model card).
 
-Exit codes (:class:`ExitCode`): 0 every image processed; 1 some images could not be read (each named on stderr,
+Exit codes (``commandline.ExitCode``): 0 every image processed; 1 some images could not be read (each named on stderr,
 the others written); 2 usage (bad arguments, no such path, a folder without images); 3 environment (the output
 folder is not writable, or a write failed); 4 checkpoint (weights file missing, corrupt or not AffordanceNet's).
 
@@ -24,21 +24,20 @@ Python API: :func:`load_image` (file -> :class:`LoadedImage`, RGB + notes), ``Af
 from __future__ import annotations
 
 import argparse
-import hashlib
 import json
 import statistics
 import sys
-import tempfile
 import time
 from collections.abc import Iterable, Sequence
 from dataclasses import asdict, dataclass, replace
-from enum import IntEnum
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, TextIO
 
 import cv2
 import numpy as np
 
+from commandline.exit_codes import CommandError, ExitCode, UsageError
+from commandline.files import check_writable_folder, file_sha256, write_atomically
 from perception.affordance_map import affordance_overlay, draw_boxes
 from perception.dataset import IMAGE_EXTENSIONS
 from perception.shipped import DEFAULT_WEIGHTS
@@ -54,20 +53,6 @@ MAX_IMAGE_PIXELS = 50_000_000  # per-object masks are pasted at full resolution:
 MIN_NETWORK_SIDE = 16  # px after the network's resize: one cell of its stride-16 feature map
 RECORD_FORMAT = "affordancenet-prediction-v1"
 IMAGE_SIGNATURES = {"PNG": b"\x89PNG\r\n\x1a\n", "JPEG": b"\xff\xd8\xff"}  # first bytes of each format
-
-
-class ExitCode(IntEnum):
-    """Process exit status of ``python -m perception.predict``."""
-
-    OK = 0  # every image processed
-    INPUTS_FAILED = 1  # some images could not be used; the others were written
-    USAGE = 2  # bad arguments, no such path, a folder without images
-    ENVIRONMENT = 3  # the output folder is not writable, or writing a result failed
-    CHECKPOINT = 4  # weights file missing, corrupt, or not an AffordanceNet checkpoint
-
-
-class UsageError(ValueError):
-    """The command line names something that cannot work (exit 2); the message says what and the fix."""
 
 
 class ImageError(ValueError):
@@ -304,15 +289,6 @@ def image_record(image: LoadedImage, prediction: "Prediction", predictor: "Affor
     )
 
 
-def file_sha256(path: Path) -> str:
-    """Hex SHA-256 of a file's bytes (identifies the weights a record came from)."""
-    digest = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
-
-
 # ---------------------------------------------------------------------------------------------- the overlay
 LEGEND_ROW_PX = 22  # height of one legend row under the picture
 LEGEND_FONT_SCALE = 0.45
@@ -389,29 +365,20 @@ def output_paths(images: Sequence[Path], out: Path) -> list[OutputPaths]:
     return paths
 
 
-def check_writable(out: Path) -> None:
-    """Create ``out`` if needed and prove a file can be written there; ``OSError`` naming the folder if not."""
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        with tempfile.NamedTemporaryFile(dir=out, prefix=".write-test-"):
-            pass
-    except OSError as e:
-        raise OSError(f"output folder {out} is not writable ({e.strerror or type(e).__name__}); choose another "
-                      "with --out DIR") from e
-
-
 def write_results(record: ImageRecord, picture: np.ndarray, paths: OutputPaths) -> ImageRecord:
-    """Write the overlay PNG and the JSON (the record names the overlay); ``OSError`` if the disk refuses."""
+    """Write the overlay PNG and the JSON (the record names the overlay), each whole or not at all; ``OSError``
+    naming the file if the disk refuses."""
     # compression 6: a quarter smaller than OpenCV's default for ~20 ms more per picture
-    if not cv2.imwrite(str(paths.overlay), cv2.cvtColor(picture, cv2.COLOR_RGB2BGR),
-                       [cv2.IMWRITE_PNG_COMPRESSION, 6]):
-        raise OSError(f"cannot write {paths.overlay}; check that the output folder is writable and has space")
+    encoded, png = cv2.imencode(".png", cv2.cvtColor(picture, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_PNG_COMPRESSION, 6])
+    if not encoded:
+        raise OSError(f"cannot encode the overlay for {paths.overlay}")
     record = replace(record, overlay=paths.overlay.name)
-    try:
-        paths.json.write_text(json.dumps(record.to_dict(), indent=2) + "\n")
-    except OSError as e:
-        raise OSError(f"cannot write {paths.json} ({e.strerror}); check that the output folder is writable and "
-                      "has space") from e
+    for path, data in ((paths.overlay, png.tobytes()), (paths.json, json.dumps(record.to_dict(), indent=2) + "\n")):
+        try:
+            write_atomically(path, data)
+        except OSError as e:
+            raise OSError(f"cannot write {path} ({e.strerror or e}); check that the output folder is writable and "
+                          "has space") from e
     return record
 
 
@@ -448,7 +415,7 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
 
 
 def main(argv: Sequence[str] | None = None, stdout: TextIO | None = None, stderr: TextIO | None = None) -> int:
-    """CLI entry point; returns an :class:`ExitCode` (argparse exits with 2 itself on bad arguments)."""
+    """CLI entry point; returns a ``commandline.ExitCode`` (argparse exits with 2 itself on bad arguments)."""
     stdout, stderr = stdout or sys.stdout, stderr or sys.stderr
     args = parse_args(argv)
 
@@ -464,9 +431,9 @@ def main(argv: Sequence[str] | None = None, stdout: TextIO | None = None, stderr
         return fail(ExitCode.CHECKPOINT, f"weights file {args.weights} not found; pass --weights FILE (a "
                     f"model.pt written by perception.train), or leave it out for the shipped {DEFAULT_WEIGHTS.name}")
     try:
-        check_writable(args.out)
-    except OSError as e:
-        return fail(ExitCode.ENVIRONMENT, str(e))
+        check_writable_folder(args.out, "--out")
+    except CommandError as e:
+        return fail(e.exit_code, str(e))
 
     from perception.affordancenet import AffordancePredictor, CheckpointError
 

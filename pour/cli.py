@@ -12,6 +12,8 @@ import shlex
 import sys
 from pathlib import Path
 
+from commandline.exit_codes import EnvironmentProblem, ExitCode, UsageError
+from commandline.files import check_writable_file, check_writable_folder
 from perception.shipped import DEFAULT_WEIGHTS
 from pour.evaluate import (
     ERROR,
@@ -27,13 +29,10 @@ from pour.evaluate import (
     write_report,
 )
 from pour.evaluate.jobs import LEARNED_MODES
-from pour.exit_codes import EnvironmentProblem, ExitCode, UsageError
 from pour.preflight import (
     check_backend,
     check_rendering,
     check_weights,
-    check_writable_file,
-    check_writable_folder,
     report_paths,
 )
 

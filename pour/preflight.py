@@ -3,49 +3,11 @@ one line naming the problem and the fix (a `CommandError` of the right kind), no
 
 from __future__ import annotations
 
-import tempfile
 from pathlib import Path
 
-from pour.exit_codes import CheckpointProblem, EnvironmentProblem, UsageError
+from commandline.exit_codes import CheckpointProblem, EnvironmentProblem, UsageError
 
 REPORT_SUFFIX = ".json"
-
-
-def _existing_parent(path: Path) -> Path:
-    parent = path.parent if str(path.parent) else Path(".")
-    while not parent.exists() and parent != parent.parent:
-        parent = parent.parent
-    return parent
-
-
-def check_writable_folder(folder: Path, flag: str) -> None:
-    """`folder` is (or can be made) a folder in which this process can create files."""
-    if folder.exists() and not folder.is_dir():
-        raise UsageError(f"{flag} {folder} is a file, not a folder; pass a folder path (it is created if missing)")
-    blocker = _existing_parent(folder / "probe")
-    if not blocker.is_dir():
-        raise UsageError(f"{flag} {folder}: {blocker} is a file, not a folder; pass a path under a folder")
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-        with tempfile.NamedTemporaryFile(dir=folder, prefix=".write-check-"):
-            pass
-    except OSError as err:
-        raise EnvironmentProblem(f"{flag} {folder}: cannot write there ({err.strerror or err}); pass a folder you "
-                                 "can write to") from None
-
-
-def check_writable_file(path: Path, flag: str) -> None:
-    """`path` is not a folder, its folder is writable, and an existing file there can be appended to."""
-    if path.is_dir():
-        raise UsageError(f"{flag} {path} is a folder; pass a file path such as {path / ('eval' + REPORT_SUFFIX)}")
-    check_writable_folder(path.parent, flag)
-    if path.exists():
-        try:
-            with path.open("a"):
-                pass
-        except OSError as err:
-            raise EnvironmentProblem(f"{flag} {path}: cannot write it ({err.strerror or err}); pass another path "
-                                     "or make the file writable") from None
 
 
 def report_paths(report: Path) -> tuple[Path, Path, Path]:

@@ -20,7 +20,7 @@ from pathlib import Path
 
 from pour.disturbance import Disturbance, DisturbanceKind, DisturbanceMoment
 from pour.evaluate import EpisodeJob, EvaluationInterrupted, run_evaluation, summarise, wilson_interval
-from pour.exit_codes import ExitCode
+from commandline.exit_codes import ExitCode
 
 LOOPS = {"closed": True, "open": False}
 

@@ -12,9 +12,9 @@ from pathlib import Path
 import pytest
 
 import run_demo
+from commandline.exit_codes import ExitCode
 from pour.cli import _is_single_episode, _verdict
 from pour.evaluate import summarise
-from pour.exit_codes import ExitCode
 from tests.child_process import sigint_default
 
 ROOT = Path(__file__).resolve().parent.parent

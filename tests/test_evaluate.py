@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from commandline.exit_codes import ExitCode
 from perception.affordancenet.predict import Detection, Prediction, RankedDetections
 from perception.dataset import AffordanceDataset, Sample, write_sample
 from perception.evaluate import evaluate, main
@@ -172,11 +173,11 @@ def test_limit_evaluates_the_first_images(dataset):
 
 
 # ---------------------------------------------------------------------------------------------- CLI
-def test_cli_missing_checkpoint_exits_2_naming_the_file(data_root, tmp_path, capsys):
+def test_cli_missing_checkpoint_exits_4_naming_the_file(data_root, tmp_path, capsys):
     missing = tmp_path / "runs" / "nothing_here.pt"
     rc = main(["--data", str(data_root), "--split", "test", "--checkpoint", str(missing), "--no-progress"])
     err = capsys.readouterr().err
-    assert rc == 2
+    assert rc == ExitCode.CHECKPOINT
     assert str(missing) in err and "not found" in err and err.count("\n") == 1
 
 
@@ -185,10 +186,10 @@ def test_cli_bad_input_as_a_process_has_no_traceback(data_root, tmp_path):
     base = [sys.executable, "-m", "perception.evaluate", "--data", str(data_root)]
     r = subprocess.run(base + ["--checkpoint", str(tmp_path / "gone.pt")], cwd=REPO, env=env,
                        capture_output=True, text=True, timeout=120)
-    assert r.returncode == 2 and "gone.pt" in r.stderr and "Traceback" not in r.stderr
+    assert r.returncode == ExitCode.CHECKPOINT and "gone.pt" in r.stderr and "Traceback" not in r.stderr
     r = subprocess.run(base + ["--split", "val", "--checkpoint", str(tmp_path / "gone.pt")], cwd=REPO, env=env,
                        capture_output=True, text=True, timeout=120)
-    assert r.returncode == 2 and str(data_root / "val") in r.stderr and "Traceback" not in r.stderr
+    assert r.returncode == ExitCode.USAGE and str(data_root / "val") in r.stderr and "Traceback" not in r.stderr
 
 
 @pytest.mark.slow

@@ -1,7 +1,7 @@
 """The package layering (README, Layout): `sim`, `perception` (model code) and `control` do not import each other;
 `perception.generate` (the dataset generator), `perception.overview` (a labelled picture of a rendered scene) and
 `perception.family_scores` (which rebuilds a test image's scene to name its families) may use `sim`; `pour` sits above all; `scenes` (data and label
-tables) is below all. Checked on the source, every import statement (those inside functions included), and on a
+tables) and `commandline` (exit codes, output-file checks) are below all. Checked on the source, every import statement (those inside functions included), and on a
 fresh interpreter for what `control` and `perception.geometry` load.
 """
 
@@ -13,17 +13,18 @@ import sys
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-FIRST_PARTY = {"scenes", "sim", "perception", "control", "pour", "benchmarks", "run_demo"}
+FIRST_PARTY = {"commandline", "scenes", "sim", "perception", "control", "pour", "benchmarks", "run_demo"}
 # layer (package, or one module of it) -> the first-party packages it may import besides itself
 MAY_IMPORT = {
+    "commandline": set(),
     "scenes": set(),
-    "sim": {"scenes"},
-    "control": set(),
-    "perception": {"scenes"},
-    "perception.generate": {"scenes", "sim"},
-    "perception.overview": {"scenes", "sim"},
-    "perception.family_scores": {"scenes", "sim"},
-    "pour": {"scenes", "sim", "perception", "control"},
+    "sim": {"commandline", "scenes"},
+    "control": {"commandline"},
+    "perception": {"commandline", "scenes"},
+    "perception.generate": {"commandline", "scenes", "sim"},
+    "perception.overview": {"commandline", "scenes", "sim"},
+    "perception.family_scores": {"commandline", "scenes", "sim"},
+    "pour": {"commandline", "scenes", "sim", "perception", "control"},
 }
 
 
@@ -56,7 +57,7 @@ def _violations(module: str, imported: str) -> list[str]:
 
 def test_every_package_imports_only_the_layers_below_it():
     checked, bad = 0, []
-    for package in ("scenes", "sim", "perception", "control", "pour"):
+    for package in ("commandline", "scenes", "sim", "perception", "control", "pour"):
         for path in sorted((REPO / package).rglob("*.py")):
             module = ".".join(path.relative_to(REPO).with_suffix("").parts).removesuffix(".__init__")
             for line, imported in _imports(path):
@@ -72,6 +73,8 @@ def test_the_rules_catch_a_wrong_import():
     assert _violations("sim.kitchen", "pour") and _violations("scenes.iit_aff", "sim")
     assert not _violations("perception.generate", "sim") and not _violations("pour.episode", "control.ik")
     assert not _violations("perception.train", "perception.dataset") and not _violations("sim.env", "scenes")
+    assert _violations("commandline.files", "pour") and _violations("commandline.exit_codes", "scenes")
+    assert not _violations("control.skills", "commandline") and not _violations("perception.predict", "commandline")
 
 
 def test_control_and_geometry_load_neither_sim_nor_pour_nor_torch():

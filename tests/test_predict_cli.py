@@ -309,14 +309,13 @@ def test_missing_or_corrupt_weights_exit_4(content: object, message: str, tmp_pa
     assert str(weights) in line and message in line
 
 
-def test_unwritable_output_folder_exits_3(tmp_path: Path) -> None:
+def test_an_output_folder_under_a_file_is_a_usage_error(tmp_path: Path) -> None:
     (tmp_path / "file").write_text("a file where the output folder should go")
     image = _write(tmp_path / "image.png", np.zeros((48, 64, 3), np.uint8))
     code, _, err = run([str(image), "--out", str(tmp_path / "file" / "out")])
-    assert code == ExitCode.ENVIRONMENT
+    assert code == ExitCode.USAGE
     (line,) = error_lines(err)
-    assert line.startswith(f"error: output folder {tmp_path / 'file' / 'out'} is not writable (")
-    assert line.endswith("choose another with --out DIR")
+    assert line.startswith(f"error: --out {tmp_path / 'file' / 'out'}: {tmp_path / 'file'} is a file, not a folder")
 
 
 def test_repeated_names_do_not_overwrite_each_other(tmp_path: Path) -> None:

@@ -3,15 +3,15 @@ running it in this process (`run_job`)."""
 
 from __future__ import annotations
 
-import hashlib
 import importlib
 import importlib.metadata
 import time
 import traceback
 from dataclasses import asdict, dataclass, fields
-from functools import lru_cache
 from pathlib import Path
 from typing import Any
+
+from commandline.files import file_sha256
 
 LEARNED_MODES = ("affordancenet", "learned")
 # The failure reason of an episode that crashed instead of ending (never a result): control.FailureReason.ERROR's
@@ -86,21 +86,6 @@ class RunIdentity:
 
 def _short(value: Any) -> str:
     return value[:12] if isinstance(value, str) and len(value) == 64 else str(value)
-
-
-@lru_cache(maxsize=32)
-def _file_sha256(path: str, mtime_ns: int, size: int) -> str:
-    digest = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
-
-
-def file_sha256(path: Path | str) -> str:
-    """SHA-256 of a file's bytes (cached while its modification time and size stay the same)."""
-    stat = Path(path).stat()
-    return _file_sha256(str(Path(path).resolve()), stat.st_mtime_ns, stat.st_size)
 
 
 def package_version() -> str:

@@ -1,4 +1,4 @@
-"""What `run_demo.py`'s exit code says, and the errors that carry one.
+"""The exit status of every command of the project, and the errors that carry one.
 
 A `CommandError` is a problem the user can fix; its message is one line naming the problem and the fix, and the
 front end prints it without a traceback.
@@ -12,21 +12,22 @@ from enum import IntEnum
 class ExitCode(IntEnum):
     OK = 0  # everything ran (an evaluation: every episode ended, every --fail-under gate passed)
     TASK_FAILED = 1  # the single episode failed, or a success rate fell below --fail-under
+    INPUTS_FAILED = 1  # some inputs (images) could not be used; the others were processed
     USAGE = 2  # a bad argument or path (argparse uses 2 too)
-    ENVIRONMENT = 3  # the machine cannot run it: no renderer, an output path that cannot be written
+    ENVIRONMENT = 3  # the machine cannot run it: no renderer, an output path that cannot be written, a full disk
     CHECKPOINT = 4  # the AffordanceNet weights are missing or unusable
     EPISODE_ERRORS = 5  # episodes crashed instead of ending (an `error` record); rerun to retry them
-    INTERRUPTED = 130  # Ctrl-C (128 + SIGINT, as shells report it)
+    INTERRUPTED = 130  # Ctrl-C or SIGTERM (128 + SIGINT, as shells report Ctrl-C)
 
 
 EXIT_CODES_HELP = """exit codes:
   0    ran (an evaluation: every episode ended and every --fail-under gate passed)
   1    the single episode failed, or a success rate fell below --fail-under
   2    usage: a bad argument or path
-  3    environment: no offscreen renderer, or an output path that cannot be written
+  3    environment: no offscreen renderer, an output path that cannot be written, or a full disk
   4    checkpoint: the AffordanceNet weights are missing or unusable
   5    some episodes crashed (error records); rerunning the same command retries only those
-  130  interrupted (Ctrl-C); finished results are kept and the same command resumes"""
+  130  interrupted (Ctrl-C or SIGTERM); finished results are kept and the same command resumes"""
 
 
 class CommandError(Exception):

@@ -1,0 +1,6 @@
+"""What every command of the project shares, importable from any layer (it imports no other first-party package):
+
+- `exit_codes`: the one `ExitCode` enum and the `CommandError` family whose message is one line naming the
+  problem and the fix;
+- `files`: writability probes, free-space checks, atomic writes and file SHA-256.
+"""
