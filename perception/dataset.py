@@ -6,12 +6,19 @@ evaluation code reads either::
     ROOT/<split>/rgb/<id>.png | .jpg | .jpeg        RGB image
     ROOT/<split>/affordances_labels/<id>.png       uint8 per-pixel affordance ids 0..9
                                   (or <id>.txt)    the real IIT-AFF form: whitespace-separated integer matrix
-    ROOT/<split>/object_labels/<id>.txt            one object per line: ``class x1 y1 x2 y2`` (integers, pixels)
+    ROOT/<split>/object_labels/<id>.txt            one object per line: ``class x1 y1 x2 y2`` (integers, pixels;
+                                                   x2, y2 are the object's last column and row)
     ROOT/<split>/instance_masks/<id>.png           optional uint8; value i+1 = object on line i, 0 = none
     ROOT/<split>/meta.json                         optional generator information
 
 Splits are folders (``train``, ``val``, ``test``). Label ids are IIT-AFF's (``scenes.iit_aff``): object classes
-1..10, affordances 0..9. Every problem with a file raises one :class:`DatasetError` naming the file and the fix.
+1..10, affordances 0..9.
+
+Boxes: in memory (``Sample.boxes``) every box has exclusive ends, as everywhere in the project (x2 = last
+column + 1; pixel i spans [i, i + 1)). The object label files hold the last column and row themselves (the
+inclusive integers of the IIT-AFF files), so ``write_sample`` subtracts one pixel and the reader adds it back.
+
+Every problem with a file raises one :class:`DatasetError` naming the file and the fix.
 """
 
 from __future__ import annotations
@@ -47,7 +54,7 @@ class Sample:
 
     sample_id: str
     image: np.ndarray  # uint8 (H, W, 3), RGB
-    boxes: np.ndarray  # float32 (N, 4): x1, y1, x2, y2 in pixels
+    boxes: np.ndarray  # float32 (N, 4): x1, y1, x2, y2 in pixels, exclusive ends (x2 = last column + 1)
     labels: np.ndarray  # int64 (N,): IIT-AFF object class ids 1..10
     affordance_map: np.ndarray  # uint8 (H, W): IIT-AFF affordance ids 0..9
     instance_masks: np.ndarray | None = None  # uint8 (H, W): i+1 = object i, 0 = none
@@ -109,6 +116,7 @@ def write_sample(root: Path, split: str, sample: Sample) -> None:
     _imwrite(base / RGB_DIR / f"{sid}.png", cv2.cvtColor(np.ascontiguousarray(sample.image), cv2.COLOR_RGB2BGR))
     _imwrite(base / AFFORDANCE_DIR / f"{sid}.png", np.ascontiguousarray(sample.affordance_map, dtype=np.uint8))
     boxes = np.rint(np.asarray(sample.boxes, dtype=np.float64)).astype(np.int64)
+    boxes[:, 2:] -= 1  # exclusive ends in memory, the last pixel on disk
     labels = np.asarray(sample.labels).astype(np.int64)
     lines = [f"{c} {x1} {y1} {x2} {y2}\n" for c, (x1, y1, x2, y2) in zip(labels.tolist(), boxes.tolist())]
     (base / OBJECT_DIR / f"{sid}.txt").write_text("".join(lines))
@@ -341,4 +349,5 @@ def _read_object_labels(path: Path) -> tuple[np.ndarray, np.ndarray]:
     boxes = arr[:, 1:].astype(np.float32)
     _check_class_ids(labels, str(path))
     _check_box_order(boxes, str(path))
+    boxes[:, 2:] += 1  # the file's last column and row -> exclusive ends
     return boxes, labels

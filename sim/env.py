@@ -50,7 +50,7 @@ class GroundTruthLabels:
 
     instance_map: int32 HxW, 0 = background (kitchen, robot, liquid), i = task object with instance_id i.
     affordance_map: uint8 HxW IIT-AFF affordance ids. instance_classes: IIT-AFF object class per instance id
-    (index 0 is background). geom_id_map: the raw MuJoCo geom per pixel, for checks against the model. boxes: float32 (M, 4) x1, y1, x2, y2 (inclusive pixel bounds) of the M visible
+    (index 0 is background). geom_id_map: the raw MuJoCo geom per pixel, for checks against the model. boxes: float32 (M, 4) x1, y1, x2, y2 in pixels with exclusive ends (x2 = the last column + 1, y2 = the last row + 1; pixel i spans [i, i + 1)), the one box convention of the project, of the M visible
     instances, whose ids and classes are box_instance_ids and box_classes.
     """
 
@@ -434,7 +434,7 @@ class KitchenSim:
         for obj in self.scene.objects:
             rows, cols = np.nonzero(instance_map == obj.instance_id)
             if rows.size >= MIN_BOX_PIXELS:
-                boxes.append([cols.min(), rows.min(), cols.max(), rows.max()])
+                boxes.append([cols.min(), rows.min(), cols.max() + 1, rows.max() + 1])
                 ids.append(obj.instance_id)
         ids_arr = np.asarray(ids, dtype=np.int64)
         return GroundTruthLabels(

@@ -49,7 +49,7 @@ def test_round_trip_is_exact_and_ids_sorted(tmp_path: Path):
     assert tuple(ds[0].image[0, 0]) == (255, 0, 0)
     # on disk the RGB PNG is a normal colour image: red where the sample is red
     assert tuple(cv2.imread(str(tmp_path / "train" / "rgb" / "0001.png"))[0, 0]) == (0, 0, 255)  # BGR
-    assert (tmp_path / "train" / "object_labels" / "0001.txt").read_text() == "10 2 3 20 30\n1 10 1 50 35\n"
+    assert (tmp_path / "train" / "object_labels" / "0001.txt").read_text() == "10 2 3 19 29\n1 10 1 49 34\n"  # the last pixel on disk
     assert ds[0].instance_masks is None
     with pytest.raises(IndexError):
         ds[3]
@@ -86,7 +86,7 @@ def test_reads_real_iit_aff_text_form_and_jpg(tmp_path: Path):
     assert s.sample_id == "00_00000001"
     np.testing.assert_array_equal(s.affordance_map, aff.astype(np.uint8))
     assert s.affordance_map.dtype == np.uint8
-    np.testing.assert_array_equal(s.boxes, [[1, 2, 8, 11], [3, 0, 15, 9]])
+    np.testing.assert_array_equal(s.boxes, [[1, 2, 9, 12], [3, 0, 16, 10]])  # exclusive ends in memory
     np.testing.assert_array_equal(s.labels, [OBJECT_ID["bottle"], OBJECT_ID["cup"]])
     decoded = cv2.cvtColor(cv2.imread(str(base / "rgb" / "00_00000001.jpg")), cv2.COLOR_BGR2RGB)
     np.testing.assert_array_equal(s.image, decoded)

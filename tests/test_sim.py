@@ -101,7 +101,7 @@ def test_labels_carry_class_and_part_affordances_and_boxes_enclose_masks(sim0):
         i = int(np.nonzero(labels.box_instance_ids == obj.instance_id)[0][0])
         x1, y1, x2, y2 = labels.boxes[i].astype(int)
         rows, cols = np.nonzero(mask)
-        assert (x1, y1, x2, y2) == (cols.min(), rows.min(), cols.max(), rows.max())
+        assert (x1, y1, x2, y2) == (cols.min(), rows.min(), cols.max() + 1, rows.max() + 1)  # exclusive ends
         assert labels.box_classes[i] == OBJECT_ID[obj.kind]
     # Everything that is not a task object is background.
     assert np.all(labels.affordance_map[labels.instance_map == 0] == 0)
