@@ -18,7 +18,8 @@ from sim import gl
 from sim.camera import CameraIntrinsics, Frame
 from sim.config import SceneConfigError, TaskConfig
 from sim.families import FamilySet
-from sim.kitchen import BOTTLE_MOCAP, BOTTLE_WELD, WRIST_CAMERA, BuiltScene, ObjectInstance, build_scene, shifted_placement
+from sim.kitchen import (BOTTLE_MOCAP, BOTTLE_WELD, WRIST_CAMERA, BuiltScene, ObjectInstance, build_scene,
+                         shifted_placement)
 from sim.labels import GroundTruthLabels, LabelTables
 from sim.liquid import Liquid, LiquidMetrics
 from sim.rendering import SceneRenderer
@@ -209,8 +210,8 @@ class KitchenSim:
     def rest_liquid(self) -> None:
         """Carry the liquid that can no longer leave its vessel rigidly with it from now on, for after the pour:
         the particles inside the target container, and those inside the bottle while it stands upright, that are
-        too slow to climb over its rim (`sim.liquid.Liquid.rest`); the rest is simulated. Each call starts afresh from the
-        state of now (what has settled since the last is carried too)."""
+        too slow to climb over its rim (`sim.liquid.Liquid.rest`); the rest is simulated. Each call starts afresh
+        from the state of now (what has settled since the last is carried too)."""
         self._require_reset()
         self._liquid.rest(self.data)
 
