@@ -69,7 +69,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="container to pour into (default: chosen by each seed)")
     p.add_argument("--objects", choices=("train", "novel", "primitives"), default="train",
                    help="object family set: train (the detector's training families, default), novel (families it "
-                        "never saw), primitives (the first sessions' hand-built shapes)")
+                        "never saw), primitives (hand-built box shapes)")
     p.add_argument("--weights", type=Path, default=None,
                    help="AffordanceNet checkpoint (default: perception/weights/affordancenet_lite.pt)")
     # the names of perception.affordancenet.precision.PRECISIONS, written out: the parser imports no torch

@@ -4,7 +4,7 @@ loop, on the same seeds in one process (one warm detector), the two loops altern
     python benchmarks/closed_loop_cost.py [--first-seed 7101] [--episodes 12] [--perception affordancenet]
 
 The closed loop adds a 2 cm lift check after the grasp and a look at the container after the lift (a render and,
-learned, a network pass); issue 16 allows it at most 1.5x the open loop's median. Prints the ratio and writes JSON
+learned, a network pass); the goal allows it at most 1.5x the open loop's median. Prints the ratio and writes JSON
 to benchmarks/results/closed_loop_cost.json.
 """
 

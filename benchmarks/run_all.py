@@ -376,7 +376,7 @@ def _targets(results: dict[str, dict]) -> list[str]:
     v = s and s.get("ratio_2_over_1")
     rows.append(["2 workers >= 1.7x the episodes / hour of 1", "1.7x", _fmt(v) + "x" if v else "-",
                  _status(v, 1.7, s or {}) + (f", {s['runs']['1']['episodes']} episodes" if v else "")])
-    return _table(["target (issue 6)", "goal", "measured", "status"], rows)
+    return _table(["target", "goal", "measured", "status"], rows)
 
 
 def write_docs(path: Path, meta: dict) -> None:

@@ -3,7 +3,7 @@
     python benchmarks/throughput_ab.py --before REV [--rounds 3] [--episodes 8] [--workers 2]
                                        [--perception oracle affordancenet]
 
-A shared 2-core VM's speed drifts (the same episode took 4 s and 11 s within ten minutes in session 16), so a
+A shared 2-core VM's speed drifts (the same episode took 4 s and 11 s within ten minutes on the AMD EPYC VM), so a
 single before-then-after pair can be off by a third either way. Here each round runs every perception mode's
 evaluation (`benchmarks/eval_scaling.py` with `--workers N` only, on seeds 0 .. episodes-1) at REV, checked out
 into a temporary worktree, and in the working tree, in the order before, after in even rounds and after,

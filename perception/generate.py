@@ -7,8 +7,8 @@ Each sample is one seeded scene seen from the scene camera: RGB, per-pixel affor
 instance masks, all from the simulator's ground-truth segmentation. Splits come from disjoint seed ranges
 (`SPLIT_SEED_BASE`), far from the seeds that episodes use (0 .. 99 999), so no test scene is a training scene.
 `train`, `val` and `test` show the `train` object families; `test_novel` shows only the `novel` families, which
-no training image contains; `test_primitives` the first sessions' primitive shapes (the same scenes as their test
-split). The network trained on this data only ever sees the RGB image.
+no training image contains; `test_primitives` the hand-built primitive shapes (the scenes of the test split of
+v6's data, which held those shapes only). The network trained on this data only ever sees the RGB image.
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ from tqdm import tqdm
 from perception.dataset import Sample, write_meta, write_sample
 from sim.families import FamilySet
 
-# test_primitives shares the first sessions' test seeds: its images are exactly their test split's.
+# test_primitives shares v6's test seeds: its images are exactly that test split's.
 SPLIT_SEED_BASE = {"train": 1_000_000, "val": 2_000_000, "test": 3_000_000, "test_novel": 4_000_000,
                    "test_primitives": 3_000_000}
 SPLIT_FAMILY_SET = {"train": FamilySet.TRAIN, "val": FamilySet.TRAIN, "test": FamilySet.TRAIN,

@@ -14,8 +14,8 @@ with anything but the paper's schedule warns):
   * ``paper``: the original solver (``solver.prototxt``): SGD lr 0.001, momentum 0.9, weight decay 5e-4, x0.1
     at 150k of 200k iterations (``--lr-steps 0.75``), no warm-up, no gradient clipping, horizontal flip only;
   * ``lite``: lr 0.01 with a 200-iteration linear warm-up, gradient-norm clipping at 10 and colour jitter
-    (brightness, contrast, saturation +-20%) besides the flip, chosen in the first session to train from
-    scratch within hours on a CPU; it has not been compared with the paper's schedule here.
+    (brightness, contrast, saturation +-20%) besides the flip, chosen to train from scratch within hours on
+    a CPU; it has not been compared with the paper's schedule here.
 ``--lr``, ``--warmup``, ``--lr-steps`` override single fields of the chosen schedule.
 """
 

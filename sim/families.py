@@ -28,7 +28,7 @@ class FamilySet(str, enum.Enum):
 
     TRAIN = "train"  # the families the detector's training data shows
     NOVEL = "novel"  # families it never saw: how detection and geometry carry over to new shapes
-    PRIMITIVES = "primitives"  # the hand-built shapes of the first sessions, for comparison with their figures
+    PRIMITIVES = "primitives"  # hand-built box shapes, kept to compare with the figures measured on them
 
     @classmethod
     def parse(cls, value: "FamilySet | str") -> "FamilySet":
@@ -46,7 +46,7 @@ SHAPE_KEYS: dict[str, tuple[str, ...]] = {
     "vessel": ("wall", "sides", "radius", "floor_radius_ratio", "height", "wall_thickness"),
     "tool": ("head", "head_length", "head_width", "head_thickness", "handle_section", "handle_length",
              "handle_width", "handle_thickness"),
-    "primitive": (),  # the first sessions' builders; their keys are those of the blocks that ship
+    "primitive": (),  # the hand-built builders; their keys are those of the blocks that ship
 }
 HANDLE_KEYS = {"none": (), "mug": ("handle_radius", "handle_reach"),
                "pan": ("handle_length", "handle_radius", "handle_angle")}
