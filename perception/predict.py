@@ -40,6 +40,7 @@ from commandline.exit_codes import CommandError, ExitCode, UsageError
 from commandline.files import check_writable_folder, file_sha256, write_atomically
 from perception.affordance_map import affordance_overlay, draw_boxes
 from perception.dataset import IMAGE_EXTENSIONS
+from perception.image_size import ImageSizeError, check_image_size, network_input_size
 from perception.shipped import DEFAULT_WEIGHTS
 from scenes.iit_aff import AFFORDANCE_COLORS, AFFORDANCES
 
@@ -50,7 +51,6 @@ DEFAULT_OUT = Path("predictions")
 TRAINING_SIZE_WH = (640, 480)  # every training image is a 640x480 scene-camera render (model card)
 FAR_RESIZE_FACTOR = 2.0  # the network resizes by more than this (either way): objects lie far from trained scales
 MAX_IMAGE_PIXELS = 50_000_000  # per-object masks are pasted at full resolution: H*W bytes per detection
-MIN_NETWORK_SIDE = 16  # px after the network's resize: one cell of its stride-16 feature map
 RECORD_FORMAT = "affordancenet-prediction-v1"
 IMAGE_SIGNATURES = {"PNG": b"\x89PNG\r\n\x1a\n", "JPEG": b"\xff\xd8\xff"}  # first bytes of each format
 
@@ -169,26 +169,13 @@ def _decode_quietly(data: bytes, exif_orientation: bool) -> np.ndarray | None:
         cv2.utils.logging.setLogLevel(level)
 
 
-def network_input_size(height: int, width: int, min_size: int, max_size: int) -> tuple[int, int, float]:
-    """``(height, width, scale)`` of the image the network computes on, as its transform resizes (pixels).
-
-    torchvision's ``GeneralizedRCNNTransform`` (eval): scale = min(min_size / shorter side, max_size / longer
-    side), bilinear, output size floor(side * scale); the network then pads to a multiple of 32 and maps boxes
-    and masks back to the input's pixels.
-    """
-    scale = min(min_size / min(height, width), max_size / max(height, width))
-    return int(height * scale), int(width * scale), float(scale)
-
-
 def check_network_size(image: LoadedImage, min_size: int, max_size: int) -> None:
-    """:class:`ImageError` when the network's resize would leave the image's shorter side under one feature cell
-    (``MIN_NETWORK_SIDE`` px): a very elongated image (e.g. 3x3000) that it cannot compute on."""
-    height, width = image.rgb.shape[:2]
-    net_h, net_w, _ = network_input_size(height, width, min_size, max_size)
-    if min(net_h, net_w) < MIN_NETWORK_SIDE:
-        raise ImageError(f"{image.path}: {width}x{height} is too elongated: the network would compute on "
-                         f"{net_w}x{net_h} (longer side at most {max_size}), under {MIN_NETWORK_SIDE} px; crop it "
-                         "closer to the 4:3 of the training images")
+    """:class:`ImageError` (naming the file) for an image the network cannot take: empty, or so elongated that
+    its resize leaves the shorter side under one feature cell (``perception.image_size``)."""
+    try:
+        check_image_size(*image.rgb.shape[:2], min_size, max_size)
+    except ImageSizeError as err:
+        raise ImageError(f"{image.path}: {err}") from None
 
 
 def resize_note(height: int, width: int, min_size: int, max_size: int) -> str | None:

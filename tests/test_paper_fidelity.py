@@ -16,7 +16,7 @@ from torchvision.ops import MultiScaleRoIAlign
 
 from perception.affordancenet import AffordanceNet, get_config, robust_resize
 from perception.affordancenet.inference import paste_affordance_masks
-from perception.affordancenet.poolers import MaxSampleRoIAlign, build_roi_pool
+from perception.affordancenet.poolers import FixedScaleRoIAlign, MaxSampleRoIAlign, build_roi_pool
 from perception.affordancenet.roi_heads import AffordanceRoIHeads, fastrcnn_loss
 from perception.train import SCHEDULES, parse_args, resolve_schedule, to_model_inputs
 from perception.dataset import Sample
@@ -236,8 +236,10 @@ def test_max_roi_align_takes_the_max_of_each_bins_four_samples():
     fmap = torch.randn(1, 3, 20, 24)
     box = [37.0, 52.0, 251.0, 199.0]  # image pixels; stride 16, well inside the map
     image_shapes = [(320, 384)]
-    ours = MaxSampleRoIAlign(["0"], 7, 2)({"0": fmap}, [torch.tensor([box])], image_shapes)[0].numpy()
-    average = MultiScaleRoIAlign(["0"], 7, 2)({"0": fmap}, [torch.tensor([box])], image_shapes)[0].numpy()
+    ours = MaxSampleRoIAlign("0", 7, 2, 1 / 16)({"0": fmap}, [torch.tensor([box])], image_shapes)[0].numpy()
+    average = FixedScaleRoIAlign("0", 7, 2, 1 / 16)({"0": fmap}, [torch.tensor([box])], image_shapes)[0].numpy()
+    torchvision_average = MultiScaleRoIAlign(["0"], 7, 2)({"0": fmap}, [torch.tensor([box])], image_shapes)[0]
+    assert torch.equal(torch.from_numpy(average), torchvision_average)  # the same pooling at a well-shaped image
     f = fmap[0].numpy().astype(np.float64)
     x1, y1, x2, y2 = (v / 16 for v in box)
     bw, bh = (x2 - x1) / 7, (y2 - y1) / 7
@@ -248,7 +250,7 @@ def test_max_roi_align_takes_the_max_of_each_bins_four_samples():
             assert np.allclose(samples.mean(0), average[:, i, j], atol=1e-5)  # the same four points
             assert np.allclose(samples.max(0), ours[:, i, j], atol=1e-5)
     assert isinstance(build_roi_pool(get_config("paper")), MaxSampleRoIAlign)
-    assert isinstance(build_roi_pool(get_config("lite")), MultiScaleRoIAlign)
+    assert isinstance(build_roi_pool(get_config("lite")), FixedScaleRoIAlign)
 
 
 # ------------------------------------------------------------------------------------------ the built paper model

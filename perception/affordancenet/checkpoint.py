@@ -1,7 +1,7 @@
 """Checkpoints: ``{"format", "config", "state_dict", "metadata"}`` (+ optional training state), all plain data.
 
 They load with ``torch.load(path, weights_only=True)``; any problem (missing file, not a checkpoint, a config
-that does not build, weights that do not fit the config) raises one :class:`CheckpointError` naming the file
+that does not build, weights that do not fit the config, NaN or Inf weights) raises one :class:`CheckpointError` naming the file
 and what to do.
 """
 
@@ -85,6 +85,7 @@ def load_checkpoint(
     Returns ``(model in eval mode on device, metadata)``.
     """
     payload = read_checkpoint(path, device)
+    check_finite(path, payload["state_dict"])
     if config is None:
         try:
             config = AffordanceNetConfig.from_dict(payload["config"])
@@ -105,6 +106,17 @@ def load_checkpoint(
         ) from e
     model.to(device).eval()
     return model, dict(payload.get("metadata", {}))
+
+
+def check_finite(path: str | Path, state_dict: dict[str, Any]) -> None:
+    """`CheckpointError` when a floating-point tensor holds NaN or Inf: weights of a training run that diverged
+    would otherwise be scored as a policy that fails every episode."""
+    bad = [name for name, value in state_dict.items()
+           if isinstance(value, torch.Tensor) and value.is_floating_point() and not torch.isfinite(value).all()]
+    if bad:
+        raise CheckpointError(path, f"{len(bad)} weight tensors hold NaN or Inf values (first: {bad[0]}), as a "
+                                    "diverged training run leaves them",
+                              "retrain (a lower learning rate), or pass an earlier checkpoint of the run")
 
 
 def check_inference_overrides(overrides: dict[str, Any]) -> dict[str, Any]:

@@ -17,6 +17,7 @@ import numpy as np
 import torch
 
 from perception.affordance_map import merge_by_priority
+from perception.image_size import check_image_size
 from scenes.iit_aff import OBJECT_CLASSES
 
 from .checkpoint import load_checkpoint
@@ -104,11 +105,15 @@ class AffordancePredictor:
 
         ``return_all_detections=True`` also fills ``Prediction.ranked`` with every post-NMS detection; the
         selected detections, their masks and the affordance map are the same either way.
+
+        Raises ``perception.image_size.ImageSizeError`` (a ``ValueError``) for an image the network cannot take:
+        empty, or so elongated that its shorter side would be resized under one feature cell.
         """
         rgb = np.asarray(rgb)
         if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
             raise ValueError(f"AffordancePredictor expects an (H, W, 3) uint8 RGB image, got {rgb.shape} {rgb.dtype}")
         H, W = rgb.shape[:2]
+        check_image_size(H, W, self.cfg.min_size, self.cfg.max_size)
         image = torch.from_numpy(np.ascontiguousarray(rgb)).to(self.device).permute(2, 0, 1).float() / 255.0
         out = self.model([image], return_all_detections=return_all_detections,
                          ensure_classes=tuple(int(c) for c in ensure_classes))[0]
