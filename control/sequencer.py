@@ -58,7 +58,7 @@ LIQUID_AT_REST = frozenset({"untilt", "return", "place", "retreat"})
 # those after the flow has stopped. Their physics may take coarser steps. The grasp keeps the finer one (the
 # fingers' contacts form in it), and so do the tilt and the hold (the flow). In the carry, 4 ms steps soften the
 # grip's contacts (8 ms time constant) but add at most 0.8 mm to the bottle's 1-11 mm creep down the fingers
-# from the lift to the tilt (oracle seeds 0-7).
+# from the lift to the tilt (measured on oracle episodes).
 LIQUID_QUIET = LIQUID_AT_REST | {"approach", "verify", "lift", "transport"}
 
 @dataclass(frozen=True)
@@ -207,7 +207,7 @@ class PickAndPour:
         yield from self._plans(errors)
         # the container's handle (its obstacles after the body's): a bottle standing against a handle's end can
         # be reached only with the hand over or beside the handle; the old open loop took such grasps, brushing
-        # it (learned seed 89: a pan's handle 1 cm from a jar, pushed by the hand through the grasp), and a touch
+        # it (a pan's handle 1 cm from a jar, pushed by the hand through the grasp), and a touch
         # beats giving up
         if self._target_handle and not self._handle_dropped:
             self.ik.drop_obstacles(self._target_handle)
@@ -354,7 +354,7 @@ class PickAndPour:
         if tilt is None:
             return None
         # and back upright: the arm comes back in another configuration, where the bottle or the hand can meet
-        # something the way in did not (seed 8207: the bottle 7.5 mm from the robot's base, 10.2 mm short)
+        # something the way in did not (the bottle 7.5 mm from the robot's base, the untilt 10.2 mm short)
         untilt = run(motion.reversed(self.params.untilt_time), self.params.untilt_settle)
         return None if untilt is None else min(tilt, untilt)
 

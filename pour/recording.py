@@ -59,7 +59,7 @@ MOVED_DISTANCE = 0.005
 MOVED_ANGLE = 0.05
 # Mask pixels whose 3x3 depth neighbourhood spans more than this (m) are dropped from the recorded affordance points
 # (object edges would land on the stove behind the bottle and outside the pan rim). The task targets keep every
-# pixel: filtering them too moved the pour point 0.4-0.8 mm away from the container's true centre on seeds 0-4.
+# pixel: filtering them too moved the pour point 0.4-0.8 mm away from the container's true centre.
 EDGE_DEPTH_SPAN = 0.02
 LIQUID_COLOR = (64, 140, 242)
 

@@ -106,7 +106,7 @@ def _require_shipped_weights() -> Path:
     """The shipped checkpoint; the test fails (it does not skip) when it is missing: it is part of the repo."""
     if not DEFAULT_WEIGHTS.is_file():
         pytest.fail(f"the shipped weights {DEFAULT_WEIGHTS} are missing (perception/weights/ is part of the "
-                    "repository; restore it with git, or retrain: README, 'What you can run')")
+                    "repository; restore it with git, or retrain: docs/predict.md)")
     return DEFAULT_WEIGHTS
 
 

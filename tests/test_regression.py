@@ -3,7 +3,7 @@ committed baselines (`tests/baselines/success_rates.json`, 100 seeded episodes e
 it names).
 
 Batches: every (family set, mode) of the baseline file's `ci` list: the learned mode on `train` and both modes
-on `novel` (the mesh families; the file's `primitives` entry keeps the first sessions' baseline for reference).
+on `novel` (the mesh families; the file's `primitives` entry keeps the primitive shapes' baseline for reference).
 Seeds: 100000-100005 in each. They lie outside the baselines' samples (seeds 8400-8499 for the CI batches; the
 primitives' and earlier baselines, kept in the file for reference, used 1000-1099 to 5000-5099) and outside every
 range used in development, so
