@@ -5,15 +5,16 @@ from __future__ import annotations
 from typing import Protocol
 
 from control.outcome import GraspAttempt, PourPlacement
+from control.phases import Phase
 
 
 class EpisodeObserver(Protocol):
     """Called by the sequencer and the skills; every method returns at once and changes nothing in the run."""
 
-    def on_phase(self, name: str) -> None:
-        """A sequencer phase (approach, grasp, ..., retreat) begins now."""
+    def on_phase(self, name: Phase) -> None:
+        """A sequencer phase (approach, grasp, ..., retreat) begins now; its value is its name as records carry it."""
 
-    def on_phase_end(self, name: str) -> None:
+    def on_phase_end(self, name: Phase) -> None:
         """That phase has ended now (whether it succeeded or not)."""
 
     def on_tracking(self, position_error: float, rotation_error: float) -> None:
@@ -29,10 +30,10 @@ class EpisodeObserver(Protocol):
 class NullObserver:
     """Watches nothing."""
 
-    def on_phase(self, name: str) -> None:
+    def on_phase(self, name: Phase) -> None:
         pass
 
-    def on_phase_end(self, name: str) -> None:
+    def on_phase_end(self, name: Phase) -> None:
         pass
 
     def on_tracking(self, position_error: float, rotation_error: float) -> None:
@@ -51,11 +52,11 @@ class ObserverGroup:
     def __init__(self, *observers: EpisodeObserver) -> None:
         self.observers = observers
 
-    def on_phase(self, name: str) -> None:
+    def on_phase(self, name: Phase) -> None:
         for o in self.observers:
             o.on_phase(name)
 
-    def on_phase_end(self, name: str) -> None:
+    def on_phase_end(self, name: Phase) -> None:
         for o in self.observers:
             o.on_phase_end(name)
 

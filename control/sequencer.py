@@ -34,6 +34,7 @@ from control.ik import DifferentialIK, pose_error
 from control.ik_model import move_obstacle
 from control.motion import PourMotion, horizontal, signed_yaw, yaw_rotation
 from control.observer import EpisodeObserver, NullObserver
+from control.phases import Phase
 from control.outcome import FailureReason, GraspAttempt, PlanInfeasible, PourInfeasible, PourPlacement, PourResult
 from control.plan import PourPlan
 from control.pour_path import MouthHeights, bottle_outline, clear_mouth_heights
@@ -43,23 +44,6 @@ from control.targets import Lookout, TargetsLike, target_handle
 
 # failures of a pick-up attempt that another attempt may recover from (a sim blow-up or the deadline may not)
 RETRYABLE = (FailureReason.IK_INFEASIBLE, FailureReason.GRASP_FAILED, FailureReason.GRASP_SLIPPED)
-# The phases from the fingers' closing to the tilt, in which the hand keeps the bottle upright: nothing in them
-# makes the liquid flow, so a simulator may carry it rigidly with the bottle then, as long as the bottle stays
-# upright (a grasp that knocks it over, or a verify lift it falls from, is where the liquid flows again).
-LIQUID_STILL = frozenset({"grasp", "verify", "lift", "look", "transport"})
-# The phase that tips the bottle: the liquid may ride on into it while the bottle is still nearly upright.
-TILT_PHASE = "tilt"
-# The phases after the flow has stopped (the hold ends when no particle has left the bottle for a while): the
-# liquid that has come to rest stays where it is, in the container or in the bottle, so a simulator may carry it
-# rigidly with its vessel from the start of each.
-LIQUID_AT_REST = frozenset({"untilt", "return", "place", "retreat"})
-# The phases in which the liquid does not flow: the approach (the liquid asleep in the standing bottle), the
-# carry once the fingers hold the bottle (the verify lift, the lift and the transport: the liquid rides), and
-# those after the flow has stopped. Their physics may take coarser steps. The grasp keeps the finer one (the
-# fingers' contacts form in it), and so do the tilt and the hold (the flow). In the carry, 4 ms steps soften the
-# grip's contacts (8 ms time constant) but add at most 0.8 mm to the bottle's 1-11 mm creep down the fingers
-# from the lift to the tilt (oracle seeds 0-7).
-LIQUID_QUIET = LIQUID_AT_REST | {"approach", "verify", "lift", "transport"}
 
 @dataclass(frozen=True)
 class SequencerParams:
@@ -128,14 +112,14 @@ class PickAndPour:
     """Runs one pick-and-pour from `TaskTargets` on a robot; `run()` returns a `PourResult`.
 
     `lookout`: new looks at the scene for a closed loop (before a retried grasp, before the pour); None: the
-    targets given are all it knows. `before_phase(name)` is called before each phase begins and may change the
+    targets given are all it knows. `before_phase(phase)` (a `control.phases.Phase`) is called before each phase begins and may change the
     world (a test's disturbance); the observer only watches.
     """
 
     def __init__(self, robot: RobotInterface, ik: DifferentialIK, targets: TargetsLike,
                  robot_base: np.ndarray, params: SequencerParams, skill_params: SkillParams,
                  franka: FrankaSpec, observer: EpisodeObserver = NullObserver(), lookout: Lookout | None = None,
-                 before_phase: Callable[[str], None] | None = None):
+                 before_phase: Callable[[Phase], None] | None = None):
         self.robot, self.ik, self.targets, self.franka, self.params = robot, ik, targets, franka, params
         self.base = np.asarray(robot_base, dtype=float)
         self.observer = observer
@@ -456,7 +440,7 @@ class PickAndPour:
         return over, start, motion, PourPlacement(math.degrees(pour_yaw), math.degrees(motion.angle), raise_z)
 
     # ------------------------------------------------------------------ execution
-    def _phase(self, name: str, fn) -> SkillResult:
+    def _phase(self, name: Phase, fn: Callable[[], SkillResult]) -> SkillResult:
         if self.before_phase is not None:
             self.before_phase(name)
         t0 = float(self.robot.data.time)
@@ -466,7 +450,7 @@ class PickAndPour:
         finally:
             self.observer.on_phase_end(name)
         # a retried phase (approach, grasp, verify, back_off) adds up
-        self.phase_times[name] = self.phase_times.get(name, 0.0) + float(self.robot.data.time) - t0
+        self.phase_times[name.value] = self.phase_times.get(name.value, 0.0) + float(self.robot.data.time) - t0
         return res
 
     def _carried_geom(self, mouth_in_tool: np.ndarray, base_in_tool: np.ndarray) -> None:
@@ -500,24 +484,24 @@ class PickAndPour:
         if failure is not None:
             return self._outcome(failure.reason, failure.detail, wall0, dropped=False)
 
-        steps = [("lift", lambda: sk.move_to(plan.lift, max_speed=p.lift_speed))]
+        steps = [(Phase.LIFT, lambda: sk.move_to(plan.lift, max_speed=p.lift_speed))]
         if self.lookout is not None:
-            steps.append(("look", lambda: self._look_before_pour(plan)))
+            steps.append((Phase.LOOK, lambda: self._look_before_pour(plan)))
         steps += [
-            ("transport", lambda: self._transport(self._pour_plan)),
-            (TILT_PHASE, lambda: self._tilt(self._pour_plan)),
-            ("hold", lambda: self._hold_until_flow_stops()),
-            ("untilt", lambda: sk.follow(self._pour_plan.pour.reversed(p.untilt_time), settle=p.untilt_settle)),
-            ("return", lambda: self._return(self._pour_plan)),
-            ("place", lambda: self._place(plan)),
-            ("retreat", lambda: sk.move_to(plan.retreat)),
+            (Phase.TRANSPORT, lambda: self._transport(self._pour_plan)),
+            (Phase.TILT, lambda: self._tilt(self._pour_plan)),
+            (Phase.HOLD, lambda: self._hold_until_flow_stops()),
+            (Phase.UNTILT, lambda: sk.follow(self._pour_plan.pour.reversed(p.untilt_time), settle=p.untilt_settle)),
+            (Phase.RETURN, lambda: self._return(self._pour_plan)),
+            (Phase.PLACE, lambda: self._place(plan)),
+            (Phase.RETREAT, lambda: sk.move_to(plan.retreat)),
         ]
         self._pour_plan = plan
         dropped = False
         for name, fn in steps:
             res = self._phase(name, fn)
             if not res.ok:
-                if name == "retreat" and res.reason is FailureReason.IK_INFEASIBLE:
+                if name is Phase.RETREAT and res.reason is FailureReason.IK_INFEASIBLE:
                     # The bottle already stands released: a shortfall of the retreat is not a task failure.
                     self.warnings.append(f"{name}: {res.detail}")
                     break
@@ -549,7 +533,7 @@ class PickAndPour:
             self._wrist_shift, self._wrist_replanned = None, False
             phase, res, plan = self._try_grasp(plan)
             attempt = GraspAttempt(number, math.degrees(plan.approach_pitch), math.degrees(plan.approach_yaw),
-                                   plan.grasp_height, phase, None if res.ok else res.reason,
+                                   plan.grasp_height, phase.value, None if res.ok else res.reason,
                                    res.detail, looked_again, self._wrist_shift, self._wrist_replanned,
                                    plan.may_touch_target_handle)
             self.attempts.append(attempt)
@@ -559,7 +543,7 @@ class PickAndPour:
             failure = SkillResult.failure(res.reason, f"{phase}: {res.detail}")
             if res.reason not in RETRYABLE or number == p.grasp_attempts:
                 break
-            back = self._phase("back_off", lambda: self._back_off(plan))
+            back = self._phase(Phase.BACK_OFF, lambda: self._back_off(plan))
             if not back.ok:
                 return None, SkillResult.failure(back.reason, f"back_off after {failure.detail}: {back.detail}")
             looked_again = False
@@ -574,7 +558,7 @@ class PickAndPour:
             failure = replace(failure, detail=f"attempt {len(self.attempts)} of {len(self.attempts)}: {failure.detail}")
         return None, failure
 
-    def _try_grasp(self, plan: PourPlan) -> tuple[str, SkillResult, PourPlan]:
+    def _try_grasp(self, plan: PourPlan) -> tuple[Phase, SkillResult, PourPlan]:
         """Approach, close, verify: the phase the attempt ended in, its result, and the plan it ran (another
         than `plan` when the wrist camera's look in the approach planned again)."""
         current = plan
@@ -584,9 +568,9 @@ class PickAndPour:
             res, current = self._approach(current)
             return res
 
-        steps = [("approach", approach), ("grasp", lambda: self._grasp(current))]
+        steps = [(Phase.APPROACH, approach), (Phase.GRASP, lambda: self._grasp(current))]
         if self.params.verify_lift > 0:  # zero: no check (the open loop's single attempt)
-            steps.append(("verify", lambda: self._verify(current)))
+            steps.append((Phase.VERIFY, lambda: self._verify(current)))
         res = SkillResult.success()
         for name, fn in steps:
             res = self._phase(name, fn)

@@ -23,7 +23,7 @@ from control.config import ControlParams
 from control.params import params_from_mapping
 from control.ik import DifferentialIK
 from control.ik_model import ik_model_builder
-from control.sequencer import LIQUID_AT_REST, LIQUID_QUIET, LIQUID_STILL, TILT_PHASE
+from control.phases import PHASE_SIMULATION, LiquidMode, Phase, PhaseSimulation
 from control.servo import actuator_velocity_limits
 from perception.geometry import (
     GeometryError,
@@ -114,6 +114,23 @@ def targets_from_frame(frame: Frame, objects: Sequence[PerceivedObject], target_
     """TaskTargets for pouring into a container of kind `target_kind` (raises GeometryError)."""
     return compute_task_targets(objects, frame.depth, frame.intrinsics, frame.world_from_camera,
                                 OBJECT_ID[target_kind], robot_base[:2], params)
+
+
+def simulate_phase(sim: KitchenSim, phase: PhaseSimulation) -> None:
+    """Set the liquid's mode and the physics timestep for a phase, as far as the scene's `liquid:` and
+    `physics:` sections allow (a mode they do not turn on leaves the liquid free; no `quiet_timestep`, the
+    model's timestep)."""
+    liquid = sim.config.liquid
+    ride = liquid.ride_while_still
+    if ride and phase.liquid is LiquidMode.RIDE:
+        sim.ride_liquid()
+    elif ride and phase.liquid is LiquidMode.RIDE_INTO_TILT and liquid.ride_into_tilt > 0.0:
+        sim.ride_liquid(max_tilt=liquid.ride_into_tilt)
+    elif liquid.rest_after_pour and phase.liquid is LiquidMode.REST:
+        sim.rest_liquid()
+    else:
+        sim.release_liquid()
+    sim.set_timestep(sim.config.physics.quiet_timestep if phase.quiet_timestep else None)
 
 
 def run_episode(seed: int, perception: str = "oracle", target: str | None = None,
@@ -262,22 +279,10 @@ def run_episode(seed: int, perception: str = "oracle", target: str | None = None
     else:  # today's open loop: one attempt, no lift check, no new look
         sequencer = replace(sequencer, grasp_attempts=1, verify_lift=0.0)
 
-    liquid = sim.config.liquid
-    ride, rest = liquid.ride_while_still, liquid.rest_after_pour
-    quiet_timestep = sim.config.physics.quiet_timestep
-
-    def before_phase(name: str) -> None:
-        if disturbing.due(name):
+    def before_phase(phase: Phase) -> None:
+        if disturbing.due(phase):
             disturb()
-        if ride and name in LIQUID_STILL:
-            sim.ride_liquid()
-        elif ride and name == TILT_PHASE and liquid.ride_into_tilt > 0.0:
-            sim.ride_liquid(max_tilt=liquid.ride_into_tilt)
-        elif rest and name in LIQUID_AT_REST:
-            sim.rest_liquid()
-        else:
-            sim.release_liquid()
-        sim.set_timestep(quiet_timestep if name in LIQUID_QUIET else None)
+        simulate_phase(sim, PHASE_SIMULATION[phase])
 
     result = PickAndPour(robot, ik, targets, base, sequencer, params.skills, franka,
                          observer=ObserverGroup(*watchers), lookout=lookout, before_phase=before_phase).run()

@@ -98,7 +98,7 @@ class PhysicsConfig:
     cone: str  # friction cone, one of CONES
     impratio: float  # frictional / normal constraint impedance ratio (> 1: stiffer friction, less creep)
     sleep_tolerance: float | None = None  # m/s; set: islands at rest below it sleep (MuJoCo's mjENBL_SLEEP)
-    # s; set: the physics timestep of the episode phases in which no liquid moves (control.sequencer.LIQUID_QUIET)
+    # s; set: the physics timestep of the episode phases in which no liquid moves (control.phases.PHASE_SIMULATION)
     quiet_timestep: float | None = None
 
 

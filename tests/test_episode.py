@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import pour.episode as episode_module
-from control.sequencer import LIQUID_QUIET
+from control.phases import PHASE_SIMULATION, Phase
 from pour.episode import run_episode, warm_sim
 from scenes import DEFAULT_TASK_CONFIG
 from sim import KitchenSim
@@ -87,9 +87,10 @@ def test_seeded_oracle_episodes_succeed(seed0):
     quiet, model_dt, control_dt = sim.config.physics.quiet_timestep, 0.002, 0.02
     assert quiet == 2 * model_dt and sim.timestep == model_dt  # restored when the episode ended
     for phase, timestep, begin, end in SEED0_LOG.steps:
-        assert timestep == (quiet if phase in LIQUID_QUIET else model_dt), phase
+        assert timestep == (quiet if PHASE_SIMULATION[phase].quiet_timestep else model_dt), phase
         assert (end - begin) / control_dt == pytest.approx(round((end - begin) / control_dt), abs=1e-6), phase
-    assert {p for p, *_ in SEED0_LOG.steps} >= LIQUID_QUIET | {"tilt", "hold", "untilt", "transport"}
+    quiet_phases = {p for p, s in PHASE_SIMULATION.items() if s.quiet_timestep}
+    assert {p for p, *_ in SEED0_LOG.steps} >= quiet_phases | {Phase.TILT, Phase.HOLD}
 
 
 @pytest.mark.slow
