@@ -1,4 +1,5 @@
-"""The controller's whole tuning: the sequencer's, the skills' and the IK's parameters, read together."""
+"""The controller's whole tuning (the sequencer's, the skills' and the IK's parameters) and the pour task's
+verdict, read together."""
 
 from __future__ import annotations
 
@@ -7,8 +8,9 @@ from typing import Any, Mapping
 
 from control.ik import IKParams
 from control.params import params_from_mapping
-from control.sequencer import SequencerParams
+from control.sequencer_params import SequencerParams
 from control.skills import SkillParams
+from control.task import VerdictParams
 
 
 @dataclass(frozen=True)
@@ -16,13 +18,16 @@ class ControlParams:
     sequencer: SequencerParams
     skills: SkillParams
     ik: IKParams
+    verdict: VerdictParams
 
     @staticmethod
     def from_mapping(raw: Mapping[str, Mapping[str, Any]]) -> "ControlParams":
-        """From the scene YAML's `sequencer:`, `skills:` and `ik:` sections; raises ValueError naming the key."""
-        for section in ("sequencer", "skills", "ik"):
+        """From the scene YAML's `sequencer:`, `skills:`, `ik:` and `verdict:` sections; raises ValueError naming
+        the key."""
+        for section in ("sequencer", "skills", "ik", "verdict"):
             if section not in raw:
                 raise ValueError(f"missing the {section}: section")
         return ControlParams(params_from_mapping(SequencerParams, raw["sequencer"], "sequencer"),
                              params_from_mapping(SkillParams, raw["skills"], "skills"),
-                             params_from_mapping(IKParams, raw["ik"], "ik"))
+                             params_from_mapping(IKParams, raw["ik"], "ik"),
+                             params_from_mapping(VerdictParams, raw["verdict"], "verdict"))

@@ -115,6 +115,26 @@ class GraspAttempt:
 
 
 @dataclass(frozen=True)
+class ControlRun:
+    """What the controller did, before the task judges it (`control.task.PourTask.judge` makes the
+    `PourResult`): the failure it met (None: it ran every phase), in words, the phases' simulated times (s), the
+    tool's tracking (m, rad), the IK step's wall-clock cost (ms), whether the bottle left the hand, the run's
+    wall time (s), the pick-up attempts and the look before the pour (as in `PourResult`)."""
+
+    failure_reason: FailureReason | None
+    failure_detail: str
+    phase_times: dict[str, float]
+    tracking: dict[str, float]
+    ik_time_ms: dict[str, float]
+    bottle_dropped: bool
+    wall_time: float
+    attempts: tuple[GraspAttempt, ...] = ()
+    pour_target_shift_m: float | None = None
+    pour_replanned: bool = False
+    pour_placement: PourPlacement | None = None
+
+
+@dataclass(frozen=True)
 class PourResult:
     """What the controller's run did: success, where the liquid went, how long each phase took (s of simulated
     time), why it failed (a FailureReason, or None), and how closely the tool tracked its targets (m, rad).

@@ -17,7 +17,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from control import FailureReason, FrankaSpec, PickAndPour, PourResult
+from control import FailureReason, FrankaSpec, PickAndPour, PourResult, PourTask
 from control.observer import EpisodeObserver, ObserverGroup
 from control.config import ControlParams
 from control.params import params_from_mapping
@@ -83,8 +83,8 @@ def perceive(perceiver: Perception, frame: Frame, required_classes: Sequence[int
 
 
 def load_control_params(config: TaskConfig) -> ControlParams:
-    """The controller's tuning from the scene YAML's `sequencer:`, `skills:` and `ik:` sections; a bad section is
-    a SceneConfigError naming the key and the file."""
+    """The controller's tuning and the task's verdict from the scene YAML's `sequencer:`, `skills:`, `ik:` and
+    `verdict:` sections; a bad section is a SceneConfigError naming the key and the file."""
     try:
         return ControlParams.from_mapping(config.control)
     except ValueError as err:
@@ -154,7 +154,7 @@ def run_episode(seed: int, perception: str = "oracle", target: str | None = None
     tracking (beside the recording, when there is one), e.g. a timer. `disturbance` (`pour.disturbance`) acts
     at its moment; `closed_loop` looks again before the grasp (when the world has moved on since the first
     look), verifies the grasp with a short lift and retries a failed one after a new look (up to the YAML's
-    `grasp_attempts`), and looks at the container again before the pour; off, it runs the plan of the first
+    `sequencer.grasp.attempts`), and looks at the container again before the pour; off, it runs the plan of the first
     look once.
     """
     wall0 = time.perf_counter()
@@ -277,15 +277,16 @@ def run_episode(seed: int, perception: str = "oracle", target: str | None = None
     if closed_loop:
         lookout = EpisodeLookout(look, wrist_look, kind, base, geometry, recorder, depth_look, (frame, objects))
     else:  # today's open loop: one attempt, no lift check, no new look
-        sequencer = replace(sequencer, grasp_attempts=1, verify_lift=0.0)
+        sequencer = replace(sequencer, grasp=replace(sequencer.grasp, attempts=1, verify_lift=0.0))
 
     def before_phase(phase: Phase) -> None:
         if disturbing.due(phase):
             disturb()
         simulate_phase(sim, PHASE_SIMULATION[phase])
 
-    result = PickAndPour(robot, ik, targets, base, sequencer, params.skills, franka,
-                         observer=ObserverGroup(*watchers), lookout=lookout, before_phase=before_phase).run()
+    run = PickAndPour(robot, ik, targets, base, sequencer, params.skills, franka,
+                      observer=ObserverGroup(*watchers), lookout=lookout, before_phase=before_phase).run()
+    result = PourTask(params.verdict).judge(run, robot)
     sim.release_liquid()
     sim.set_timestep(None)
     return finish(result, target_summary)

@@ -197,91 +197,102 @@ geometry:
     min_same: 0.5
     max_changed: 0.01
 
-# The pick-and-pour sequencer (control/sequencer.py): distances m, speeds m/s, times s, angles rad.
+# The pick-and-pour's tuning (control/sequencer_params.py), one group per stage: distances m, speeds m/s,
+# times s, angles rad.
 sequencer:
-  # A nominal arm configuration with the tool horizontal, pointing along +y, fingers closing along x, at about
-  # (0, 0.45, 1.85) m: the posture target and the IK seed, turned about joint 1 towards the bottle.
-  ready_q: [1.08, 1.5, -0.54, -2.19, -2.3, 0.12, 0.73]
-  pregrasp_distance: 0.07          # behind the grasp along the approach
-  pregrasp_lift: 0.07              # above the grasp height (the last approach leg is diagonal)
-  pregrasp_high_lift: 0.08         # the first approach pose, above the pregrasp
-  approach_speed: 0.15             # pregrasp_high -> pregrasp
-  grasp_speed: 0.08                # pregrasp -> grasp, the fingers sliding round the bottle
-  grasp_settle: 0.4                # at the grasp before the fingers close
-  lift_clearance: 0.05             # of the bottle's bottom above the tallest obstacle while carrying
-  lift_speed: 0.15
-  pour_start_clearance: 0.03       # between the bottle's bottom and the rim when the tilt begins
-  pour_start_speed: 0.15
-  pour_start_settle: 0.5
-  pour_angle: 2.443460952792061    # 140 degrees: 130 leaves a few particles in the shoulder
-  # The tilting bottle: its parts beyond the opening stay pour_tilt_clearance above the rim and any object near
-  # the container; parts within pour_rim_margin of the opening's edge (horizontally) count as beyond it; its
-  # measured radii are padded by pour_radius_margin.
-  pour_tilt_clearance: 0.02
-  pour_rim_margin: 0.01
-  pour_radius_margin: 0.005
-  pour_raise_steps: [0.0, 0.02, 0.04, 0.06]   # raises of the pour point tried when the full tilt is not reachable
-  # The hand's yaw at the pour start from the radial robot base -> container direction (rad), tried in order:
-  # the tilt axis turns with the hand, so each yaw swings the bottle's body out over another side of the
-  # container (at -90 deg towards or away from the robot). A later yaw is tried only for the pick-up plans
-  # whose pour found no reachable, clear tilt at the earlier ones. Only the radial pour is on: with the hand
-  # turned, the tilt passes where the arm must turn fast, the arm falls behind the path (seed 2 into a cup,
-  # turned 30 deg: 50 mm mid-tilt, as the velocity-limited IK of the rehearsal does) and the stream misses a
-  # cup (oracle, development seeds 1 and 2 into cups with only +30 deg allowed: 0.10 and 0.25 poured; into
-  # pans, seeds 0 and 2-5: 5 of 5 filled). Positive yaws beyond 45 deg reached no pour on those seeds; a list
-  # such as [0.0, 0.5236, -0.5236, -1.0472, 0.7854, -1.5708] turns the others on.
-  pour_yaws: [0.0]
-  # Approach pitches (tool axis below horizontal; 0, 20 and 35 degrees), tried in order: a close bottle needs a
-  # pitched approach so that the wrist stays clear of the robot's own base.
-  approach_pitches: [0.0, 0.3490658503988659, 0.6108652381980153]
-  # Approach yaw offsets from the radial base -> bottle direction, tried for each pitch: swinging the approach
-  # sideways moves the wrist away from the robot's base for bottles close to it.
-  approach_yaws: [0.0, 0.5, -0.5, 0.8, -0.8]
-  # Grasp heights above the one perception chose (m), each tried with every pitch and yaw once no plan at the
-  # lower ones is feasible: a neighbour lower than the bottle (a hammer's head beside it) can block every
-  # approach at the chosen height. A raise that brings the fingers within grasp_top_clearance of the top of
-  # the body (the shoulder) is not tried.
-  grasp_raises: [0.0, 0.025, 0.05]
-  grasp_top_clearance: 0.02
-  # A raised grasp is tried only where the measured body narrows upwards by at most this (m of radius) over the
-  # finger pads' height (their centre +- grasp_pad_half_height, as geometry.finger_pad_half_height): the squeeze
-  # on a body that narrows above the fingers pushes it down through them. A round flask raised 2.5 cm above its
-  # chosen grasp narrows by 4.8-4.9 mm there and slid 2.8 cm down the fingers in the transport, its base knocking
-  # the cup over (novel seeds 9044 and 9066, both modes: 1.00 spilled); straight bodies narrow by 0.0-0.1 mm.
-  grasp_raise_max_narrowing: 0.002
-  grasp_pad_half_height: 0.01
-  # Picking up (closed loop): at most grasp_attempts tries, each ending with a short lift of verify_lift that the
-  # bottle must follow; a failed one opens the hand, backs off, looks again and takes the next plan. The open
-  # loop (`--closed-loop off`) makes one attempt without the lift check.
-  grasp_attempts: 3
-  verify_lift: 0.02
-  # The closed loop looks at the bottle with the wrist camera from the approach's first pose: a bottle seen this
-  # far (m) from where the plan put it is planned for again (a few mm are the two cameras' scatter).
-  grasp_replan_distance: 0.01
-  # The closed loop looks at the container again after the lift; it plans the pour again when the opening
-  # moved this far (m): a few mm are the estimate's own scatter between two looks. An opening seen farther than
-  # pour_look_gate from where it was is taken for another object (a misdetection) and ignored.
-  pour_replan_distance: 0.01
-  pour_look_gate: 0.15
-  # An opening whose radius or rim height differs from the first look's by more than this (m) is not the
-  # container either (undisturbed learned seed 8167: a confident "pan" 1 cm wide, 16 cm above the pan's rim, with
-  # the arm over the counter); a container that slides keeps both.
-  pour_look_size_gate: 0.015
-  tilt_time: 3.0
-  tilt_settle: 0.5                 # at full tilt before the hold
-  untilt_time: 3.0
-  untilt_settle: 0.2
-  flow_quiet_time: 1.0             # without any particle leaving the bottle ends the hold
-  max_hold_time: 4.0
-  min_hold_time: 1.0
-  place_height: 0.006              # of the bottle's base above the counter when released
-  place_speed: 0.1
-  place_settle: 0.3
-  release_lift: 0.1                # the open hand straight up off the released bottle
-  release_speed: 0.15
-  retreat_distance: 0.05           # back (horizontally), then
-  retreat_lift: 0.15               # up
   episode_time_limit: 45.0         # of simulated time
+  approach:
+    # A nominal arm configuration with the tool horizontal, pointing along +y, fingers closing along x, at about
+    # (0, 0.45, 1.85) m: the posture target and the IK seed, turned about joint 1 towards the bottle.
+    ready_q: [1.08, 1.5, -0.54, -2.19, -2.3, 0.12, 0.73]
+    pregrasp_distance: 0.07        # behind the grasp along the approach
+    pregrasp_lift: 0.07            # above the grasp height (the last approach leg is diagonal)
+    pregrasp_high_lift: 0.08       # the first approach pose, above the pregrasp
+    speed: 0.15                    # pregrasp_high -> pregrasp
+    # Approach pitches (tool axis below horizontal; 0, 20 and 35 degrees), tried in order: a close bottle needs a
+    # pitched approach so that the wrist stays clear of the robot's own base.
+    pitches: [0.0, 0.3490658503988659, 0.6108652381980153]
+    # Approach yaw offsets from the radial base -> bottle direction, tried for each pitch: swinging the approach
+    # sideways moves the wrist away from the robot's base for bottles close to it.
+    yaws: [0.0, 0.5, -0.5, 0.8, -0.8]
+  grasp:
+    speed: 0.08                    # pregrasp -> grasp, the fingers sliding round the bottle
+    settle: 0.4                    # at the grasp before the fingers close
+    # Grasp heights above the one perception chose (m), each tried with every pitch and yaw once no plan at the
+    # lower ones is feasible: a neighbour lower than the bottle (a hammer's head beside it) can block every
+    # approach at the chosen height. A raise that brings the fingers within top_clearance of the top of the body
+    # (the shoulder) is not tried.
+    raises: [0.0, 0.025, 0.05]
+    top_clearance: 0.02
+    # A raised grasp is tried only where the measured body narrows upwards by at most this (m of radius) over the
+    # finger pads' height (their centre +- pad_half_height, as geometry.finger_pad_half_height): the squeeze
+    # on a body that narrows above the fingers pushes it down through them. A round flask raised 2.5 cm above its
+    # chosen grasp narrows by 4.8-4.9 mm there and slid 2.8 cm down the fingers in the transport, its base knocking
+    # the cup over (novel seeds 9044 and 9066, both modes: 1.00 spilled); straight bodies narrow by 0.0-0.1 mm.
+    raise_max_narrowing: 0.002
+    pad_half_height: 0.01
+    # Picking up (closed loop): at most `attempts` tries, each ending with a short lift of verify_lift that the
+    # bottle must follow; a failed one opens the hand, backs off, looks again and takes the next plan. The open
+    # loop (`--closed-loop off`) makes one attempt without the lift check.
+    attempts: 3
+    verify_lift: 0.02
+  carry:
+    lift_clearance: 0.05           # of the bottle's bottom above the tallest obstacle while carrying
+    lift_speed: 0.15
+    pour_start_clearance: 0.03     # between the bottle's bottom and the rim when the tilt begins
+    pour_start_speed: 0.15
+    pour_start_settle: 0.5
+  pour:
+    angle: 2.443460952792061       # 140 degrees: 130 leaves a few particles in the shoulder
+    # The tilting bottle: its parts beyond the opening stay tilt_clearance above the rim and any object near the
+    # container; parts within rim_margin of the opening's edge (horizontally) count as beyond it; its measured
+    # radii are padded by radius_margin.
+    tilt_clearance: 0.02
+    rim_margin: 0.01
+    radius_margin: 0.005
+    raise_steps: [0.0, 0.02, 0.04, 0.06]   # raises of the pour point tried when the full tilt is not reachable
+    # The hand's yaw at the pour start from the radial robot base -> container direction (rad), tried in order:
+    # the tilt axis turns with the hand, so each yaw swings the bottle's body out over another side of the
+    # container (at -90 deg towards or away from the robot). A later yaw is tried only for the pick-up plans
+    # whose pour found no reachable, clear tilt at the earlier ones. Only the radial pour is on: with the hand
+    # turned, the tilt passes where the arm must turn fast, the arm falls behind the path (seed 2 into a cup,
+    # turned 30 deg: 50 mm mid-tilt, as the velocity-limited IK of the rehearsal does) and the stream misses a
+    # cup (oracle, development seeds 1 and 2 into cups with only +30 deg allowed: 0.10 and 0.25 poured; into
+    # pans, seeds 0 and 2-5: 5 of 5 filled). Positive yaws beyond 45 deg reached no pour on those seeds; a list
+    # such as [0.0, 0.5236, -0.5236, -1.0472, 0.7854, -1.5708] turns the others on.
+    yaws: [0.0]
+    tilt_time: 3.0
+    tilt_settle: 0.5               # at full tilt before the hold
+    untilt_time: 3.0
+    untilt_settle: 0.2
+  hold:
+    flow_quiet_time: 1.0           # without any particle leaving the bottle ends the hold
+    max_time: 4.0
+    min_time: 1.0
+  place:
+    height: 0.006                  # of the bottle's base above the counter when released
+    speed: 0.1
+    settle: 0.3
+    release_lift: 0.1              # the open hand straight up off the released bottle
+    release_speed: 0.15
+    retreat_distance: 0.05         # back (horizontally), then
+    retreat_lift: 0.15             # up
+  looks:
+    # The closed loop looks at the bottle with the wrist camera from the approach's first pose: a bottle seen this
+    # far (m) from where the plan put it is planned for again (a few mm are the two cameras' scatter).
+    grasp_replan_distance: 0.01
+    # The closed loop looks at the container again after the lift; it plans the pour again when the opening
+    # moved this far (m): a few mm are the estimate's own scatter between two looks. An opening seen farther than
+    # pour_gate from where it was is taken for another object (a misdetection) and ignored.
+    pour_replan_distance: 0.01
+    pour_gate: 0.15
+    # An opening whose radius or rim height differs from the first look's by more than this (m) is not the
+    # container either (undisturbed learned seed 8167: a confident "pan" 1 cm wide, 16 cm above the pan's rim, with
+    # the arm over the counter); a container that slides keeps both.
+    pour_size_gate: 0.015
+
+# The pour task's success verdict (control/task.py), judged on the liquid when the run has ended.
+verdict:
   success_poured_fraction: 0.8     # poured at least this: success
   spill_fraction_limit: 0.2        # spilled more than this: the failure is `spilled`
 

@@ -200,7 +200,8 @@ class TaskConfig:
     metrics: MetricsConfig
     task: TaskSpec
     objects: dict[str, dict[str, Any]] = field(default_factory=dict)  # the YAML's blocks, as written
-    # the controller's tuning (its sequencer:, skills: and ik: sections), as written; read by pour
+    # the controller's tuning and the task's verdict (the sequencer:, skills:, ik: and verdict: sections), as
+    # written; read by pour
     control: dict[str, dict[str, Any]] = field(default_factory=dict)
     geometry: dict[str, Any] = field(default_factory=dict)  # target estimation's tuning, as written; read by pour
     families: dict[str, tuple[ObjectFamily, ...]] = field(default_factory=dict)  # class -> its shape families
@@ -266,7 +267,7 @@ class TaskConfig:
                           tuple(int(v) for v in t["distractor_count"]), _range(t["object_yaw"], "task.object_yaw"),
                           _range(t["bottle_target_distance"], "task.bottle_target_distance")),
             objects=dict(raw["objects"]),
-            control={section: dict(raw[section]) for section in ("sequencer", "skills", "ik")},
+            control={section: dict(raw[section]) for section in ("sequencer", "skills", "ik", "verdict")},
             geometry=dict(raw["geometry"]),
             families=parse_families(raw["objects"], path, float(r["finger_open_width"])),
             source_path=path,
