@@ -1,19 +1,19 @@
 """One seeded pick-and-pour episode: reset the kitchen, look once, compute the task targets, run the controller.
 
-    from pour.episode import run_episode
-    outcome = run_episode(seed=0, perception="oracle")
+    from pour.episode import Episode, EpisodeOptions, run_episode
+    outcome = Episode(0, EpisodeOptions(perception="oracle")).run()  # or: run_episode(0, perception="oracle")
 
 The perception step (a `pour.perception.Perception`) returns a `PerceptionResult`: the `PerceivedObject`s (class +
 instance mask + affordance map) and their detections; the oracle builds it from the rendered ground truth, the
-learned detector from AffordanceNet, and any other plugs in at the same point (`detector=`).
+learned detector from AffordanceNet, and any other plugs in at the same point (`Episode(..., detector=)`).
 """
 
 from __future__ import annotations
 
 import threading
 import time
-from dataclasses import replace
-from typing import Callable, Sequence
+from dataclasses import dataclass, replace
+from typing import Any, Callable, Sequence
 
 import numpy as np
 
@@ -133,163 +133,210 @@ def simulate_phase(sim: KitchenSim, phase: PhaseSimulation) -> None:
     sim.set_timestep(sim.config.physics.quiet_timestep if phase.quiet_timestep else None)
 
 
-def run_episode(seed: int, perception: str = "oracle", target: str | None = None,
-                detector: Perception | None = None, sim: KitchenSim | None = None,
-                control_params: ControlParams | None = None,
-                geometry_params: GeometryParams | None = None,
-                object_filter: Callable[[list[PerceivedObject]], list[PerceivedObject]] | None = None,
-                targets_override: Callable[[TaskTargets], TaskTargets] | None = None,
-                weights=None, precision: str = "auto", record_path=None, verbose: bool = False,
-                objects: FamilySet | str = FamilySet.TRAIN, observer: EpisodeObserver | None = None,
-                disturbance: Disturbance = Disturbance(), closed_loop: bool = True) -> EpisodeRecord:
-    """Run one episode and return its record; task failures become a failure reason, never an exception.
+@dataclass(frozen=True)
+class EpisodeOptions:
+    """How one episode runs; the simulator, a detector and an observer are handed to `Episode` beside them.
 
     perception: 'oracle' (ground-truth masks) or 'affordancenet' / 'learned' (AffordanceNet with `weights`,
-    unless a `detector`, any `Perception`, is given; `precision` "auto", "fp32" or "bf16" is its compute
-    precision).
-    `object_filter` and `targets_override` let tests inject perception failures (a missing mask) or impossible
-    targets (an unreachable container). `record_path`: a Rerun recording of the
-    whole episode, streamed to the file as it runs. `objects`: the object family set the scene draws from
-    (ignored when a `sim` is given: its own set is used). `observer`: told of the controller's phases and
-    tracking (beside the recording, when there is one), e.g. a timer. `disturbance` (`pour.disturbance`) acts
-    at its moment; `closed_loop` looks again before the grasp (when the world has moved on since the first
-    look), verifies the grasp with a short lift and retries a failed one after a new look (up to the YAML's
-    `sequencer.grasp.attempts`), and looks at the container again before the pour; off, it runs the plan of the first
-    look once.
+    default the shipped ones, unless a detector is given; `precision` "auto", "fp32" or "bf16" is its compute
+    precision). `target`: the container's class (None: the seed's draw). `control_params` / `geometry_params`:
+    the tuning (None: the scene YAML's). `object_filter` and `targets_override` let tests inject perception
+    failures (a missing mask) or impossible targets (an unreachable container). `record_path`: a Rerun recording
+    of the whole episode, streamed to the file as it runs. `verbose`: print the outcome. `objects`: the object
+    family set the scene draws from (ignored when a simulator is given: its own set is used). `disturbance`
+    (`pour.disturbance`) acts at its moment. `closed_loop` looks again before the grasp (when the world has moved
+    on since the first look), verifies the grasp with a short lift and retries a failed one after a new look (up
+    to the YAML's `sequencer.grasp.attempts`), and looks at the container again before the pour; off, it runs
+    the plan of the first look once.
     """
-    wall0 = time.perf_counter()
-    perceiver = OraclePerception() if perception == "oracle" else \
-        detector or make_perception(perception, weights, precision)
-    sim = sim or warm_sim(objects)
-    sim.reset(seed, target=target)
-    kind = sim.scene.target
-    recorder = None
-    if record_path is not None:
-        from pour import recording  # rerun loads only for a recorded episode
 
-        recorder = recording.start_episode_recording(record_path, seed, perception, sim)
-    disturbing = DisturbanceRun(disturbance, seed)
-    looks = 0
-    lookout: EpisodeLookout | None = None  # the closed loop's, once the targets are known
+    perception: str = "oracle"
+    target: str | None = None
+    control_params: ControlParams | None = None
+    geometry_params: GeometryParams | None = None
+    object_filter: Callable[[list[PerceivedObject]], list[PerceivedObject]] | None = None
+    targets_override: Callable[[TaskTargets], TaskTargets] | None = None
+    weights: Any = None
+    precision: str = "auto"
+    record_path: Any = None
+    verbose: bool = False
+    objects: FamilySet | str = FamilySet.TRAIN
+    disturbance: Disturbance = Disturbance()
+    closed_loop: bool = True
 
-    def look(keep_unsure: bool = True, depth_seen: Frame | None = None
+
+class Episode:
+    """One seeded episode: `run()` resets the kitchen, looks, computes the targets, runs the controller and
+    returns the record; task failures become a failure reason, never an exception.
+
+    Its other methods are what the controller and the closed loop call back while it runs: `look` (the scene
+    camera, perceived), `depth_look` (its depth alone), `wrist_look` (the wrist camera's depth), `disturb` (the
+    disturbance, at its moment) and `before_phase` (a phase's disturbance, liquid mode and timestep); `finish`
+    makes the record. `sim`: the simulator to run on (default: this thread's warm one for `options.objects`);
+    `detector`: any `Perception` for the learned modes; `observer`: told of the controller's phases and tracking
+    (beside the recording, when there is one), e.g. a timer.
+    """
+
+    def __init__(self, seed: int, options: EpisodeOptions = EpisodeOptions(), *, sim: KitchenSim | None = None,
+                 detector: Perception | None = None, observer: EpisodeObserver | None = None):
+        self.seed, self.options, self.observer = seed, options, observer
+        self._wall0 = time.perf_counter()
+        self.perceiver = OraclePerception() if options.perception == "oracle" else \
+            detector or make_perception(options.perception, options.weights, options.precision)
+        self.sim = sim or warm_sim(options.objects)
+        self.kind: str | None = None  # the container's class, once the scene is reset
+        self.recorder = None
+        self.disturbing = DisturbanceRun(options.disturbance, seed)
+        self.looks = 0  # the scene camera's perceptions
+        self.lookout: EpisodeLookout | None = None  # the closed loop's, once the targets are known
+        self._seen: PerceptionResult | None = None  # the perception the targets came from
+        self._detections: tuple[dict, ...] = ()
+
+    # ------------------------------------------------------------------ looking, and the world's changes
+    def _at_now(self) -> None:
+        if self.recorder is not None:
+            self.recorder.set_time(float(self.sim.data.time))
+
+    def look(self, keep_unsure: bool = True, depth_seen: Frame | None = None
              ) -> tuple[Frame, PerceptionResult, list[PerceivedObject]]:
         """Render the scene camera and perceive what the task needs: the bottle and this container (with
         `keep_unsure`, the best of each class even below the detector's confidence threshold). `depth_seen`: the
         camera's depth at this instant, already taken (`depth_look`): only the images the perception needs
         besides it are rendered."""
-        nonlocal looks
-        looks += 1
-        if recorder is not None:
-            recorder.set_time(float(sim.data.time))
+        sim, recorder, perceiver = self.sim, self.recorder, self.perceiver
+        self.looks += 1
+        self._at_now()
         rgb, labels = perceiver.needs_rgb or recorder is not None, perceiver.needs_labels or recorder is not None
         if depth_seen is None:
-            frame = disturbing.perceived(sim.render(rgb=rgb, depth=True, labels=labels))
+            frame = self.disturbing.perceived(sim.render(rgb=rgb, depth=True, labels=labels))
         else:
             images = sim.render(rgb=rgb, depth=False, labels=labels)
             frame = replace(depth_seen, rgb=images.rgb, labels=images.labels)
-        seen = perceive(perceiver, frame, (OBJECT_ID["bottle"], OBJECT_ID[kind]) if keep_unsure else ())
+        seen = perceive(perceiver, frame, (OBJECT_ID["bottle"], OBJECT_ID[self.kind]) if keep_unsure else ())
+        object_filter = self.options.object_filter
         objects = list(seen.objects) if object_filter is None else object_filter(list(seen.objects))
         if recorder is not None:
-            recording.log_perception(recorder, frame, objects, seen)
+            self._recording.log_perception(recorder, frame, objects, seen)
         return frame, seen, objects
 
-    def depth_look() -> Frame:
+    def depth_look(self) -> Frame:
         """The scene camera's depth alone, as the perception gets it: what a look before the pour checks first."""
-        if recorder is not None:
-            recorder.set_time(float(sim.data.time))
-        return disturbing.perceived(sim.render(rgb=False, depth=True, labels=False))
+        self._at_now()
+        return self.disturbing.perceived(self.sim.render(rgb=False, depth=True, labels=False))
 
-    def wrist_look() -> Frame | None:
+    def wrist_look(self) -> Frame | None:
         """Render the wrist camera's depth (and its RGB for a recording), or None when the scene mounts none.
         Not counted in `looks` (the scene camera's perceptions): each attempt's record says what it saw."""
+        sim, recorder = self.sim, self.recorder
         if sim.wrist_camera is None:
             return None
+        self._at_now()
+        frame = self.disturbing.perceived(sim.render(sim.wrist_camera, rgb=recorder is not None, depth=True,
+                                                     labels=False), hand_camera=True)
         if recorder is not None:
-            recorder.set_time(float(sim.data.time))
-        frame = disturbing.perceived(sim.render(sim.wrist_camera, rgb=recorder is not None, depth=True,
-                                                labels=False), hand_camera=True)
-        if recorder is not None:
-            recording.log_wrist_frame(recorder, frame)
+            self._recording.log_wrist_frame(recorder, frame)
         return frame
 
-    def disturb() -> None:
-        applied = disturbing.disturb_scene(sim)
+    def disturb(self) -> None:
+        """The disturbance's change to the scene, now."""
+        applied = self.disturbing.disturb_scene(self.sim)
+        if self.recorder is not None:
+            self._at_now()
+            self._recording.log_disturbance(self.recorder, applied)
+
+    def before_phase(self, phase: Phase) -> None:
+        """As a controller phase begins: the disturbance when it is due then, and the phase's liquid mode and
+        timestep (`control.phases.PHASE_SIMULATION`)."""
+        if self.disturbing.due(phase):
+            self.disturb()
+        simulate_phase(self.sim, PHASE_SIMULATION[phase])
+
+    # ------------------------------------------------------------------ the run
+    def run(self) -> EpisodeRecord:
+        o, sim = self.options, self.sim
+        sim.reset(self.seed, target=o.target)
+        self.kind = kind = sim.scene.target
+        if o.record_path is not None:
+            from pour import recording  # rerun loads only for a recorded episode
+
+            self._recording = recording
+            self.recorder = recording.start_episode_recording(o.record_path, self.seed, o.perception, sim)
+        recorder = self.recorder
+        frame, seen, objects = self.look()
+        if self.disturbing.due(DisturbanceMoment.FIRST_LOOK):
+            self.disturb()
+        # Closed loop: look again before the grasp, so that the plan uses what is there now. Planning takes no
+        # simulated time, so a look at the instant of the last one would see the same image: it is made only when
+        # the world has moved on since (a disturbance's settling).
+        if o.closed_loop and float(sim.data.time) > frame.time:
+            frame, seen, objects = self.look()
+        self._seen, self._detections = seen, tuple(d.to_dict() for d in seen.detections)
+        base = np.asarray(sim.config.robot.base_position, dtype=float)
+        geometry = o.geometry_params or load_geometry_params(sim.config)
+        try:
+            targets = targets_from_frame(frame, objects, kind, base, geometry)
+        except GeometryError as err:
+            reason = FailureReason.NO_GRASP_TARGET if isinstance(err, NoGraspTarget) else FailureReason.NO_POUR_TARGET
+            lm = sim.liquid_metrics()
+            return self.finish(PourResult(False, lm.poured_fraction, lm.spilled_fraction, lm.in_bottle_fraction,
+                                          reason, str(err)))
+        if o.targets_override is not None:
+            targets = o.targets_override(targets)
+        target_summary = _targets_summary(targets)
         if recorder is not None:
-            recorder.set_time(float(sim.data.time))
-            recording.log_disturbance(recorder, applied)
+            self._recording.log_targets(recorder, targets)
+        franka = franka_spec(sim.config)
+        # the kitchen without task objects is shared by every reset in this process: reduce it for IK only once
+        ik_model = ik_model_builder(sim.scene.robot_spec, franka).build(targets.obstacles)
+        params = o.control_params if o.control_params is not None else load_control_params(sim.config)
+        ik = DifferentialIK(ik_model, params.ik, franka, q0=sim.arm_qpos(),
+                            velocity_limits=actuator_velocity_limits(sim.model, franka,
+                                                                     params.ik.actuator_speed_headroom))
+        robot, watchers = sim, []
+        if recorder is not None:
+            robot = self._recording.RecordedRobot(sim, recorder, franka.tool_site)
+            watchers.append(robot)
+        if self.observer is not None:
+            watchers.append(self.observer)
+        sequencer = params.sequencer
+        if o.closed_loop:
+            self.lookout = EpisodeLookout(self.look, self.wrist_look, kind, base, geometry, recorder, self.depth_look,
+                                          (frame, objects))
+        else:  # the open loop: one attempt, no lift check, no new look
+            sequencer = replace(sequencer, grasp=replace(sequencer.grasp, attempts=1, verify_lift=0.0))
+        run = PickAndPour(robot, ik, targets, base, sequencer, params.skills, franka,
+                          observer=ObserverGroup(*watchers), lookout=self.lookout, before_phase=self.before_phase).run()
+        result = PourTask(params.verdict).judge(run, robot)
+        sim.release_liquid()
+        sim.set_timestep(None)
+        return self.finish(result, target_summary)
 
-    frame, seen, objects = look()
-    if disturbing.due(DisturbanceMoment.FIRST_LOOK):
-        disturb()
-    # Closed loop: look again before the grasp, so that the plan uses what is there now. Planning takes no
-    # simulated time, so a look at the instant of the last one would see the same image: it is made only when
-    # the world has moved on since (a disturbance's settling).
-    if closed_loop and float(sim.data.time) > frame.time:
-        frame, seen, objects = look()
-    detections = [d.to_dict() for d in seen.detections]
-    base = np.asarray(sim.config.robot.base_position, dtype=float)
-
-    def finish(result: PourResult, target_summary: dict | None = None) -> EpisodeRecord:
-        record = EpisodeRecord(seed=seed, target=kind, perception=perception, objects=sim.family_set.value,
-                               result=result, families={o.name: o.family for o in sim.scene.objects},
-                               detections=tuple(detections), targets=target_summary or {},
-                               perception_precision=seen.precision, wall_time=time.perf_counter() - wall0,
-                               closed_loop=closed_loop, looks=looks,
-                               unchanged_looks=lookout.unchanged_looks if lookout is not None else 0,
-                               disturbance=disturbing.applied.to_dict() if disturbance.active else None)
-        if verbose:
-            print(f"seed {seed} {kind}: {'success' if record.success else record.failure_reason} "
+    def finish(self, result: PourResult, target_summary: dict | None = None) -> EpisodeRecord:
+        """The episode's record of `result` (printed when verbose; the recording's last entry, then closed)."""
+        o, sim, seen = self.options, self.sim, self._seen
+        record = EpisodeRecord(seed=self.seed, target=self.kind, perception=o.perception,
+                               objects=sim.family_set.value, result=result,
+                               families={ob.name: ob.family for ob in sim.scene.objects},
+                               detections=self._detections, targets=target_summary or {},
+                               perception_precision=seen.precision, wall_time=time.perf_counter() - self._wall0,
+                               closed_loop=o.closed_loop, looks=self.looks,
+                               unchanged_looks=self.lookout.unchanged_looks if self.lookout is not None else 0,
+                               disturbance=self.disturbing.applied.to_dict() if o.disturbance.active else None)
+        if o.verbose:
+            print(f"seed {self.seed} {self.kind}: {'success' if record.success else record.failure_reason} "
                   f"poured {record.poured_fraction:.2f} {record.failure_detail}")
-        if recorder is not None:
-            recorder.set_time(float(sim.data.time))
-            recorder.log_outcome(record.to_dict())
-            recorder.close()
+        if self.recorder is not None:
+            self._at_now()
+            self.recorder.log_outcome(record.to_dict())
+            self.recorder.close()
         return record
 
-    geometry = geometry_params or load_geometry_params(sim.config)
-    try:
-        targets = targets_from_frame(frame, objects, kind, base, geometry)
-    except GeometryError as err:
-        reason = FailureReason.NO_GRASP_TARGET if isinstance(err, NoGraspTarget) else FailureReason.NO_POUR_TARGET
-        lm = sim.liquid_metrics()
-        return finish(PourResult(False, lm.poured_fraction, lm.spilled_fraction, lm.in_bottle_fraction, reason,
-                                 str(err)))
-    if targets_override is not None:
-        targets = targets_override(targets)
-    target_summary = _targets_summary(targets)
-    if recorder is not None:
-        recording.log_targets(recorder, targets)
-    franka = franka_spec(sim.config)
-    # the kitchen without task objects is shared by every reset in this process: reduce it for IK only once
-    ik_model = ik_model_builder(sim.scene.robot_spec, franka).build(targets.obstacles)
-    params = control_params if control_params is not None else load_control_params(sim.config)
-    ik = DifferentialIK(ik_model, params.ik, franka, q0=sim.arm_qpos(),
-                        velocity_limits=actuator_velocity_limits(sim.model, franka,
-                                                                 params.ik.actuator_speed_headroom))
-    robot, watchers = sim, []
-    if recorder is not None:
-        robot = recording.RecordedRobot(sim, recorder, franka.tool_site)
-        watchers.append(robot)
-    if observer is not None:
-        watchers.append(observer)
-    sequencer = params.sequencer
-    if closed_loop:
-        lookout = EpisodeLookout(look, wrist_look, kind, base, geometry, recorder, depth_look, (frame, objects))
-    else:  # today's open loop: one attempt, no lift check, no new look
-        sequencer = replace(sequencer, grasp=replace(sequencer.grasp, attempts=1, verify_lift=0.0))
 
-    def before_phase(phase: Phase) -> None:
-        if disturbing.due(phase):
-            disturb()
-        simulate_phase(sim, PHASE_SIMULATION[phase])
-
-    run = PickAndPour(robot, ik, targets, base, sequencer, params.skills, franka,
-                      observer=ObserverGroup(*watchers), lookout=lookout, before_phase=before_phase).run()
-    result = PourTask(params.verdict).judge(run, robot)
-    sim.release_liquid()
-    sim.set_timestep(None)
-    return finish(result, target_summary)
+def run_episode(seed: int, *, sim: KitchenSim | None = None, detector: Perception | None = None,
+                observer: EpisodeObserver | None = None, **options: Any) -> EpisodeRecord:
+    """`Episode(seed, EpisodeOptions(**options), sim=sim, detector=detector, observer=observer).run()`: one
+    episode's record, its options as keywords (`EpisodeOptions`'s fields)."""
+    return Episode(seed, EpisodeOptions(**options), sim=sim, detector=detector, observer=observer).run()
 
 
 class EpisodeLookout:

@@ -1,4 +1,4 @@
-"""pour.episode: seeded oracle episodes succeed, impossible ones fail with a named reason and never raise."""
+"""pour.episode: seeded oracle episodes succeed, impossible ones fail with a named reason and never raise; what an\nobserver hears of a run."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import pytest
 
 import pour.episode as episode_module
 from control.phases import PHASE_SIMULATION, Phase
-from pour.episode import run_episode, warm_sim
+from pour.episode import EpisodeOptions, run_episode, warm_sim
 from scenes import DEFAULT_TASK_CONFIG
 from sim import KitchenSim
 from sim.families import FamilySet
@@ -68,21 +68,32 @@ def test_seeded_oracle_episodes_succeed(seed0):
             assert outcome.phase_times[phase] > 0
         assert outcome.tracking["rest_pos_mean_m"] < 0.005
         assert outcome.ik_time_ms["count"] > 100
-    # the observer heard every phase begin and end, in order, and the tracking of the Cartesian steps
+
+
+@pytest.mark.slow
+def test_the_observer_hears_every_phase_begin_and_end_in_order(seed0):
     events = [e for e in SEED0_LOG.events if e[0] not in ("attempt", "pour_placement")]
     assert events[0::2] == [("begin", name) for name in seed0.phase_times]
     assert events[1::2] == [("end", name) for name in seed0.phase_times]
-    # the one attempt is reported after its last phase (the lift check) and before the lift
+    assert SEED0_LOG.tracking > 100  # and the tracking of the Cartesian steps
+
+
+@pytest.mark.slow
+def test_the_observer_hears_the_attempt_after_its_lift_check_and_before_the_lift(seed0):
     at = SEED0_LOG.events.index(("attempt", "1"))
     assert SEED0_LOG.events[at - 1:at + 2] == [("end", "verify"), ("attempt", "1"), ("begin", "lift")]
-    # the placement the tilt runs is reported as the tilt begins, and is the result's
+
+
+@pytest.mark.slow
+def test_the_observer_hears_the_results_pour_placement_as_the_tilt_begins(seed0):
     placed = [i for i, e in enumerate(SEED0_LOG.events) if e[0] == "pour_placement"]
     assert len(placed) == 1 and SEED0_LOG.events[placed[0] - 1] == ("begin", "tilt")
     assert SEED0_LOG.events[placed[0]][1] == seed0.result.pour_placement.describe()
     assert abs(seed0.result.pour_placement.tilt_deg) == pytest.approx(140.0)
-    assert SEED0_LOG.tracking > 100
-    # the phases in which no liquid moves step at physics.quiet_timestep, the others at the model's; each runs
-    # a whole number of control periods either way
+
+
+@pytest.mark.slow
+def test_phases_without_moving_liquid_step_at_the_quiet_timestep_and_whole_control_periods(seed0):
     sim = SEED0_LOG.sim
     quiet, model_dt, control_dt = sim.config.physics.quiet_timestep, 0.002, 0.02
     assert quiet == 2 * model_dt and sim.timestep == model_dt  # restored when the episode ended
@@ -102,6 +113,14 @@ def test_same_seed_gives_the_same_outcome(seed0):
     own = KitchenSim()
     assert run_episode(0, perception="oracle", sim=own).key() == seed0.key()
     own.close()
+
+
+def test_run_episode_takes_the_options_as_keywords_and_refuses_an_unknown_one():
+    with pytest.raises(TypeError, match="closed_lop"):
+        run_episode(0, closed_lop=False)
+    options = EpisodeOptions(closed_loop=False, target="pan")
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        options.target = "cup"
 
 
 def test_episodes_reuse_one_simulator_per_family_set_until_the_yaml_changes(monkeypatch, tmp_path):
