@@ -67,9 +67,11 @@ def build_parser() -> argparse.ArgumentParser:
                         "the simulator's ground truth ('oracle'), or 'both' side by side (default for several)")
     p.add_argument("--target", choices=TARGETS, default=None,
                    help="container to pour into (default: chosen by each seed)")
-    p.add_argument("--objects", choices=("train", "novel", "primitives"), default="train",
+    p.add_argument("--objects", choices=("train", "novel", "primitives", "assets_train", "assets_novel"),
+                   default="train",
                    help="object family set: train (the detector's training families, default), novel (families it "
-                        "never saw), primitives (the first sessions' hand-built shapes)")
+                        "never saw), primitives (the first sessions' hand-built shapes), assets_train / assets_novel "
+                        "(LIBERO's models; pip install -e '.[assets]')")
     p.add_argument("--weights", type=Path, default=None,
                    help="AffordanceNet checkpoint (default: perception/weights/affordancenet_lite.pt)")
     # the names of perception.affordancenet.precision.PRECISIONS, written out: the parser imports no torch

@@ -16,6 +16,7 @@ import numpy as np
 
 from perception.affordance_map import affordance_overlay, draw_boxes
 from sim.env import Frame, KitchenSim
+from sim.families import FamilySet
 
 def colorize_depth(depth: np.ndarray, near: float | None = None, far: float | None = None) -> np.ndarray:
     """Depth (m) as an RGB uint8 image (turbo colormap, near = red)."""
@@ -60,10 +61,12 @@ def main(argv: list[str] | None = None) -> Path:
     parser.add_argument("--seed", type=int, default=0, help="scene seed (default 0)")
     parser.add_argument("--target", default=None, help="target container (bowl, cup, pan); default: from the seed")
     parser.add_argument("--camera", default=None, help="camera name (default: the scene camera)")
-    parser.add_argument("--objects", choices=("train", "novel", "primitives"), default="train",
+    parser.add_argument("--objects", choices=[s.value for s in FamilySet], default="train",
                         help="object family set (default train)")
     parser.add_argument("--families", action="store_true",
                         help=f"instead: a grid of the train and novel families on seeds {list(FAMILY_SEEDS)}")
+    parser.add_argument("--seeds", type=int, nargs="+", default=None,
+                        help="with --objects: one overview row per seed (RGB | depth | ground truth)")
     parser.add_argument("--out", type=Path, default=Path("docs/overview.png"), help="output PNG path")
     args = parser.parse_args(argv)
     args.out.parent.mkdir(parents=True, exist_ok=True)
@@ -72,8 +75,11 @@ def main(argv: list[str] | None = None) -> Path:
         print(f"wrote {args.out}")
         return args.out
     sim = KitchenSim(target=args.target, family_set=args.objects)
-    sim.reset(args.seed)
-    image = overview_image(sim.render(args.camera))
+    rows = []
+    for seed in args.seeds or [args.seed]:
+        sim.reset(seed)
+        rows.append(overview_image(sim.render(args.camera)))
+    image = np.vstack(rows)
     cv2.imwrite(str(args.out), image[..., ::-1])
     print(f"wrote {args.out} (seed {args.seed}, target {sim.scene.target})")
     return args.out

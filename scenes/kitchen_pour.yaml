@@ -329,7 +329,9 @@ metrics:
 # shapes `bottle`, `vessel`, `tool` of sim/mesh_objects.py) and the ranges of that shape's parameters, and its
 # `split`: `train` families appear in the training data, `novel` families never do (they measure how the detector
 # and the geometry carry over to shapes they were not built on), `primitives` are the hand-built shapes of the
-# first sessions, kept to compare with their figures. `run_demo.py --objects SPLIT` picks a family set.
+# first sessions, kept to compare with their figures; `assets_train` and `assets_novel` are LIBERO's models
+# (`shape: asset`, `asset: <group>/<name>`, a `scale` range; pip install -e '.[assets]'), the held-out ones of other
+# meshes, and take the tools from the train families. `run_demo.py --objects SPLIT` picks a family set.
 # A list of words (handle_section) is a choice, drawn uniformly.
 objects:
   bottle:
@@ -396,6 +398,22 @@ objects:
         neck_radius: [0.012, 0.015]
         neck_height: [0.04, 0.055]
         wall_thickness: 0.004
+      # LIBERO's one bottle mesh (sim/asset_objects.py): its cork left out, a hollow wall revolved inside its
+      # measured outer profile, 3 mm thick. The white bottle is the same mesh with another label.
+      libero_wine:
+        split: assets_train
+        shape: asset
+        asset: turbosquid_objects/wine_bottle
+        scale: [1.35, 1.45]           # 2.2 cm -> 3.0-3.2 cm body radius, 20-22 cm tall
+        sides: 16
+        wall_thickness: 0.003
+      libero_white:
+        split: assets_novel
+        shape: asset
+        asset: turbosquid_objects/white_bottle
+        scale: [1.35, 1.45]
+        sides: 16
+        wall_thickness: 0.003
 
   bowl:
     class: bowl
@@ -442,6 +460,22 @@ objects:
         floor_radius_ratio: [0.55, 0.7]
         height: [0.045, 0.06]
         wall_thickness: 0.005
+      # LIBERO's models, scaled to a kitchen bowl's size (their outer radius at the rim, height)
+      libero_black:
+        split: assets_train
+        shape: asset
+        asset: stable_scanned_objects/black_bowl
+        scale: [1.35, 1.55]           # 5.6 cm -> 7.6-8.7 cm, 7.2-8.2 cm tall
+      libero_white:
+        split: assets_train
+        shape: asset
+        asset: stable_scanned_objects/white_bowl
+        scale: [1.8, 2.1]             # 4.2 cm -> 7.6-8.8 cm, 6.3-7.4 cm tall
+      libero_ramekin:
+        split: assets_novel
+        shape: asset
+        asset: stable_scanned_objects/red_ramekin
+        scale: [1.6, 1.8]             # 4.4 cm -> 7.0-7.9 cm, 6.9-7.7 cm tall
 
   cup:
     class: cup
@@ -491,6 +525,24 @@ objects:
         floor_radius_ratio: [0.6, 0.72]
         height: [0.085, 0.1]
         wall_thickness: 0.004
+      libero_red_mug:
+        split: assets_train
+        shape: asset
+        asset: turbosquid_objects/red_coffee_mug
+        scale: [0.9, 1.0]             # body 4.6 cm -> 4.1-4.6 cm, 12.2-13.5 cm tall
+        mass: 0.3
+      libero_porcelain:
+        split: assets_train
+        shape: asset
+        asset: turbosquid_objects/porcelain_mug
+        scale: [0.85, 0.95]           # body 5 cm -> 4.3-4.8 cm, 9.8-10.9 cm tall
+        mass: 0.3
+      libero_mug:
+        split: assets_novel
+        shape: asset
+        asset: custom_objects/libero_mug
+        scale: [0.95, 1.05]           # body 4.5 cm, 6.8-7.6 cm tall
+        mass: 0.3
 
   pan:
     class: pan
@@ -539,6 +591,11 @@ objects:
         handle_length: [0.12, 0.15]
         handle_radius: [0.009, 0.012]
         handle_angle: [0.15, 0.35]
+      libero_frypan:
+        split: assets_novel
+        shape: asset
+        asset: stable_scanned_objects/chefmate_8_frypan
+        scale: [0.95, 1.05]           # an 8-inch pan: body 10 cm, its handle 16 cm beyond
 
   knife:
     class: knife

@@ -29,6 +29,14 @@ class FamilySet(str, enum.Enum):
     TRAIN = "train"  # the families the detector's training data shows
     NOVEL = "novel"  # families it never saw: how detection and geometry carry over to new shapes
     PRIMITIVES = "primitives"  # the hand-built shapes of the first sessions, for comparison with their figures
+    ASSETS_TRAIN = "assets_train"  # LIBERO's models that training images may show (shape: asset)
+    ASSETS_NOVEL = "assets_novel"  # LIBERO's models of other meshes, never in training data
+
+    @property
+    def imported(self) -> bool:
+        """An asset set: its containers and bottle are LIBERO's; the classes it has no family of (the tools)
+        come from the train families."""
+        return self in (FamilySet.ASSETS_TRAIN, FamilySet.ASSETS_NOVEL)
 
     @classmethod
     def parse(cls, value: "FamilySet | str") -> "FamilySet":
@@ -47,12 +55,16 @@ SHAPE_KEYS: dict[str, tuple[str, ...]] = {
     "tool": ("head", "head_length", "head_width", "head_thickness", "handle_section", "handle_length",
              "handle_width", "handle_thickness"),
     "primitive": (),  # the first sessions' builders; their keys are those of the blocks that ship
+    "asset": ("asset", "scale"),  # a LIBERO model by <group>/<name> (sim/asset_objects.py), scaled uniformly
 }
+# what an imported bottle needs besides (its revolved collision wall)
+ASSET_BOTTLE_KEYS = ("wall_thickness", "sides")
 HANDLE_KEYS = {"none": (), "mug": ("handle_radius", "handle_reach"),
                "pan": ("handle_length", "handle_radius", "handle_angle")}
 # a tool head's own keys; other heads need none
 HEAD_KEYS = {"blade": ("tip_drop",), "paddle": ("end_depth",), "slanted": ("slant",)}
-SHAPE_CLASSES = {"bottle": ("bottle",), "vessel": ("bowl", "cup", "pan"), "tool": ("knife", "spatula", "hammer")}
+SHAPE_CLASSES = {"bottle": ("bottle",), "vessel": ("bowl", "cup", "pan"), "tool": ("knife", "spatula", "hammer"),
+                 "asset": ("bowl", "cup", "pan", "bottle")}
 FAMILY_KEYS = ("split", "shape")
 
 
@@ -134,7 +146,8 @@ def parse_families(objects: Mapping[str, Any], path: Path, gripper_width: float)
                 raise FamilyConfigError(f"{where}: shape '{shape}' builds {list(SHAPE_CLASSES[shape])}, not "
                                         f"'{params.get('class', cls)}'")
             needed = (SHAPE_KEYS[shape] + HANDLE_KEYS.get(str(params.get("handle", "none")), ())
-                      + HEAD_KEYS.get(str(params.get("head", "")), ()))
+                      + HEAD_KEYS.get(str(params.get("head", "")), ())
+                      + (ASSET_BOTTLE_KEYS if shape == "asset" and params.get("class", cls) == "bottle" else ()))
             if str(params.get("handle", "none")) not in HANDLE_KEYS:
                 raise FamilyConfigError(f"{where}.handle is '{params['handle']}'; choose one of {sorted(HANDLE_KEYS)}")
             for key in needed:
@@ -163,7 +176,12 @@ def _check_shape(shape: str, p: Mapping[str, Any], where: str, gripper_width: fl
     if shape == "vessel":
         if not (0.0 < _low(p["floor_radius_ratio"]) and _high(p["floor_radius_ratio"]) <= 1.0):
             raise FamilyConfigError(f"{where}.floor_radius_ratio must lie in (0, 1]")
-    for key in ("wall_thickness", "height", "radius", "body_height", "head_length", "handle_length"):
+    if shape == "asset":
+        ref = p["asset"]
+        if not isinstance(ref, str) or len(ref.split("/")) != 2 or not all(ref.split("/")):
+            raise FamilyConfigError(f"{where}.asset is {ref!r}; write <group>/<name> of a LIBERO object "
+                                    "(e.g. stable_scanned_objects/white_bowl)")
+    for key in ("wall_thickness", "height", "radius", "body_height", "head_length", "handle_length", "scale"):
         if key in p and _low(p[key]) <= 0:
             raise FamilyConfigError(f"{where}.{key} must be positive, got {p[key]!r}")
 
@@ -172,6 +190,8 @@ def families_in(families: Mapping[str, tuple[ObjectFamily, ...]], cls: str, fami
                 path: Path | None = None) -> tuple[ObjectFamily, ...]:
     """The families of ``cls`` in ``family_set``; raises FamilyConfigError when there is none."""
     chosen = tuple(f for f in families.get(cls, ()) if f.split is family_set)
+    if not chosen and family_set.imported:
+        chosen = tuple(f for f in families.get(cls, ()) if f.split is FamilySet.TRAIN)
     if not chosen:
         raise FamilyConfigError(f"{path or 'the task YAML'}: objects.{cls}.families has no family with split "
                                 f"'{family_set.value}'; add one or choose another --objects set")

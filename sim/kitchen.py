@@ -15,6 +15,7 @@ import numpy as np
 
 from sim.config import SceneConfigError, TaskConfig
 from sim.families import FamilySet, ObjectFamily, draw_family
+from sim.asset_objects import build_asset_object, check_asset_family
 from sim.mesh_objects import MESH_BUILDERS
 from sim.objects import BUILDERS, ObjectGeometry, set_body_inertia
 from sim.shapes import ShapeError
@@ -210,12 +211,17 @@ def build_object(spec: mujoco.MjSpec, body: mujoco.MjsBody, family: ObjectFamily
     try:
         if family.shape == "primitive":
             geometry = BUILDERS[family.object_class](body, body.name, params, rng)
+        elif family.shape == "asset":
+            check_asset_family(params, f"{cfg.source_path}: objects.{family.object_class}.families.{family.name}",
+                               cfg.robot.finger_open_width)
+            geometry = build_asset_object(spec, body, body.name, params, rng)
         else:
             geometry = MESH_BUILDERS[family.shape](spec, body, body.name, params, rng)
     except ShapeError as err:
         raise SceneConfigError(f"{cfg.source_path}: objects.{family.object_class}.families.{family.name}: {err}; "
                                "adjust that family's ranges") from None
-    geometry.family = family.name
+    # an imported object names its asset (records and reports break results down by it)
+    geometry.family = str(params["asset"]) if family.shape == "asset" else family.name
     return geometry
 
 
@@ -277,7 +283,10 @@ def build_scene(cfg: TaskConfig, rng: np.random.Generator, target: str | None = 
     spec = robot_spec.copy()
 
     # Which objects this episode has.
-    tgt = cfg.check_target(target) if target is not None else str(rng.choice(cfg.task.targets))
+    # an asset set's targets are the classes it has assets of (the tools alone come from the train families)
+    targets = tuple(t for t in cfg.task.targets if not family_set.imported
+                    or any(f.split is family_set for f in cfg.families.get(t, ())))
+    tgt = cfg.check_target(target) if target is not None else str(rng.choice(targets))
     lo, hi = cfg.task.distractor_count
     n_distractors = int(rng.integers(lo, hi + 1)) if distractor_count is None else int(distractor_count)
     if n_distractors < 0:
