@@ -8,7 +8,9 @@ instance masks, all from the simulator's ground-truth segmentation. Splits come 
 (`SPLIT_SEED_BASE`), far from the seeds that episodes use (0 .. 99 999), so no test scene is a training scene.
 `train`, `val` and `test` show the `train` object families; `test_novel` shows only the `novel` families, which
 no training image contains; `test_primitives` the first sessions' primitive shapes (the same scenes as their test
-split). The network trained on this data only ever sees the RGB image.
+split). `--train-assets N` adds N scenes of LIBERO's `assets_train` models to the train split (their own seeds);
+`test_assets` and `test_assets_novel` show the `assets_train` and the held-out `assets_novel` models. The network
+trained on this data only ever sees the RGB image.
 """
 
 from __future__ import annotations
@@ -26,9 +28,14 @@ from sim.families import FamilySet
 
 # test_primitives shares the first sessions' test seeds: its images are exactly their test split's.
 SPLIT_SEED_BASE = {"train": 1_000_000, "val": 2_000_000, "test": 3_000_000, "test_novel": 4_000_000,
-                   "test_primitives": 3_000_000}
+                   "test_primitives": 3_000_000, "train_assets": 6_000_000, "test_assets": 7_000_000,
+                   "test_assets_novel": 8_000_000}
 SPLIT_FAMILY_SET = {"train": FamilySet.TRAIN, "val": FamilySet.TRAIN, "test": FamilySet.TRAIN,
-                    "test_novel": FamilySet.NOVEL, "test_primitives": FamilySet.PRIMITIVES}
+                    "test_novel": FamilySet.NOVEL, "test_primitives": FamilySet.PRIMITIVES,
+                    "train_assets": FamilySet.ASSETS_TRAIN, "test_assets": FamilySet.ASSETS_TRAIN,
+                    "test_assets_novel": FamilySet.ASSETS_NOVEL}
+# train_assets' images (LIBERO's assets_train models) go into the train folder: one training split of both
+SPLIT_FOLDER = {"train_assets": "train"}
 
 _worker_sims: dict = {}
 
@@ -55,6 +62,7 @@ def sample_from_sim(sim, sample_id: str) -> Sample:
 def _render_one(job: tuple[str, int, str]) -> tuple[str, int]:
     split, seed, root = job
     family_set = SPLIT_FAMILY_SET[split]
+    folder = SPLIT_FOLDER.get(split, split)
     if family_set not in _worker_sims:
         from sim import KitchenSim
 
@@ -62,7 +70,7 @@ def _render_one(job: tuple[str, int, str]) -> tuple[str, int]:
     sim = _worker_sims[family_set]
     sim.reset(seed)
     sample = sample_from_sim(sim, f"{seed:08d}")
-    write_sample(Path(root), split, sample)
+    write_sample(Path(root), folder, sample)
     return split, len(sample.labels)
 
 
@@ -78,7 +86,7 @@ def generate(out: Path, counts: dict[str, int], workers: int = 1,
     for split, n in counts.items():
         for k in range(n):
             seed = bases[split] + k
-            if not (out / split / "rgb" / f"{seed:08d}.png").exists():
+            if not (out / SPLIT_FOLDER.get(split, split) / "rgb" / f"{seed:08d}.png").exists():
                 jobs.append((split, seed, str(out)))
     start = time.perf_counter()
     done = 0
@@ -96,10 +104,14 @@ def generate(out: Path, counts: dict[str, int], workers: int = 1,
     elapsed = time.perf_counter() - start
     rate = done / elapsed if elapsed > 0 else 0.0
     for split, n in counts.items():
-        if n > 0:  # a split asked for zero images gets no folder
-            write_meta(out, split, {"generator": "perception.generate", "seed_base": bases[split],
-                                    "count": n, "camera": "scene_camera",
-                                    "object_families": SPLIT_FAMILY_SET[split].value})
+        if n > 0 and split not in SPLIT_FOLDER:  # a split asked for zero images gets no folder
+            meta = {"generator": "perception.generate", "seed_base": bases[split], "count": n,
+                    "camera": "scene_camera", "object_families": SPLIT_FAMILY_SET[split].value}
+            mixed = {m: {"count": counts[m], "seed_base": bases[m], "object_families": SPLIT_FAMILY_SET[m].value}
+                     for m, folder in SPLIT_FOLDER.items() if folder == split and counts.get(m, 0) > 0}
+            if mixed:
+                meta["mixed_in"] = mixed
+            write_meta(out, split, meta)
     print(f"wrote {done} new images in {elapsed:.1f} s ({rate:.2f} images/s with {workers} worker(s)) to {out}")
     return {"images": done, "seconds": elapsed, "images_per_second": rate}
 
@@ -114,13 +126,21 @@ def main(argv: list[str] | None = None) -> None:
                         help="number of test images of the novel object families (split test_novel)")
     parser.add_argument("--test-primitives", type=int, default=0,
                         help="number of test images of the primitive shapes (split test_primitives)")
+    parser.add_argument("--train-assets", type=int, default=0,
+                        help="training images of LIBERO's assets_train models, written into the train split "
+                             "(pip install -e '.[assets]')")
+    parser.add_argument("--test-assets", type=int, default=0,
+                        help="test images of the assets_train models (split test_assets, other seeds)")
+    parser.add_argument("--test-assets-novel", type=int, default=0,
+                        help="test images of the held-out assets_novel models (split test_assets_novel)")
     parser.add_argument("--workers", type=int, default=1, help="rendering processes")
     parser.add_argument("--seed-base", action="append", default=[], metavar="SPLIT=SEED",
                         help="first seed of a split instead of the default "
                              f"({', '.join(f'{k} {v}' for k, v in SPLIT_SEED_BASE.items())}); repeatable. "
                              "Pick a range no model was trained or validated on, e.g. test=5000000")
     args = parser.parse_args(argv)
-    for name in ("train", "val", "test", "test_novel", "test_primitives", "workers"):
+    for name in ("train", "val", "test", "test_novel", "test_primitives", "train_assets", "test_assets",
+                 "test_assets_novel", "workers"):
         if getattr(args, name) < (1 if name == "workers" else 0):
             parser.error(f"--{name.replace('_', '-')} must be {'>= 1' if name == 'workers' else '>= 0'}")
     seed_base = {}
@@ -131,7 +151,8 @@ def main(argv: list[str] | None = None) -> None:
                          "SEED a non-negative integer, e.g. --seed-base test=5000000")
         seed_base[split] = int(seed)
     generate(args.out, {"train": args.train, "val": args.val, "test": args.test, "test_novel": args.test_novel,
-                        "test_primitives": args.test_primitives},
+                        "test_primitives": args.test_primitives, "train_assets": args.train_assets,
+                        "test_assets": args.test_assets, "test_assets_novel": args.test_assets_novel},
              workers=args.workers,
              seed_base=seed_base)
 

@@ -2,6 +2,7 @@
 
     python -m perception.overview --seed 0 --out docs/overview.png
     python -m perception.overview --families --out docs/families.png   # a grid of train and novel families
+    python -m perception.overview --objects assets_novel --seeds 0 1 2 --scale 0.5 --out docs/assets_novel.png
 
 Like the data generator, this tool renders with the simulator; the drawing itself is `perception.affordance_map`'s.
 """
@@ -67,6 +68,7 @@ def main(argv: list[str] | None = None) -> Path:
                         help=f"instead: a grid of the train and novel families on seeds {list(FAMILY_SEEDS)}")
     parser.add_argument("--seeds", type=int, nargs="+", default=None,
                         help="with --objects: one overview row per seed (RGB | depth | ground truth)")
+    parser.add_argument("--scale", type=float, default=1.0, help="resize the picture by this factor (default 1)")
     parser.add_argument("--out", type=Path, default=Path("docs/overview.png"), help="output PNG path")
     args = parser.parse_args(argv)
     args.out.parent.mkdir(parents=True, exist_ok=True)
@@ -80,6 +82,8 @@ def main(argv: list[str] | None = None) -> Path:
         sim.reset(seed)
         rows.append(overview_image(sim.render(args.camera)))
     image = np.vstack(rows)
+    if args.scale != 1.0:
+        image = cv2.resize(image, None, fx=args.scale, fy=args.scale, interpolation=cv2.INTER_AREA)
     cv2.imwrite(str(args.out), image[..., ::-1])
     print(f"wrote {args.out} (seed {args.seed}, target {sim.scene.target})")
     return args.out

@@ -1,5 +1,6 @@
 """LIBERO's models as task objects (sim/asset_objects.py): the part rule against the generators' own labelled
-meshes, the importer's refusals, and the liquid in an imported bottle and in every imported container."""
+meshes and the importer's refusals. The liquid in every imported bottle and container (filled, or dropped in,
+resting 10 s) is tests/test_families.py's, which runs every family of the YAML."""
 
 from __future__ import annotations
 
@@ -221,52 +222,3 @@ def test_asset_sets_take_their_tools_from_the_train_families_and_name_their_asse
                 assert "/" in obj.geometry.family  # <group>/<name>
                 seen.add(obj.geometry.family)
     assert "turbosquid_objects/white_bottle" in seen
-
-
-# ------------------------------------------------------------------------ the liquid
-def _asset_families(cls: str) -> list[str]:
-    return [f.name for f in CFG.families[cls] if f.shape == "asset"]
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize("cls,family", [(c, f) for c in ("bowl", "cup", "pan") for f in _asset_families(c)])
-def test_each_asset_container_keeps_40_dropped_particles_for_10_s(cls, family):
-    sim = KitchenSim(target=cls, distractor_count=0, families={cls: family})
-    sim.reset(0)
-    target = sim.object("target")
-    g = target.geometry
-    pos, quat = sim.object_pose("target")
-    rot = np.zeros(9)
-    mujoco.mju_quat2Mat(rot, quat)
-    r_p = sim.config.liquid.particle_radius
-    pitch, points, z = 2 * r_p + 0.002, [], g.floor_height + r_p + 0.003
-    while len(points) < len(sim.scene.particle_bodies):
-        reach = float(g.inner.apothem(np.array([z]))[0]) - r_p - 0.003
-        n = int(max(reach, 0.0) // pitch)
-        points += [(i * pitch, j * pitch, z) for i in range(-n, n + 1) for j in range(-n, n + 1)
-                   if math.hypot(i * pitch, j * pitch) <= reach]
-        z += pitch
-    world = np.asarray(points[:len(sim.scene.particle_bodies)]) @ rot.reshape(3, 3).T + pos
-    for name, point in zip(sim.scene.particle_bodies, world):
-        joint = sim.model.body_jntadr[sim.model.body(name).id]
-        adr = sim.model.jnt_qposadr[joint]
-        sim.data.qpos[adr:adr + 7] = [*point, 1.0, 0.0, 0.0, 0.0]
-        sim.data.qvel[sim.model.jnt_dofadr[joint]:sim.model.jnt_dofadr[joint] + 6] = 0.0
-    mujoco.mj_forward(sim.model, sim.data)
-    sim.step(int(round(10.0 / sim.model.opt.timestep)))
-    metrics = sim.liquid_metrics()
-    assert metrics.unstable is None
-    assert metrics.poured_fraction == 1.0, f"{cls}/{family}: {metrics.spilled_fraction:.3f} left the container"
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize("family", _asset_families("bottle"))
-def test_a_filled_asset_bottle_keeps_its_liquid_for_10_s(family):
-    sim = KitchenSim(target="cup", distractor_count=0, families={"bottle": family})
-    sim.reset(2)
-    g = sim.object("bottle").geometry
-    assert g.opening_radius > sim.config.liquid.particle_radius  # the spheres can leave through the neck
-    sim.step(int(round(10.0 / sim.model.opt.timestep)))
-    metrics = sim.liquid_metrics()
-    assert metrics.in_bottle_fraction == 1.0
-    assert metrics.bottle_upright and metrics.unstable is None

@@ -75,7 +75,9 @@ def test_a_family_set_draws_only_its_families_and_records_them():
     seen: dict[str, set[str]] = {s.value: set() for s in FamilySet}
     for family_set in FamilySet:
         sim = KitchenSim(family_set=family_set)
-        allowed = {(f.object_class, f.name) for cls in CONFIG.families for f in CONFIG.families_of(cls, family_set)}
+        # an imported object records its asset's <group>/<name>
+        allowed = {(f.object_class, f.params["asset"] if f.shape == "asset" else f.name)
+                   for cls in CONFIG.families for f in CONFIG.families_of(cls, family_set)}
         for seed in range(3):
             scene = sim.reset(seed)
             assert scene.family_set is family_set
@@ -179,7 +181,8 @@ def _rest(sim: KitchenSim, seconds: float) -> None:
 def test_a_filled_bottle_of_every_family_keeps_its_liquid_for_10_s(family):
     sim = KitchenSim(families={"bottle": family}, distractor_count=0)
     sim.reset(11)
-    assert sim.object("bottle").family == family
+    family_block = CONFIG.family("bottle", family)
+    assert sim.object("bottle").family == family_block.params.get("asset", family)  # an asset names itself
     _rest(sim, 10.0)
     m = sim.liquid_metrics()
     assert m.in_bottle_fraction == 1.0 and m.unstable is None and m.bottle_upright
