@@ -61,3 +61,21 @@ def test_label_files_hold_the_last_pixel_and_read_back_exclusive(tmp_path: Path)
     line = (tmp_path / "test" / "object_labels" / "s0.txt").read_text().split()
     assert [int(v) for v in line[1:]] == [30, 20, 39, 29]
     np.testing.assert_array_equal(AffordanceDataset(tmp_path, "test")[0].boxes[0], box)
+
+
+def test_aligned_roi_align_is_torchvisions_half_cell_correction_and_off_by_default():
+    import torch
+    from torchvision.ops import roi_align
+
+    from perception.affordancenet.config import get_config
+    from perception.affordancenet.poolers import build_roi_pool
+
+    torch.manual_seed(0)
+    feats = {"0": torch.randn(1, 3, 12, 16)}
+    boxes = [torch.tensor([[16.0, 8.0, 120.0, 100.0]])]
+    plain = build_roi_pool(get_config("lite"))(feats, boxes, [(192, 256)])
+    aligned = build_roi_pool(get_config("lite", roi_aligned=True))(feats, boxes, [(192, 256)])
+    for out, flag in ((plain, False), (aligned, True)):
+        torch.testing.assert_close(out, roi_align(feats["0"], boxes, (7, 7), spatial_scale=1 / 16,
+                                                  sampling_ratio=2, aligned=flag))
+    assert not torch.allclose(plain, aligned)

@@ -55,6 +55,9 @@ class AffordanceNetConfig:
     # how a bin's samples make its value: "average" (torchvision's RoIAlign) or "max" (the paper: the max of
     # its four samples; RoIAlign at twice the size with one sample per sub-bin, then a 2x2 max pool)
     roi_bin_reduction: str = "average"
+    # torchvision's half-cell correction of RoIAlign (`aligned=True`); False, the shipped weights' (and the
+    # original code's, which has no such shift): a checkpoint without the field keeps False
+    roi_aligned: bool = False
     roi_batch_size: int = 32
     roi_positive_fraction: float = 0.25
     roi_fg_iou: float = 0.5

@@ -30,10 +30,15 @@ class FixedScaleRoIAlign(nn.Module):
 
     Same call as ``MultiScaleRoIAlign``: ``(features, boxes, image_shapes)`` -> (R, C, output_size, output_size),
     boxes in pixels of the network's input; ``image_shapes`` is not needed (the scale does not depend on it).
+    ``aligned``: torchvision's half-cell correction (continuous box corners shifted by half a feature cell
+    before sampling, so that a box samples the cells it covers); off, the samples sit half a cell (8 px at
+    stride 16) off a pixel-exact box.
     """
 
-    def __init__(self, featmap_name: str, output_size: int, sampling_ratio: int, spatial_scale: float) -> None:
+    def __init__(self, featmap_name: str, output_size: int, sampling_ratio: int, spatial_scale: float,
+                 aligned: bool = False) -> None:
         super().__init__()
+        self.aligned = aligned
         self.featmap_name = featmap_name
         self.output_size = (output_size, output_size)
         self.sampling_ratio = sampling_ratio
@@ -42,7 +47,7 @@ class FixedScaleRoIAlign(nn.Module):
     def forward(self, features: dict[str, Tensor], boxes: list[Tensor], image_shapes: list[tuple[int, int]]) -> Tensor:
         x = features[self.featmap_name]
         return roi_align(x, boxes, self.output_size, spatial_scale=self.spatial_scale,
-                         sampling_ratio=self.sampling_ratio, aligned=False)
+                         sampling_ratio=self.sampling_ratio, aligned=self.aligned)
 
 
 class MaxSampleRoIAlign(nn.Module):
@@ -51,12 +56,13 @@ class MaxSampleRoIAlign(nn.Module):
     Same call as ``MultiScaleRoIAlign``: ``(features, boxes, image_shapes)`` -> (R, C, output_size, output_size).
     """
 
-    def __init__(self, featmap_name: str, output_size: int, samples: int, spatial_scale: float) -> None:
+    def __init__(self, featmap_name: str, output_size: int, samples: int, spatial_scale: float,
+                 aligned: bool = False) -> None:
         super().__init__()
         if samples < 1:
             raise ValueError(f"samples per bin side must be >= 1, got {samples}")
         self.samples = samples
-        self.align = FixedScaleRoIAlign(featmap_name, output_size * samples, 1, spatial_scale)
+        self.align = FixedScaleRoIAlign(featmap_name, output_size * samples, 1, spatial_scale, aligned)
 
     def forward(self, features: dict[str, Tensor], boxes: list[Tensor], image_shapes: list[tuple[int, int]]) -> Tensor:
         return F.max_pool2d(self.align(features, boxes, image_shapes), self.samples)
@@ -67,7 +73,7 @@ def build_roi_pool(cfg: AffordanceNetConfig) -> nn.Module:
     backbone's feature map at 1 / ``cfg.feature_stride``."""
     scale = 1.0 / cfg.feature_stride
     if cfg.roi_bin_reduction == "average":
-        return FixedScaleRoIAlign("0", cfg.roi_size, cfg.roi_sampling_ratio, scale)
+        return FixedScaleRoIAlign("0", cfg.roi_size, cfg.roi_sampling_ratio, scale, cfg.roi_aligned)
     if cfg.roi_bin_reduction == "max":
-        return MaxSampleRoIAlign("0", cfg.roi_size, cfg.roi_sampling_ratio, scale)
+        return MaxSampleRoIAlign("0", cfg.roi_size, cfg.roi_sampling_ratio, scale, cfg.roi_aligned)
     raise ValueError(f"roi_bin_reduction must be one of {BIN_REDUCTIONS}, got {cfg.roi_bin_reduction!r}")
