@@ -101,6 +101,7 @@ class DifferentialIK:
         # Default: the Franka's datasheet joint speed limits; pass lower ones (e.g. what the simulated actuators
         # can sustain, control.servo.actuator_velocity_limits) to keep the commanded motion trackable.
         vmax = franka.velocity_limits if velocity_limits is None else velocity_limits
+        self.velocity_limits = np.asarray(vmax, dtype=float)  # rad/s per arm joint: what the IK may ask
         self.velocity_limit = mink.VelocityLimit(model, {j: float(v) for j, v in zip(franka.arm_joints, vmax)})
         self.limits: list[mink.Limit] = [mink.ConfigurationLimit(model), self.velocity_limit]
         self._tasks = [self.frame_task, self.posture_task]
@@ -164,6 +165,22 @@ class DifferentialIK:
         self._carry_pairs = [(self._hand + self._carried, env)]
         self._collision_free = BoxCulledCollisionLimit(self.model, [(self._hand, env)], **self._collision_kw)
         self._collision_carry = BoxCulledCollisionLimit(self.model, self._carry_pairs, **self._collision_kw)
+
+    @property
+    def robot_geoms(self) -> list[int]:
+        """The geoms the collision limit keeps off the scene (links 4-7 and the fingers; the held bottle apart);
+        empty without collision avoidance."""
+        return list(self._hand) if self._collision_free is not None else []
+
+    @property
+    def environment_geoms(self) -> list[int]:
+        """The geoms the collision limit avoids now (the kitchen near the counter, the obstacles not dropped)."""
+        return list(self._env) if self._collision_free is not None else []
+
+    @property
+    def carried_geom(self) -> int | None:
+        """The held bottle's geom id while carrying, else None."""
+        return self.model.geom(CARRIED_GEOM).id if self.carrying else None
 
     def drop_obstacles(self, indices: Sequence[int]) -> None:
         """Stop avoiding the obstacles of these indices (of the tuple the IK model was built from) from now on."""

@@ -18,7 +18,7 @@ def _number(value: Any, where: str) -> float:
 
 
 def _convert(value: Any, kind: Any, where: str) -> Any:
-    """`value` as the field type `kind`: int, float, a tuple of floats (or of tuples of floats), or a parameter
+    """`value` as the field type `kind`: bool, int, float, a tuple of floats (or of tuples of floats), or a parameter
     dataclass (from a mapping)."""
     if isinstance(kind, type) and is_dataclass(kind):
         return params_from_mapping(kind, value, where)
@@ -27,6 +27,10 @@ def _convert(value: Any, kind: Any, where: str) -> Any:
             raise ValueError(f"{where} must be a list, got {value!r}")
         inner = typing.get_args(kind)[0]
         return tuple(_convert(v, inner, f"{where}[{i}]") for i, v in enumerate(value))
+    if kind is bool:
+        if not isinstance(value, bool):
+            raise ValueError(f"{where} must be true or false, got {value!r}")
+        return value
     if kind is int:
         if isinstance(value, bool) or not isinstance(value, int):
             raise ValueError(f"{where} must be a whole number, got {value!r}")

@@ -337,6 +337,35 @@ ik:
   # (force limit / damping), capped by the datasheet's.
   actuator_speed_headroom: 0.8
 
+# Joint-space planning of the free-space motions (control/planning/: OMPL's RRT-Connect against the IK model's
+# obstacles, the whole arm watched) and their time parameterisation (ruckig): distances m, angles rad.
+planning:
+  # Whether the controller plans its free-space motions with it: the sequencer does not read it yet (its joint
+  # move to the approach and its return are the minimum-jerk joint line and the straight tool lines).
+  enabled: false
+  clearance: 0.005                 # of the hand, the fingers, the wrist and a held bottle (the IK keeps 0.008)
+  proximal_clearance: 0.02         # of the upper arm (links 2-3), which the IK does not watch
+  joint_margin: 0.02               # kept from each joint limit
+  check_step: 0.01                 # rad (Euclidean over the 7 joints) between two collision checks of a segment
+  range: 0.3                       # RRT-Connect's longest extension
+  # The planner's budget: collision checks (~0.3 ms each), the same on every machine; the wall-clock limit (s)
+  # is a safety stop only.
+  max_checks: 20000
+  time_limit: 10.0
+  seed: 0                          # OMPL's seed for an episode's first planning call; each later one adds 1
+  # Goal configurations for a pose: the IK from the nominal seed, then from random seeds within the spread of it.
+  goal_seeds: 4
+  goal_seed_spread: 0.6
+  goal_tolerance: 0.002            # m of IK residual a goal configuration may keep
+  carry_max_tilt: 0.15             # rad from upright a planned motion may tilt a held bottle (the return's)
+  # The trajectories' limits per arm joint (the velocity limit is the IK's: ik.actuator_speed_headroom of what the
+  # position actuators sustain): a tenth of the Franka's datasheet accelerations (15, 7.5, 10, 12.5, 15, 20, 20
+  # rad/s^2) and a 200th of its jerks (7500, 3750, 5000, 6250, 7500, 10000, 10000 rad/s^3). A 1.2 rad swing of
+  # joint 1 from the start pose then takes 4.9 s (the minimum-jerk line 6.2 s) and the joint servo's largest
+  # error stays at the line's (3.2 against 3.3 mrad); at a fifth and a 100th, 4.4 s and 3.5 mrad.
+  max_acceleration: [1.5, 0.75, 1.0, 1.25, 1.5, 2.0, 2.0]
+  max_jerk: [37.5, 18.75, 25.0, 31.25, 37.5, 50.0, 50.0]
+
 # Liquid is "inside" a container (or the bottle) when its centre lies inside that object's inner volume: the
 # polygon its collision wall encloses at the particle's height, between the floor and the rim.
 metrics:

@@ -267,7 +267,7 @@ class TaskConfig:
                           tuple(int(v) for v in t["distractor_count"]), _range(t["object_yaw"], "task.object_yaw"),
                           _range(t["bottle_target_distance"], "task.bottle_target_distance")),
             objects=dict(raw["objects"]),
-            control={section: dict(raw[section]) for section in ("sequencer", "skills", "ik", "verdict")},
+            control={section: dict(raw[section]) for section in ("sequencer", "skills", "ik", "verdict", "planning")},
             geometry=dict(raw["geometry"]),
             families=parse_families(raw["objects"], path, float(r["finger_open_width"])),
             source_path=path,
