@@ -31,7 +31,7 @@ CONFIG = TaskConfig.load()
 FRANKA = franka_spec(CONFIG)
 CONTROL = load_control_params(CONFIG)
 PLANNING = CONTROL.planning
-READY = np.array(CONTROL.sequencer.ready_q)
+READY = np.array(CONTROL.sequencer.approach.ready_q)
 # two configurations of the ready posture turned about joint 1: the tool sweeps an arc about 45 cm from the base
 LEFT, RIGHT = READY + [0.45, 0, 0, 0, 0, 0, 0], READY - [0.45, 0, 0, 0, 0, 0, 0]
 
