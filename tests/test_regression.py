@@ -9,48 +9,29 @@ primitives' and earlier baselines, kept in the file for reference, used 1000-109
 range used in development, so
 each batch is an independent sample that no tuning has seen.
 
-Decision rule (`contradicts_baseline`): a batch fails when its success count would be improbable, below 5%
-(exact one-sided binomial tail), for a system whose success rate is the lower end of the baseline's 95% Wilson
-interval. How many failures in 6 episodes that tolerates depends on the baseline (`tolerated_failures`);
-`test_the_decision_rule_on_made_up_counts` computes it for every committed baseline, and the failure message of
-a batch names it. A coarse alarm, sized for CI time: 18 episodes, 2 workers.
+Decision rule (`pour.stats.contradicts_baseline`, the one implementation of the unpaired rule; two evaluations
+on the same seeds are compared pairwise instead, by `pour.compare`'s McNemar test): a batch fails when its success
+count would be improbable, below 5% (exact one-sided binomial tail), for a system whose success rate is the lower
+end of the baseline's 95% Wilson interval. How many failures in 6 episodes that tolerates depends on the baseline
+(`tolerated_failures`); `test_every_committed_baseline_tolerates_a_failure_in_a_batch` computes it for every
+committed baseline, and the failure message of a batch names it. A coarse alarm, sized for CI time: 18 episodes, 2 workers.
 """
 
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 
 import pytest
 
-from pour.evaluate import EpisodeJob, run_evaluation, wilson_interval
+from pour.evaluate import EpisodeJob, run_evaluation
 from pour.learned import DEFAULT_WEIGHTS
+from pour.stats import SIGNIFICANCE, binomial_tail, contradicts_baseline, tolerated_failures, wilson_interval
 
 BASELINE = Path(__file__).parent / "baselines" / "success_rates.json"
 CI_BATCHES = tuple((b["objects"], b["perception"]) for b in json.loads(BASELINE.read_text())["ci"])
 CI_SETS = tuple(dict.fromkeys(family_set for family_set, _ in CI_BATCHES))
 CI_SEEDS = tuple(range(100000, 100006))
-SIGNIFICANCE = 0.05
-
-
-def binomial_tail(successes: int, episodes: int, rate: float) -> float:
-    """P(at most `successes` successes in `episodes` independent episodes of success probability `rate`)."""
-    return sum(math.comb(episodes, k) * rate**k * (1 - rate) ** (episodes - k) for k in range(successes + 1))
-
-
-def contradicts_baseline(successes: int, episodes: int, base_successes: int, base_episodes: int,
-                         significance: float = SIGNIFICANCE) -> bool:
-    """True when `successes` of `episodes` is too few for the baseline: less likely than `significance` for a
-    system whose success rate is the lower end of the baseline's 95% Wilson interval."""
-    base_low = wilson_interval(base_successes, base_episodes)[0]
-    return binomial_tail(successes, episodes, base_low) < significance
-
-
-def tolerated_failures(episodes: int, base_successes: int, base_episodes: int) -> int:
-    """The most failures in `episodes` that `contradicts_baseline` lets pass."""
-    return max(episodes - s for s in range(episodes + 1)
-               if not contradicts_baseline(s, episodes, base_successes, base_episodes))
 
 
 def _baseline(family_set: str, mode: str) -> tuple[int, int]:
@@ -59,20 +40,8 @@ def _baseline(family_set: str, mode: str) -> tuple[int, int]:
     return int(entry["successes"]), int(entry["episodes"])
 
 
-def test_the_decision_rule_on_made_up_counts():
-    assert binomial_tail(6, 6, 0.9) == pytest.approx(1.0) and binomial_tail(0, 3, 0.5) == pytest.approx(0.125)
-    assert binomial_tail(4, 6, 0.8) == pytest.approx(1 - 0.8**6 - 6 * 0.2 * 0.8**5)
-    for base in ((198, 200), (200, 200)):
-        assert not contradicts_baseline(6, 6, *base) and not contradicts_baseline(5, 6, *base)
-        assert contradicts_baseline(4, 6, *base) and contradicts_baseline(0, 6, *base)
-    assert not contradicts_baseline(0, 0, 198, 200)  # no episodes say nothing
-    assert not contradicts_baseline(960, 1000, 198, 200) and contradicts_baseline(940, 1000, 198, 200)
-    assert contradicts_baseline(40, 50, 198, 200) and not contradicts_baseline(40, 50, 160, 200)
-    for n in range(1, 25):  # more successes never turn a passing batch into a failing one
-        verdicts = [contradicts_baseline(s, n, 198, 200) for s in range(n + 1)]
-        assert verdicts == sorted(verdicts, reverse=True)
-    assert [tolerated_failures(n, 198, 200) for n in (4, 6, 10, 20, 30)] == [1, 1, 1, 2, 3]
-    assert [tolerated_failures(6, s, 100) for s in (100, 95, 90, 80)] == [1, 2, 3, 4]
+def test_every_committed_baseline_tolerates_a_failure_in_a_batch():
+    """The rule itself is tested on made-up counts in tests/test_stats.py; here, on the committed baselines."""
     # every committed baseline the batches run against: 100 episodes, and at least one tolerated failure in 6
     assert {"train", "novel"} <= set(CI_SETS)
     for family_set, mode in CI_BATCHES:

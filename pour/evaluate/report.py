@@ -7,7 +7,6 @@ every rate, since they say nothing about the task.
 from __future__ import annotations
 
 import json
-import math
 import statistics
 from collections import Counter
 from dataclasses import dataclass, field
@@ -15,17 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from pour.evaluate.jobs import ERROR
-
-
-def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:
-    """95% Wilson score interval of a binomial proportion."""
-    if n == 0:
-        return (0.0, 1.0)
-    p = successes / n
-    denom = 1 + z * z / n
-    centre = (p + z * z / (2 * n)) / denom
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
-    return (max(0.0, centre - half), min(1.0, centre + half))
+from pour.stats import wilson_interval
 
 
 @dataclass
@@ -63,7 +52,7 @@ def _tally(records: list[dict[str, Any]], keys_of) -> dict[str, list[int]]:
     return dict(sorted(out.items()))
 
 
-def _family_keys(record: dict[str, Any]) -> list[str]:
+def family_keys(record: dict[str, Any]) -> list[str]:
     """The bottle's and the target's 'class/family' (records written before families existed have none)."""
     families = record.get("families") or {}
     target = record.get("target")
@@ -94,7 +83,7 @@ def summarise(records: list[dict[str, Any]]) -> dict[str, ModeSummary]:
                        "detail": str(r.get("failure_detail", ""))[:200]} for r in rs + errored if not r.get("success")],
             errored=len(errored),
             identity=next((r["identity"] for r in records if r["perception"] == mode and r.get("identity")), None),
-            by_family=_tally(rs, _family_keys),
+            by_family=_tally(rs, family_keys),
             by_target_class=_tally(rs, lambda r: [r["target"]] if r.get("target") else []),
         )
     return out

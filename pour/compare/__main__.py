@@ -1,0 +1,5 @@
+import sys
+
+from pour.compare.cli import main
+
+sys.exit(main())
