@@ -13,6 +13,7 @@ class ExitCode(IntEnum):
     OK = 0  # everything ran (an evaluation: every episode ended, every --fail-under gate passed)
     TASK_FAILED = 1  # the single episode failed, or a success rate fell below --fail-under
     INPUTS_FAILED = 1  # some inputs (images) could not be used; the others were processed
+    REGRESSED = 1  # a comparison of two evaluations found a significant drop, or one beyond --max-drop
     USAGE = 2  # a bad argument or path (argparse uses 2 too)
     ENVIRONMENT = 3  # the machine cannot run it: no renderer, an output path that cannot be written, a full disk
     CHECKPOINT = 4  # the AffordanceNet weights are missing or unusable

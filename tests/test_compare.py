@@ -17,9 +17,10 @@ import junitparser
 import pytest
 import xmlschema
 
+from commandline.exit_codes import ExitCode
+from commandline.files import file_sha256
 from pour.compare.cli import main
-from pour.evaluate.jobs import RunIdentity, file_sha256, package_version
-from pour.exit_codes import ExitCode
+from pour.evaluate.jobs import RunIdentity, package_version
 from pour.stats import mcnemar_exact
 from scenes import DEFAULT_TASK_CONFIG
 
@@ -80,7 +81,7 @@ def candidate(tmp_path) -> Path:
 
 def test_a_regression_in_cups_exits_1_and_names_the_seeds_and_the_class(base, candidate, tmp_path, capsys):
     out = tmp_path / "cmp" / "compare"
-    assert main([str(base), str(candidate), "--out", str(out)]) == ExitCode.TASK_FAILED == 1
+    assert main([str(base), str(candidate), "--out", str(out)]) == ExitCode.REGRESSED == 1
     printed = capsys.readouterr().out
     assert "REGRESSION" in printed and "cup 7" in printed
     for seed in WORSE:

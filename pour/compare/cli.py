@@ -12,7 +12,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
-from pour.exit_codes import CommandError, ExitCode, UsageError
+from commandline.exit_codes import CommandError, ExitCode, UsageError
 from pour.stats import SIGNIFICANCE
 
 EXIT_CODES_HELP = """exit codes:
@@ -63,7 +63,7 @@ def summary_lines(comparison) -> list[str]:
 def run_comparison(base: Path, candidate: Path, options: CompareOptions,
                    say: Callable[[str], None] = print) -> ExitCode:
     """Compare the evaluations at `base` and `candidate`, write what `options` asks for, print a summary;
-    returns OK or TASK_FAILED (a regression). Raises `CommandError` (usage) for files that do not compare."""
+    returns OK or REGRESSED. Raises `CommandError` (usage) for files that do not compare."""
     from pour.compare.analysis import compare
     from pour.compare.output import write_all
     from pour.compare.pairing import load_evaluation, pair
@@ -80,7 +80,7 @@ def run_comparison(base: Path, candidate: Path, options: CompareOptions,
                            "can write", ExitCode.ENVIRONMENT) from None
     if written:
         say("wrote " + ", ".join(str(p) for p in written))
-    return ExitCode.TASK_FAILED if comparison.regressed else ExitCode.OK
+    return ExitCode.REGRESSED if comparison.regressed else ExitCode.OK
 
 
 def _probability(text: str) -> float:

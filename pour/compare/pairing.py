@@ -15,7 +15,7 @@ from typing import Any
 
 from pour.evaluate.jobs import ERROR
 from pour.evaluate.store import ResultsCorrupt, ResultsStore
-from pour.exit_codes import UsageError
+from commandline.exit_codes import UsageError
 
 # RunIdentity's fields, in the order a difference is reported
 IDENTITY_FIELDS = ("weights_sha256", "scene_sha256", "version", "precision", "closed_loop", "disturbance", "objects")

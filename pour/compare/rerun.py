@@ -30,15 +30,16 @@ class RerunCommands:
 
 
 def _this_tree() -> dict[str, str]:
-    from pour.evaluate.jobs import file_sha256, package_version
+    from commandline.files import file_sha256
+    from pour.evaluate.jobs import package_version
     from scenes import DEFAULT_TASK_CONFIG
 
     return {"scene_sha256": file_sha256(DEFAULT_TASK_CONFIG), "version": package_version()}
 
 
 def _weights_by_sha(weights: tuple[str, ...]) -> dict[str, str]:
+    from commandline.files import file_sha256
     from perception.shipped import DEFAULT_WEIGHTS
-    from pour.evaluate.jobs import file_sha256
 
     out = {}
     for path in (*weights, str(DEFAULT_WEIGHTS)):
