@@ -107,15 +107,36 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--fail-under", type=_rate, default=None, metavar="RATE",
                    help="exit 1 when a perception mode's success rate falls below RATE (0-1), for CI gates; "
                         "runs an evaluation even for one episode")
+    base = p.add_mutually_exclusive_group()
+    base.add_argument("--baseline", type=Path, default=None, metavar="BASE",
+                      help="regression test against an earlier evaluation (its .json report or .jsonl): run exactly "
+                           "its seeds, perception modes, family set, target and disturbance (options contradicting "
+                           "them are refused), then compare seed by seed (python -m pour.compare) and exit 1 on a "
+                           "significant drop; the comparison goes beside --report as .compare.md/.json/.png")
+    base.add_argument("--before", default=None, metavar="REV",
+                      help="as --baseline, with the baseline produced first at git revision REV (in a temporary "
+                           "worktree, with the options given here; its report goes beside --report)")
+    from pour.compare.cli import add_decision_arguments
+
+    add_decision_arguments(p)
     p.add_argument("-v", "--verbose", action="count", default=0, help="more output (-v phases, -vv debug)")
     p.add_argument("-q", "--quiet", action="store_true", help="print only the outcome line(s)")
     return p
+
+
+def given_options(argv: list[str]) -> dict[str, object]:
+    """The options `argv` gives explicitly (dest -> value), told apart from defaults by parsing with none."""
+    parser = build_parser()
+    for action in parser._actions:
+        action.default = argparse.SUPPRESS
+    return vars(parser.parse_args(argv))
 
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     parser = build_parser()
     args = parser.parse_args(argv)
+    args.given = given_options(argv)
     try:  # the combination is checked where a disturbance is defined, before any episode starts
         Disturbance(args.disturb, args.disturb_strength, args.disturb_at)
     except ValueError as err:

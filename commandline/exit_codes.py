@@ -23,7 +23,8 @@ class ExitCode(IntEnum):
 
 EXIT_CODES_HELP = """exit codes:
   0    ran (an evaluation: every episode ended and every --fail-under gate passed)
-  1    the single episode failed, or a success rate fell below --fail-under
+  1    the single episode failed, a success rate fell below --fail-under, or a comparison (--baseline,
+       --before, python -m pour.compare) found a significant drop
   2    usage: a bad argument or path
   3    environment: no offscreen renderer, an output path that cannot be written, or a full disk
   4    checkpoint: the AffordanceNet weights are missing or unusable

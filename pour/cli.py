@@ -93,7 +93,7 @@ def format_summary(outcome: dict) -> str:
 def _is_single_episode(args: argparse.Namespace) -> bool:
     """One episode with a summary, unless the user asked for what only an evaluation gives (a report, a gate)."""
     return (args.episodes == 1 and args.perception != "both" and args.report is None
-            and args.fail_under is None)
+            and args.fail_under is None and args.baseline is None and args.before is None)
 
 
 def _preflight(modes: list[str], weights: Path, precision: str, recordings: Path | None) -> None:
@@ -109,7 +109,47 @@ def run_cli(args: argparse.Namespace, argv: list[str]) -> int:
     weights = args.weights or DEFAULT_WEIGHTS
     if _is_single_episode(args):
         return _run_single(args, weights)
+    if args.baseline is not None or args.before is not None:
+        return _run_against_baseline(args, weights, argv)
     return _run_evaluation(args, weights, argv)
+
+
+def _run_against_baseline(args: argparse.Namespace, weights: Path, argv: list[str]) -> int:
+    """--baseline BASE (or --before REV, which produces BASE first): the evaluation of exactly the baseline's
+    episodes, then their comparison (`pour.compare`); exits as the comparison does, unless episodes crashed or
+    the run was interrupted."""
+    from pour.compare import CompareOptions, load_evaluation, run_comparison
+    from pour.compare.against import check_options, plan_of, produce_baseline
+
+    report = report_paths(args.report or DEFAULT_REPORT)[0]
+    given = dict(getattr(args, "given", {}))
+    if args.before is not None:
+        for path in report_paths(report):
+            check_writable_file(path, "--report")
+        baseline = produce_baseline(args.before, argv, report)
+        source = f"--before {args.before}"
+    else:
+        baseline, source = args.baseline, f"--baseline {args.baseline}"
+    base = load_evaluation(baseline, "--baseline")
+    if base.path.resolve() == report.with_suffix(".jsonl").resolve():
+        raise UsageError(f"--report {report} is the baseline's own report; pass another --report for the candidate")
+    plan = plan_of(base)
+    check_options(plan, given, source)
+    kind, strength, at = plan.disturb
+    perception = plan.modes[0] if len(plan.modes) == 1 else "both"
+    run = argparse.Namespace(**{**vars(args), "perception": perception, "objects": plan.objects, "target": plan.target,
+                                "disturb": kind, "disturb_strength": args.disturb_strength if strength is None
+                                else strength, "disturb_at": at, "report": report})
+    print(f"{source}: running its {len(plan.seeds)} seeds ({plan.describe_seeds()}), {' and '.join(plan.modes)}, "
+          f"objects {plan.objects}, target {plan.target or 'chosen by each seed'}, disturbance {plan.disturbance}")
+    code = _run_evaluation(run, weights, argv, seeds=plan.seeds, modes=list(plan.modes))
+    if code not in (ExitCode.OK, ExitCode.TASK_FAILED):
+        return code  # interrupted, or episodes crashed: the comparison waits for a complete candidate
+    out = report.with_name(report.stem + ".compare")
+    compared = run_comparison(base.path, report.with_suffix(".jsonl"),
+                              CompareOptions(args.alpha, args.max_drop, out, args.junit,
+                                             (str(weights),), str(args.recordings / "compare")))
+    return max(int(code), int(compared))
 
 
 def _run_single(args: argparse.Namespace, weights: Path) -> int:
@@ -133,8 +173,13 @@ def _run_single(args: argparse.Namespace, weights: Path) -> int:
     return ExitCode.OK if outcome["success"] else ExitCode.TASK_FAILED
 
 
-def _run_evaluation(args: argparse.Namespace, weights: Path, argv: list[str]) -> int:
-    modes = ["affordancenet", "oracle"] if args.perception in (None, "both") else [args.perception]
+def _run_evaluation(args: argparse.Namespace, weights: Path, argv: list[str], seeds: tuple[int, ...] | None = None,
+                    modes: list[str] | None = None) -> int:
+    """The evaluation of `seeds` (default: --seed .. --seed + --episodes - 1) in `modes` (default: --perception's)."""
+    if modes is None:
+        modes = ["affordancenet", "oracle"] if args.perception in (None, "both") else [args.perception]
+    if seeds is None:
+        seeds = tuple(range(args.seed, args.seed + args.episodes))
     report, results, markdown = report_paths(args.report or DEFAULT_REPORT)
     for path in (report, results, markdown):
         check_writable_file(path, "--report")
@@ -144,7 +189,7 @@ def _run_evaluation(args: argparse.Namespace, weights: Path, argv: list[str]) ->
     jobs = [EpisodeJob(seed, mode, args.target, record_dir, str(weights), args.precision, objects=args.objects,
                        disturbance=args.disturb, disturbance_strength=args.disturb_strength,
                        closed_loop=args.closed_loop == "on", disturbance_at=args.disturb_at)
-            for mode in modes for seed in range(args.seed, args.seed + args.episodes)]
+            for mode in modes for seed in seeds]
     try:
         records = run_evaluation(jobs, results, workers=args.workers, backend=args.backend,
                                  ray_address=args.ray_address, progress=not args.quiet, notify=print)

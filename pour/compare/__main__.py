@@ -1,5 +1,8 @@
+"""`python -m pour.compare BASE CANDIDATE` (the `pour-compare` command)."""
+
 import sys
 
 from pour.compare.cli import main
 
-sys.exit(main())
+if __name__ == "__main__":
+    sys.exit(main())
