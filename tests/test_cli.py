@@ -107,7 +107,7 @@ def test_help_lists_the_exit_codes(capsys):
 
 
 def _args(**kw) -> argparse.Namespace:
-    base = dict(episodes=1, perception=None, report=None, fail_under=None)
+    base = dict(episodes=1, perception=None, report=None, fail_under=None, baseline=None, before=None)
     return argparse.Namespace(**{**base, **kw})
 
 
@@ -117,6 +117,8 @@ def test_a_report_or_a_gate_makes_one_episode_an_evaluation():
     assert not _is_single_episode(_args(fail_under=0.9))
     assert not _is_single_episode(_args(perception="both"))
     assert not _is_single_episode(_args(episodes=2))
+    assert not _is_single_episode(_args(baseline=Path("r/base.json")))
+    assert not _is_single_episode(_args(before="main"))
 
 
 def _record(seed: int, mode: str, success: bool, reason: str | None = None, detail: str = "") -> dict:

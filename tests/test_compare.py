@@ -145,7 +145,12 @@ def test_partial_overlap_pairs_what_it_can_and_names_what_was_left_out(base, tmp
     why = [x["why"] for x in data["left_out"]]
     assert why.count("only in base") == 10 and why.count("only in candidate") == 10
     assert [x["key"] for x in data["left_out"] if x["why"].startswith("crashed")] == ["oracle seed 510 train"]
-    assert "compared 19 paired episodes (21 left out)" in capsys.readouterr().out
+    printed = capsys.readouterr().out
+    assert "compared 19 paired episodes (21 left out): " in printed
+    for group in ("oracle only in base: 10 seed(s), 500-509", "oracle only in candidate: 10 seed(s), 530-539",
+                  "oracle crashed (error) in candidate; rerunning its evaluation retries it: 1 seed(s), 510"):
+        assert group in printed
+    assert "- oracle only in base: 10 seed(s), 500-509" in (tmp_path / "o.md").read_text()
 
 
 def test_the_rerun_commands_parse_as_a_recorded_single_episode(base, tmp_path):

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from commandline.exit_codes import CommandError, ExitCode, UsageError
-from pour.compare.pairing import Evaluation, disturbance_of
+from pour.compare.pairing import Evaluation, disturbance_of, seed_span
 
 ROOT = Path(__file__).resolve().parents[2]
 # run_demo.py's options that only this comparison reads (with how many values each takes): not passed on to the
@@ -46,9 +46,7 @@ class BaselinePlan:
         return kind, float(strength), rest[1] if rest[:1] == ["at"] else "first_look"
 
     def describe_seeds(self) -> str:
-        s = self.seeds
-        return f"{s[0]}-{s[-1]}" if len(s) > 1 and s[-1] - s[0] == len(s) - 1 else ", ".join(map(str, s[:8])) + \
-            (f", ... ({len(s)} seeds)" if len(s) > 8 else "")
+        return seed_span(self.seeds)
 
 
 def plan_of(evaluation: Evaluation) -> BaselinePlan:

@@ -159,6 +159,7 @@ def compare(pairing: Pairing, alpha: float = SIGNIFICANCE, max_drop: float | Non
                                     _groups(pairs, _pair_family_keys, resamples, bootstrap_seed), _reasons(pairs),
                                     flips, bool(why), "; ".join(why)))
     return Comparison(str(pairing.base.path), str(pairing.candidate.path), len(pairing.pairs), alpha, max_drop, modes,
-                      [{"side": x.side, "key": x.key.describe(), "why": x.why} for x in pairing.left_out],
+                      [{"side": x.side, "mode": x.key.perception, "seed": x.key.seed, "key": x.key.describe(),
+                       "why": x.why} for x in pairing.left_out],
                       [d.__dict__ for d in pairing.identity_differences],
                       {"resamples": resamples, "seed": bootstrap_seed})

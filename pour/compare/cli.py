@@ -38,12 +38,11 @@ class CompareOptions:
 
 
 def summary_lines(comparison) -> list[str]:
-    from pour.compare.output import verdict_line
+    from pour.compare.output import left_out_lines, verdict_line
 
     c = comparison
     lines = [f"compared {c.paired} paired episodes ({len(c.left_out)} left out)"
-             + (": " + "; ".join(f"{x['key']} ({x['why']})" for x in c.left_out[:5])
-                + (" ..." if len(c.left_out) > 5 else "") if c.left_out else "")]
+             + (": " + "; ".join(left_out_lines(c)) if c.left_out else "")]
     for d in c.identity_differences:
         lines.append(f"  identity {d['mode']}: {d['field']} {d['base']} (base) -> {d['candidate']} (candidate)")
     for m in c.modes:

@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from pour.compare.analysis import Comparison, GroupComparison, ModeComparison
-from pour.compare.pairing import Pairing
+from pour.compare.pairing import Pairing, seed_span
 from pour.stats import wilson_interval
 
 
@@ -62,15 +62,21 @@ def _flip_classes(m: ModeComparison) -> list[str]:
     return [f"{name} {n}" for name, n in sorted(counts.items(), key=lambda kv: (-kv[1], kv[0]))]
 
 
+def left_out_lines(comparison: Comparison) -> list[str]:
+    """The left-out episodes grouped by why, with their seeds as spans."""
+    groups: dict[str, list[int]] = {}
+    for x in comparison.left_out:
+        groups.setdefault(f"{x['mode']} {x['why']}", []).append(x["seed"])
+    return [f"{why}: {len(seeds)} seed(s), {seed_span(seeds)}" for why, seeds in groups.items()]
+
+
 def markdown(comparison: Comparison) -> str:
     c = comparison
     lines = [f"# Comparison: {c.base} (base) against {c.candidate} (candidate)", "",
              f"{c.paired} paired episodes (by perception mode, seed, family set, target and disturbance); "
              f"{len(c.left_out)} left out.", "", f"**{verdict_line(c)}**", ""]
     if c.left_out:
-        lines += ["Left out:", ""] + [f"- {x['key']}: {x['why']}" for x in c.left_out[:50]]
-        lines += [f"- ... and {len(c.left_out) - 50} more (all in the JSON)"] if len(c.left_out) > 50 else []
-        lines.append("")
+        lines += ["Left out (every one in the JSON):", ""] + [f"- {line}" for line in left_out_lines(c)] + [""]
     if c.identity_differences:
         lines += ["What differs between the two runs' identities:", "", "| mode | field | base | candidate |",
                   "| --- | --- | --- | --- |"]

@@ -208,8 +208,9 @@ def identity_differences(base: Evaluation, candidate: Evaluation, modes: list[st
     return out
 
 
-def _span(values: set) -> str:
-    values = sorted(values, key=str)
+def seed_span(values) -> str:
+    """Seeds (or other values) for a one-line message: "300000-300029" when consecutive, else the first few."""
+    values = sorted(set(values), key=lambda v: (not isinstance(v, int), str(v) if not isinstance(v, int) else v))
     if not values:
         return "none"
     if all(isinstance(v, int) for v in values) and len(values) > 2 and values[-1] - values[0] == len(values) - 1:
@@ -230,7 +231,7 @@ def _why_unpaired(base: dict[EpisodeKey, Any], candidate: dict[EpisodeKey, Any])
         b = {getattr(k, name) for k in base}
         c = {getattr(k, name) for k in candidate}
         if not b & c:
-            return f"their {what} differ (base {_span(b)}, candidate {_span(c)}); {fix}"
+            return f"their {what} differ (base {seed_span(b)}, candidate {seed_span(c)}); {fix}"
     return "no episode of one matches an episode of the other in mode, seed, family set, target and disturbance " \
            "together; run the candidate with run_demo.py --baseline BASE"
 
