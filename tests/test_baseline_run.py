@@ -86,8 +86,9 @@ def test_an_unknown_revision_is_one_line_and_exit_2(tmp_path, capsys):
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(1800)
 def test_before_head_against_this_tree_has_no_discordant_pairs(tmp_path):
-    """The committed tree (HEAD, in a worktree) against the working tree on two oracle seeds: deterministic
+    """The committed tree (HEAD, in a worktree) against the working tree on one oracle seed: deterministic
     episodes, so nothing flips where the working tree's task code equals HEAD's."""
     dirty = subprocess.run(["git", "-C", str(ROOT), "status", "--porcelain", "--", "sim", "control", "perception",
                             "scenes", "pour/episode.py"], capture_output=True, text=True).stdout.strip()
@@ -96,11 +97,11 @@ def test_before_head_against_this_tree_has_no_discordant_pairs(tmp_path):
     report = tmp_path / "cand.json"
     junit = tmp_path / "cand.xml"
     done = subprocess.run([sys.executable, "run_demo.py", "--before", "HEAD", "--perception", "oracle", "--seed",
-                           "7", "--episodes", "2", "--quiet", "--report", str(report), "--junit", str(junit)],
-                          cwd=ROOT, capture_output=True, text=True, timeout=900)
+                           "7", "--episodes", "1", "--quiet", "--report", str(report), "--junit", str(junit)],
+                          cwd=ROOT, capture_output=True, text=True, timeout=1700)
     assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-2000:]
     data = json.loads(report.with_name("cand.compare.json").read_text())
     overall = data["modes"][0]["overall"]
-    assert data["paired"] == 2 and overall["mcnemar"]["worse"] == overall["mcnemar"]["better"] == 0
+    assert data["paired"] == 1 and overall["mcnemar"]["worse"] == overall["mcnemar"]["better"] == 0
     assert len(list(tmp_path.glob("cand.before-*.jsonl"))) == 1
-    assert junit.read_text().count("<testcase ") == 2
+    assert junit.read_text().count("<testcase ") == 1

@@ -15,6 +15,12 @@ from typing import Callable
 from commandline.exit_codes import CommandError, ExitCode, UsageError
 from pour.stats import SIGNIFICANCE
 
+DESCRIPTION = """Compare two evaluations (run_demo.py --report) seed by seed: the episodes of the same perception mode,
+seed, family set, target and disturbance are paired; per mode it reports both sides' successes, the seeds that
+flipped (with the run_demo.py command that reruns and records each), the exact McNemar test on the flips and the
+change in mean poured fraction with a paired bootstrap 95% interval, and the same by target class, family and
+failure reason. Details: docs/regression.md."""
+
 EXIT_CODES_HELP = """exit codes:
   0    no significant drop in any perception mode
   1    a significant drop (McNemar one-sided p < --alpha) or a fall beyond --max-drop points in some mode
@@ -115,7 +121,7 @@ def add_decision_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m pour.compare", description=__doc__.split("\n\n")[0],
+    p = argparse.ArgumentParser(prog="python -m pour.compare", description=DESCRIPTION,
                                 epilog=EXIT_CODES_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("base", type=Path, help="the baseline evaluation: a run_demo.py --report .json (its .jsonl "
                                            "beside it is read) or the .jsonl")
