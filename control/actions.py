@@ -14,8 +14,10 @@ import numpy as np
 from control.candidates import carry_in_ik
 from control.franka import FrankaSpec
 from control.ik import DifferentialIK
+from control.joint_moves import JointMoves
 from control.outcome import FailureReason
 from control.plan import PourPlan
+from control.planning import Upright
 from control.sequencer_params import SequencerParams
 from control.skills import SkillResult, Skills
 from control.targets import BottleLike
@@ -41,16 +43,26 @@ class Actions(Protocol):
 
 
 class PhaseActions:
-    """The arm's actions on `skills` (and its IK, whose carried bottle and posture they keep up to date)."""
+    """The arm's actions on `skills` (and its IK, whose carried bottle and posture they keep up to date); the
+    free-space motions (to the approach, the back-off's return to the start, the return after the pour) in joint
+    space through `moves` (default: unplanned)."""
 
-    def __init__(self, skills: Skills, ik: DifferentialIK, params: SequencerParams, franka: FrankaSpec):
+    def __init__(self, skills: Skills, ik: DifferentialIK, params: SequencerParams, franka: FrankaSpec,
+                 moves: JointMoves | None = None):
         self.skills, self.ik, self.params, self.franka = skills, ik, params, franka
+        self.moves = moves if moves is not None else JointMoves(skills)
 
     # ------------------------------------------------------------------ picking up
     def to_approach_start(self, plan: PourPlan) -> SkillResult:
-        """To the approach's configuration in joint space, then onto its first pose (above the approach line)."""
-        res = self.skills.move_joints(plan.approach_q)
-        return res if not res.ok else self.to_pregrasp_high(plan)
+        """To the approach's configuration in joint space, then onto its first pose (above the approach line; a
+        planned path ends at rest on the configuration, at the pose already)."""
+        res, planned = self.moves.move("approach", plan.approach_q, plan.approach_path)
+        if not res.ok:
+            return res
+        if planned:
+            self.skills.ik.set_posture(plan.approach_q)
+            return res
+        return self.to_pregrasp_high(plan)
 
     def to_pregrasp_high(self, plan: PourPlan) -> SkillResult:
         """Onto the approach's first pose, with the plan's posture (also after a look that planned again)."""
@@ -98,7 +110,7 @@ class PhaseActions:
         res = sk.move_to(plan.pregrasp, max_speed=self.params.approach.speed)
         if res.ok:
             res = sk.move_to(plan.pregrasp_high)
-        return res if not res.ok else sk.move_joints(start_q)
+        return res if not res.ok else self.moves.move("back_off", start_q)[0]
 
     # ------------------------------------------------------------------ carrying and pouring
     def lift(self, plan: PourPlan) -> SkillResult:
@@ -133,10 +145,22 @@ class PhaseActions:
         return self.skills.follow(plan.pour.reversed(p.untilt_time), settle=p.untilt_settle)
 
     def back_to_lift(self, plan: PourPlan) -> SkillResult:
-        """Up to the carry height over the pour start, then back to the lift pose above where the bottle stood."""
+        """Up to the carry height over the pour start, then back to the lift pose above where the bottle stood:
+        along the straight tool lines, or with a planner to the lift's configuration in joint space, the bottle
+        kept upright as the lines keep it (what is left in it stays in)."""
         sk = self.skills
-        res = sk.move_to(plan.over)
-        return res if not res.ok else sk.move_to(plan.lift)
+
+        def lines() -> SkillResult:
+            res = sk.move_to(plan.over)
+            return res if not res.ok else sk.move_to(plan.lift)
+
+        planner = self.moves.planner
+        if planner is None or plan.lift_q is None:
+            return lines()
+        axis = np.asarray(plan.mouth_in_tool) - np.asarray(plan.base_in_tool)
+        upright = Upright(self.ik.model.site(self.franka.tool_site).id, axis / np.linalg.norm(axis),
+                          planner.params.carry_max_tilt)
+        return self.moves.move("return", plan.lift_q, upright=upright, unplanned=lines)[0]
 
     # ------------------------------------------------------------------ putting down
     def place(self, plan: PourPlan) -> SkillResult:

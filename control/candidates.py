@@ -3,6 +3,8 @@
 A candidate is a grasp height, an approach pitch and yaw, and a pour yaw. `CandidatePlanner.plans` makes the
 feasible ones best first, each when asked for: the key tool poses (`control.plan.PourPlan`) reached by the IK
 with the hand's collision limits, and the pour rehearsed with the bottle in the hand (`control.pour_planning`).
+With a free-space planner (`control.planning.FreeSpacePlanner`) the joint path to the approach's first pose is
+planned in the same check, and the IK tries other seeds where the nominal one stops short of that pose.
 """
 
 from __future__ import annotations
@@ -17,8 +19,9 @@ import numpy as np
 from control.franka import FrankaSpec
 from control.ik import DifferentialIK
 from control.motion import horizontal, signed_yaw, yaw_rotation
-from control.outcome import PlanInfeasible, PourInfeasible
+from control.outcome import MotionPlanningFailed, PlanInfeasible, PourInfeasible
 from control.plan import PourPlan
+from control.planning import FreeSpacePlanner, PlanningError
 from control.pour_planning import PlannedPour, PourPlanner, ik_kept
 from control.sequencer_params import SequencerParams
 from control.targets import BottleLike, TargetsLike, target_handle
@@ -60,13 +63,20 @@ class CandidatePlanner:
 
     The IK model's obstacles are the first targets': the container's handle among them is what the plans may stop
     avoiding when no plan avoids it (`plans`), once per planner.
+
+    `free_space`: plans each candidate's joint path to its approach's first pose from `approach_from` (rad, where
+    the arm is commanded when the candidate is checked; None: no path planned, the arm is at an approach's first
+    pose already), and gives the IK other seeds there; None: no joint paths planned.
     """
 
     def __init__(self, ik: DifferentialIK, targets: TargetsLike, robot_base: np.ndarray, params: SequencerParams,
-                 franka: FrankaSpec, pour_planner: PourPlanner):
+                 franka: FrankaSpec, pour_planner: PourPlanner, free_space: FreeSpacePlanner | None = None):
         self.ik, self.targets, self.params, self.franka = ik, targets, params, franka
         self.base = np.asarray(robot_base, dtype=float)
         self.pour_planner = pour_planner
+        self.free_space = free_space
+        self.approach_from: np.ndarray | None = None
+        self._planning_failures = 0  # candidates whose reachable poses no collision-free path joined
         self._target_handle = target_handle(targets.obstacles)
         self._handle_dropped = False
 
@@ -125,7 +135,9 @@ class CandidatePlanner:
             yield from (replace(plan, may_touch_target_handle=True) for plan in self._plans(errors))
         if not errors:
             raise PlanInfeasible("no other approach is feasible")
-        raise PlanInfeasible("; ".join(errors[:3]) + f" (and {max(len(errors) - 3, 0)} more)")
+        # reachable poses that no collision-free path joins are the planner's failure, not the IK's
+        failure = MotionPlanningFailed if self._planning_failures else PlanInfeasible
+        raise failure("; ".join(errors[:3]) + f" (and {max(len(errors) - 3, 0)} more)")
 
     def _plans(self, errors: list[str]) -> Iterator[PourPlan]:
         """`plans` under the IK's obstacles as they are, adding each failure to `errors`."""
@@ -138,6 +150,7 @@ class CandidatePlanner:
                 try:
                     plan = self.candidate(pitch, yaw, height, pour_yaw)
                 except PlanInfeasible as err:
+                    self._planning_failures += isinstance(err, MotionPlanningFailed)
                     at = f" at {100 * height:.1f} cm" if len(heights) > 1 else ""
                     pour = f", pour yaw {math.degrees(pour_yaw):.0f} deg" if n else ""
                     errors.append(f"pitch {math.degrees(pitch):.0f} yaw {math.degrees(yaw):.0f} deg{at}{pour}: "
@@ -185,23 +198,69 @@ class CandidatePlanner:
 
         ik = self.ik
         with ik_kept(ik):
-            ik.reset(self._seed(a0))
             chain = [("pregrasp_high", pre_high), ("pregrasp", pre), ("grasp", grasp), ("lift", lift)]
-            qs = {}
-            for name, pose in chain:
-                rep = ik.solve(pose, max_iterations=400, collision=True)
-                if not rep.converged:
-                    raise PlanInfeasible(f"{name} pose unreachable ({rep.position_error * 1000:.0f} mm, "
-                                         f"{math.degrees(rep.rotation_error):.0f} deg)")
-                qs[name] = rep.q
+            qs = self._solve_chain(chain, self._seed(a0))
             ik.set_posture(qs["pregrasp_high"])  # the posture the approach sets for the rehearsal
             carry_in_ik(ik, self.franka, b, mouth_tool, base_tool)  # the pour is rehearsed with the bottle held
             poured = self.pour_planner.plan(t, grasp, lift, mouth_tool, qs["grasp"], ik.q, pour_yaw)
+        approach = None
+        if self.free_space is not None and self.approach_from is not None:
+            try:  # from where the arm is commanded now: the start, or where a failed attempt backed off to
+                approach = self.free_space.plan("approach", self.approach_from, [qs["pregrasp_high"]])
+            except PlanningError as err:
+                raise MotionPlanningFailed(f"approach: {err.detail}") from None
         return PourPlan(pregrasp_high=pre_high, pregrasp=pre, grasp=grasp, lift=lift, over=poured.over,
                         pour_start=poured.pour_start, pour=poured.pour, place=place, retreat=retreat,
                         approach_q=qs["pregrasp_high"], grasp_q=qs["grasp"], mouth_in_tool=mouth_tool,
                         base_in_tool=base_tool, approach_pitch=pitch, approach_yaw=yaw, grasp_height=height,
-                        grasp_width=self.grasp_width(height), pour_placement=poured.placement)
+                        grasp_width=self.grasp_width(height), pour_placement=poured.placement, lift_q=qs["lift"],
+                        approach_path=approach)
+
+    def _solve_chain(self, chain: list[tuple[str, mink.SE3]], seed: np.ndarray) -> dict[str, np.ndarray]:
+        """The IK's configurations for the approach's poses in order, each solved from the one before (the
+        first from `seed`). The IK's local solve from the nominal seed can stop at an obstacle's margin on its
+        way to a pose; with a free-space planner, the clear configurations at the first pose from other seeds
+        (`FreeSpacePlanner.goal_configurations`; the planned approach reaches any of them) start the rest of
+        the chain in turn, and then those at the grasp, backed out to the first pose. Raises the nominal seed's
+        PlanInfeasible when none reaches."""
+        try:
+            return self._chain_from(chain, seed)
+        except PlanInfeasible as err:
+            if self.free_space is None:
+                raise
+            first = err
+        name, pose = chain[0]
+        for q in self.free_space.goal_configurations(pose, seed):
+            self.ik.set_posture(q)  # as the approach sets it there
+            try:
+                return {name: q, **self._chain_from(chain[1:], q)}
+            except PlanInfeasible:
+                continue
+        # the grasp's own clear configurations, the approach's poses solved back from each along the approach
+        # line, then the whole chain again forwards from the first pose found so (as the arm will run it)
+        grasp = [n for n, _ in chain].index("grasp")
+        for q in self.free_space.goal_configurations(chain[grasp][1], seed):
+            try:
+                start = self._chain_from(chain[grasp - 1::-1], q)[name]
+                self.ik.set_posture(start)
+                return {name: start, **self._chain_from(chain[1:], start)}
+            except PlanInfeasible:
+                continue
+        raise first
+
+    def _chain_from(self, chain: list[tuple[str, mink.SE3]], q: np.ndarray) -> dict[str, np.ndarray]:
+        """The chain's configurations solved in order from `q` (rad); raises PlanInfeasible at the first pose
+        the IK does not reach."""
+        ik = self.ik
+        ik.reset(q)
+        qs = {}
+        for name, pose in chain:
+            rep = ik.solve(pose, max_iterations=400, collision=True)
+            if not rep.converged:
+                raise PlanInfeasible(f"{name} pose unreachable ({rep.position_error * 1000:.0f} mm, "
+                                     f"{math.degrees(rep.rotation_error):.0f} deg)")
+            qs[name] = rep.q
+        return qs
 
     def replan_pour(self, plan: PourPlan) -> PourPlan:
         """`plan` with its pour planned again over the current targets' container (the bottle held as `plan`

@@ -6,6 +6,8 @@ import enum
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
+from control.planning.free_space import PlannedMotion
+
 
 class FailureReason(str, enum.Enum):
     """Why an episode did not succeed. Its value is the string records and reports carry."""
@@ -13,6 +15,7 @@ class FailureReason(str, enum.Enum):
     NO_GRASP_TARGET = "no_grasp_target"  # perception gave no usable bottle
     NO_POUR_TARGET = "no_pour_target"  # perception gave no usable target container
     IK_INFEASIBLE = "ik_infeasible"  # no plan, or a motion the arm could not follow
+    PLANNING_FAILED = "planning_failed"  # the poses are reachable, but no collision-free joint path joins them
     GRASP_FAILED = "grasp_failed"  # the fingers closed on nothing or on something else
     GRASP_SLIPPED = "grasp_slipped"  # the bottle left the hand
     SPILLED = "spilled"
@@ -38,6 +41,13 @@ class PlanInfeasible(Exception):
     def __init__(self, detail: str):
         super().__init__(detail)
         self.detail = detail
+
+
+class MotionPlanningFailed(PlanInfeasible):
+    """The IK reaches the plan's poses, but the joint-space planner found no collision-free path between them
+    (`control.planning`); `detail` says which motion and why. Its reason is `planning_failed`."""
+
+    reason = FailureReason.PLANNING_FAILED
 
 
 class PourInfeasible(PlanInfeasible):
@@ -119,7 +129,7 @@ class ControlRun:
     """What the controller did, before the task judges it (`control.task.PourTask.judge` makes the
     `PourResult`): the failure it met (None: it ran every phase), in words, the phases' simulated times (s), the
     tool's tracking (m, rad), the IK step's wall-clock cost (ms), whether the bottle left the hand, the run's
-    wall time (s), the pick-up attempts and the look before the pour (as in `PourResult`)."""
+    wall time (s), the pick-up attempts, the look before the pour and the planned motions (as in `PourResult`)."""
 
     failure_reason: FailureReason | None
     failure_detail: str
@@ -132,6 +142,7 @@ class ControlRun:
     pour_target_shift_m: float | None = None
     pour_replanned: bool = False
     pour_placement: PourPlacement | None = None
+    planned_motions: tuple[PlannedMotion, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -147,7 +158,8 @@ class PourResult:
     run's (s). `attempts` lists every try at picking the bottle up, in order (empty when no plan was feasible);
     `pour_target_shift_m` is how far the container's opening had moved (horizontally, m) when the controller
     looked again before the pour (None: it did not look), and `pour_replanned` whether the pour was planned again
-    from that look; `pour_placement` where the pour that ran was placed (None: no pour was planned).
+    from that look; `pour_placement` where the pour that ran was placed (None: no pour was planned);
+    `planned_motions` the free-space motions that ran planned in joint space (`control.planning`), in order.
     """
 
     success: bool
@@ -165,6 +177,7 @@ class PourResult:
     pour_target_shift_m: float | None = None
     pour_replanned: bool = False
     pour_placement: PourPlacement | None = None
+    planned_motions: tuple[PlannedMotion, ...] = ()
 
     def __post_init__(self):
         if self.success != (self.failure_reason is None):
@@ -180,6 +193,9 @@ class PourResult:
             out["failure_reason"] = self.failure_reason.value
         out["attempts"] = [a.to_dict() for a in self.attempts]
         out["pour_placement"] = None if self.pour_placement is None else self.pour_placement.to_dict()
+        out.pop("planned_motions")
+        if self.planned_motions:  # absent when none ran planned (the planner off): such records stay as they were
+            out["planned_motions"] = [m.to_dict() for m in self.planned_motions]
         if self.pour_target_shift_m is not None:
             out["pour_target_shift_m"] = round(float(self.pour_target_shift_m), 4)
         return out

@@ -13,6 +13,7 @@ import numpy as np
 
 from control.motion import PourMotion
 from control.outcome import PourPlacement
+from control.planning.free_space import TimedPath
 
 
 @dataclass(frozen=True)
@@ -38,3 +39,5 @@ class PourPlan:
     grasp_width: float = 0.0  # m, the body's measured diameter at that height (what the fingers close on)
     pour_placement: PourPlacement = PourPlacement(0.0, 0.0, 0.0)  # the side and the tilt `pour` runs
     may_touch_target_handle: bool = False  # planned without the container's handle: no plan avoiding it was found
+    lift_q: np.ndarray | None = None  # (7,) joint configuration at `lift` (the planned return's goal)
+    approach_path: TimedPath | None = None  # the planned, timed joint path to approach_q (planning on)

@@ -29,10 +29,12 @@ from control.candidates import CandidatePlanner, tool_rotation
 from control.franka import FrankaSpec
 from control.ik import DifferentialIK
 from control.ik_model import move_obstacle
+from control.joint_moves import JointMoves
 from control.observer import EpisodeObserver, NullObserver
 from control.outcome import ControlRun, FailureReason, GraspAttempt, PlanInfeasible
 from control.phases import Phase
 from control.plan import PourPlan
+from control.planning import FreeSpacePlanner
 from control.pour_planning import PourPlanner
 from control.robot import RobotInterface
 from control.sequencer_params import SequencerParams
@@ -42,7 +44,8 @@ from control.targets import Lookout, TargetsLike
 __all__ = ["RETRYABLE", "PickAndPour", "SequencerParams", "tool_rotation"]
 
 # failures of a pick-up attempt that another attempt may recover from (a sim blow-up or the deadline may not)
-RETRYABLE = (FailureReason.IK_INFEASIBLE, FailureReason.GRASP_FAILED, FailureReason.GRASP_SLIPPED)
+RETRYABLE = (FailureReason.IK_INFEASIBLE, FailureReason.PLANNING_FAILED, FailureReason.GRASP_FAILED,
+             FailureReason.GRASP_SLIPPED)
 
 
 class PickAndPour:
@@ -52,13 +55,17 @@ class PickAndPour:
     targets given are all it knows. `before_phase(phase)` (a `control.phases.Phase`) is called before each phase
     begins and may change the world (a test's disturbance); the observer only watches. `planner` (default: a
     `CandidatePlanner` on `ik`) makes the plans, `actions` (default: `PhaseActions` on the skills) moves the arm.
+    `free_space`: plans the free-space motions (the approach's joint move, in each candidate's check; the
+    back-off's return to the start; the return after the pour) in joint space and times them
+    (`control.planning`), for the default planner and actions; None: minimum-jerk joint lines and straight tool
+    lines.
     """
 
     def __init__(self, robot: RobotInterface, ik: DifferentialIK, targets: TargetsLike,
                  robot_base: np.ndarray, params: SequencerParams, skill_params: SkillParams,
                  franka: FrankaSpec, observer: EpisodeObserver = NullObserver(), lookout: Lookout | None = None,
                  before_phase: Callable[[Phase], None] | None = None, *, planner: CandidatePlanner | None = None,
-                 actions: Actions | None = None):
+                 actions: Actions | None = None, free_space: FreeSpacePlanner | None = None):
         self.robot, self.ik, self.franka, self.params = robot, ik, franka, params
         self.base = np.asarray(robot_base, dtype=float)
         self.observer = observer
@@ -66,8 +73,10 @@ class PickAndPour:
         self.before_phase = before_phase
         self.skills = Skills(robot, ik, skill_params, franka, observer)
         self.planner = planner if planner is not None else CandidatePlanner(
-            ik, targets, self.base, params, franka, PourPlanner(ik, params, skill_params, franka, self.base))
-        self.actions = actions if actions is not None else PhaseActions(self.skills, ik, params, franka)
+            ik, targets, self.base, params, franka, PourPlanner(ik, params, skill_params, franka, self.base),
+            free_space)
+        self.moves = JointMoves(self.skills, free_space, warn=lambda text: self.warnings.append(text))
+        self.actions = actions if actions is not None else PhaseActions(self.skills, ik, params, franka, self.moves)
         self.phase_times: dict[str, float] = {}
         self.warnings: list[str] = []
         self.attempts: list[GraspAttempt] = []
@@ -96,6 +105,7 @@ class PickAndPour:
         p, act = self.params, self.actions
         self.skills.deadline = float(self.robot.data.time) + p.episode_time_limit
         self.warnings, self.attempts = [], []
+        self.moves.records.clear()
         self.pour_target_shift, self.pour_replanned = None, False
         plan, failure = self._pick_up()
         if failure is not None:
@@ -150,7 +160,8 @@ class PickAndPour:
             tracking=self.skills.tracking.summary(), ik_time_ms=self.ik.timer.summary(), bottle_dropped=dropped,
             wall_time=time.perf_counter() - wall0, attempts=tuple(self.attempts),
             pour_target_shift_m=self.pour_target_shift, pour_replanned=self.pour_replanned,
-            pour_placement=None if self._pour_plan is None else self._pour_plan.pour_placement)
+            pour_placement=None if self._pour_plan is None else self._pour_plan.pour_placement,
+            planned_motions=tuple(self.moves.records))
 
     # ------------------------------------------------------------------ picking up, with retries
     def _pick_up(self) -> tuple[PourPlan | None, SkillResult | None]:
@@ -162,6 +173,7 @@ class PickAndPour:
         failure: SkillResult | None = None
         looked_again = False
         for number in range(1, attempts + 1):
+            self.planner.approach_from = sk.q_cmd.copy()  # each candidate's approach planned from here
             started = float(self.robot.data.time)
             if number > 1:  # a failed attempt and its back-off do not use up the task's time limit
                 sk.deadline += started - attempt_started
@@ -253,6 +265,7 @@ class PickAndPour:
             return plan
         self.planner.targets = fresh
         self._candidates, self._wrist_replanned = self.planner.plans(), True
+        self.planner.approach_from = None  # the arm is at the approach's first pose already: it moves on from there
         try:
             return next(self._candidates)
         except PlanInfeasible as err:

@@ -44,12 +44,16 @@ class SkillResult:
 
 @dataclass
 class TrackingStats:
-    """Tool tracking errors (m, rad) between the commanded target pose and the measured tool pose."""
+    """Tool tracking errors (m, rad) between the commanded target pose and the measured tool pose, and along the
+    planned joint paths (`follow_joints`) the largest joint's error (rad) between the commanded and the measured
+    configuration at the end of each control period (summarised only when some were followed: the minimum-jerk
+    joint line's are not kept, so that an episode without the planner reports what it always did)."""
 
     moving_position: list[float] = field(default_factory=list)
     moving_rotation: list[float] = field(default_factory=list)
     rest_position: list[float] = field(default_factory=list)
     rest_rotation: list[float] = field(default_factory=list)
+    joint_moving: list[float] = field(default_factory=list)
 
     def summary(self) -> dict[str, float]:
         def stat(values: list[float], fn) -> float:
@@ -62,7 +66,8 @@ class TrackingStats:
             "rest_pos_mean_m": stat(self.rest_position, np.mean),
             "rest_pos_max_m": stat(self.rest_position, np.max),
             "rest_rot_max_rad": stat(self.rest_rotation, np.max),
-        }
+        } | ({"joint_moving_mean_rad": stat(self.joint_moving, np.mean),
+              "joint_moving_max_rad": stat(self.joint_moving, np.max)} if self.joint_moving else {})
 
 
 @dataclass(frozen=True)
@@ -198,15 +203,25 @@ class Skills:
         q0 = self.q_cmd.copy()
         duration = max(1.875 * float(np.max(np.abs(q_goal - q0))) / max_joint_speed, 0.5)
         dt = self.params.control_dt
-        for k in range(1, int(np.ceil(duration / dt)) + 1):
-            q_next = q0 + (q_goal - q0) * min_jerk(k * dt / duration)
+        s = [min_jerk(k * dt / duration) for k in range(int(np.ceil(duration / dt)) + 1)]
+        return self.follow_joints(q0 + np.outer(s, q_goal - q0), joint_error=False)
+
+    def follow_joints(self, positions: np.ndarray, settle: float | None = None,
+                      joint_error: bool = True) -> SkillResult:
+        """Track joint positions (n, 7) rad sampled one control period apart, the first being the commanded
+        configuration (a time-parameterised planned path, `control.planning`), then hold for `settle` s;
+        `joint_error`: keep the joint tracking error in `tracking`."""
+        dt = self.params.control_dt
+        for q_next in np.asarray(positions, dtype=float)[1:]:
             self.servo.track(self.q_cmd, q_next, dt)
             self.q_cmd = q_next
+            if joint_error:
+                self.tracking.joint_moving.append(float(np.max(np.abs(self.robot.arm_qpos() - q_next))))
             bad = self.robot.instability()
             if bad is not None:
                 return SkillResult.failure(FailureReason.SIM_UNSTABLE, bad)
         self.ik.reset(self.q_cmd)
-        return self.hold(self.params.settle_time)
+        return self.hold(self.params.settle_time if settle is None else settle)
 
     def hold(self, duration: float, until: Callable[[float], bool] | None = None) -> SkillResult:
         """Keep the commanded pose for `duration` s (or until `until(t)` says stop)."""

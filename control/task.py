@@ -53,4 +53,4 @@ class PourTask:
             phase_times=dict(run.phase_times), tracking=dict(run.tracking), ik_time_ms=dict(run.ik_time_ms),
             bottle_dropped=run.bottle_dropped, wall_time=run.wall_time, attempts=run.attempts,
             pour_target_shift_m=run.pour_target_shift_m, pour_replanned=run.pour_replanned,
-            pour_placement=run.pour_placement)
+            pour_placement=run.pour_placement, planned_motions=run.planned_motions)

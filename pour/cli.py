@@ -82,6 +82,10 @@ def format_summary(outcome: dict) -> str:
         lines.append(f"  {PourPlacement(**outcome['pour_placement']).describe()}")
     for phase, seconds in (outcome.get("phase_times") or {}).items():
         lines.append(f"  phase {phase:<16s} {seconds:6.2f} s")
+    for m in outcome.get("planned_motions") or []:
+        lines.append(f"  planned {m['motion']:<14s} {m['planner']}, {m['waypoints']} waypoints, "
+                     f"{m['path_length_rad']:.2f} rad, {m['duration_s']:.2f} s, planned in "
+                     f"{1000 * m['planning_time_s']:.0f} ms")
     lines.append(f"  poured {outcome.get('poured_fraction', 0):.2f}  spilled {outcome.get('spilled_fraction', 0):.2f}  "
                  f"in bottle {outcome.get('in_bottle_fraction', 0):.2f}  wall time {outcome.get('wall_time', 0):.1f} s")
     verdict = "SUCCESS" if outcome.get("success") else f"FAILED: {outcome.get('failure_reason')}"

@@ -24,6 +24,7 @@ from control.params import params_from_mapping
 from control.ik import DifferentialIK
 from control.ik_model import ik_model_builder
 from control.phases import PHASE_SIMULATION, LiquidMode, Phase, PhaseSimulation
+from control.planning import FreeSpacePlanner
 from control.servo import actuator_velocity_limits
 from perception.geometry import (
     GeometryError,
@@ -304,8 +305,11 @@ class Episode:
                                           (frame, objects))
         else:  # the open loop: one attempt, no lift check, no new look
             sequencer = replace(sequencer, grasp=replace(sequencer.grasp, attempts=1, verify_lift=0.0))
+        free_space = FreeSpacePlanner(ik, params.planning, params.skills.control_dt,
+                                      params.skills.ik_rotation_tolerance) if params.planning.enabled else None
         run = PickAndPour(robot, ik, targets, base, sequencer, params.skills, franka,
-                          observer=ObserverGroup(*watchers), lookout=self.lookout, before_phase=self.before_phase).run()
+                          observer=ObserverGroup(*watchers), lookout=self.lookout, before_phase=self.before_phase,
+                          free_space=free_space).run()
         result = PourTask(params.verdict).judge(run, robot)
         sim.release_liquid()
         sim.set_timestep(None)

@@ -340,8 +340,8 @@ ik:
 # Joint-space planning of the free-space motions (control/planning/: OMPL's RRT-Connect against the IK model's
 # obstacles, the whole arm watched) and their time parameterisation (ruckig): distances m, angles rad.
 planning:
-  # Whether the controller plans its free-space motions with it: the sequencer does not read it yet (its joint
-  # move to the approach and its return are the minimum-jerk joint line and the straight tool lines).
+  # true: the approach's joint move, the back-off's and the return's motions are planned and timed here; false:
+  # they are the minimum-jerk joint line and the straight tool lines.
   enabled: false
   clearance: 0.005                 # of the hand, the fingers, the wrist and a held bottle (the IK keeps 0.008)
   proximal_clearance: 0.02         # of the upper arm (links 2-3), which the IK does not watch

@@ -200,8 +200,8 @@ class TaskConfig:
     metrics: MetricsConfig
     task: TaskSpec
     objects: dict[str, dict[str, Any]] = field(default_factory=dict)  # the YAML's blocks, as written
-    # the controller's tuning and the task's verdict (the sequencer:, skills:, ik: and verdict: sections), as
-    # written; read by pour
+    # the controller's tuning and the task's verdict (the sequencer:, skills:, ik:, verdict: and planning:
+    # sections), as written; read by pour
     control: dict[str, dict[str, Any]] = field(default_factory=dict)
     geometry: dict[str, Any] = field(default_factory=dict)  # target estimation's tuning, as written; read by pour
     families: dict[str, tuple[ObjectFamily, ...]] = field(default_factory=dict)  # class -> its shape families

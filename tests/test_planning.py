@@ -205,3 +205,25 @@ def test_time_parameterised_path_respects_every_joint_limit_at_every_sample():
     lower = sum(np.max(np.abs(b - a) / limits.velocity) for a, b in zip(waypoints[:-1], waypoints[1:]))
     assert lower < traj.duration < lower + 2.5
 
+
+
+@pytest.mark.slow
+def test_episode_with_planning_on_runs_its_free_space_motions_planned_and_records_them():
+    """Oracle seed 0 with `planning.enabled`: the approach's joint move and the return after the pour run along
+    planned, timed paths; the record lists them in order (the approach first), the tracking summary has the
+    planned paths' joint error, and the summary prints a line per planned motion."""
+    from pour.cli import format_summary
+    from pour.episode import run_episode
+
+    params = replace(CONTROL, planning=replace(PLANNING, enabled=True))
+    record = run_episode(0, perception="oracle", control_params=params)
+    result = record.result
+    assert result.success, result.failure_detail
+    motions = [m.motion for m in result.planned_motions]
+    assert motions[0] == "approach" and "return" in motions, motions
+    assert all(m.duration_s > 0 and m.path_length_rad > 0 and m.waypoints >= 2 for m in result.planned_motions)
+    out = record.to_dict()
+    assert [m["motion"] for m in out["planned_motions"]] == motions
+    # the joint servo follows the planned paths within a few mrad (a path it did not follow would show here)
+    assert 0 < out["tracking"]["joint_moving_max_rad"] < 0.02
+    assert sum(line.lstrip().startswith("planned ") for line in format_summary(out).splitlines()) == len(motions)

@@ -5,6 +5,7 @@ approach to the grasp, the tilt about the mouth) stay with the differential IK.
 """
 
 from control.planning.collision import ArmCollisionChecker, ArmGeoms, Contact, Upright, arm_geoms, ik_arm_geoms
+from control.planning.free_space import FreeSpacePlanner, PlannedMotion, TimedPath
 from control.planning.errors import NoPathFound, NoValidGoal, PlanningError, StartInCollision, TrajectoryError
 from control.planning.goals import goal_configurations
 from control.planning.params import PlanningParams
@@ -16,6 +17,7 @@ __all__ = [
     "ArmCollisionChecker",
     "ArmGeoms",
     "Contact",
+    "FreeSpacePlanner",
     "JointLimits",
     "JointPath",
     "JointSpacePlanner",
@@ -23,8 +25,10 @@ __all__ = [
     "NoPathFound",
     "NoValidGoal",
     "PlanningError",
+    "PlannedMotion",
     "PlanningParams",
     "StartInCollision",
+    "TimedPath",
     "TrajectoryError",
     "Upright",
     "arm_geoms",
