@@ -172,6 +172,38 @@ class DifferentialIK:
         dropped = {self.model.geom(f"{OBSTACLE_PREFIX}{i}").id for i in indices}
         self._make_collision_limits([g for g in self._env if g not in dropped])
 
+    def clearance(self, q: np.ndarray, distmax: float = 0.05) -> float:
+        """The smallest distance (m, capped at `distmax`) between the hand's geoms and everything the IK avoids,
+        with the arm at `q`: negative where they overlap. For checking a joint move before it runs."""
+        if self._collision_free is None:
+            return distmax
+        data = self._check_data if hasattr(self, "_check_data") else mujoco.MjData(self.model)
+        self._check_data = data
+        data.qpos[:] = self.configuration.q
+        data.qpos[: len(q)] = q
+        mujoco.mj_kinematics(self.model, data)
+        fromto = np.zeros(6)
+        best = distmax
+        for g1, g2 in self._collision_free.geom_id_pairs:
+            best = min(best, mujoco.mj_geomDistance(self.model, data, g1, g2, distmax, fromto))
+        return float(best)
+
+    def restore_obstacles(self) -> None:
+        """Avoid every obstacle of the IK model again (undoes `drop_obstacles`)."""
+        if self._collision_free is None:
+            return
+        self._make_collision_limits(self._environment_geoms())
+
+    def set_minimum_distance(self, distance: float | None) -> None:
+        """Keep the hand (and what it carries) `distance` m from every obstacle from now on; None: the IK
+        parameters' `min_distance`. A grasp from above closes its fingers nearer the counter than the
+        free-space margin allows."""
+        if self._collision_free is None:
+            return
+        self._collision_kw["minimum_distance_from_collisions"] = (self.params.min_distance if distance is None
+                                                                  else float(distance))
+        self._make_collision_limits(self._env)
+
     def set_carried_bottle(self, pos_in_hand: np.ndarray, quat_in_hand: np.ndarray, radius: float,
                            half_length: float) -> None:
         """Place the carried-bottle cylinder in the hand (link7) frame and avoid collisions with it from now on."""

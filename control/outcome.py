@@ -18,6 +18,11 @@ class FailureReason(str, enum.Enum):
     SPILLED = "spilled"
     SIM_UNSTABLE = "sim_unstable"
     TIMEOUT = "timeout"
+    # the put-away task's
+    NO_TOOL_TARGET = "no_tool_target"  # perception gave no usable tool handle
+    NO_PLACE_TARGET = "no_place_target"  # perception gave no usable container opening
+    DROPPED = "dropped"  # the tool came to rest outside the container
+    CONTAINER_KNOCKED = "container_knocked"  # the container moved or tipped
     ERROR = "error"  # the episode crashed instead of ending (an evaluation's record, never a result)
 
     def __str__(self) -> str:

@@ -781,3 +781,75 @@ task:
   object_yaw: [-3.14159, 3.14159]
   # The bottle and the target stand side by side; these bound their centre distance.
   bottle_target_distance: [0.2, 0.4]
+
+# The put-away task (`run_demo.py --task put_away`): a tool picked up by its handle and put into a container.
+put_away:
+  tools: [knife, spatula, hammer]  # each episode names one of these
+  containers: [bowl, pan]          # and one of these (a tool lies across a cup's opening rather than in it)
+  distractor_count: [0, 1]         # other tools besides, inclusive
+  # The handle grasp from the tool's `grasp` points (perception/handle_grasp.py), m.
+  handle:
+    edge_percentile: 1.0           # a handle's ends and sides: this percentile and 100 minus it
+    slice_length: 0.01             # the handle's width is measured over this much of its length
+    min_width: 0.006               # narrower: a stray row of pixels or the handle's thin end
+    max_width: 0.05                # the open fingers (8 cm) close across this with room on both sides
+    end_margin: 0.015              # the fingers stay this far from the handle's ends
+    # The grasp this far along the handle from the working part's end (at most at the middle): the tool's centre
+    # of mass lies beyond the handle, and gripped at its middle a knife turned out of the fingers in the carry.
+    working_end_offset: 0.025
+  # The motions (control/put_away.py): m, m/s, s.
+  motion:
+    approach_height: 0.08          # above the grasp before the straight descent onto the handle
+    approach_high: 0.2             # the joint moves end this far above the grasp (the IK goes down from there)
+    joint_path_samples: 24         # configurations checked for clearance along each joint move
+    via_heights: [0.35, 0.5]       # a blocked joint move is tried through the hand this high above the grasp
+    # The fingers' lowest pads (a capsule across each finger, 7 mm radius, its centre 42.9 mm below the tool site
+    # along the approach; the next 10 mm above it, 7.5 mm radius) close on the handle with their centre this far
+    # below its top, so that the next pad clears it: pressing on the top edge of a 14 mm handle from above, it
+    # squeezed the handle down out of the fingers in the lift. Their tips stay above the counter by
+    # fingertip_clearance.
+    tip_pad_depth: 0.0429
+    tip_pad_radius: 0.007
+    tip_pad_below_top: 0.004
+    fingertip_clearance: 0.0015
+    # Closed on an 18 mm spatula handle the finger gap reads 21.7-21.8 mm: the pads meet it above their tips.
+    finger_gap_offset: 0.003
+    min_held_gap: 0.005            # while carrying, a gap below this is a hand closed on nothing
+    grasp_min_distance: 0.0005     # the IK's margin to the counter on the last leg down (ik.min_distance elsewhere)
+    descend_speed: 0.08
+    grasp_settle: 0.3
+    lift_clearance: 0.05           # of the held tool's lowest point above the tallest obstacle and the rim
+    carry_speed: 0.15
+    carry_angular_speed: 0.3       # rad/s; at the skills' 0.8 a knife's blade swung out of the fingers
+    far_end_inset: 0.015           # the tool's far end this far inside the far wall at the release
+    release_clearance: 0.015       # of the tool's lowest point above the rim at the release
+    release_settle: 1.0            # the open hand waits while the tool falls in
+    # The tool's heading at the release from the base -> container direction (rad), tried in the order of the
+    # turn the held tool needs to reach it, least first; a heading whose tool would lie across the container's
+    # handle is skipped (the tool rests on it instead of falling in).
+    place_yaws: [0.0, 0.5236, -0.5236, 1.0472, -1.0472, 1.5708, -1.5708]
+    keep_clear_margin: 0.01
+    retreat_lift: 0.12
+    # The IK's seed for the first pose: the hand pointing down at (0, 0.5, 1.75) m, turned about joint 1 to the tool.
+    ready_q: [0.0, 0.69, 0.0, -2.28, 0.0, 1.4, 0.0]
+    # The joint move from the start passes the pour's ready posture (the tool horizontal, sequencer.ready_q):
+    # straight from the start to a hand pointing down, the wrist swings through the hood.
+    via_q: [1.08, 1.5, -0.54, -2.19, -2.3, 0.12, 0.73]
+  # The verdict (pour/put_away/verdict.py): m, m/s, rad.
+  verdict:
+    container_max_shift: 0.02
+    container_max_tilt: 0.35
+    rest_speed: 0.02
+    over_rim_height: 0.05
+    wall_tolerance: 0.005
+  # The tool's contacts with torsional friction (condim 4, objects.<tool>.friction's second value): the fingers
+  # hold a handle with a contact on each side, and with point friction alone (condim 3) nothing resists the
+  # tool turning about the closing axis: gripped off its centre of mass, it pivoted out of the fingers in the lift.
+  tool_condim: 4
+  # The held tool's friction: physics.cone and physics.impratio for this task. Pyramidal cones at impratio 1 let
+  # a held object creep down the fingers (physics: above); a 1-2 cm handle held by the fingertips slid out of
+  # them in the lift. Elliptic cones at impratio 10 stop the creep; the pour keeps the physics it was tuned with.
+  elliptic_cone: true
+  impratio: 10.0
+  rest_wait: 3.0                   # s of physics after the retreat for the tool to come to rest
+  episode_time_limit: 40.0         # of simulated time

@@ -203,6 +203,7 @@ class TaskConfig:
     # the controller's tuning (its sequencer:, skills: and ik: sections), as written; read by pour
     control: dict[str, dict[str, Any]] = field(default_factory=dict)
     geometry: dict[str, Any] = field(default_factory=dict)  # target estimation's tuning, as written; read by pour
+    put_away: dict[str, Any] = field(default_factory=dict)  # the put-away task's section, as written; read by pour
     families: dict[str, tuple[ObjectFamily, ...]] = field(default_factory=dict)  # class -> its shape families
     source_path: Path | None = None
 
@@ -268,6 +269,7 @@ class TaskConfig:
             objects=dict(raw["objects"]),
             control={section: dict(raw[section]) for section in ("sequencer", "skills", "ik")},
             geometry=dict(raw["geometry"]),
+            put_away=dict(raw["put_away"]),
             families=parse_families(raw["objects"], path, float(r["finger_open_width"])),
             source_path=path,
         )

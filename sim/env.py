@@ -118,13 +118,15 @@ class KitchenSim:
         self._renderers: dict[tuple[int, int], SceneRenderer] = {}
 
     # ------------------------------------------------------------------ building
-    def reset(self, seed: int, target: str | None = None, distractor_count: int | None = None) -> BuiltScene:
-        """Build the scene for `seed`, put the robot at home with the gripper open, and let the liquid settle."""
+    def reset(self, seed: int, target: str | None = None, distractor_count: int | None = None,
+              tool: str | None = None) -> BuiltScene:
+        """Build the scene for `seed`, put the robot at home with the gripper open, and let the liquid settle.
+        `tool`: a tool class the scene holds within reach (the put-away task's; `build_scene`)."""
         rng = np.random.default_rng(seed)
         target = target if target is not None else self._default_target
         n = distractor_count if distractor_count is not None else self._default_distractors
         self.scene = build_scene(self.config, rng, target=target, distractor_count=n, family_set=self.family_set,
-                                 families=self.families)
+                                 families=self.families, tool=tool)
         self.seed = seed
         self.model = self.scene.model
         self.data = mujoco.MjData(self.model)

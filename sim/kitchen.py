@@ -47,7 +47,7 @@ class ObjectInstance:
     kind: str
     geometry: ObjectGeometry
     placement: Placement
-    role: str  # "source", "target" or "distractor"
+    role: str  # "source", "target", "tool" (the put-away's) or "distractor"
 
     @property
     def family(self) -> str:
@@ -268,9 +268,11 @@ def kitchen_spec(cfg: TaskConfig) -> mujoco.MjSpec:
 
 def build_scene(cfg: TaskConfig, rng: np.random.Generator, target: str | None = None,
                 distractor_count: int | None = None, family_set: FamilySet | str = FamilySet.TRAIN,
-                families: Mapping[str, str] | None = None) -> BuiltScene:
+                families: Mapping[str, str] | None = None, tool: str | None = None) -> BuiltScene:
     """Build and compile one randomised task scene of objects from ``family_set``. All random choices come from
-    `rng`. ``families`` pins classes to named families (``{"bottle": "flask"}``), whatever their split."""
+    `rng`. ``families`` pins classes to named families (``{"bottle": "flask"}``), whatever their split.
+    ``tool``: a tool class that the scene must hold within reach (the put-away's), role "tool", named by its
+    class; no distractor is of its class, so that "the knife" names one object."""
     family_set = FamilySet.parse(family_set)
     pinned = {cls: cfg.family(cls, name) for cls, name in (families or {}).items()}
     robot_spec = kitchen_spec(cfg)
@@ -282,9 +284,10 @@ def build_scene(cfg: TaskConfig, rng: np.random.Generator, target: str | None = 
     n_distractors = int(rng.integers(lo, hi + 1)) if distractor_count is None else int(distractor_count)
     if n_distractors < 0:
         raise SceneConfigError(f"distractor_count must be >= 0, got {n_distractors}")
-    distractors = [str(k) for k in rng.choice(cfg.task.distractors, size=n_distractors, replace=True)]
-    kinds = [cfg.task.source, tgt, *distractors]
-    roles = ["source", "target"] + ["distractor"] * n_distractors
+    choices = [k for k in cfg.task.distractors if k != tool]
+    distractors = [str(k) for k in rng.choice(choices, size=n_distractors, replace=True)] if choices else []
+    kinds = [cfg.task.source, tgt, *([tool] if tool is not None else []), *distractors]
+    roles = ["source", "target", *(["tool"] if tool is not None else [])] + ["distractor"] * len(distractors)
 
     objects: list[ObjectInstance] = []
     geometries: list[ObjectGeometry] = []

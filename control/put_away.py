@@ -1,0 +1,457 @@
+"""Putting a tool away: pick it up by its handle from above, carry it over a container and lower it in.
+
+The controller executes; the task layer (`pour.put_away.verdict`) judges where the tool ended. World frame z up,
+metres, seconds, radians. Tool frame as everywhere in `control`: z along the approach (here straight down), y
+along the fingers' closing axis, x = y x z.
+
+Placing: the tool is carried level with its handle's axis along the robot base -> container direction, the
+handle on the robot's side, and lowered until its lowest point is `release_clearance` above the rim with its far
+end `far_end_inset` inside the far wall; the open hand lets it fall the rest of the way, working part first,
+the handle coming to rest on or over the near rim (a tool longer than the opening need not fit inside).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+from dataclasses import dataclass, field
+from typing import Callable, Iterator
+
+import mink
+import numpy as np
+
+from control.franka import FrankaSpec
+from control.ik import DifferentialIK
+from control.motion import LinearMotion, signed_yaw
+from control.observer import EpisodeObserver, NullObserver
+from control.outcome import FailureReason, PlanInfeasible
+from control.robot import RobotInterface
+from control.skills import SkillParams, SkillResult, Skills
+
+TOOL_OBSTACLE = 0  # the tool is the first of the IK model's obstacles: avoided until the hand is above it
+
+PUT_AWAY_PHASES = ("approach", "grasp", "lift", "transport", "place", "release", "retreat")
+
+
+@dataclass(frozen=True)
+class PutAwayMotionParams:
+    """The put-away's motions (m, m/s, s), read from the scene YAML's `put_away.motion` section."""
+
+    approach_height: float  # of the open fingers' tips above the handle's top before the descent
+    approach_high: float  # the joint moves end this far above the grasp; the IK takes the hand down from there
+    joint_path_samples: int  # configurations checked for clearance along each joint move before it runs
+    via_heights: tuple[float, ...]  # a blocked joint move is tried through the hand this high above the grasp
+    tip_pad_depth: float  # the fingers' lowest pad (a capsule across each finger) below the tool site, along z
+    tip_pad_radius: float  # that capsule's radius
+    tip_pad_below_top: float  # the lowest pad's centre this far below the handle's top (the next pad clears it)
+    fingertip_clearance: float  # the fingertips never go nearer the counter than this
+    grasp_min_distance: float  # the IK's margin to every obstacle (the counter) on the last leg down and back up
+    finger_gap_offset: float  # the finger gap reads this much more than a thin handle's width when closed on it
+    min_held_gap: float  # while carrying, a finger gap below this is a hand that closed on nothing
+    descend_speed: float  # the last approach leg and the place
+    grasp_settle: float  # at the grasp before the fingers close
+    lift_clearance: float  # of the held tool's lowest point above the tallest obstacle and the rim
+    carry_speed: float
+    carry_angular_speed: float  # rad/s: the held tool turning to its release heading (its far end swings fast)
+    far_end_inset: float  # the tool's far end this far inside the container's far wall at the release
+    release_clearance: float  # of the tool's lowest point above the rim at the release
+    release_settle: float  # the open hand holds still while the tool falls in
+    retreat_lift: float  # the open hand straight up after the release
+    place_yaws: tuple[float, ...]  # the tool's heading at the release from the base -> container direction (rad)
+    keep_clear_margin: float  # the released tool lies at least this far from the container's handle
+    ready_q: tuple[float, ...]  # the IK's seed for the first pose, turned about joint 1 towards the tool
+    via_q: tuple[float, ...]  # the joint move from the start passes here (turned the same way): clear of the hood
+
+
+@dataclass(frozen=True)
+class PutAwayTargets:
+    """What the controller needs, from perception only. World frame, m.
+
+    grasp_centre: (3,) on the handle's axis at its top; axis: (2,) along the handle towards the working part;
+    closing: (2,) across it; width: the handle's width at the grasp; tool_bottom_z: the counter under the tool;
+    reach / tail: from the grasp centre to the tool's far end / back to the handle's end, along the axis;
+    opening_centre: (3,) the container's opening at rim height; opening_radius: its inner radius;
+    obstacles_top_z: the highest obstacle the carried tool passes over; keep_clear: footprints (the
+    container's handle) the released tool must not lie across, or it rests on them instead of falling in.
+    """
+
+    grasp_centre: np.ndarray
+    axis: np.ndarray
+    closing: np.ndarray
+    width: float
+    tool_bottom_z: float
+    reach: float
+    tail: float
+    opening_centre: np.ndarray
+    opening_radius: float
+    obstacles_top_z: float
+    keep_clear: tuple[tuple[float, float, float], ...] = ()  # (x, y, radius): the container's handle, not under the tool
+
+
+@dataclass
+class PutAwayPlan:
+    """The poses (tool site, world) of one put-away, and the arm's configuration at the first."""
+
+    above_high: mink.SE3
+    above_grasp: mink.SE3
+    grasp: mink.SE3
+    lifted: mink.SE3
+    over_container: mink.SE3
+    release: mink.SE3
+    retreat: mink.SE3
+    approach_q: np.ndarray
+    closing_sign: float
+    route: list[np.ndarray] = field(default_factory=list)  # the joint moves' goals from the start to approach_q
+
+
+@dataclass
+class PutAwayResult:
+    """How the controller's run ended (`ok`: the tool was released over the container) and what it did."""
+
+    ok: bool
+    reason: FailureReason | None = None
+    detail: str = ""
+    phase: str = ""
+    phase_times: dict[str, float] = field(default_factory=dict)
+    tracking: dict[str, float] = field(default_factory=dict)
+    closing_sign: float = 1.0
+
+
+def top_down_rotation(closing_xy: np.ndarray, pitch: float = 0.0) -> mink.SO3:
+    """Tool orientation pointing straight down, the fingers closing along the horizontal `closing_xy`."""
+    y = np.array([closing_xy[0], closing_xy[1], 0.0])
+    y /= np.linalg.norm(y)
+    z = np.array([0.0, 0.0, -1.0])
+    return mink.SO3.from_matrix(np.column_stack([np.cross(y, z), y, z]))
+
+
+class PutAway:
+    """Runs the put-away of one tool (`PutAwayTargets`) over one robot, skill by skill.
+
+    `before_phase(name)` is called as each phase starts (the episode's hook: disturbances, the liquid's mode);
+    the IK model's obstacles are those the targets were perceived with, the tool's own first
+    (`TOOL_OBSTACLE`). `release_after`: the phase after which the hand opens ("place"; an earlier one drops the
+    tool where the hand is, e.g. to check that the verdict sees it).
+    """
+
+    def __init__(self, robot: RobotInterface, ik: DifferentialIK, targets: PutAwayTargets,
+                 robot_base: np.ndarray, params: PutAwayMotionParams, skill_params: SkillParams,
+                 franka: FrankaSpec, observer: EpisodeObserver = NullObserver(),
+                 before_phase: Callable[[str], None] | None = None, time_limit: float = float("inf"),
+                 release_after: str = "place"):
+        self.robot, self.ik, self.targets, self.params, self.franka = robot, ik, targets, params, franka
+        self.base = np.asarray(robot_base, dtype=float)
+        self.observer = observer
+        self.skills = Skills(robot, ik, skill_params, franka, observer)
+        self.skills.deadline = time_limit
+        self._before_phase = before_phase or (lambda name: None)
+        if release_after not in PUT_AWAY_PHASES[:PUT_AWAY_PHASES.index("place") + 1]:
+            raise ValueError(f"release_after must be one of {PUT_AWAY_PHASES[:5]}, got {release_after!r}")
+        self.release_after = release_after
+        self.phase_times: dict[str, float] = {}
+
+    # ------------------------------------------------------------------ planning
+    def _site_height(self) -> float:
+        """Height of the tool site above the handle's top at the grasp: the fingers' lowest pads
+        `tip_pad_below_top` below the handle's top (a handle lying on the counter is 1-2 cm high: only the tips
+        hold it, and a pad above pressing on its top edge would squeeze it down out of the fingers), their tips
+        at least `fingertip_clearance` above the counter."""
+        t, p = self.targets, self.params
+        wanted = t.grasp_centre[2] - p.tip_pad_below_top
+        lowest = t.tool_bottom_z + p.fingertip_clearance + p.tip_pad_radius
+        return max(wanted, lowest) + p.tip_pad_depth - t.grasp_centre[2]
+
+    def place_direction(self, yaw: float) -> np.ndarray:
+        """Horizontal unit vector along which the tool lies at the release: the robot base -> container
+        direction (the held handle on the robot's side) turned by `yaw` (rad)."""
+        d = np.asarray(self.targets.opening_centre[:2]) - self.base[:2]
+        d = d / np.linalg.norm(d)
+        c, s = math.cos(yaw), math.sin(yaw)
+        return np.array([c * d[0] - s * d[1], s * d[0] + c * d[1]])
+
+    def _release_segment(self, axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The released tool's footprint as a segment (far end, handle end) for a heading `axis`."""
+        t, p = self.targets, self.params
+        far_end = np.asarray(t.opening_centre[:2]) + (t.opening_radius - p.far_end_inset) * axis
+        return far_end, far_end - (t.reach + t.tail) * axis
+
+    def clear_of_handle(self, axis: np.ndarray) -> bool:
+        """Whether the released tool along `axis` lies clear of every `keep_clear` footprint."""
+        a, b = self._release_segment(axis)
+        for x, y, radius in self.targets.keep_clear:
+            c = np.array([x, y])
+            u = np.clip(np.dot(c - a, b - a) / max(np.dot(b - a, b - a), 1e-12), 0.0, 1.0)
+            if np.linalg.norm(a + u * (b - a) - c) < radius + self.params.keep_clear_margin:
+                return False
+        return True
+
+    def plan(self, closing_sign: float, place_axis: np.ndarray) -> PutAwayPlan:
+        """The poses of the put-away with the fingers' y axis along `closing_sign` x the handle's closing axis,
+        the tool released along `place_axis`; raises PlanInfeasible when the IK reaches one of them with a
+        residual above the skills' tolerances or no joint move to the first is clear."""
+        t, p = self.targets, self.params
+        grasp_rot = top_down_rotation(closing_sign * t.closing)
+        dz = self._site_height()
+        grasp_pos = t.grasp_centre + [0.0, 0.0, dz]
+        above = grasp_pos + [0.0, 0.0, p.approach_height]
+        high = grasp_pos + [0.0, 0.0, p.approach_high]
+        # carried: the tool's lowest point lift_clearance above the tallest thing it passes over
+        tool_depth = t.grasp_centre[2] + dz - t.tool_bottom_z  # site above the tool's lowest point
+        rim_z = float(t.opening_centre[2])
+        carry_z = max(t.obstacles_top_z, rim_z) + p.lift_clearance + tool_depth
+        far_end, _ = self._release_segment(place_axis)
+        hand_xy = far_end - t.reach * place_axis
+        # the handle's axis turns from `axis` to `place_axis`: the fingers turn with it
+        turn = signed_yaw(np.array([*t.axis, 0.0]), np.array([*place_axis, 0.0]))
+        c, s = math.cos(turn), math.sin(turn)
+        closing_now = closing_sign * np.array([c * t.closing[0] - s * t.closing[1], s * t.closing[0] + c * t.closing[1]])
+        place_rot = top_down_rotation(closing_now)
+        release_z = rim_z + p.release_clearance + tool_depth
+        lifted = mink.SE3.from_rotation_and_translation(grasp_rot, np.array([*grasp_pos[:2], carry_z]))
+        over = mink.SE3.from_rotation_and_translation(place_rot, np.array([*hand_xy, carry_z]))
+        release = mink.SE3.from_rotation_and_translation(place_rot, np.array([*hand_xy, release_z]))
+        retreat = mink.SE3.from_rotation_and_translation(place_rot, np.array([*hand_xy, release_z + p.retreat_lift]))
+        plan = PutAwayPlan(mink.SE3.from_rotation_and_translation(grasp_rot, high),
+                           mink.SE3.from_rotation_and_translation(grasp_rot, above),
+                           mink.SE3.from_rotation_and_translation(grasp_rot, grasp_pos), lifted, over, release,
+                           retreat, np.zeros(0), closing_sign)
+        plan.approach_q = self._rehearse(plan)
+        plan.route = self._route(plan.approach_q, plan.grasp)
+        return plan
+
+    def _route(self, goal: np.ndarray, grasp: mink.SE3) -> list[np.ndarray]:
+        """Joint-move goals from the arm's configuration now to `goal` whose straight joint paths keep the
+        hand clear of everything the IK avoids: straight there, or through the hand pointing down higher above
+        the grasp (`via_heights`), or through `via_q`; raises PlanInfeasible."""
+        start = self.robot.arm_qpos()
+        margin = 0.5 * self.ik.params.min_distance
+        routes = [[goal]]
+        for height in self.params.via_heights:
+            pose = mink.SE3.from_rotation_and_translation(grasp.rotation(), grasp.translation() + [0, 0, height])
+            with self._ik_kept():
+                self.ik.reset(goal)
+                report = self.ik.solve(pose, max_iterations=300, collision=False)
+            if report.converged:
+                routes.append([report.q.copy(), goal])
+        via = self._turned(self.params.via_q)
+        routes.append([via, goal])
+        for height in self.params.via_heights:
+            # the ready posture's hand raised: its horizontal tool high over whatever stands in front of it
+            pose = self.ik.tool_pose(via)
+            pose = mink.SE3.from_rotation_and_translation(pose.rotation(), pose.translation() + [0, 0, height])
+            with self._ik_kept():
+                self.ik.reset(via)
+                report = self.ik.solve(pose, max_iterations=300, collision=False)
+            if report.converged:
+                routes.append([report.q.copy(), goal])
+        best = -np.inf
+        for route in routes:
+            worst = min(self._path_clearance(a, b) for a, b in zip([start, *route[:-1]], route))
+            if worst >= margin:
+                return route
+            best = max(best, worst)
+        raise PlanInfeasible(f"no joint move to above the handle keeps {margin * 1000:.0f} mm clear (the "
+                             f"clearest of {len(routes)} routes: {best * 1000:.0f} mm)")
+
+    def _path_clearance(self, q_from: np.ndarray, q_to: np.ndarray) -> float:
+        n = self.params.joint_path_samples
+        return min(self.ik.clearance(q_from + (q_to - q_from) * k / n) for k in range(1, n + 1))
+
+    @contextlib.contextmanager
+    def _ik_kept(self) -> Iterator[None]:
+        q = self.ik.q
+        try:
+            yield
+        finally:
+            self.ik.reset(q)
+
+    def _rehearse(self, plan: PutAwayPlan) -> np.ndarray:
+        """Solve the IK for each pose in order from `ready_q` turned towards the tool (the tool among the
+        obstacles until the hand is above it); returns the solution above the handle (the approach's posture)."""
+        sk = self.skills.params
+        poses = [("high above the handle", plan.above_high), ("above the handle", plan.above_grasp),
+                 ("at the grasp", plan.grasp),
+                 ("lifted", plan.lifted), ("over the container", plan.over_container),
+                 ("at the release", plan.release)]
+        first = None
+        with self._ik_kept(), self._obstacles_kept():
+            self.ik.reset(self._turned(self.params.ready_q))
+            for name, pose in poses:
+                if name == "at the grasp":
+                    self.ik.drop_obstacles([TOOL_OBSTACLE])
+                self.ik.set_minimum_distance(self.params.grasp_min_distance if name == "at the grasp" else None)
+                report = self.ik.solve(pose, max_iterations=400, position_tolerance=sk.ik_position_tolerance / 2,
+                                       rotation_tolerance=sk.ik_rotation_tolerance / 2)
+                if not report.converged:
+                    raise PlanInfeasible(f"{name}: IK residual {report.position_error * 1000:.0f} mm / "
+                                         f"{math.degrees(report.rotation_error):.0f} deg")
+                if first is None:
+                    first = report.q.copy()
+        return first
+
+    @contextlib.contextmanager
+    def _obstacles_kept(self) -> Iterator[None]:
+        """Restore the IK's obstacles and margin as they were (the rehearsal drops the tool's)."""
+        try:
+            yield
+        finally:
+            self.ik.restore_obstacles()
+            self.ik.set_minimum_distance(None)
+
+    # ------------------------------------------------------------------ execution
+    def _phase(self, name: str) -> None:
+        self.current_phase = name
+        self._phase_start = float(self.robot.data.time)
+        self._before_phase(name)
+        self.observer.on_phase(name)
+
+    def _end_phase(self) -> None:
+        self.phase_times[self.current_phase] = float(self.robot.data.time) - self._phase_start
+        self.observer.on_phase_end(self.current_phase)
+
+    def run(self) -> PutAwayResult:
+        failures = []
+        plan = None
+        axes = [(yaw, self.place_direction(yaw)) for yaw in self.params.place_yaws]
+        # the least turn of the held tool first: its far end swings through the turn while it is carried
+        axes.sort(key=lambda ya: abs(signed_yaw(np.array([*self.targets.axis, 0.0]), np.array([*ya[1], 0.0]))))
+        clear = [(yaw, axis) for yaw, axis in axes if self.clear_of_handle(axis)]
+        if not clear:
+            failures.append("every release heading lies across the container's handle")
+        for yaw, axis in clear:
+            for sign in (1.0, -1.0):
+                try:
+                    plan = self.plan(sign, axis)
+                    break
+                except PlanInfeasible as err:
+                    failures.append(f"release heading {math.degrees(yaw):.0f} deg, fingers "
+                                    f"{'+' if sign > 0 else '-'}: {err.detail}")
+            if plan is not None:
+                break
+        if plan is None:
+            return self._result(SkillResult.failure(FailureReason.IK_INFEASIBLE, "; ".join(failures)), "plan", 1.0)
+        sk, p = self.skills, self.params
+        steps: list[tuple[str, Callable[[], SkillResult]]] = [
+            ("approach", lambda: self._approach(plan)),
+            ("grasp", lambda: self._grasp(plan)),
+            ("lift", lambda: sk.move_to(plan.lifted, max_speed=p.carry_speed, settle=0.0)),
+            ("transport", lambda: sk.follow(LinearMotion.between(sk.ik.tool_pose(), plan.over_container,
+                                                                 p.carry_speed, p.carry_angular_speed))),
+            ("place", lambda: sk.move_to(plan.release, max_speed=p.descend_speed)),
+            ("release", self._release),
+            ("retreat", lambda: sk.move_to(plan.retreat, max_speed=p.carry_speed)),
+        ]
+        released = False
+        for name, step in steps:
+            if released and name in ("transport", "place", "release"):
+                continue
+            self._phase(name)
+            res = step()
+            self._end_phase()
+            if not res.ok:
+                return self._result(res, name, plan.closing_sign)
+            if name == self.release_after and name != "place":
+                self._phase("release")
+                res = self._release()
+                self._end_phase()
+                released = True
+                if not res.ok:
+                    return self._result(res, "release", plan.closing_sign)
+        return self._result(SkillResult.success(), "retreat", plan.closing_sign)
+
+    def _turned(self, q: tuple[float, ...]) -> np.ndarray:
+        """`q` turned about joint 1 from +y towards the tool."""
+        out = np.array(q, dtype=float)
+        towards = np.array([*(self.targets.grasp_centre[:2] - self.base[:2]), 0.0])
+        out[0] += signed_yaw(np.array([0.0, 1.0, 0.0]), towards)
+        return out
+
+    def _approach(self, plan: PutAwayPlan) -> SkillResult:
+        """Joint moves (checked clear before the run) to high above the handle, the IK down to above it with the
+        tool among the obstacles, then onto the handle with the tool dropped from them and the grasp's small
+        margin to the counter."""
+        sk = self.skills
+        for q in plan.route:
+            res = sk.move_joints(q)
+            if not res.ok:
+                return res
+        sk.ik.set_posture(plan.approach_q)
+        res = sk.move_to(plan.above_grasp)
+        if not res.ok:
+            return res
+        self.ik.drop_obstacles([TOOL_OBSTACLE])
+        self.ik.set_minimum_distance(self.params.grasp_min_distance)
+        return sk.move_to(plan.grasp, max_speed=self.params.descend_speed, settle=self.params.grasp_settle)
+
+    def expected_grip_width(self) -> float:
+        """The finger gap expected on the handle (m): its measured width, or its height where that is more (a
+        round handle seen from above shows less than its diameter), plus `finger_gap_offset`."""
+        t = self.targets
+        return max(float(t.width), float(t.grasp_centre[2] - t.tool_bottom_z)) + self.params.finger_gap_offset
+
+    def _grasp(self, plan: PutAwayPlan) -> SkillResult:
+        sk = self.skills
+        res = sk.close_gripper(self.expected_grip_width())
+        if not res.ok:
+            return res
+        # the held tool, as a cylinder along its axis from the handle's end to its far end, joins the hand in the
+        # IK's collision model
+        t = self.targets
+        half = 0.5 * (t.reach + t.tail)
+        centre_along = 0.5 * (t.reach - t.tail)  # from the grasp centre, along the axis
+        grasp = plan.grasp
+        depth = grasp.translation()[2] - t.tool_bottom_z
+        radius = max(0.5 * t.width, 0.5 * (t.grasp_centre[2] - t.tool_bottom_z))
+        world_centre = np.array([*(grasp.translation()[:2] + centre_along * t.axis),
+                                 grasp.translation()[2] - depth + radius])
+        hand = self._hand_pose()
+        in_hand = hand.inverse().apply(world_centre)
+        axis_in_hand = hand.rotation().inverse().apply(np.array([*t.axis, 0.0]))
+        quat = _quat_z_to(axis_in_hand)
+        self.ik.set_carried_bottle(in_hand, quat, radius, half)
+        sk.monitor = self._holding
+        # straight up off the counter with the grasp's margin, then the free-space margin again
+        lift_off = mink.SE3.from_rotation_and_translation(grasp.rotation(),
+                                                          grasp.translation() + [0.0, 0.0, self.params.approach_height])
+        res = sk.move_to(lift_off, max_speed=self.params.descend_speed, settle=0.0)
+        self.ik.set_minimum_distance(None)
+        return res
+
+    def _holding(self) -> SkillResult | None:
+        """While carrying: grasp_slipped once the fingers stop both touching one object or close past
+        `min_held_gap` (the gap's ratio band of the pour's check is too narrow for a 1-2 cm handle squeezed
+        harder in the carry than at the close)."""
+        sk = self.skills
+        if sk.held_body() is None:
+            return SkillResult.failure(FailureReason.GRASP_SLIPPED, "the fingers do not both touch one object")
+        gap = self.robot.gripper_width()
+        if gap < self.params.min_held_gap:
+            return SkillResult.failure(FailureReason.GRASP_SLIPPED, f"the finger gap closed to {gap * 1000:.1f} mm")
+        return None
+
+    def _hand_pose(self) -> mink.SE3:
+        cfg = self.ik.configuration
+        return cfg.get_transform_frame_to_world(self.franka.hand_body, "body")
+
+    def _release(self) -> SkillResult:
+        sk = self.skills
+        sk.monitor = None
+        self.ik.release_bottle()
+        res = sk.open_gripper()
+        return res if not res.ok else sk.hold(self.params.release_settle)
+
+    def _result(self, res: SkillResult, phase: str, sign: float) -> PutAwayResult:
+        return PutAwayResult(res.ok, res.reason, res.detail, phase, dict(self.phase_times),
+                             self.skills.tracking.summary(), sign)
+
+
+def _quat_z_to(direction: np.ndarray) -> np.ndarray:
+    """wxyz quaternion turning +z onto `direction` (MuJoCo's cylinder axis)."""
+    d = np.asarray(direction, dtype=float) / np.linalg.norm(direction)
+    z = np.array([0.0, 0.0, 1.0])
+    v = np.cross(z, d)
+    c = float(np.dot(z, d))
+    if np.linalg.norm(v) < 1e-9:
+        return np.array([1.0, 0.0, 0.0, 0.0]) if c > 0 else np.array([0.0, 1.0, 0.0, 0.0])
+    q = np.array([1.0 + c, *v])
+    return q / np.linalg.norm(q)

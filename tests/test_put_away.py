@@ -1,0 +1,115 @@
+"""The put-away task: the handle grasp from rendered tools, the verdict on placed tools, a dropped tool."""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+import pytest
+
+from perception.geometry import backproject
+from perception.handle_grasp import NoHandleGrasp, handle_grasp
+from pour.perception import OraclePerception
+from pour.put_away.episode import WORKING_AFFORDANCE, PutAwayConfig, run_put_away_episode
+from pour.put_away.verdict import ContainerPose, InnerVolume, ToolState, VerdictParams, judge_put_away
+from scenes.iit_aff import AFFORDANCE_ID
+from sim import KitchenSim, TaskConfig
+
+VERDICT = VerdictParams(container_max_shift=0.02, container_max_tilt=0.35, rest_speed=0.02, over_rim_height=0.05,
+                        wall_tolerance=0.005)
+BOWL = InnerVolume(floor_z=0.005, rim_z=0.06, floor_radius=0.04, rim_radius=0.07)
+UPRIGHT = ContainerPose(np.array([0.1, 0.5, 1.618]), np.eye(3))
+
+
+def _tool(com, working, speed=0.0) -> ToolState:
+    return ToolState(np.asarray(com, float), np.asarray(working, float), speed)
+
+
+def test_a_tool_resting_inside_the_bowl_succeeds():
+    v = judge_put_away(_tool([0.12, 0.5, 1.65], [0.1, 0.5, 1.63]), BOWL, UPRIGHT, UPRIGHT, VERDICT)
+    assert v.success and v.placement == "inside" and v.failure_reason is None
+
+
+def test_a_long_tool_across_the_rim_with_its_working_part_inside_succeeds():
+    # centre of mass 1 cm above the rim, over the opening; the blade inside
+    v = judge_put_away(_tool([0.15, 0.5, 1.688], [0.1, 0.5, 1.64]), BOWL, UPRIGHT, UPRIGHT, VERDICT)
+    assert v.success and v.placement == "across_rim"
+
+
+def test_a_tool_across_the_rim_with_its_working_part_outside_is_dropped():
+    v = judge_put_away(_tool([0.15, 0.5, 1.688], [0.25, 0.5, 1.688]), BOWL, UPRIGHT, UPRIGHT, VERDICT)
+    assert not v.success and v.placement == "outside" and v.failure_reason.value == "dropped"
+
+
+def test_a_tool_on_the_counter_beside_the_bowl_is_dropped():
+    v = judge_put_away(_tool([0.3, 0.5, 1.625], [0.33, 0.5, 1.62]), BOWL, UPRIGHT, UPRIGHT, VERDICT)
+    assert not v.success and v.failure_reason.value == "dropped"
+
+
+def test_a_knocked_over_or_pushed_container_fails_whatever_the_tool():
+    tilt = 0.6
+    tipped = ContainerPose(UPRIGHT.origin, np.array([[1, 0, 0], [0, math.cos(tilt), -math.sin(tilt)],
+                                                     [0, math.sin(tilt), math.cos(tilt)]]))
+    inside = _tool([0.1, 0.5, 1.65], [0.1, 0.5, 1.63])
+    v = judge_put_away(inside, BOWL, UPRIGHT, tipped, VERDICT)
+    assert not v.success and v.failure_reason.value == "container_knocked" and v.container_tilt_rad == pytest.approx(tilt)
+    pushed = ContainerPose(UPRIGHT.origin + [0.03, 0.0, 0.0], np.eye(3))
+    v = judge_put_away(_tool([0.13, 0.5, 1.65], [0.13, 0.5, 1.63]), BOWL, UPRIGHT, pushed, VERDICT)
+    assert not v.success and v.failure_reason.value == "container_knocked" and v.container_shift_m == pytest.approx(0.03)
+
+
+def test_a_tool_still_moving_is_not_a_success_yet():
+    v = judge_put_away(_tool([0.1, 0.5, 1.65], [0.1, 0.5, 1.63], speed=0.3), BOWL, UPRIGHT, UPRIGHT, VERDICT)
+    assert not v.success and v.failure_reason.value == "timeout"
+
+
+def _tool_families() -> list[tuple[str, str]]:
+    cfg = TaskConfig.load()
+    return [(cls, f.name) for cls in WORKING_AFFORDANCE for f in cfg.families[cls]]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("cls,family", _tool_families())
+def test_the_handle_grasp_of_every_tool_family_finds_its_axis_and_grasp_point(cls, family):
+    """Rendered from the scene camera with ground-truth masks: the handle's axis within 3 deg of the tool's
+    and the grasp point within 3 mm of the handle's axis, `working_end_offset` from its working part's end (the
+    tool's origin, where the handle meets the working part)."""
+    sim = KitchenSim(families={cls: family})
+    params = PutAwayConfig.from_task_config(sim.config).handle
+    sim.reset(3, distractor_count=0, tool=cls)
+    frame = sim.render(rgb=False, depth=True, labels=True)
+    seen = {o.name: o for o in OraclePerception().perceive(frame, ()).objects}
+    tool = seen[cls]
+
+    def cloud(mask):
+        return backproject(mask, frame.depth, frame.intrinsics, frame.world_from_camera)
+
+    grasp = handle_grasp(cloud(tool.region(AFFORDANCE_ID["grasp"])),
+                         cloud(tool.region(AFFORDANCE_ID[WORKING_AFFORDANCE[cls]])), params)
+    body = sim.model.body(cls).id
+    x_axis = sim.data.xmat[body].reshape(3, 3)[:2, 0]
+    x_axis = x_axis / np.linalg.norm(x_axis)
+    angle = math.degrees(math.acos(np.clip(float(np.dot(grasp.axis, x_axis)), -1.0, 1.0)))
+    assert angle < 3.0
+    handle = sim.model.geom(f"{cls}/handle/0").id
+    handle_xy = sim.data.geom_xpos[handle][:2]
+    closing = np.array([-x_axis[1], x_axis[0]])
+    across = float(np.dot(grasp.centre[:2] - handle_xy, closing))
+    along = float(np.dot(grasp.centre[:2] - sim.data.xpos[body][:2], x_axis))
+    expected_along = max(-params.working_end_offset, float(np.dot(handle_xy - sim.data.xpos[body][:2], x_axis)))
+    assert abs(across) < 0.003
+    assert abs(along - expected_along) < 0.003
+
+
+def test_a_handle_with_no_working_part_in_view_gives_no_grasp():
+    rng = np.random.default_rng(0)
+    handle = np.column_stack([rng.uniform(-0.05, 0.05, 200), rng.uniform(-0.009, 0.009, 200), np.full(200, 1.63)])
+    with pytest.raises(NoHandleGrasp, match="working part"):
+        handle_grasp(handle, handle[:3], PutAwayConfig.from_task_config(TaskConfig.load()).handle)
+
+
+@pytest.mark.slow
+def test_an_episode_whose_fingers_open_after_the_lift_ends_dropped():
+    record = run_put_away_episode(4, perception="oracle", release_after="lift")
+    assert not record.success and record.failure_reason == "dropped" and record.placement == "outside"
