@@ -98,7 +98,7 @@ class PhysicsConfig:
     cone: str  # friction cone, one of CONES
     impratio: float  # frictional / normal constraint impedance ratio (> 1: stiffer friction, less creep)
     sleep_tolerance: float | None = None  # m/s; set: islands at rest below it sleep (MuJoCo's mjENBL_SLEEP)
-    # s; set: the physics timestep of the episode phases in which no liquid moves (control.sequencer.LIQUID_QUIET)
+    # s; set: the physics timestep of the episode phases in which no liquid moves (control.phases.PHASE_SIMULATION)
     quiet_timestep: float | None = None
 
 
@@ -200,7 +200,8 @@ class TaskConfig:
     metrics: MetricsConfig
     task: TaskSpec
     objects: dict[str, dict[str, Any]] = field(default_factory=dict)  # the YAML's blocks, as written
-    # the controller's tuning (its sequencer:, skills: and ik: sections), as written; read by pour
+    # the controller's tuning and the task's verdict (the sequencer:, skills:, ik: and verdict: sections), as
+    # written; read by pour
     control: dict[str, dict[str, Any]] = field(default_factory=dict)
     geometry: dict[str, Any] = field(default_factory=dict)  # target estimation's tuning, as written; read by pour
     put_away: dict[str, Any] = field(default_factory=dict)  # the put-away task's section, as written; read by pour
@@ -267,7 +268,7 @@ class TaskConfig:
                           tuple(int(v) for v in t["distractor_count"]), _range(t["object_yaw"], "task.object_yaw"),
                           _range(t["bottle_target_distance"], "task.bottle_target_distance")),
             objects=dict(raw["objects"]),
-            control={section: dict(raw[section]) for section in ("sequencer", "skills", "ik")},
+            control={section: dict(raw[section]) for section in ("sequencer", "skills", "ik", "verdict")},
             geometry=dict(raw["geometry"]),
             put_away=dict(raw["put_away"]),
             families=parse_families(raw["objects"], path, float(r["finger_open_width"])),
