@@ -59,6 +59,9 @@ _distance = _number_in(0.0, 1.0, "a distance in metres", "0.05")
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=__doc__, epilog=EXIT_CODES_HELP,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--task", choices=("pour", "put_away"), default="pour",
+                   help="pour (default): pick the bottle up and pour; put_away: pick a tool up by its handle and "
+                        "put it into a bowl or a pan")
     p.add_argument("--seed", type=_whole_number(0), default=0,
                    help="seed of the (first) episode; episodes use seeds seed .. seed+episodes-1 (default 0)")
     p.add_argument("--episodes", type=_whole_number(1), default=1, help="number of seeded episodes (default 1)")
@@ -121,6 +124,10 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as err:
         parser.error(str(err))
     try:
+        if args.task == "put_away":
+            from pour.put_away.cli import run_put_away_cli
+
+            return int(run_put_away_cli(args))
         from pour.cli import run_cli
 
         return int(run_cli(args, argv))

@@ -13,6 +13,7 @@ the handle coming to rest on or over the near rim (a tool longer than the openin
 from __future__ import annotations
 
 import contextlib
+import enum
 import math
 from dataclasses import dataclass, field
 from typing import Callable, Iterator
@@ -30,7 +31,27 @@ from control.skills import SkillParams, SkillResult, Skills
 
 TOOL_OBSTACLE = 0  # the tool is the first of the IK model's obstacles: avoided until the hand is above it
 
-PUT_AWAY_PHASES = ("approach", "grasp", "lift", "transport", "place", "release", "retreat")
+class PutAwayPhase(str, enum.Enum):
+    """A phase of the put-away, in the order a run visits them (its value is what records and logs carry)."""
+
+    APPROACH = "approach"
+    GRASP = "grasp"  # the fingers close, then straight up off the counter
+    LIFT = "lift"
+    TRANSPORT = "transport"
+    PLACE = "place"  # down to just above the rim
+    RELEASE = "release"
+    RETREAT = "retreat"
+
+    def __str__(self) -> str:
+        return self.value
+
+    @property
+    def forms_contacts(self) -> bool:
+        """Whether finger contacts form or break in it (the physics then keeps the model's fine timestep)."""
+        return self in (PutAwayPhase.GRASP, PutAwayPhase.RELEASE)
+
+
+PUT_AWAY_PHASES = tuple(PutAwayPhase)
 
 
 @dataclass(frozen=True)
@@ -48,6 +69,7 @@ class PutAwayMotionParams:
     grasp_min_distance: float  # the IK's margin to every obstacle (the counter) on the last leg down and back up
     finger_gap_offset: float  # the finger gap reads this much more than a thin handle's width when closed on it
     min_held_gap: float  # while carrying, a finger gap below this is a hand that closed on nothing
+    slip_debounce: float  # s: a finger off the tool this long is a slip (a light handle's contacts flicker)
     descend_speed: float  # the last approach leg and the place
     grasp_settle: float  # at the grasp before the fingers close
     lift_clearance: float  # of the held tool's lowest point above the tallest obstacle and the rim
@@ -137,18 +159,20 @@ class PutAway:
     def __init__(self, robot: RobotInterface, ik: DifferentialIK, targets: PutAwayTargets,
                  robot_base: np.ndarray, params: PutAwayMotionParams, skill_params: SkillParams,
                  franka: FrankaSpec, observer: EpisodeObserver = NullObserver(),
-                 before_phase: Callable[[str], None] | None = None, time_limit: float = float("inf"),
-                 release_after: str = "place"):
+                 before_phase: Callable[[PutAwayPhase], None] | None = None, time_limit: float = float("inf"),
+                 release_after: PutAwayPhase | str = PutAwayPhase.PLACE):
         self.robot, self.ik, self.targets, self.params, self.franka = robot, ik, targets, params, franka
         self.base = np.asarray(robot_base, dtype=float)
         self.observer = observer
         self.skills = Skills(robot, ik, skill_params, franka, observer)
         self.skills.deadline = time_limit
         self._before_phase = before_phase or (lambda name: None)
-        if release_after not in PUT_AWAY_PHASES[:PUT_AWAY_PHASES.index("place") + 1]:
-            raise ValueError(f"release_after must be one of {PUT_AWAY_PHASES[:5]}, got {release_after!r}")
-        self.release_after = release_after
+        allowed = PUT_AWAY_PHASES[:PUT_AWAY_PHASES.index(PutAwayPhase.PLACE) + 1]
+        if release_after not in [p.value for p in allowed]:
+            raise ValueError(f"release_after must be one of {[p.value for p in allowed]}, got {release_after!r}")
+        self.release_after = PutAwayPhase(release_after)
         self.phase_times: dict[str, float] = {}
+        self._off_since: float | None = None  # since when (s) a finger has been off the held tool
 
     # ------------------------------------------------------------------ planning
     def _site_height(self) -> float:
@@ -299,15 +323,15 @@ class PutAway:
             self.ik.set_minimum_distance(None)
 
     # ------------------------------------------------------------------ execution
-    def _phase(self, name: str) -> None:
+    def _phase(self, name: PutAwayPhase) -> None:
         self.current_phase = name
         self._phase_start = float(self.robot.data.time)
         self._before_phase(name)
-        self.observer.on_phase(name)
+        self.observer.on_phase(name.value)
 
     def _end_phase(self) -> None:
-        self.phase_times[self.current_phase] = float(self.robot.data.time) - self._phase_start
-        self.observer.on_phase_end(self.current_phase)
+        self.phase_times[self.current_phase.value] = float(self.robot.data.time) - self._phase_start
+        self.observer.on_phase_end(self.current_phase.value)
 
     def run(self) -> PutAwayResult:
         failures = []
@@ -331,32 +355,33 @@ class PutAway:
         if plan is None:
             return self._result(SkillResult.failure(FailureReason.IK_INFEASIBLE, "; ".join(failures)), "plan", 1.0)
         sk, p = self.skills, self.params
-        steps: list[tuple[str, Callable[[], SkillResult]]] = [
-            ("approach", lambda: self._approach(plan)),
-            ("grasp", lambda: self._grasp(plan)),
-            ("lift", lambda: sk.move_to(plan.lifted, max_speed=p.carry_speed, settle=0.0)),
-            ("transport", lambda: sk.follow(LinearMotion.between(sk.ik.tool_pose(), plan.over_container,
+        P = PutAwayPhase
+        steps: list[tuple[PutAwayPhase, Callable[[], SkillResult]]] = [
+            (P.APPROACH, lambda: self._approach(plan)),
+            (P.GRASP, lambda: self._grasp(plan)),
+            (P.LIFT, lambda: sk.move_to(plan.lifted, max_speed=p.carry_speed, settle=0.0)),
+            (P.TRANSPORT, lambda: sk.follow(LinearMotion.between(sk.ik.tool_pose(), plan.over_container,
                                                                  p.carry_speed, p.carry_angular_speed))),
-            ("place", lambda: sk.move_to(plan.release, max_speed=p.descend_speed)),
-            ("release", self._release),
-            ("retreat", lambda: sk.move_to(plan.retreat, max_speed=p.carry_speed)),
+            (P.PLACE, lambda: sk.move_to(plan.release, max_speed=p.descend_speed)),
+            (P.RELEASE, self._release),
+            (P.RETREAT, lambda: sk.move_to(plan.retreat, max_speed=p.carry_speed)),
         ]
         released = False
         for name, step in steps:
-            if released and name in ("transport", "place", "release"):
+            if released and name in (P.TRANSPORT, P.PLACE, P.RELEASE):
                 continue
             self._phase(name)
             res = step()
             self._end_phase()
             if not res.ok:
                 return self._result(res, name, plan.closing_sign)
-            if name == self.release_after and name != "place":
-                self._phase("release")
+            if name == self.release_after and name != P.PLACE:
+                self._phase(P.RELEASE)
                 res = self._release()
                 self._end_phase()
                 released = True
                 if not res.ok:
-                    return self._result(res, "release", plan.closing_sign)
+                    return self._result(res, P.RELEASE, plan.closing_sign)
         return self._result(SkillResult.success(), "retreat", plan.closing_sign)
 
     def _turned(self, q: tuple[float, ...]) -> np.ndarray:
@@ -418,12 +443,18 @@ class PutAway:
         return res
 
     def _holding(self) -> SkillResult | None:
-        """While carrying: grasp_slipped once the fingers stop both touching one object or close past
-        `min_held_gap` (the gap's ratio band of the pour's check is too narrow for a 1-2 cm handle squeezed
+        """While carrying: grasp_slipped once the fingers stop both touching one object for `slip_debounce` or
+        close past `min_held_gap` (the gap's ratio band of the pour's check is too narrow for a 1-2 cm handle squeezed
         harder in the carry than at the close)."""
         sk = self.skills
         if sk.held_body() is None:
-            return SkillResult.failure(FailureReason.GRASP_SLIPPED, "the fingers do not both touch one object")
+            now = float(self.robot.data.time)
+            if self._off_since is None:
+                self._off_since = now
+            if now - self._off_since >= self.params.slip_debounce:
+                return SkillResult.failure(FailureReason.GRASP_SLIPPED, "the fingers do not both touch one object")
+        else:
+            self._off_since = None
         gap = self.robot.gripper_width()
         if gap < self.params.min_held_gap:
             return SkillResult.failure(FailureReason.GRASP_SLIPPED, f"the finger gap closed to {gap * 1000:.1f} mm")
@@ -440,8 +471,8 @@ class PutAway:
         res = sk.open_gripper()
         return res if not res.ok else sk.hold(self.params.release_settle)
 
-    def _result(self, res: SkillResult, phase: str, sign: float) -> PutAwayResult:
-        return PutAwayResult(res.ok, res.reason, res.detail, phase, dict(self.phase_times),
+    def _result(self, res: SkillResult, phase: PutAwayPhase | str, sign: float) -> PutAwayResult:
+        return PutAwayResult(res.ok, res.reason, res.detail, str(phase), dict(self.phase_times),
                              self.skills.tracking.summary(), sign)
 
 

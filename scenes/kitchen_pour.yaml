@@ -826,6 +826,7 @@ put_away:
     # Closed on an 18 mm spatula handle the finger gap reads 21.7-21.8 mm: the pads meet it above their tips.
     finger_gap_offset: 0.003
     min_held_gap: 0.005            # while carrying, a gap below this is a hand closed on nothing
+    slip_debounce: 0.1             # s; a finger's contact with a light handle drops out for a tick or two
     grasp_min_distance: 0.0005     # the IK's margin to the counter on the last leg down (ik.min_distance elsewhere)
     descend_speed: 0.08
     grasp_settle: 0.3

@@ -21,7 +21,7 @@ from control.ik_model import ik_model_builder
 from control.observer import EpisodeObserver, ObserverGroup
 from control.outcome import FailureReason
 from control.params import params_from_mapping
-from control.put_away import PutAway, PutAwayMotionParams, PutAwayTargets
+from control.put_away import PutAway, PutAwayMotionParams, PutAwayPhase, PutAwayTargets
 from control.servo import actuator_velocity_limits
 from perception.geometry import (
     GeometryError,
@@ -259,10 +259,11 @@ def run_put_away_episode(seed: int, perception: str = "oracle", objects: FamilyS
     base = np.asarray(sim.config.robot.base_position, dtype=float)
     quiet = sim.config.physics.quiet_timestep
 
-    def before_phase(name: str) -> None:
-        # the liquid stays in the bottle on the counter: it rides with it, at the quiet timestep
+    def before_phase(phase: PutAwayPhase) -> None:
+        # the liquid stays in the bottle on the counter, riding with it; the quiet timestep where no finger
+        # contact forms
         sim.ride_liquid()
-        sim.set_timestep(quiet)
+        sim.set_timestep(None if phase.forms_contacts else quiet)
 
     controller = PutAway(sim, ik, targets, base, config.motion, control.skills, franka,
                          observer=ObserverGroup(*([observer] if observer is not None else [])),
