@@ -97,10 +97,14 @@ def handle_grasp(grasp_points: np.ndarray, working_points: np.ndarray, params: H
     lo, hi = np.percentile(along, [params.edge_percentile, 100.0 - params.edge_percentile])
     # the handle's width along its length: the grasp goes `working_end_offset` from the working part's end of
     # the handle (at most to its middle), or as near there as a slice wide enough to hold lies
-    preferred = max(hi - params.working_end_offset, 0.5 * (lo + hi))
+    # where the handle meets the working part: its own last points, or the working part's first where a tall
+    # head hides the handle's end from the camera
+    working_along = (working[:, :2] - origin) @ axis
+    junction = max(float(hi), float(np.percentile(working_along, params.edge_percentile)))
+    preferred = max(junction - params.working_end_offset, 0.5 * (lo + junction))
     step = 0.5 * params.slice_length
     reach_back = max(preferred - (lo + params.end_margin), 0.0)
-    reach_on = max((hi - params.end_margin) - preferred, 0.0)
+    reach_on = max((junction - params.end_margin) - preferred, 0.0)
     offsets = [0.0] + [o for k in range(1, int(max(reach_back, reach_on) / step) + 1)
                        for o in (-k * step, k * step) if -reach_back <= o <= reach_on]
     chosen: tuple[float, float, float] | None = None  # (along, width, across centre)
@@ -123,7 +127,6 @@ def handle_grasp(grasp_points: np.ndarray, working_points: np.ndarray, params: H
     centre_along, width, centre_across = chosen
     centre_xy = origin + centre_along * axis + centre_across * closing
     top_z = float(np.percentile(handle[:, 2], 100.0 - params.edge_percentile))
-    working_along = (working[:, :2] - origin) @ axis
     far_end = float(np.percentile(working_along, 100.0 - params.edge_percentile))
     return HandleGrasp(centre=np.array([centre_xy[0], centre_xy[1], top_z]), axis=axis, closing=closing,
                        width=width, top_z=top_z, handle_length=float(hi - lo), working_centre=working_centre,
