@@ -121,9 +121,11 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as err:
         parser.error(str(err))
     try:
+        from commandline.interrupts import sigterm_as_keyboard_interrupt
         from pour.cli import run_cli
 
-        return int(run_cli(args, argv))
+        with sigterm_as_keyboard_interrupt():  # `kill` stops a run as Ctrl-C does
+            return int(run_cli(args, argv))
     except CommandError as err:
         print(f"run_demo.py: error: {err}", file=sys.stderr)
         return int(err.exit_code)

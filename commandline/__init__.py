@@ -2,5 +2,6 @@
 
 - `exit_codes`: the one `ExitCode` enum and the `CommandError` family whose message is one line naming the
   problem and the fix;
-- `files`: writability probes, free-space checks, atomic writes and file SHA-256.
+- `files`: writability probes, free-space checks, atomic writes and file SHA-256;
+- `interrupts`: SIGTERM handled as Ctrl-C.
 """

@@ -18,7 +18,9 @@ from perception.shipped import DEFAULT_WEIGHTS
 from pour.evaluate import (
     ERROR,
     EpisodeJob,
+    EpisodePlan,
     EvaluationInterrupted,
+    OutputUnwritable,
     ResultsConflict,
     ResultsCorrupt,
     ResultsWriteFailed,
@@ -33,6 +35,7 @@ from pour.preflight import (
     check_backend,
     check_rendering,
     check_weights,
+    check_workers,
     report_paths,
 )
 
@@ -139,25 +142,37 @@ def _run_evaluation(args: argparse.Namespace, weights: Path, argv: list[str]) ->
     for path in (report, results, markdown):
         check_writable_file(path, "--report")
     check_backend(args.backend)
+    warning = check_workers(args.workers, len(modes) * args.episodes)
+    if warning:
+        print(f"run_demo.py: warning: {warning}", file=sys.stderr)
     _preflight(modes, weights, args.precision, args.recordings if args.record else None)
     record_dir = str(args.recordings) if args.record else None
-    jobs = [EpisodeJob(seed, mode, args.target, record_dir, str(weights), args.precision, objects=args.objects,
+    runs = [EpisodeJob(args.seed, mode, args.target, record_dir, str(weights), args.precision, objects=args.objects,
                        disturbance=args.disturb, disturbance_strength=args.disturb_strength,
-                       closed_loop=args.closed_loop == "on", disturbance_at=args.disturb_at)
-            for mode in modes for seed in range(args.seed, args.seed + args.episodes)]
+                       closed_loop=args.closed_loop == "on", disturbance_at=args.disturb_at) for mode in modes]
     try:
-        records = run_evaluation(jobs, results, workers=args.workers, backend=args.backend,
-                                 ray_address=args.ray_address, progress=not args.quiet, notify=print)
+        records = run_evaluation(EpisodePlan(runs, args.seed, args.episodes), results, workers=args.workers,
+                                 backend=args.backend, ray_address=args.ray_address, progress=not args.quiet,
+                                 notify=print)
     except (ResultsConflict, ResultsCorrupt) as err:
         raise UsageError(str(err)) from None
     except EvaluationInterrupted as err:
         print(f"run_demo.py: interrupted; {err.finished} episodes finished in this run and every finished result is "
               f"in {results}\nresume with: python run_demo.py {shlex.join(argv)}", file=sys.stderr)
         return ExitCode.INTERRUPTED
-    except ResultsWriteFailed as err:
+    except (ResultsWriteFailed, OutputUnwritable) as err:
         raise EnvironmentProblem(str(err)) from None
-    write_report(records, report, markdown)
+    try:
+        write_report(records, report, markdown)
+    except OSError as err:
+        raise EnvironmentProblem(f"--report {report}: writing the report failed ({err.strerror or err}); every "
+                                 f"episode's result is kept in {results}: free space, then rerun the same command "
+                                 "(it reuses them and writes the report)") from None
     summaries = summarise(records)
+    for mode, s in summaries.items():
+        if s.disturbance_not_applied:
+            print(f"run_demo.py: note: {s.disturbance_not_applied} {mode} episodes could not be disturbed "
+                  f"({s.disturbance_not_applied_note}); they are left out of the rates", file=sys.stderr)
     print(markdown_report(summaries))
     if args.verbose:
         for r in records:

@@ -97,9 +97,11 @@ class AppliedDisturbance:
     origin_m: tuple[float, ...] | None = None  # where the offset starts: the object's old base, the true camera
     at: DisturbanceMoment = DisturbanceMoment.FIRST_LOOK
     time_s: float | None = None  # simulated time the shift happened at (None: not yet, or not a shift)
+    applied: bool = True  # False: it came due and could not be applied (no free spot): the episode ran undisturbed
 
     def to_dict(self) -> dict:
-        return {"kind": self.kind.value, "strength_m": self.strength, "moved_object": self.moved_object,
+        return {"kind": self.kind.value, "strength_m": self.strength, "applied": self.applied,
+                "moved_object": self.moved_object,
                 "offset_m": None if self.offset_m is None else [round(v, 4) for v in self.offset_m],
                 "note": self.note, "at": self.at.value,
                 "time_s": None if self.time_s is None else round(self.time_s, 3)}
@@ -142,7 +144,8 @@ class DisturbanceRun:
                                time_s=float(sim.data.time))
         offset = sim.shift_object(role, d.strength, self._rng)
         if offset is None:
-            self.applied = replace(self.applied, moved_object=name, note="no free spot at that distance: not moved")
+            self.applied = replace(self.applied, moved_object=name, applied=False,
+                                   note="no free spot at that distance: not moved")
             return self.applied
         sim.step(int(round(SETTLE_TIME / sim.model.opt.timestep)))
         self.applied = replace(self.applied, moved_object=name, offset_m=tuple(float(v) for v in offset))

@@ -8,6 +8,40 @@ from pathlib import Path
 from commandline.exit_codes import CheckpointProblem, EnvironmentProblem, UsageError
 
 REPORT_SUFFIX = ".json"
+# Memory one episode worker holds (bytes): MuJoCo, an EGL context, torch and the network; about 1 GB measured.
+WORKER_MEMORY_BYTES = 1_000_000_000
+
+
+def total_memory_bytes() -> int | None:
+    """MemTotal of /proc/meminfo (bytes), or None where there is none. The total, not what is free now: free
+    memory swings with the other processes of a shared machine, and a run's limit should not."""
+    try:
+        for line in Path("/proc/meminfo").read_text().splitlines():
+            if line.startswith("MemTotal:"):
+                return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    return None
+
+
+def check_workers(workers: int, episodes: int) -> str | None:
+    """`UsageError` when the worker processes the run would start (at most one per episode; none for
+    `workers` 1, which runs in this process) need more memory than the machine has; a warning line (returned)
+    when they outnumber the cores, None otherwise."""
+    import os
+
+    started = min(workers, episodes) if workers > 1 else 0
+    memory = total_memory_bytes()
+    if memory is not None and started * WORKER_MEMORY_BYTES > memory:
+        fits = max(1, memory // WORKER_MEMORY_BYTES)
+        raise UsageError(f"--workers {workers} would start {started} processes of about "
+                         f"{WORKER_MEMORY_BYTES / 1e9:.0f} GB each, and this machine has {memory / 1e9:.1f} GB "
+                         f"of memory; pass --workers {min(fits, os.cpu_count() or 1)} or fewer")
+    cores = os.cpu_count() or 1
+    if started > cores:
+        return (f"--workers {workers} starts {started} processes on {cores} cores: they take turns, so the run is "
+                f"no faster than with --workers {cores}")
+    return None
 
 
 def report_paths(report: Path) -> tuple[Path, Path, Path]:

@@ -7,18 +7,37 @@ lines as each episode finishes, a report with Wilson intervals, learned vs oracl
 - `report`: summaries, Wilson intervals, JSON and markdown.
 """
 
-from pour.evaluate.jobs import ERROR, EpisodeJob, RunIdentity, identity_of, recording_path, run_job
+from pour.evaluate.jobs import (
+    ERROR,
+    EpisodeJob,
+    EpisodePlan,
+    OutputUnwritable,
+    RunIdentity,
+    identity_of,
+    recording_path,
+    run_job,
+)
 from pour.evaluate.report import ModeSummary, markdown_report, summarise, wilson_interval, write_report
 from pour.evaluate.runner import EvaluationInterrupted, run_evaluation, threads_per_worker
-from pour.evaluate.store import ResultsConflict, ResultsCorrupt, ResultsStore, ResultsWriteFailed, load_results
+from pour.evaluate.store import (
+    ResultsConflict,
+    ResultsCorrupt,
+    ResultsLocked,
+    ResultsStore,
+    ResultsWriteFailed,
+    load_results,
+)
 
 __all__ = [
     "ERROR",
     "EpisodeJob",
+    "EpisodePlan",
     "EvaluationInterrupted",
     "ModeSummary",
+    "OutputUnwritable",
     "ResultsConflict",
     "ResultsCorrupt",
+    "ResultsLocked",
     "ResultsStore",
     "ResultsWriteFailed",
     "RunIdentity",

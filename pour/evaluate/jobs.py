@@ -1,23 +1,35 @@
-"""One episode of an evaluation: what to run (`EpisodeJob`), what produced its result (`RunIdentity`), and
-running it in this process (`run_job`)."""
+"""One episode of an evaluation: what to run (`EpisodeJob`, many of them lazily: `EpisodePlan`), what produced
+its result (`RunIdentity`), and running it in this process (`run_job`)."""
 
 from __future__ import annotations
 
+import errno
 import importlib
 import importlib.metadata
 import time
 import traceback
-from dataclasses import asdict, dataclass, fields
+from collections.abc import Iterator, Sequence
+from dataclasses import asdict, dataclass, fields, replace
+from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
-from commandline.files import file_sha256
+from commandline.files import MIN_FREE_BYTES, file_sha256, free_bytes
 
 LEARNED_MODES = ("affordancenet", "learned")
 # The failure reason of an episode that crashed instead of ending (never a result): control.FailureReason.ERROR's
 # value, written out because importing `control` loads MuJoCo, which must wait until `sim` has chosen the GL
 # backend (tests/test_outcome.py checks that the two agree).
 ERROR = "error"
+# Math threads (torch, OpenMP, MKL) of every episode of an evaluation, in a worker or not: a convolution split
+# over another number of threads rounds differently, and a record must not depend on --workers.
+EPISODE_TORCH_THREADS = 1
+DISK_FULL_ERRNOS = (errno.ENOSPC, errno.EDQUOT)
+
+
+class OutputUnwritable(RuntimeError):
+    """An episode's output (its recording) could not be written: a full disk. The run stops; the message names
+    the folder and the fix."""
 
 
 @dataclass(frozen=True)
@@ -45,6 +57,40 @@ class EpisodeJob:
         return self.perception in LEARNED_MODES
 
 
+class EpisodePlan(Sequence):
+    """The jobs of an evaluation: seeds `first_seed` .. `first_seed + episodes - 1` of each run in `runs` (a job
+    whose seed is ignored), mode by mode, each job built when it is asked for."""
+
+    def __init__(self, runs: Sequence[EpisodeJob], first_seed: int, episodes: int):
+        self._runs = tuple(runs)
+        self.first_seed = first_seed
+        self.episodes = episodes
+        self._run_of = {(run.perception, run.target): run for run in self._runs}
+
+    def runs(self) -> tuple[EpisodeJob, ...]:
+        """One job of each run (mode), at the first seed."""
+        return tuple(replace(run, seed=self.first_seed) for run in self._runs)
+
+    def __len__(self) -> int:
+        return len(self._runs) * self.episodes
+
+    def __getitem__(self, index: int) -> EpisodeJob:  # type: ignore[override]
+        if not -len(self) <= index < len(self):
+            raise IndexError(index)
+        index %= len(self)
+        return replace(self._runs[index // self.episodes], seed=self.first_seed + index % self.episodes)
+
+    def __iter__(self) -> Iterator[EpisodeJob]:
+        for run in self._runs:
+            for seed in range(self.first_seed, self.first_seed + self.episodes):
+                yield replace(run, seed=seed)
+
+    def contains(self, key: tuple[int, str, str | None]) -> bool:
+        """Whether a job of this plan has `key` (`EpisodeJob.key`)."""
+        seed, perception, target = key
+        return (perception, target) in self._run_of and self.first_seed <= seed < self.first_seed + self.episodes
+
+
 def record_key(record: dict[str, Any]) -> tuple[int, str, str | None]:
     """The `EpisodeJob.key` of a stored result."""
     return (int(record["seed"]), str(record["perception"]), record.get("requested_target"))
@@ -64,6 +110,7 @@ class RunIdentity:
     objects: str = "train"
     disturbance: str = "none"  # "KIND STRENGTH_M" (+ " at MOMENT" after the first look), or "none"
     closed_loop: bool = True
+    torch_threads: int = EPISODE_TORCH_THREADS  # math threads of each episode (results differ with them)
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -88,6 +135,7 @@ def _short(value: Any) -> str:
     return value[:12] if isinstance(value, str) and len(value) == 64 else str(value)
 
 
+@lru_cache(maxsize=1)
 def package_version() -> str:
     try:
         return importlib.metadata.version("affordance-pour")
@@ -128,12 +176,31 @@ def error_record(job: EpisodeJob, detail: str) -> dict[str, Any]:
             "success": False, "failure_reason": ERROR, "failure_detail": detail}
 
 
+def _disk_full(job: EpisodeJob, err: BaseException | None) -> str | None:
+    """The one-line problem when the episode's recordings folder is full (or `err` says the disk is), else None."""
+    if job.record_dir is None:
+        return None
+    folder = Path(job.record_dir)
+    said = isinstance(err, OSError) and err.errno in DISK_FULL_ERRNOS
+    free = free_bytes(folder)
+    if said or free < MIN_FREE_BYTES:
+        return (f"--recordings {folder}: the disk is full ({free / 1e6:.1f} MB free, an episode's recording needs "
+                f"up to {MIN_FREE_BYTES / 1e6:.0f} MB); free space or pass --recordings on another disk, then rerun "
+                "the same command (it reuses every finished episode)")
+    return None
+
+
 def run_job(job: EpisodeJob) -> dict[str, Any]:
     """Run one episode in this process and return its outcome as a JSON-ready dict.
 
     An exception inside the episode becomes an `error` record (with its traceback); KeyboardInterrupt passes.
+    An episode that cannot write its recording (a full disk: checked before it starts, and after it failed) is
+    an `error` record with `output_unwritable`, the one line that stops the run.
     """
     start = time.perf_counter()
+    full = _disk_full(job, None)
+    if full is not None:
+        return {**error_record(job, full), "output_unwritable": full, "wall_time": 0.0}
     try:
         module_name, function_name = job.runner.split(":")
         run_episode = getattr(importlib.import_module(module_name), function_name)
@@ -150,6 +217,9 @@ def run_job(job: EpisodeJob) -> dict[str, Any]:
         outcome = run_episode(job.seed, **kwargs).to_dict()
     except Exception as err:
         outcome = error_record(job, f"{type(err).__name__}: {err}\n{traceback.format_exc(limit=5)}")
+        full = _disk_full(job, err)
+        if full is not None:
+            outcome["output_unwritable"] = full
     outcome.update(seed=job.seed, perception=job.perception, requested_target=job.target, objects=job.objects,
                    wall_time=outcome.get("wall_time") or time.perf_counter() - start)
     return outcome

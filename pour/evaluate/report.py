@@ -1,7 +1,9 @@
 """Success rates with Wilson intervals, learned vs oracle side by side, as JSON and markdown.
 
 Episodes that ended in `error` crashed instead of ending: they are counted apart (`errored`) and left out of
-every rate, since they say nothing about the task.
+every rate, since they say nothing about the task. So are episodes whose disturbance could not be applied
+(`disturbance_not_applied`, e.g. no free spot at the asked distance): they ran undisturbed, and a rate "under"
+the disturbance must not count them.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from commandline.files import write_atomically
 from pour.evaluate.jobs import ERROR
 
 
@@ -50,6 +53,8 @@ class ModeSummary:
     # "class/family" (the bottle's and the target's) and "target class" -> [successes, episodes]
     by_family: dict[str, list[int]] = field(default_factory=dict)
     by_target_class: dict[str, list[int]] = field(default_factory=dict)
+    disturbance_not_applied: int = 0  # episodes whose disturbance could not be applied, in no rate
+    disturbance_not_applied_note: str = ""  # why, as the first such record says
 
 
 def _tally(records: list[dict[str, Any]], keys_of) -> dict[str, list[int]]:
@@ -70,11 +75,20 @@ def _family_keys(record: dict[str, Any]) -> list[str]:
     return [f"{name}/{families[name]}" for name in ("bottle", target) if name in families]
 
 
+def not_disturbed(record: dict[str, Any]) -> bool:
+    """Whether the record's disturbance came due and could not be applied (the episode ran undisturbed)."""
+    disturbance = record.get("disturbance")
+    return isinstance(disturbance, dict) and disturbance.get("applied") is False
+
+
 def summarise(records: list[dict[str, Any]]) -> dict[str, ModeSummary]:
     """One summary per perception mode found in `records`, modes in alphabetical order."""
     out = {}
     for mode in sorted({r["perception"] for r in records}):
-        rs = [r for r in records if r["perception"] == mode and r.get("failure_reason") != ERROR]
+        undisturbed = [r for r in records if r["perception"] == mode and r.get("failure_reason") != ERROR
+                       and not_disturbed(r)]
+        rs = [r for r in records if r["perception"] == mode and r.get("failure_reason") != ERROR
+              and not not_disturbed(r)]
         errored = [r for r in records if r["perception"] == mode and r.get("failure_reason") == ERROR]
         wins = [r for r in rs if r.get("success")]
         phases: dict[str, list[float]] = {}
@@ -96,6 +110,8 @@ def summarise(records: list[dict[str, Any]]) -> dict[str, ModeSummary]:
             identity=next((r["identity"] for r in records if r["perception"] == mode and r.get("identity")), None),
             by_family=_tally(rs, _family_keys),
             by_target_class=_tally(rs, lambda r: [r["target"]] if r.get("target") else []),
+            disturbance_not_applied=len(undisturbed),
+            disturbance_not_applied_note=str(undisturbed[0]["disturbance"].get("note", "")) if undisturbed else "",
         )
     return out
 
@@ -111,6 +127,8 @@ def markdown_report(summaries: dict[str, ModeSummary]) -> str:
             ("failures", lambda s: ", ".join(f"{k}: {v}" for k, v in sorted(s.failure_reasons.items(),
                                                                            key=lambda kv: str(kv[0]))) or "none"),
             ("errored (not counted; the next run retries them)", lambda s: str(s.errored)),
+            ("disturbance not applied (not counted)", lambda s: str(s.disturbance_not_applied)
+             + (f" ({s.disturbance_not_applied_note})" if s.disturbance_not_applied_note else "")),
             ("mean wall time / episode (s)", lambda s: f"{s.mean_wall_time:.1f}")]
     phases = sorted({p for s in summaries.values() for p in s.mean_phase_times})
     rows += [(f"phase {p} (s sim)", lambda s, p=p: f"{s.mean_phase_times.get(p, float('nan')):.2f}") for p in phases]
@@ -131,14 +149,13 @@ def markdown_report(summaries: dict[str, ModeSummary]) -> str:
 
 
 def write_report(records: list[dict[str, Any]], json_path: Path | None, markdown_path: Path | None) -> dict:
-    """Write the JSON and markdown reports of `records` (either path may be None); returns the JSON content."""
+    """Write the JSON and markdown reports of `records` (either path may be None), each whole or not at all (an
+    `OSError` leaves what stood there before); returns the JSON content."""
     summaries = summarise(records)
     report = {mode: s.__dict__ for mode, s in summaries.items()}
     if json_path is not None:
-        json_path.parent.mkdir(parents=True, exist_ok=True)
-        json_path.write_text(json.dumps(report, indent=2, default=str) + "\n")
+        write_atomically(json_path, json.dumps(report, indent=2, default=str) + "\n")
     md = markdown_report(summaries)
     if markdown_path is not None:
-        markdown_path.parent.mkdir(parents=True, exist_ok=True)
-        markdown_path.write_text(md)
+        write_atomically(markdown_path, md)
     return report

@@ -2,11 +2,14 @@
 it finishes, so that a killed run, a crashed worker or Ctrl-C loses nothing that had finished.
 
 A line is reused by a later run only when it is a result (not an `error`) of the same `RunIdentity`; a file that
-holds lines of another identity for a mode being run is refused, never merged.
+holds lines of another identity for a mode being run is refused, never merged. One run at a time writes a file:
+`lock` holds an exclusive lock on `FILE.jsonl.lock` (with the holder's PID in it) for the whole run, and every
+append checks that the file is still the one the run opened (not deleted or replaced meanwhile).
 """
 
 from __future__ import annotations
 
+import fcntl
 import json
 import os
 from dataclasses import dataclass
@@ -20,12 +23,17 @@ class ResultsConflict(ValueError):
     """The results file holds results of another run; the message names the difference and the fix."""
 
 
+class ResultsLocked(ResultsConflict):
+    """Another run is writing the results file; the message names its PID."""
+
+
 class ResultsWriteFailed(RuntimeError):
     """A result could not be written (disk full, file removed or made read-only); the run stops at once."""
 
 
 class ResultsCorrupt(ValueError):
-    """A line inside the results file (not a torn last line) is not JSON; the message names the line."""
+    """A line inside the results file (not a torn last line) is not a record, or two lines hold results of one
+    episode; the message names the line numbers."""
 
 
 def load_results(path: Path) -> list[dict[str, Any]]:
@@ -44,81 +52,160 @@ class Reuse:
     torn_line_dropped: bool
 
 
+def _parse_line(raw: bytes) -> dict[str, Any]:
+    """One stored record, or ValueError saying what is wrong with the line."""
+    try:
+        record = json.loads(raw.decode("utf-8"))
+    except UnicodeDecodeError:
+        raise ValueError("not UTF-8 text") from None
+    except json.JSONDecodeError:
+        raise ValueError("not JSON") from None
+    if not isinstance(record, dict):
+        raise ValueError(f"a JSON {type(record).__name__}, not an object")
+    if not isinstance(record.get("seed"), int) or not isinstance(record.get("perception"), str):
+        raise ValueError("no integer 'seed' or no 'perception' name")
+    return record
+
+
 class ResultsStore:
     """Append-only JSON-lines results at `path`."""
 
     def __init__(self, path: Path | str):
         self.path = Path(path)
+        self._lock_fd: int | None = None
+        self._file_id: tuple[int, int] | None = None  # (device, inode) of the file this run appends to
 
-    def read(self) -> tuple[list[dict[str, Any]], bool]:
-        """(records, whether the last line is torn)."""
+    # ------------------------------------------------------------------------------------------ reading
+    def read_numbered(self) -> tuple[list[tuple[int, dict[str, Any]]], bool]:
+        """([(line number, record)], whether the last line is torn). A line that is not a record raises
+        `ResultsCorrupt` naming its number, unless it is a torn last line (no newline after it)."""
         if not self.path.exists():
             return [], False
-        text = self.path.read_text()
-        lines = text.split("\n")
+        lines = self.path.read_bytes().split(b"\n")
         torn = bool(lines[-1].strip())  # a file whose last write finished ends with a newline
         records = []
         for number, line in enumerate(lines, start=1):
             if not line.strip():
                 continue
             try:
-                records.append(json.loads(line))
-            except json.JSONDecodeError:
+                records.append((number, _parse_line(line)))
+            except ValueError as err:
                 if number == len(lines):
                     continue
-                raise ResultsCorrupt(f"{self.path} line {number} is not a JSON record ({line[:60]!r}...); "
-                                     "delete that line, or the file to start over") from None
+                shown = line[:60].decode("utf-8", "replace")
+                raise ResultsCorrupt(f"{self.path} line {number} is not a JSON record ({err}: {shown!r}); delete "
+                                     "that line, or the file to start over") from None
         return records, torn
 
-    def reusable(self, jobs: Iterable[EpisodeJob], identities: dict[EpisodeJob, RunIdentity]) -> Reuse:
-        """The stored results `jobs` can reuse. Raises `ResultsConflict` when the file holds results of the
-        same perception mode produced by a run of another identity."""
-        records, torn = self.read()
-        jobs = list(jobs)
-        wanted = {job.key() for job in jobs}
-        identity_of_mode = {job.perception: identities[job] for job in jobs}
+    def read(self) -> tuple[list[dict[str, Any]], bool]:
+        """(records, whether the last line is torn)."""
+        numbered, torn = self.read_numbered()
+        return [record for _, record in numbered], torn
+
+    def reusable(self, jobs: Iterable[EpisodeJob], identities: dict[str, RunIdentity],
+                 wanted=None) -> Reuse:
+        """The stored results the jobs can reuse. `identities`: the run identity of each perception mode being
+        run; `wanted(key)` says whether a record's job key is one of the jobs (default: the keys of `jobs`).
+        Raises `ResultsConflict` when the file holds results of a mode being run produced by a run of another
+        identity, `ResultsCorrupt` when two lines hold results of one episode."""
+        if wanted is None:
+            keys = {job.key() for job in jobs}
+            wanted = keys.__contains__
+        numbered, torn = self.read_numbered()
         reusable: dict[tuple, dict[str, Any]] = {}
+        line_of: dict[tuple, int] = {}
         errors: set[tuple] = set()
-        for record in records:
+        for number, record in numbered:
             mode = record.get("perception")
-            if mode not in identity_of_mode:
+            if mode not in identities:
                 continue  # another mode's results share the file; this run neither reads nor checks them
-            ours = identity_of_mode[mode]
+            ours = identities[mode]
             theirs = RunIdentity.from_dict(record.get("identity"))
             if theirs != ours:
                 raise ResultsConflict(
                     f"{self.path} holds {mode} results of another run ({'; '.join(ours.differences(theirs))}); "
                     f"pass another --report path, or delete {self.path} to start over")
             key = record_key(record)
-            if key not in wanted:
+            if not wanted(key):
                 continue
             if record.get("failure_reason") == ERROR:
                 errors.add(key)
+            elif key in reusable:
+                raise ResultsCorrupt(
+                    f"{self.path} lines {line_of[key]} and {number} both hold a result of seed {key[0]} {mode}"
+                    + ("" if reusable[key].get("success") == record.get("success") else " (different outcomes)")
+                    + "; one episode has one result: delete the line that is wrong, or the file to start over")
             else:
-                reusable[key] = record
+                reusable[key], line_of[key] = record, number
         return Reuse(reusable, len(errors - set(reusable)), torn)
 
-    def prepare_for_append(self) -> None:
-        """Create the folder and cut off a torn last line, so that the next record starts a line of its own."""
+    # ------------------------------------------------------------------------------------------ writing
+    @property
+    def lock_path(self) -> Path:
+        return self.path.with_name(self.path.name + ".lock")
+
+    def lock(self) -> None:
+        """Hold the file for this run (until `unlock` or the process ends); `ResultsLocked` naming the PID of the
+        run that holds it."""
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        if not self.path.exists():
-            return
-        data = self.path.read_bytes()
-        if data and not data.endswith(b"\n"):
-            with self.path.open("r+b") as fh:
-                fh.truncate(data.rfind(b"\n") + 1)
+        fd = os.open(self.lock_path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = os.read(fd, 32).decode(errors="replace").strip() or "unknown"
+            os.close(fd)
+            raise ResultsLocked(f"{self.path} is being written by another run (PID {holder}); wait for it to end "
+                                "(it resumes where it stops), or pass another --report path") from None
+        os.ftruncate(fd, 0)
+        os.write(fd, f"{os.getpid()}\n".encode())
+        self._lock_fd = fd
+
+    def unlock(self) -> None:
+        if self._lock_fd is not None:
+            os.close(self._lock_fd)  # closing drops the lock; the file stays (removing it would race a new run)
+            self._lock_fd = None
+
+    def prepare_for_append(self) -> None:
+        """Create the folder and the file, cut off a torn last line (so that the next record starts a line of its
+        own), and note which file this run appends to."""
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        if self.path.exists():
+            data = self.path.read_bytes()
+            if data and not data.endswith(b"\n"):
+                with self.path.open("r+b") as fh:
+                    fh.truncate(data.rfind(b"\n") + 1)
+        with self.path.open("ab"):
+            pass
+        stat = self.path.stat()
+        self._file_id = (stat.st_dev, stat.st_ino)
 
     def append(self, record: dict[str, Any]) -> None:
-        """Write one record as a line and sync it to disk before returning (`ResultsWriteFailed` if it cannot)."""
+        """Write one record as a line and sync it to disk before returning (`ResultsWriteFailed` if it cannot,
+        or if the file was deleted or replaced since `prepare_for_append`)."""
         try:
-            self._write_line(json.dumps(record, default=str) + "\n")
+            self._write_line((json.dumps(record, default=str) + "\n").encode())
+        except FileNotFoundError:
+            raise ResultsWriteFailed(f"{self.path} was deleted while this run wrote to it; the run stops (the "
+                                     "results of this run are gone with it): rerun the same command to start "
+                                     "over") from None
         except OSError as err:
             raise ResultsWriteFailed(f"writing a result to {self.path} failed ({err.strerror or err}); the results "
                                      "written before are kept: free space or pass another --report, then rerun "
                                      "the same command") from err
 
-    def _write_line(self, line: str) -> None:
-        with self.path.open("a") as fh:
-            fh.write(line)
-            fh.flush()
-            os.fsync(fh.fileno())
+    def _write_line(self, line: bytes) -> None:
+        flags = os.O_WRONLY | os.O_APPEND | (0 if self._file_id else os.O_CREAT)
+        fd = os.open(self.path, flags, 0o644)
+        try:
+            if self._file_id is not None:
+                stat = os.fstat(fd)
+                if (stat.st_dev, stat.st_ino) != self._file_id:
+                    raise ResultsWriteFailed(f"{self.path} was replaced by another file while this run wrote to "
+                                             "it; the run stops: check what replaced it, then rerun the same "
+                                             "command")
+            view = memoryview(line)
+            while view:
+                view = view[os.write(fd, view):]
+            os.fsync(fd)
+        finally:
+            os.close(fd)
