@@ -106,6 +106,8 @@ def run_with_faults(args: argparse.Namespace, report: Path, rng: random.Random) 
             break
         if fault is None and proc.returncode in (0, 1):  # ended by itself: every episode has a result
             return {"faults": dict(faults), "starts": starts, "orphans_left": orphans, "last_exit": proc.returncode}
+        if fault is None and proc.returncode != 5:  # 5: episodes crashed (killed workers); the rerun retries them
+            raise RuntimeError(f"the run ended with exit {proc.returncode}; see {report.with_suffix('.log')}")
 
 
 def final_results(path: Path) -> tuple[dict[int, dict], Counter]:

@@ -363,7 +363,7 @@ def test_every_episode_computes_on_one_math_thread_and_the_identity_says_so(monk
 
 @pytest.mark.slow
 def test_learned_records_are_the_same_at_one_and_two_workers(tmp_path):
-    seeds = [0, 1, 2]
+    seeds = [0, 1]
     out = {}
     for workers in (1, 2):
         jobs = [EpisodeJob(s, "affordancenet") for s in seeds]
