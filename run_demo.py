@@ -70,7 +70,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--objects", choices=("train", "novel", "primitives", "assets_train", "assets_novel"),
                    default="train",
                    help="object family set: train (the detector's training families, default), novel (families it "
-                        "never saw), primitives (the first sessions' hand-built shapes), assets_train / assets_novel "
+                        "never saw), primitives (hand-built box shapes), assets_train / assets_novel "
                         "(LIBERO's models; pip install -e '.[assets]')")
     p.add_argument("--weights", type=Path, default=None,
                    help="AffordanceNet checkpoint (default: perception/weights/affordancenet_lite.pt)")
