@@ -189,6 +189,9 @@ def _particle_offsets(geometry: ObjectGeometry, radius: float, gap: float, count
     """
     inner = geometry.inner
     pitch = 2 * radius + gap
+    if not (radius > 0 and gap >= 0 and count >= 0):  # a non-positive pitch would never leave the loop
+        raise SceneConfigError(f"liquid.particle_radius ({radius}) must be positive and liquid.spawn_gap ({gap}) "
+                               f"and liquid.particle_count ({count}) >= 0; fix them in the scene YAML")
     offsets: list[tuple[float, float, float]] = []
     z = geometry.floor_height + radius + gap
     while len(offsets) < count:

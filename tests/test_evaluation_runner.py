@@ -275,3 +275,24 @@ def test_ctrl_c_stops_within_seconds_and_keeps_every_finished_result(tmp_path, w
     records = _lines(path)
     assert len(records) == finished >= 2 and finished < 59
     assert all(r["failure_reason"] != "error" for r in records)
+
+
+def test_error_lines_of_another_identity_do_not_block_a_rerun(tmp_path):
+    """Error lines written before the scene file was fixed (another scene hash) are passed over; results of
+    another identity still refuse a merge."""
+    import json
+    from dataclasses import replace
+
+    from pour.evaluate import EpisodeJob, ResultsConflict, identity_of, run_evaluation
+
+    results = tmp_path / "eval.jsonl"
+    jobs = [EpisodeJob(s, "oracle", runner=FAKE) for s in range(3)]
+    old = replace(identity_of(jobs[0]), scene_sha256="0" * 64).to_dict()
+    results.write_text("".join(json.dumps({"seed": s, "perception": "oracle", "requested_target": None,
+                                           "success": False, "failure_reason": "error", "failure_detail": "boom",
+                                           "identity": old}) + "\n" for s in range(3)))
+    records = run_evaluation(jobs, results, progress=False)
+    assert [r["failure_reason"] != "error" for r in records] == [True] * 3
+    results.write_text(json.dumps({**records[0], "identity": old}) + "\n")
+    with pytest.raises(ResultsConflict, match="scene_sha256"):
+        run_evaluation(jobs, results, progress=False)

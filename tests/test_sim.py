@@ -577,3 +577,14 @@ def test_a_reset_keeps_the_renderer_and_draws_what_a_fresh_simulator_draws():
     assert [r.contexts_made for r in reused._renderers.values()] == [1]
     fresh.close()
     reused.close()
+
+
+def test_a_non_positive_particle_pitch_is_refused_not_a_hang():
+    """_particle_offsets steps up the bottle by the particles' pitch: a negative radius must not loop for ever."""
+    from dataclasses import replace
+
+    cfg = TaskConfig.load()
+    for radius, gap in ((-0.005, 0.0006), (0.0, 0.0), (0.005, -0.0106)):
+        bad = replace(cfg, liquid=replace(cfg.liquid, particle_radius=radius, spawn_gap=gap))
+        with pytest.raises(SceneConfigError, match=r"liquid\.particle_radius"):
+            KitchenSim(bad, target="bowl", distractor_count=0).reset(0)

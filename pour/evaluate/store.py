@@ -2,7 +2,8 @@
 it finishes, so that a killed run, a crashed worker or Ctrl-C loses nothing that had finished.
 
 A line is reused by a later run only when it is a result (not an `error`) of the same `RunIdentity`; a file that
-holds lines of another identity for a mode being run is refused, never merged.
+holds results of another identity for a mode being run is refused, never merged. `error` lines are never results:
+those of the same identity are retried, those of another (a run before its scene file was fixed) are passed over.
 """
 
 from __future__ import annotations
@@ -85,6 +86,8 @@ class ResultsStore:
                 continue  # another mode's results share the file; this run neither reads nor checks them
             ours = identity_of_mode[mode]
             theirs = RunIdentity.from_dict(record.get("identity"))
+            if record.get("failure_reason") == ERROR and theirs != ours:
+                continue  # a crash is no result: it never blocks a run that changed what made it crash (a fixed scene)
             if theirs != ours:
                 raise ResultsConflict(
                     f"{self.path} holds {mode} results of another run ({'; '.join(ours.differences(theirs))}); "
