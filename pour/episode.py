@@ -197,10 +197,10 @@ def run_episode(seed: int, perception: str = "oracle", target: str | None = None
         return frame
 
     def disturb() -> None:
-        applied = disturbing.disturb_scene(sim)
-        if recorder is not None:
-            recorder.set_time(float(sim.data.time))
-            recording.log_disturbance(recorder, applied)
+        if recorder is None:
+            disturbing.disturb_scene(sim)
+        else:  # the shift, its settling and where the object was, in the recording
+            recording.record_disturbance(recorder, disturbing, sim)
 
     frame, seen, objects = look()
     if disturbing.due(DisturbanceMoment.FIRST_LOOK):
@@ -373,13 +373,13 @@ class EpisodeLookout:
                                                          targets.surface_z, self._params)
         except GeometryError:
             return None
-        if self._recorder is not None:
-            self._recording.log_pour_target(self._recorder, pour)
         # the IK model holds one geom per obstacle of the first look: the container's body takes its fresh
         # cylinder and its other parts (the handle) move with the opening, so that the tuple keeps its layout
         shift = np.asarray(pour.centre[:2]) - np.asarray(targets.pour.centre[:2])
         obstacles = tuple(container[0] if i == 0 else replace(o, centre_xy=np.asarray(o.centre_xy) + shift)
                           if o.of_target else o for i, o in enumerate(targets.obstacles))
+        if self._recorder is not None:
+            self._recording.log_pour_target(self._recorder, pour, obstacles)
         return replace(targets, pour=pour, obstacles=obstacles)
 
 

@@ -1,4 +1,5 @@
-"""Rerun recordings of pick-and-pour episodes: one `.rrd` per episode with a default blueprint (pour/blueprint.py).
+"""Rerun recordings of pick-and-pour episodes: one `.rrd` per episode with a default blueprint (pour/blueprint.py),
+streamed by an `EpisodeRecorder` (pour/recorder.py) as the episode runs; this module draws the episode's steps.
 
 Entity layout (Rerun's world is z-up, metres; quaternions converted from MuJoCo's w,x,y,z to Rerun's x,y,z,w at
 the edge):
@@ -7,82 +8,63 @@ the edge):
                                   MJCF (pour/scene_entities.py): shapes static in their body's frame, each body's
                                   pose static when welded to the world, else logged whenever it moves
     world/liquid                  the liquid particles
-    world/camera                  the scene camera (pose + pinhole, MuJoCo camera axes = RUB) and the image it saw
-    world/affordance_points/<object>   back-projected affordance pixels of each perceived object (depth edges
-                                  dropped), coloured by affordance class
-    world/targets/...             grasp pose, bottle mouth, pour point, container opening, obstacles
+    world/camera, world/wrist_camera   the scene and wrist cameras' poses and pinholes (MuJoCo camera axes = RUB)
+    world/affordance_points/<body>     back-projected affordance pixels of each perceived object (depth edges
+                                  dropped), coloured by affordance class, named after the scene body it is
+                                  (`world/scene/<body>`)
+    world/targets/...             grasp pose, bottle mouth, pour point, container opening, obstacles/<body>
+    world/disturbance/...         a shift's arrow (at the moved object's rim) and the object's old pose (wireframe)
     world/tool_trajectory         the tool frame's path (updated at every flush of the state buffer)
-    camera/rgb, camera/rgb/detections, camera/affordance_pred, camera/affordance_gt, camera/depth, camera/legend
-    metrics/*, robot/*, control/* time series (each names its unit);  log/phases text log
+    camera/rgb (JPEG), camera/rgb/detections, camera/affordance_pred, camera/affordance_gt, camera/depth (PNG,
+    mm), camera/look; wrist/rgb, wrist/depth, wrist/look; legend
+    metrics/*, robot/*, control/* time series (each names its unit); log/phases text log; log/outcome
 Timeline: `sim_time` (seconds of simulated time).
 
-Perception is a snapshot: everything it produced is logged at the time of the frame it saw (again at every later
-perception) and the 3D results of an object (its points, and the targets computed from it) are cleared as soon
-as that object moves (`hide_when_moved`); a phase-log line says when. The camera images stay: they are what the
-network saw.
-
-The per-tick state (moving bodies, liquid, tool, time series) is buffered and sent as columns
-(`send_columns`, one call per entity) every `flush_period` seconds of simulated time, at every text line (phase
-starts) and at `close`: one `rr.log` per body and tick cost ~2 s per episode. A body's pose is sent only at the
-ticks where it moved (the kitchen's doors and knobs never do). A crash loses at most the last `flush_period` of
-state; everything before it is already in the file.
+Each image is stored once, compressed by Rerun's own encoders (RGB as JPEG, depth as 16-bit PNG in mm); the 3D
+camera frustums carry no image. Every perception result names its look (pour/recorder.py) and is cleared when a
+later look replaces it, when its object moves, or, for the container's points and the pour point, when the tilt
+begins. The camera images stay until the next look of their camera: they are what the network saw.
 """
 
 from __future__ import annotations
 
-import importlib.metadata
+import io
 from collections.abc import Sequence
-from dataclasses import dataclass
-from pathlib import Path
 from typing import TYPE_CHECKING
 
-import mujoco
 import numpy as np
 import rerun as rr
 
 from perception.geometry import PerceivedObject, backproject
-from pour.blueprint import SERIES, TIMELINE, affordance_annotations, default_blueprint
-from pour.scene_entities import SceneShapes, body_entity_names, visual_parts
-from scenes.iit_aff import AFFORDANCES, OBJECT_CLASSES
+from pour.blueprint import WorkspaceFraming
+from pour.recorded_robot import RecordedRobot
+from pour.recorder import EpisodeRecorder, Look, package_versions, xyzw
+from pour.scene_entities import body_slug, visual_parts
+from scenes.iit_aff import OBJECT_CLASSES, OBJECT_ID
 
 if TYPE_CHECKING:
     from perception.geometry import TaskTargets
     from pour.perception import PerceptionResult
     from sim import Frame
 
-# A body whose pose changed less than this since its last logged pose is not logged again (m, and quaternion
-# component difference, about rad / 2): far below what a viewer can show.
-POSE_TOLERANCE = 1e-4
-# Perception results of an object are cleared once it has moved this far from where it was seen (m, rad): the
-# fingers closing on the bottle shift it by about a millimetre, the lift moves it at once.
-MOVED_DISTANCE = 0.005
-MOVED_ANGLE = 0.05
+__all__ = ["EpisodeRecorder", "RecordedRobot", "Look", "package_versions", "start_episode_recording",
+           "log_perception", "log_targets", "log_wrist_frame", "log_wrist_bottle", "log_pour_target",
+           "record_disturbance"]
+
 # Mask pixels whose 3x3 depth neighbourhood spans more than this (m) are dropped from the recorded affordance points
 # (object edges would land on the stove behind the bottle and outside the pan rim). The task targets keep every
 # pixel: filtering them too moved the pour point 0.4-0.8 mm away from the container's true centre on seeds 0-4.
 EDGE_DEPTH_SPAN = 0.02
-LIQUID_COLOR = (64, 140, 242)
-
-
-def _xyzw(quat_wxyz: np.ndarray) -> np.ndarray:
-    """MuJoCo w, x, y, z quaternion(s) (last axis) as Rerun's x, y, z, w."""
-    return np.asarray(quat_wxyz)[..., [1, 2, 3, 0]]
-
-
-def _sim_times(seconds: np.ndarray) -> np.ndarray:
-    """Simulated times as microsecond durations (the timestep is a whole number of microseconds; float seconds
-    would become nanoseconds like 2049999999)."""
-    return np.round(np.asarray(seconds, dtype=float) * 1e6).astype(np.int64).astype("timedelta64[us]")
-
-
-def package_versions() -> dict[str, str]:
-    out = {}
-    for name in ("mujoco", "mink", "torch", "torchvision", "rerun-sdk", "numpy"):
-        try:
-            out[name] = importlib.metadata.version(name)
-        except importlib.metadata.PackageNotFoundError:
-            out[name] = "absent"
-    return out
+JPEG_QUALITY = 90
+WRIST_DEPTH_RANGE = (0.05, 0.6)  # m: the wrist camera's depth colour map
+DEPTH_MARGIN = (0.1, 0.15)  # m nearer than the nearest and farther than the farthest object pixel: the depth map
+OBSTACLE_COLOR = (255, 140, 0)
+POUR_POINT_COLOR = (255, 0, 255)
+DISTURBANCE_COLOR = (0, 230, 255)  # the disturbance arrow: no other entity is cyan
+GHOST_COLOR = (235, 235, 235, 160)
+# Detection boxes: one colour per IIT-AFF object class (index = class id; tab10 and its light shades).
+OBJECT_COLORS = ((200, 200, 200), (31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189),
+                 (23, 190, 207), (140, 86, 75), (227, 119, 194), (188, 189, 34), (255, 187, 120))
 
 
 def depth_edges(depth: np.ndarray, max_span: float = EDGE_DEPTH_SPAN) -> np.ndarray:
@@ -99,18 +81,6 @@ def depth_edges(depth: np.ndarray, max_span: float = EDGE_DEPTH_SPAN) -> np.ndar
     return (windows.max(axis=0) - windows.min(axis=0)) > max_span
 
 
-def entity_names_by_class(objects: Sequence[PerceivedObject]) -> dict[str, PerceivedObject]:
-    """Entity names for perceived objects: the class name, numbered from the second object of a class on."""
-    out: dict[str, PerceivedObject] = {}
-    for obj in objects:
-        base = OBJECT_CLASSES[obj.class_id]
-        name, k = base, 1
-        while name in out:
-            name, k = f"{base}_{k}", k + 1
-        out[name] = obj
-    return out
-
-
 def affordance_points(frame: Frame, obj: PerceivedObject, on_surface: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """World points (N, 3, m) of a perceived object's affordance pixels where `on_surface` (HxW bool, off depth
     edges), and their affordance ids (N,)."""
@@ -124,14 +94,30 @@ def affordance_points(frame: Frame, obj: PerceivedObject, on_surface: np.ndarray
     return np.concatenate(points), np.concatenate(ids)
 
 
-def scene_body_of_class(frame: Frame, class_id: int) -> str | None:
-    """The scene body of the first ground-truth instance of `class_id` (to tell when a perceived object moves)."""
+def scene_bodies(frame: Frame, objects: Sequence[PerceivedObject]) -> list[str | None]:
+    """The scene body each perceived object is: the ground-truth instance its mask overlaps most (None without
+    labels or overlap). Names the recorded results as the scene names the body, and tells when it moves."""
     if frame.labels is None:
-        return None
-    for iid, name in enumerate(frame.labels.instance_names, start=1):
-        if int(frame.labels.instance_classes[iid]) == class_id:
-            return name
-    return None
+        return [None] * len(objects)
+    out: list[str | None] = []
+    for obj in objects:
+        ids = frame.labels.instance_map[obj.mask]
+        ids = ids[ids > 0]
+        out.append(frame.labels.instance_names[int(np.bincount(ids).argmax()) - 1] if ids.size else None)
+    return out
+
+
+def entity_names(objects: Sequence[PerceivedObject], bodies: Sequence[str | None]) -> list[str]:
+    """Entity names of perceived objects: their scene body's (`body_slug`), else the class name, numbered from
+    the second object of a name on."""
+    out: list[str] = []
+    for obj, body in zip(objects, bodies):
+        base = body_slug(body) if body else OBJECT_CLASSES[obj.class_id]
+        name, k = base, 1
+        while name in out:
+            name, k = f"{base}_{k}", k + 1
+        out.append(name)
+    return out
 
 
 def horizontal_ring(centre_xy: np.ndarray, radius: float, z: float, n: int = 48) -> np.ndarray:
@@ -140,443 +126,213 @@ def horizontal_ring(centre_xy: np.ndarray, radius: float, z: float, n: int = 48)
     return np.stack([centre_xy[0] + radius * np.cos(a), centre_xy[1] + radius * np.sin(a), np.full_like(a, z)], 1)
 
 
-def _pose_changed(pose: np.ndarray, last: np.ndarray) -> bool:
-    """Whether a pose (x y z qx qy qz qw) differs from `last` beyond POSE_TOLERANCE (q and -q are the same)."""
-    if np.max(np.abs(pose[:3] - last[:3])) > POSE_TOLERANCE:
-        return True
-    dq = min(np.max(np.abs(pose[3:] - last[3:])), np.max(np.abs(pose[3:] + last[3:])))
-    return dq > POSE_TOLERANCE
+def jpeg(rgb: np.ndarray) -> rr.EncodedImage:
+    """An RGB image as Rerun's own JPEG encoding of it."""
+    return rr.Image(rgb).compress(jpeg_quality=JPEG_QUALITY)
 
 
-@dataclass
-class _Watch:
-    """Perception entities of one body, cleared when the body leaves the pose it was seen at."""
+def png_depth(depth: np.ndarray, depth_range: tuple[float, float]) -> rr.EncodedDepthImage:
+    """A metric depth image (m) as a 16-bit PNG of millimetres (0: no depth), coloured over `depth_range` (m)."""
+    from PIL import Image
 
-    body: int
-    label: str
-    position: np.ndarray
-    quat_wxyz: np.ndarray
-    paths: list[str]
-
-
-def _legend() -> rr.Points2D:
-    """A row of swatches, one per affordance class, coloured and labelled through the annotation context."""
-    ids = np.arange(1, len(AFFORDANCES))
-    return rr.Points2D(np.column_stack([100.0 * ids, np.zeros(len(ids))]), radii=8.0, class_ids=ids,
-                       labels=[AFFORDANCES[i] for i in ids], show_labels=True)
+    mm = np.clip(np.round(np.nan_to_num(np.asarray(depth, dtype=np.float64)) * 1000.0), 0, 65535).astype(np.uint16)
+    buf = io.BytesIO()
+    Image.fromarray(mm).save(buf, format="PNG")
+    return rr.EncodedDepthImage(buf.getvalue(), media_type="image/png", meter=1000.0, depth_range=depth_range)
 
 
-class EpisodeRecorder:
-    """Streams one episode to `path` as it runs (nothing is lost if the episode dies half way)."""
-
-    def __init__(self, path: Path, seed: int, properties: dict[str, object] | None = None,
-                 flush_period: float = 1.0):
-        self.path = Path(path)
-        self.flush_period = float(flush_period)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self.rec = rr.RecordingStream("affordance_pour", recording_id=f"episode-seed-{seed}")
-        self.rec.save(str(self.path))
-        self.rec.send_blueprint(default_blueprint())
-        props = {"seed": seed, **{f"version_{k}": v for k, v in package_versions().items()}}
-        props.update(properties or {})
-        self.rec.send_property("episode", rr.AnyValues(**{k: str(v) for k, v in props.items()}))
-        self.rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-        # at the root: the camera's segmentation images and the 3D affordance points share the class table
-        self.rec.log("/", affordance_annotations(), static=True)
-        self.rec.log("camera/legend", _legend(), static=True)
-        for path, (name, color) in SERIES.items():
-            self.rec.log(path, rr.SeriesLines(names=name, colors=[color]), static=True)
-        self._model: mujoco.MjModel | None = None
-        self._data: mujoco.MjData | None = None
-        self._moving_bodies: list[int] = []
-        self._body_paths: dict[int, str] = {}
-        self._last_sent_pose: dict[int, np.ndarray] = {}
-        self._particle_bodies: np.ndarray = np.zeros(0, dtype=int)
-        self._watches: list[_Watch] = []
-        self._tool_path: list[np.ndarray] = []
-        # buffered ticks: times (s), body poses (T, B, 7), liquid (T, P, 3), named scalars
-        self._tick_times: list[float] = []
-        self._tick_poses: list[np.ndarray] = []
-        self._tick_liquid: list[np.ndarray] = []
-        self._tick_scalars: dict[str, list[tuple[int, float]]] = {}
-        self._time = 0.0
-
-    def set_time(self, seconds: float) -> None:
-        self._time = float(seconds)
-        self.rec.set_time(TIMELINE, duration=self._time)
-
-    @property
-    def time(self) -> float:
-        """The simulated time (s) the next entries are logged at."""
-        return self._time
-
-    # ------------------------------------------------------------------ 3D scene
-    def log_model(self, model: mujoco.MjModel, data: mujoco.MjData, particle_bodies: list[int]) -> None:
-        """Log every visible part once (static, in its body's frame) and the welded bodies' poses (static)."""
-        self._model, self._data = model, data
-        self._particle_bodies = np.asarray(particle_bodies, dtype=int)
-        shapes = SceneShapes(model)
-        self._body_paths = body_entity_names(model, set(self._particle_bodies.tolist()))
-        for body, path in self._body_paths.items():
-            parts = visual_parts(model, body)
-            for part, geoms in parts.items():
-                entity = path if len(parts) == 1 else f"{path}/{part}"
-                self.rec.log(entity, *shapes.part_archetypes(geoms), static=True)
-            if model.body_weldid[body] == 0:  # welded to the world: its pose never changes
-                self.rec.log(path, rr.Transform3D(translation=data.xpos[body], quaternion=_xyzw(data.xquat[body])),
-                             static=True)
-            else:
-                self._moving_bodies.append(body)
-
-    def log_state(self, data: mujoco.MjData, tool_position: np.ndarray | None = None,
-                  scalars: dict[str, float] | None = None) -> None:
-        """Buffer the moving bodies' poses, the liquid, the tool path and ``scalars`` (entity path -> value) at
-        ``data.time``; sent at the next flush (see the module docstring). Clears the perception of any watched
-        body that has moved."""
-        self._tick_times.append(float(data.time))
-        if self._moving_bodies:
-            self._tick_poses.append(np.concatenate([data.xpos[self._moving_bodies],
-                                                    _xyzw(data.xquat[self._moving_bodies])], axis=1))
-        if self._particle_bodies.size:
-            self._tick_liquid.append(data.xpos[self._particle_bodies].copy())
-        tick = len(self._tick_times) - 1
-        for path, value in (scalars or {}).items():
-            self._tick_scalars.setdefault(path, []).append((tick, float(value)))
-        if tool_position is not None:
-            self._tool_path.append(np.asarray(tool_position, dtype=float).copy())
-        self._clear_moved(data)
-        if self._tick_times and self._tick_times[-1] - self._tick_times[0] >= self.flush_period:
-            self.flush_state()
-
-    def _changed_ticks(self, body: int, poses: np.ndarray) -> list[int]:
-        """Indices of the buffered ticks at which `body` (poses (T, 7)) moved since its last sent pose."""
-        keep, last = [], self._last_sent_pose.get(body)
-        for t, pose in enumerate(poses):
-            if last is None or _pose_changed(pose, last):
-                keep.append(t)
-                last = pose
-        if keep:
-            self._last_sent_pose[body] = poses[keep[-1]].copy()
-        return keep
-
-    def flush_state(self) -> None:
-        """Send the buffered ticks as columns on the ``sim_time`` timeline, then the tool path so far."""
-        if not self._tick_times:
-            return
-        times = np.asarray(self._tick_times)
-        index = [rr.TimeColumn(TIMELINE, duration=_sim_times(times))]
-        if self._tick_poses:
-            poses = np.stack(self._tick_poses)  # (T, B, 7): x y z, qx qy qz qw
-            for j, body in enumerate(self._moving_bodies):
-                ticks = self._changed_ticks(body, poses[:, j])
-                if ticks:
-                    self.rec.send_columns(
-                        self._body_paths[body], indexes=[rr.TimeColumn(TIMELINE, duration=_sim_times(times[ticks]))],
-                        columns=rr.Transform3D.columns(translation=poses[ticks, j, :3],
-                                                       quaternion=poses[ticks, j, 3:]))
-        if self._tick_liquid:
-            liquid = np.stack(self._tick_liquid)  # (T, P, 3)
-            n = liquid.shape[1]
-            self.rec.send_columns("world/liquid", indexes=index, columns=[
-                *rr.Points3D.columns(positions=liquid.reshape(-1, 3)).partition([n] * len(times)),
-                *rr.Points3D.columns(radii=[0.005] * len(times), colors=[LIQUID_COLOR] * len(times))])
-        for path, rows in self._tick_scalars.items():
-            ticks = [t for t, _ in rows]
-            self.rec.send_columns(path, indexes=[rr.TimeColumn(TIMELINE, duration=_sim_times(times[ticks]))],
-                                  columns=rr.Scalars.columns(scalars=[v for _, v in rows]))
-        if len(self._tool_path) >= 2:  # one row at the last tick; send_columns leaves the stream's time alone
-            self.rec.send_columns("world/tool_trajectory",
-                                  indexes=[rr.TimeColumn(TIMELINE, duration=_sim_times(times[-1:]))],
-                                  columns=[*rr.LineStrips3D.columns(strips=[np.asarray(self._tool_path)]),
-                                           *rr.LineStrips3D.columns(radii=[0.002], colors=[(255, 200, 0)])])
-        self._tick_times, self._tick_poses, self._tick_liquid, self._tick_scalars = [], [], [], {}
-
-    # ------------------------------------------------------------------ perception snapshots
-    def body_named(self, name: str) -> int | None:
-        """The model's body id of `name`, or None (before `log_model`, or when the model has no such body)."""
-        if self._model is None:
-            return None
-        body = mujoco.mj_name2id(self._model, mujoco.mjtObj.mjOBJ_BODY, name)
-        return body if body >= 0 else None
-
-    def hide_when_moved(self, body_name: str, paths: list[str]) -> None:
-        """Clear `paths` (perception results about body `body_name`) once the body leaves its present pose by
-        MOVED_DISTANCE or MOVED_ANGLE; a body the model lacks is ignored (nothing to watch)."""
-        body = self.body_named(body_name)
-        if body is None or self._data is None:
-            return
-        for watch in self._watches:
-            if watch.body == body:
-                watch.paths.extend(p for p in paths if p not in watch.paths)
-                return
-        self._watches.append(_Watch(body, body_name, self._data.xpos[body].copy(), self._data.xquat[body].copy(),
-                                    list(paths)))
-
-    def _clear_moved(self, data: mujoco.MjData) -> None:
-        still = []
-        for w in self._watches:
-            angle = 2 * np.arccos(min(1.0, abs(float(np.dot(data.xquat[w.body], w.quat_wxyz)))))
-            if np.linalg.norm(data.xpos[w.body] - w.position) <= MOVED_DISTANCE and angle <= MOVED_ANGLE:
-                still.append(w)
-                continue
-            self.set_time(float(data.time))
-            for path in w.paths:
-                self.rec.log(path, rr.Clear(recursive=True))
-            self.log_text(f"{data.time:6.2f} s  {w.label} moved: its 3D perception hidden")
-        self._watches = still
-
-    # ------------------------------------------------------------------ camera and perception
-    def log_camera(self, frame, affordance_gt: np.ndarray | None = None) -> None:
-        """The scene camera in 3D (pose + pinhole) and its images in 2D, at the frame's time; the default
-        blueprint is sent again with that time in the camera views' names."""
-        self.rec.send_blueprint(default_blueprint(perception_time=float(frame.time)))
-        k = frame.intrinsics
-        pose = frame.world_from_camera
-        self.rec.log("world/camera", rr.Transform3D(translation=pose[:3, 3], mat3x3=pose[:3, :3]))
-        self.rec.log("world/camera", rr.Pinhole(focal_length=[k.fx, k.fy], principal_point=[k.cx, k.cy],
-                                                width=k.width, height=k.height, camera_xyz=rr.ViewCoordinates.RUB,
-                                                image_plane_distance=0.15))
-        if frame.rgb is not None:
-            self.rec.log("camera/rgb", rr.Image(frame.rgb))
-            self.rec.log("world/camera", rr.Image(frame.rgb))
-        if frame.depth is not None:
-            self.rec.log("camera/depth", rr.DepthImage(frame.depth, meter=1.0))
-        if affordance_gt is not None:
-            self.rec.log("camera/affordance_gt", rr.SegmentationImage(affordance_gt))
-
-    def log_detections(self, boxes_xyxy: np.ndarray, classes: np.ndarray, scores: np.ndarray,
-                       affordance_map: np.ndarray | None) -> None:
-        labels = [f"{OBJECT_CLASSES[int(c)]} {s:.2f}" for c, s in zip(classes, scores)]
-        self.rec.log("camera/rgb/detections", rr.Boxes2D(array=np.asarray(boxes_xyxy, dtype=np.float32).reshape(-1, 4),
-                                                         array_format=rr.Box2DFormat.XYXY, labels=labels))
-        if affordance_map is not None:
-            self.rec.log("camera/affordance_pred", rr.SegmentationImage(affordance_map))
-
-    def log_affordance_points(self, name: str, points_world: np.ndarray, affordance_ids: np.ndarray) -> str:
-        """One perceived object's back-projected points (m, world), coloured by affordance id; returns the path."""
-        path = f"world/affordance_points/{name}"
-        self.rec.log(path, rr.Points3D(points_world, radii=0.003, class_ids=np.asarray(affordance_ids)))
-        return path
-
-    def log_pose(self, name: str, position: np.ndarray, rotation: np.ndarray, axis_length: float = 0.08,
-                 show_label: bool = True) -> str:
-        """A target frame (position m, rotation 3x3 world_from_frame) drawn as RGB axes; returns the path."""
-        path = f"world/targets/{name}"
-        self.rec.log(path, rr.Arrows3D(origins=[position] * 3, vectors=(rotation * axis_length).T,
-                                       colors=[(255, 0, 0), (0, 255, 0), (0, 0, 255)], labels=[name, "", ""],
-                                       show_labels=show_label))
-        return path
-
-    def log_point(self, name: str, position: np.ndarray, radius: float = 0.01, show_label: bool = True) -> str:
-        path = f"world/targets/{name}"
-        self.rec.log(path, rr.Points3D([position], radii=radius, colors=[(255, 0, 255)], labels=[name],
-                                       show_labels=show_label))
-        return path
-
-    def log_circle(self, name: str, centre: np.ndarray, radius: float, n: int = 48) -> str:
-        path = f"world/targets/{name}"
-        self.rec.log(path, rr.LineStrips3D([horizontal_ring(centre[:2], radius, centre[2], n)], radii=0.002,
-                                           colors=[(205, 0, 0)]))
-        return path
-
-    def log_disturbance(self, label: str, origin: np.ndarray, vector: np.ndarray) -> str:
-        """A disturbance drawn as an orange arrow (m, world): where a shifted object moved from and by how much,
-        or the camera's believed offset from its true position; returns the path."""
-        path = "world/disturbance"
-        self.rec.log(path, rr.Arrows3D(origins=[origin], vectors=[vector], colors=[(255, 140, 0)], labels=[label],
-                                       radii=0.004))
-        return path
-
-    def log_obstacles(self, obstacles) -> None:
-        """The IK's obstacles (``perception.geometry.Obstacle``): boxes and cylinders, wireframe. Their labels
-        show on hover only (at the default zoom they overlap the targets' labels)."""
-        boxes = [o for o in obstacles if o.half_extents_xy is not None]
-        cylinders = [o for o in obstacles if o.half_extents_xy is None]
-
-        def label(o) -> str:
-            return f"obstacle: {OBJECT_CLASSES[int(o.class_id)]}{' (the target)' if o.of_target else ''}"
-
-        def centre(o) -> list[float]:
-            return [float(o.centre_xy[0]), float(o.centre_xy[1]), (o.bottom_z + o.top_z) / 2]
-
-        if boxes:
-            self.rec.log("world/targets/obstacles/boxes", rr.Boxes3D(
-                centers=[centre(o) for o in boxes],
-                half_sizes=[[*map(float, o.half_extents_xy), (o.top_z - o.bottom_z) / 2] for o in boxes],
-                rotation_axis_angles=[rr.RotationAxisAngle(axis=[0, 0, 1], radians=float(o.yaw)) for o in boxes],
-                colors=[(255, 140, 0)], labels=[label(o) for o in boxes], show_labels=False))
-        if cylinders:
-            self.rec.log("world/targets/obstacles/cylinders", rr.Cylinders3D(
-                centers=[centre(o) for o in cylinders], radii=[float(o.radius) for o in cylinders],
-                lengths=[o.top_z - o.bottom_z for o in cylinders], colors=[(255, 140, 0)],
-                labels=[label(o) for o in cylinders], show_labels=False))
-
-    # ------------------------------------------------------------------ time series and text
-    def log_text(self, text: str, level: str = "INFO") -> None:
-        self.flush_state()  # the state up to this line is in the file before it
-        self.rec.log("log/phases", rr.TextLog(text, level=level))
-
-    def log_attempt(self, attempt) -> None:
-        """One pick-up attempt: which approach it took, where it ended and why."""
-        how = attempt.describe_plan()
-        if attempt.failure_reason is None:
-            self.log_text(f"{self._time:6.2f} s  attempt {attempt.number}: holding the bottle ({how})")
-        else:
-            self.log_text(f"{self._time:6.2f} s  attempt {attempt.number} failed in {attempt.phase}: "
-                          f"{attempt.failure_reason.value}, {attempt.detail} ({how})", level="WARN")
-
-    def log_outcome(self, outcome: dict[str, object]) -> None:
-        """The episode's outcome, as a recording property (every field) and a final text line short enough for
-        the phase log's width (verdict, poured and spilled fractions); it starts with `outcome:` to stand out."""
-        self.rec.send_property("outcome", rr.AnyValues(**{k: str(v) for k, v in outcome.items()}))
-        success = bool(outcome.get("success"))
-        verdict = "SUCCESS" if success else f"FAILED: {outcome.get('failure_reason')}"
-
-        def fraction(key: str) -> str:
-            return f"{float(outcome.get(key) or 0.0):.2f}"
-
-        self.log_text(f"outcome: {verdict} at {self._time:.2f} s, poured {fraction('poured_fraction')}, spilled "
-                      f"{fraction('spilled_fraction')}",
-                      level="INFO" if success else "WARN")
-
-    def close(self) -> None:
-        self.flush_state()
-        self.rec.flush()
-        self.rec.disconnect()
+def scene_depth_range(frame: Frame) -> tuple[float, float]:
+    """The depth colour map's range (m): the task objects' depths with a margin (the kitchen's far walls would
+    take most of the colours), or the image's 2nd to 98th percentile without labels."""
+    depth = frame.depth
+    near = depth[(frame.labels.instance_map > 0) & (depth > 0)] if frame.labels is not None else np.zeros(0)
+    if near.size == 0:
+        valid = depth[depth > 0]
+        return (float(np.percentile(valid, 2)), float(np.percentile(valid, 98))) if valid.size else (0.0, 5.0)
+    return max(0.0, float(near.min()) - DEPTH_MARGIN[0]), float(near.max()) + DEPTH_MARGIN[1]
 
 
-class RecordedRobot:
-    """The simulator as the controller's robot interface, logging the episode as physics advances.
-
-    Every `period` seconds of simulated time it logs the moving bodies, the liquid, the tool path, joint
-    positions, gripper width, liquid fractions and the latest Cartesian tracking error the skills reported
-    (measured tool pose vs the motion's target; none during joint-space moves). Everything else is forwarded to
-    the wrapped simulator unchanged, so control behaves exactly the same.
-    """
-
-    def __init__(self, sim, recorder: EpisodeRecorder, tool_site: str, period: float = 0.05):
-        self._sim = sim
-        self.recorder = recorder
-        self.model, self.data = sim.model, sim.data
-        self._tool_site = sim.model.site(tool_site).id
-        self._period = period
-        self._next_log = sim.data.time + period  # simulated s: the timestep may change between phases
-        self._tracking: tuple[float, float] | None = None
-
-    def __getattr__(self, name):  # set_control, arm_qpos, gripper_width, instability, liquid_metrics, ...
-        return getattr(self._sim, name)
-
-    def on_tracking(self, position_error: float, rotation_error: float) -> None:
-        """Called by the skills with the tool's pose error (m, rad) at each Cartesian control step."""
-        self._tracking = (position_error, rotation_error)
-
-    def on_phase(self, name: str) -> None:
-        self.recorder.set_time(self.data.time)
-        self.recorder.log_text(f"{self.data.time:6.2f} s  phase {name}")
-
-    def on_phase_end(self, name: str) -> None:
-        pass  # the next phase's line (or the outcome) marks it
-
-    def on_attempt(self, attempt) -> None:
-        """A pick-up attempt (`control.outcome.GraspAttempt`) ended: a phase-log line (a warning when it failed)."""
-        self.recorder.set_time(self.data.time)
-        self.recorder.log_attempt(attempt)
-
-    def on_pour_placement(self, placement) -> None:
-        """The tilt begins from `placement` (`control.outcome.PourPlacement`): a phase-log line."""
-        self.recorder.set_time(self.data.time)
-        self.recorder.log_text(f"{self.data.time:6.2f} s  {placement.describe()}")
-
-    def step(self, n_steps: int = 1) -> None:
-        for _ in range(int(n_steps)):
-            self._sim.step(1)
-            if self.data.time >= self._next_log - 1e-9:
-                while self._next_log <= self.data.time + 1e-9:
-                    self._next_log += self._period
-                self.log_now()
-
-    def log_now(self) -> None:
-        d = self.data
-        metrics = self._sim.liquid_metrics()
-        scalars = {"metrics/poured_fraction": metrics.poured_fraction,
-                   "metrics/spilled_fraction": metrics.spilled_fraction,
-                   "metrics/in_bottle_fraction": metrics.in_bottle_fraction,
-                   "metrics/in_flight_fraction": metrics.in_flight_fraction,
-                   "robot/gripper_width": self._sim.gripper_width()}
-        for i, q in enumerate(self._sim.arm_qpos()):
-            scalars[f"robot/joints/q{i + 1}"] = q
-        if self._tracking is not None:
-            scalars["control/tool_position_error_mm"] = 1000 * self._tracking[0]
-            scalars["control/tool_rotation_error_deg"] = float(np.degrees(self._tracking[1]))
-            self._tracking = None
-        self.recorder.log_state(d, d.site_xpos[self._tool_site], scalars)
+def _look_label(recorder: EpisodeRecorder, path: str, look: Look) -> None:
+    """The look's name, written at the top left of its camera's image (the views' titles name no time)."""
+    recorder.log_result(path, look, rr.Points2D([[8.0, 12.0]], radii=0.5, colors=[(255, 255, 255)],
+                                                labels=[look.describe()], show_labels=True))
 
 
 # ---------------------------------------------------------------------------------------------- an episode's steps
 def start_episode_recording(path, seed: int, perception: str, sim) -> EpisodeRecorder:
-    """A recorder streaming to ``path`` with the episode's model and its first state."""
+    """A recorder streaming to ``path`` with the episode's model, its first state and the blueprint framing its
+    bottle and container."""
     recorder = EpisodeRecorder(path, seed, {"perception": perception, "target": sim.scene.target,
                                             "config": sim.config.source_path})
     recorder.set_time(float(sim.data.time))
     particles = [sim.model.body(b).id for b in sim.scene.particle_bodies]
     recorder.log_model(sim.model, sim.data, particles)
+    recorder.set_task(sim.object("source").name, sim.object("target").name,
+                      {o.name: OBJECT_ID[o.kind] for o in sim.scene.objects})
+    points = []
+    for role in ("source", "target"):
+        body = sim.model.body(sim.object(role).name).id
+        points += [sim.data.xpos[body], sim.data.xpos[body] + [0.0, 0.0, body_height(sim.model, body)]]
+    recorder.send_layout(WorkspaceFraming.around(np.asarray(points)))
     recorder.log_state(sim.data)
     return recorder
 
 
+def body_height(model, body: int) -> float:
+    """Top of a body's visible geoms above its frame's origin (m, upright body; from the geoms' bounding boxes)."""
+    import mujoco
+
+    top = 0.0
+    for geoms in visual_parts(model, body).values():
+        for g in geoms:
+            rot = np.zeros(9)
+            mujoco.mju_quat2Mat(rot, model.geom_quat[g])
+            corner = np.abs(rot.reshape(3, 3)[2]) @ model.geom_aabb[g, 3:]
+            top = max(top, float(model.geom_pos[g, 2] + rot.reshape(3, 3)[2] @ model.geom_aabb[g, :3] + corner))
+    return top
+
+
 def log_perception(recorder: EpisodeRecorder, frame: Frame, objects: Sequence[PerceivedObject],
-                   seen: PerceptionResult) -> None:
-    """The frame the perception saw, its detections and affordance maps, and each object's back-projected
-    affordance points (depth edges dropped), hidden in 3D once that object moves."""
-    recorder.log_camera(frame, frame.labels.affordance_map if frame.labels is not None else None)
-    boxes = np.array([d.box_xyxy for d in seen.detections], dtype=np.float32).reshape(-1, 4)
-    classes = np.array([d.class_id for d in seen.detections])
-    scores = np.array([d.score for d in seen.detections])
-    affordance_map = seen.affordance_map
-    recorder.log_detections(boxes, classes, scores, affordance_map)
-    seen = ", ".join(OBJECT_CLASSES[int(c)] for c in classes) or "nothing"
-    recorder.log_text(f"{frame.time:6.2f} s  perceived: {seen}")
+                   seen: PerceptionResult) -> Look:
+    """A look of the scene camera: the camera in 3D, its images, the detections and affordance maps, and each
+    object's back-projected affordance points (depth edges dropped), hidden in 3D once that object moves; the
+    points of an earlier look that this one did not give again are cleared."""
+    look = recorder.begin_look("scene camera", float(frame.time))
+    k, pose = frame.intrinsics, frame.world_from_camera
+    recorder.log_result("world/camera", look, rr.Transform3D(translation=pose[:3, 3], mat3x3=pose[:3, :3]),
+                        rr.Pinhole(focal_length=[k.fx, k.fy], principal_point=[k.cx, k.cy], width=k.width,
+                                   height=k.height, camera_xyz=rr.ViewCoordinates.RUB, image_plane_distance=0.15))
+    if frame.rgb is not None:
+        recorder.log_result("camera/rgb", look, jpeg(frame.rgb))
+    recorder.log_result("camera/depth", look, png_depth(frame.depth, scene_depth_range(frame)))
+    if frame.labels is not None:
+        recorder.log_result("camera/affordance_gt", look, rr.SegmentationImage(frame.labels.affordance_map))
+    _look_label(recorder, "camera/look", look)
+    classes = np.array([d.class_id for d in seen.detections], dtype=int)
+    labels = [f"{OBJECT_CLASSES[int(c)]} {d.score:.2f}" for c, d in zip(classes, seen.detections)]
+    recorder.log_result("camera/rgb/detections", look, rr.Boxes2D(
+        array=np.array([d.box_xyxy for d in seen.detections], dtype=np.float32).reshape(-1, 4),
+        array_format=rr.Box2DFormat.XYXY, labels=labels, radii=1.5, show_labels=True,
+        colors=[OBJECT_COLORS[c % len(OBJECT_COLORS)] for c in classes]))
+    if seen.affordance_map is not None:
+        recorder.log_result("camera/affordance_pred", look, rr.SegmentationImage(seen.affordance_map))
+    recorder.log_text(f"{frame.time:6.2f} s  look {look.index} (scene camera): "
+                      f"{', '.join(OBJECT_CLASSES[int(c)] for c in classes) or 'nothing'}")
     on_surface = ~depth_edges(frame.depth)
-    for name, obj in entity_names_by_class(objects).items():
+    bodies = scene_bodies(frame, objects)
+    fresh = []
+    for obj, body, name in zip(objects, bodies, entity_names(objects, bodies)):
         points, ids = affordance_points(frame, obj, on_surface)
-        if len(points):
-            path = recorder.log_affordance_points(name, points, ids)
-            body = scene_body_of_class(frame, obj.class_id)
-            if body is not None:
-                recorder.hide_when_moved(body, [path])
+        if not len(points):
+            continue
+        path = recorder.log_result(f"world/affordance_points/{name}", look,
+                                   rr.Points3D(points, radii=0.003, class_ids=ids))
+        fresh.append(path)
+        if body is not None:
+            recorder.hide_when_moved(body, [path])
+            if body == recorder.target_body:
+                recorder.clear_at_pour([path])
+    recorder.replace("affordance_points", fresh)
+    return look
 
 
-def log_targets(recorder: EpisodeRecorder, targets: TaskTargets) -> None:
-    """The task targets; the bottle's (grasp pose, mouth) are hidden once the bottle moves, the container's
-    (pour point, opening) once it moves (the scene names the bottle and the target body after their class)."""
+def log_targets(recorder: EpisodeRecorder, targets: TaskTargets, look: Look | None = None) -> None:
+    """The task targets computed from `look` (None: the latest); the bottle's (grasp pose, mouth) are hidden once
+    the bottle moves, the container's (pour point, opening) once it moves, and the pour point when the tilt begins; the
+    obstacles replace those of the earlier targets."""
     g = targets.grasp
     rotation = np.column_stack([g.closing, np.cross(g.approach, g.closing), g.approach])
-    bottle = [recorder.log_pose("grasp_pose", g.position, rotation),
-              recorder.log_point("bottle_mouth", targets.bottle.mouth, show_label=False)]
-    container = [recorder.log_point("pour_point", targets.pour.mouth_point),
-                 recorder.log_circle("container_opening", targets.pour.centre, targets.pour.radius)]
-    recorder.log_obstacles(targets.obstacles)
-    recorder.hide_when_moved("bottle", bottle)
-    recorder.hide_when_moved(OBJECT_CLASSES[targets.pour.class_id], container)
+    bottle = [recorder.log_result("world/targets/grasp_pose", look, rr.Arrows3D(
+                  origins=[g.position] * 3, vectors=(rotation * 0.08).T,
+                  colors=[(255, 0, 0), (0, 255, 0), (0, 0, 255)], labels=["grasp_pose", "", ""], show_labels=True)),
+              recorder.log_result("world/targets/bottle_mouth", look, rr.Points3D(
+                  [targets.bottle.mouth], radii=0.006, colors=[POUR_POINT_COLOR], show_labels=False))]
+    recorder.hide_when_moved(recorder.source_body, bottle)
+    _log_container(recorder, targets.pour, look)
+    log_obstacles(recorder, targets.obstacles, look)
 
 
-WRIST_DEPTH_RANGE = (0.05, 0.6)  # m: the wrist camera's depth colour map
+def log_pour_target(recorder: EpisodeRecorder, pour, obstacles, look: Look | None = None) -> None:
+    """The look before the pour: a phase-log line, the container's opening and pour point from `look` (None: the
+    latest; they replace the earlier ones) and the obstacles the IK uses from now on."""
+    recorder.log_text(f"{recorder.time:6.2f} s  container opening at ({pour.centre[0]:.3f}, "
+                      f"{pour.centre[1]:.3f}) m")
+    _log_container(recorder, pour, look)
+    log_obstacles(recorder, obstacles, look)
 
 
-def log_wrist_frame(recorder: EpisodeRecorder, frame: Frame) -> None:
-    """A look of the wrist camera: its pose and pinhole in 3D (it moves with the hand), its images in 2D."""
+def _log_container(recorder: EpisodeRecorder, pour, look: Look | None) -> None:
+    """The pour point (hidden when the tilt begins: it would cover the bottle's mouth) and the opening."""
+    point = recorder.log_result("world/targets/pour_point", look, rr.Points3D(
+        [pour.mouth_point], radii=0.006, colors=[POUR_POINT_COLOR], labels=["pour_point"], show_labels=False))
+    ring = recorder.log_result("world/targets/container_opening", look, rr.LineStrips3D(
+        [horizontal_ring(pour.centre[:2], pour.radius, pour.centre[2])], radii=0.002, colors=[(205, 0, 0)]))
+    recorder.hide_when_moved(recorder.target_body, [point, ring])
+    recorder.clear_at_pour([point])
+
+
+def _obstacle_body(recorder: EpisodeRecorder, obstacle) -> str | None:
+    """The scene body an obstacle bounds: the nearest (horizontally) task object of its class."""
+    best, best_d = None, np.inf
+    for name, class_id in recorder.instances.items():
+        body = recorder.body_named(name)
+        if class_id != int(obstacle.class_id) or body is None:
+            continue
+        d = float(np.linalg.norm(recorder.body_position(body)[:2] - np.asarray(obstacle.centre_xy)))
+        if d < best_d:
+            best, best_d = name, d
+    return best
+
+
+def log_obstacles(recorder: EpisodeRecorder, obstacles, look: Look) -> None:
+    """The IK's obstacles (``perception.geometry.Obstacle``), one wireframe box or cylinder per entity named
+    after the body it bounds (`world/targets/obstacles/<body>[_k]`), hidden once that body moves; those of the
+    earlier targets not logged again are cleared. Labels show on hover only (they would cover the targets')."""
+    fresh = []
+    for o in obstacles:
+        body = _obstacle_body(recorder, o)
+        base = f"world/targets/obstacles/{body_slug(body) if body else OBJECT_CLASSES[int(o.class_id)]}"
+        path, k = base, 1
+        while path in fresh:
+            path, k = f"{base}_{k}", k + 1
+        label = f"obstacle: {OBJECT_CLASSES[int(o.class_id)]}{' (the target)' if o.of_target else ''}"
+        centre = [float(o.centre_xy[0]), float(o.centre_xy[1]), (o.bottom_z + o.top_z) / 2]
+        if o.half_extents_xy is not None:
+            half = [*map(float, o.half_extents_xy), (o.top_z - o.bottom_z) / 2]
+            shape = rr.Boxes3D(centers=[centre], half_sizes=[half],
+                               rotation_axis_angles=[rr.RotationAxisAngle(axis=[0, 0, 1], radians=float(o.yaw))],
+                               colors=[OBSTACLE_COLOR], labels=[label], show_labels=False,
+                               fill_mode=rr.components.FillMode.MajorWireframe, radii=0.0015)
+        else:
+            shape = rr.Cylinders3D(centers=[centre], radii=[float(o.radius)], lengths=[o.top_z - o.bottom_z],
+                                   colors=[OBSTACLE_COLOR], labels=[label], show_labels=False,
+                                   fill_mode=rr.components.FillMode.MajorWireframe, line_radii=0.0015)
+        fresh.append(recorder.log_result(path, look, shape))
+        if body is not None:
+            recorder.hide_when_moved(body, [path])
+    recorder.replace("obstacles", fresh)
+
+
+def log_wrist_frame(recorder: EpisodeRecorder, frame: Frame) -> Look:
+    """A look of the wrist camera: its pose and pinhole in 3D (hidden once the hand moves on), its images in 2D."""
+    look = recorder.begin_look("wrist camera", float(frame.time))
     k, pose = frame.intrinsics, frame.world_from_camera
-    recorder.rec.log("world/wrist_camera", rr.Transform3D(translation=pose[:3, 3], mat3x3=pose[:3, :3]))
-    recorder.rec.log("world/wrist_camera", rr.Pinhole(focal_length=[k.fx, k.fy], principal_point=[k.cx, k.cy],
-                                                      width=k.width, height=k.height,
-                                                      camera_xyz=rr.ViewCoordinates.RUB, image_plane_distance=0.05))
+    path = recorder.log_result(
+        "world/wrist_camera", look, rr.Transform3D(translation=pose[:3, 3], mat3x3=pose[:3, :3]),
+        rr.Pinhole(focal_length=[k.fx, k.fy], principal_point=[k.cx, k.cy], width=k.width, height=k.height,
+                   camera_xyz=rr.ViewCoordinates.RUB, image_plane_distance=0.05))
+    hand = recorder.camera_body(frame.camera)
+    if hand is not None:
+        recorder.hide_when_moved(hand, [path], label="hand")
     if frame.rgb is not None:
-        recorder.rec.log("wrist/rgb", rr.Image(frame.rgb))
+        recorder.log_result("wrist/rgb", look, jpeg(frame.rgb))
     # the hand's surroundings, not the kitchen's far walls, span the colour map
-    recorder.rec.log("wrist/depth", rr.DepthImage(frame.depth, meter=1.0, depth_range=WRIST_DEPTH_RANGE))
+    recorder.log_result("wrist/depth", look, png_depth(frame.depth, WRIST_DEPTH_RANGE))
+    _look_label(recorder, "wrist/look", look)
+    return look
 
 
-def log_wrist_bottle(recorder: EpisodeRecorder, planned, seen) -> None:
+def log_wrist_bottle(recorder: EpisodeRecorder, planned, seen, look: Look | None = None) -> None:
     """The bottle as the plan had it and as the wrist camera sees it (`BottleEstimate`s): a phase-log line and, in
     3D, a ring around each body (5 mm outside it, at the base and the shoulder), grey where the plan had it and
     yellow where the wrist camera sees it."""
@@ -587,25 +343,49 @@ def log_wrist_bottle(recorder: EpisodeRecorder, planned, seen) -> None:
         for z in (b.bottom_z + 0.01, b.shoulder_z):
             rings.append(horizontal_ring(b.axis_xy, b.radius + 0.005, z))
             colors.append(color)
-    recorder.rec.log("world/targets/wrist_look", rr.LineStrips3D(rings, colors=colors, radii=0.002))
-    recorder.hide_when_moved("bottle", ["world/targets/wrist_look"])
+    path = recorder.log_result("world/targets/wrist_look", look, rr.LineStrips3D(rings, colors=colors, radii=0.002))
+    recorder.hide_when_moved(recorder.source_body, [path])
 
 
-def log_pour_target(recorder: EpisodeRecorder, pour) -> None:
-    """The container's opening and pour point from the look before the pour (they replace the first ones)."""
-    recorder.log_text(f"{recorder.time:6.2f} s  container opening at "
-                      f"({pour.centre[0]:.3f}, {pour.centre[1]:.3f}) m")
-    recorder.log_point("pour_point", pour.mouth_point)
-    recorder.log_circle("container_opening", pour.centre, pour.radius)
+def record_disturbance(recorder: EpisodeRecorder, run, sim):
+    """Apply the episode's disturbance (`pour.disturbance.DisturbanceRun`) with its settling recorded, and draw
+    it: a phase-log line at its time, and for a shift the moved object's old pose (a wireframe ghost) and an
+    arrow at its rim from the old place to the new, cleared when the pour begins. Returns what it did."""
+    before = {b: (sim.data.xpos[b].copy(), sim.data.xquat[b].copy()) for b in recorder.body_paths}
+    t0 = float(sim.data.time)
+    applied = run.disturb_scene(RecordedRobot(sim, recorder, sim.config.robot.tool_site))
+    recorder.flush_state()
+    now = float(sim.data.time)
+    recorder.set_time(applied.time_s if applied.time_s is not None else t0)
+    what = f" ({applied.moved_object})" if applied.moved_object else ""
+    recorder.log_text(f"{recorder.time:6.2f} s  disturbance: {applied.kind.value} {100 * applied.strength:.1f} cm"
+                      f"{what}" + (f"; {applied.note}" if applied.note else "")
+                      + (f", settled by {now:.2f} s" if now > recorder.time else ""), level="WARN")
+    if applied.offset_m is None or applied.origin_m is None:
+        recorder.set_time(now)
+        return applied
+    offset = np.zeros(3)
+    offset[:len(applied.offset_m)] = applied.offset_m
+    origin = np.asarray(applied.origin_m, dtype=float)
+    body = recorder.body_named(applied.moved_object) if applied.moved_object else None
+    drawn = []
+    if body is not None and body in before:
+        position, quat = before[body]
+        drawn.append(_ghost(recorder, body, position, quat))
+        origin = origin + [0.0, 0.0, body_height(sim.model, body) + 0.01]
+    arrow = "world/disturbance/arrow"
+    recorder.rec.log(arrow, rr.Arrows3D(origins=[origin], vectors=[offset], colors=[DISTURBANCE_COLOR], radii=0.006,
+                                        labels=[f"{applied.moved_object or applied.kind.value} moved "
+                                                f"{100 * np.linalg.norm(offset):.1f} cm"], show_labels=True))
+    recorder.clear_at_pour(drawn + [arrow])
+    recorder.set_time(now)
+    return applied
 
 
-def log_disturbance(recorder: EpisodeRecorder, applied) -> None:
-    """The episode's disturbance (`pour.disturbance.AppliedDisturbance`): a phase-log line and an arrow from its
-    origin (the moved object's old base, or the true camera position) along its offset."""
-    recorder.log_text(f"disturbance: {applied.kind.value} {100 * applied.strength:.1f} cm"
-                      + (f" ({applied.moved_object})" if applied.moved_object else "")
-                      + (f"; {applied.note}" if applied.note else ""), level="WARN")
-    if applied.offset_m is not None and applied.origin_m is not None:
-        offset = np.zeros(3)
-        offset[:len(applied.offset_m)] = applied.offset_m
-        recorder.log_disturbance(applied.kind.value, np.asarray(applied.origin_m), offset)
+def _ghost(recorder: EpisodeRecorder, body: int, position: np.ndarray, quat_wxyz: np.ndarray) -> str:
+    """The body's visual parts at a pose it left, as light wireframes (meshes translucent); returns the path."""
+    path = "world/disturbance/old_pose"
+    recorder.rec.log(path, rr.Transform3D(translation=position, quaternion=xyzw(quat_wxyz)))
+    for part, geoms in visual_parts(recorder.model, body).items():
+        recorder.rec.log(f"{path}/{part}", *recorder.shapes.part_archetypes(geoms, ghost=GHOST_COLOR))
+    return path

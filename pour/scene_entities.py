@@ -26,6 +26,7 @@ SCENE_ROOT = "world/scene"
 VISIBLE_GROUPS = (0, 1, 2)  # MuJoCo's visual groups; 3 holds the kitchen's collision copies
 ROBOT_PREFIX = "panda0_"
 SOLID = rr.components.FillMode.Solid
+WIREFRAME = rr.components.FillMode.MajorWireframe
 
 
 def _xyzw(quat_wxyz: np.ndarray) -> np.ndarray:
@@ -36,6 +37,12 @@ def _xyzw(quat_wxyz: np.ndarray) -> np.ndarray:
 def _slug(name: str) -> str:
     """An entity-path part: lower case, runs of anything but letters, digits and _ replaced by one _."""
     return re.sub(r"[^a-z0-9_]+", "_", name.strip().lower()).strip("_") or "unnamed"
+
+
+def body_slug(name: str) -> str:
+    """The entity name of a task object's body (`world/scene/<slug>`): recordings name what they perceived of it
+    the same way."""
+    return _slug(name)
 
 
 def _rotation(quat_wxyz: np.ndarray) -> np.ndarray:
@@ -58,7 +65,7 @@ def body_entity_names(model: mujoco.MjModel, skip: set[int]) -> dict[int, str]:
         elif not name and _has_robot_child(model, body):
             path = "robot/pedestal"  # the kitchen MJCF leaves the column under panda0_link0 unnamed
         elif body in free_bodies:
-            path = _slug(name)  # a task object: bottle, pan, spatula_2, ...
+            path = body_slug(name)  # a task object: bottle, pan, spatula_2, ...
         else:
             path = f"kitchen/{_slug(name) if name else f'body_{body}'}"
         names[body] = f"{SCENE_ROOT}/{path}"
@@ -127,8 +134,9 @@ class SceneShapes:
             return self._material_rgba[mat]
         return (np.clip(self.model.geom_rgba[geom], 0, 1) * 255).round().astype(np.uint8)
 
-    def part_archetypes(self, geoms: list[int]) -> list[object]:
-        """One archetype per shape kind present in `geoms` (other kinds, height fields, are not drawn)."""
+    def part_archetypes(self, geoms: list[int], ghost: tuple[int, int, int, int] | None = None) -> list[object]:
+        """One archetype per shape kind present in `geoms` (other kinds, height fields, are not drawn); `ghost`
+        (RGBA) draws them all in that colour, primitives as wireframes (a pose the body has left)."""
         by_kind: dict[str, list[int]] = {}
         for g in geoms:
             kind = _KIND.get(int(self.model.geom_type[g]))
@@ -136,38 +144,41 @@ class SceneShapes:
                 by_kind.setdefault(kind, []).append(g)
         out: list[object] = []
         m = self.model
+        fill = SOLID if ghost is None else WIREFRAME
+
+        def colors(gs: list[int]) -> list:
+            return [self.color(g) if ghost is None else ghost for g in gs]
+
         if "boxes" in by_kind:
             b = by_kind["boxes"]
             out.append(rr.Boxes3D(centers=m.geom_pos[b], half_sizes=m.geom_size[b], quaternions=_xyzw(m.geom_quat[b]),
-                                  colors=[self.color(g) for g in b], fill_mode=SOLID))
+                                  colors=colors(b), fill_mode=fill))
         if "cylinders" in by_kind:
             c = by_kind["cylinders"]
             out.append(rr.Cylinders3D(centers=m.geom_pos[c], radii=m.geom_size[c, 0], lengths=2 * m.geom_size[c, 1],
-                                      quaternions=_xyzw(m.geom_quat[c]), colors=[self.color(g) for g in c],
-                                      fill_mode=SOLID))
+                                      quaternions=_xyzw(m.geom_quat[c]), colors=colors(c), fill_mode=fill))
         if "spheres" in by_kind:
             s = by_kind["spheres"]
             is_sphere = m.geom_type[s, None] == int(mujoco.mjtGeom.mjGEOM_SPHERE)
             half = np.where(is_sphere, m.geom_size[s, :1], m.geom_size[s])
             out.append(rr.Ellipsoids3D(centers=m.geom_pos[s], half_sizes=half, quaternions=_xyzw(m.geom_quat[s]),
-                                       colors=[self.color(g) for g in s], fill_mode=SOLID))
+                                       colors=colors(s), fill_mode=fill))
         if "capsules" in by_kind:
-            out.append(self._capsules(by_kind["capsules"]))
+            out.append(self._capsules(by_kind["capsules"], colors(by_kind["capsules"]), fill))
         if "meshes" in by_kind:
-            out.append(self._merged_mesh(by_kind["meshes"]))
+            out.append(self._merged_mesh(by_kind["meshes"], ghost))
         return out
 
-    def _capsules(self, geoms: list[int]) -> rr.Capsules3D:
+    def _capsules(self, geoms: list[int], colors: list, fill) -> rr.Capsules3D:
         """Rerun's capsule starts at its translation and runs `length` along its z: start at MuJoCo's -z end."""
         m = self.model
         starts = [m.geom_pos[g] - _rotation(m.geom_quat[g])[:, 2] * m.geom_size[g, 1] for g in geoms]
         return rr.Capsules3D(translations=starts, lengths=2 * m.geom_size[geoms, 1], radii=m.geom_size[geoms, 0],
-                             quaternions=_xyzw(m.geom_quat[geoms]), colors=[self.color(g) for g in geoms],
-                             fill_mode=SOLID)
+                             quaternions=_xyzw(m.geom_quat[geoms]), colors=colors, fill_mode=fill)
 
-    def _merged_mesh(self, geoms: list[int]) -> rr.Mesh3D:
+    def _merged_mesh(self, geoms: list[int], ghost: tuple[int, int, int, int] | None = None) -> rr.Mesh3D:
         """The part's meshes in the body frame as one Mesh3D with vertex normals; per-vertex colours only when its
-        meshes differ in colour."""
+        meshes differ in colour; all in `ghost` (RGBA) when given."""
         m = self.model
         positions, normals, triangles, colors = [], [], [], []
         offset = 0
@@ -179,7 +190,7 @@ class SceneShapes:
             positions.append(m.mesh_vert[v0:v0 + nv] @ rot.T + m.geom_pos[g])
             normals.append(self._vertex_normals(mesh) @ rot.T)
             triangles.append(m.mesh_face[f0:f0 + nf] + offset)
-            colors.append(np.tile(self.color(g), (nv, 1)))
+            colors.append(np.tile(self.color(g) if ghost is None else np.asarray(ghost, dtype=np.uint8), (nv, 1)))
             offset += nv
         uniform = all(np.array_equal(c[0], colors[0][0]) for c in colors)
         return rr.Mesh3D(vertex_positions=np.concatenate(positions).astype(np.float32),

@@ -2,13 +2,13 @@
 
     python -m pour.screenshot recordings/episode_seed0_affordancenet.rrd --time 19.6 --out docs/viewer.png
 
-The viewer has no option to place its time cursor, so the 3D scene (everything under `world/`) is cut at `--time`
-in a temporary copy of the recording, and the copy is opened with the default blueprint following the latest
-data: the scene stands as it was at that time, while the plots and the phase log show the whole episode, as the
-viewer shows them at any time. The viewer draws into a virtual X display through Mesa's software Vulkan driver on
-a machine without a GPU (Debian: `apt-get install -y xvfb mesa-vulkan-drivers libvulkan1`). Without `DISPLAY`
-set, this starts `Xvfb :98` (its Composite extension off: with it on the window stays black) and stops it
-afterwards. The PNG is scaled to `--width` and reduced to a 256-colour palette: a few hundred KB.
+The viewer has no option to place its time cursor, so the recording is cut at `--time` in a temporary copy (every
+row logged later left out, in every view: the scene, the camera images, the plots, the phase log), and the copy is
+opened with the episode's default blueprint (its framing, `view` property) following the latest data: what the
+viewer shows with its cursor at that time, but for the plots, which end there. The viewer draws into a virtual X
+display through Mesa's software Vulkan driver on a machine without a GPU (Debian: `apt-get install -y xvfb
+mesa-vulkan-drivers libvulkan1`). Without `DISPLAY` set, this starts `Xvfb :98` (its Composite extension off: with
+it on the window stays black) and stops it afterwards. The PNG is scaled to `--width`, in full colour.
 """
 
 from __future__ import annotations
@@ -29,40 +29,43 @@ import rerun as rr
 import rerun.blueprint as rrb
 import rerun.chunk as rc
 
-from pour.blueprint import TIMELINE, CameraTab, default_blueprint
+from pour.blueprint import TIMELINE, CameraTab, WorkspaceFraming, default_blueprint
 
 WINDOW = (1920, 1080)  # the viewer window, in points
 VIEWER_TIMEOUT_S = 300  # the software renderer draws a few frames per second; loading takes ~30 s
 
 
 def _cut_chunk(chunk: rc.Chunk, until: timedelta) -> list[rc.Chunk]:
-    """The rows of a temporal 3D-scene chunk at `sim_time` <= `until`; any other chunk as it is (plots and the
-    phase log show their whole episode in the viewer at any time)."""
-    if chunk.is_static or TIMELINE not in chunk.timeline_names or not chunk.entity_path.startswith("/world"):
+    """The rows of a temporal chunk at `sim_time` <= `until`; a static chunk as it is."""
+    if chunk.is_static or TIMELINE not in chunk.timeline_names:
         return [chunk]
     batch = chunk.to_record_batch()
     times = batch.column(TIMELINE)
     keep = pc.less_equal(times, pa.scalar(until, type=times.type))
     kept = batch.filter(keep)
-    return rc.Chunk.from_record_batch(kept) if kept.num_rows else []
+    return rc.Chunk.from_record_batch(kept) if kept.num_rows else []  # a list of chunks
 
 
-def _perception_time(chunks: list[rc.Chunk]) -> float | None:
+def recorded_framing(chunks: list[rc.Chunk]) -> WorkspaceFraming:
+    """The framing the recording's last blueprint was made with (its `view` property), else the default one."""
+    values = {}
     for chunk in chunks:
-        if chunk.entity_path == "/camera/rgb" and TIMELINE in chunk.timeline_names:
-            return chunk.to_record_batch().column(TIMELINE)[0].as_py().total_seconds()
-    return None
+        if chunk.entity_path == "/__properties/view":
+            batch = chunk.to_record_batch()
+            values = {name: batch.column(name)[batch.num_rows - 1].as_py() for name in ("eye", "look_at", "pour_window")
+                      if name in batch.schema.names}
+    return WorkspaceFraming.from_property(values) if "eye" in values else WorkspaceFraming()
 
 
 def cut_recording(path: Path, until_s: float, out: Path, camera_tab: CameraTab = CameraTab.CAMERA) -> Path:
-    """Write the part of recording `path` up to `until_s` (s of simulated time) to `out`, with the default
-    blueprint set to follow the latest data and open on `camera_tab`."""
+    """Write the part of recording `path` up to `until_s` (s of simulated time) to `out`, with the episode's
+    default blueprint set to follow the latest data and open on `camera_tab`."""
     chunks = list(rc.RrdReader(path).store().stream())
     until = timedelta(seconds=until_s)
     rec = rr.RecordingStream("affordance_pour", recording_id=f"screenshot-{path.stem}")
     rec.save(str(out))
-    following = rrb.TimePanel(state="collapsed", play_state=rrb.components.PlayState.Following)
-    rec.send_blueprint(default_blueprint(_perception_time(chunks), time_panel=following, camera_tab=camera_tab))
+    following = rrb.TimePanel(state="collapsed", timeline=TIMELINE, play_state=rrb.components.PlayState.Following)
+    rec.send_blueprint(default_blueprint(recorded_framing(chunks), time_panel=following, camera_tab=camera_tab))
     rec.send_chunks([part for chunk in chunks if not chunk.entity_path.startswith("/__properties")
                      for part in _cut_chunk(chunk, until)])
     rec.flush()
@@ -104,14 +107,15 @@ def viewer_screenshot(recording: Path, png: Path) -> Path:
 
 
 def shrink(png: Path, out: Path, width: int) -> Path:
-    """`png` scaled to `width` pixels and quantised to 256 colours, written to `out`."""
+    """`png` scaled to `width` pixels, in full colour (a palette turned the plots' magenta white and the green
+    "poured" line grey), written to `out`."""
     from PIL import Image
 
     image = Image.open(png).convert("RGB")
     height = round(image.height * width / image.width)
     image = image.resize((width, height), Image.Resampling.LANCZOS)
     out.parent.mkdir(parents=True, exist_ok=True)
-    image.quantize(256, method=Image.Quantize.MEDIANCUT).save(out, optimize=True)
+    image.save(out, optimize=True)
     return out
 
 

@@ -25,6 +25,14 @@ from scenes.iit_aff import AFFORDANCES  # noqa: E402
 
 
 def _image(batch, prefix: str) -> np.ndarray:
+    """The first row's image of an `Image`, `SegmentationImage` or `EncodedImage` (JPEG, PNG) column set."""
+    if f"{prefix}:blob" in batch.schema.names:
+        import io
+
+        from PIL import Image
+
+        blob = bytes(batch.column(f"{prefix}:blob")[0].as_py()[0])
+        return np.asarray(Image.open(io.BytesIO(blob)))
     fmt = batch.column(f"{prefix}:format")[0].as_py()[0]
     buf = np.asarray(batch.column(f"{prefix}:buffer")[0].as_py()[0], dtype=np.uint8)
     channels = buf.size // (fmt["width"] * fmt["height"])
@@ -60,7 +68,7 @@ def read_recording(path: Path) -> dict[str, list]:
 
 def snapshot(path: Path, out: Path) -> Path:
     chunks = read_recording(path)
-    rgb = _image(chunks["/camera/rgb"][0], "Image")
+    rgb = _image(chunks["/camera/rgb"][0], "EncodedImage")
     fig, axes = plt.subplots(2, 2, figsize=(13, 8.5))
     ax = axes[0, 0]
     ax.imshow(rgb)
@@ -106,11 +114,11 @@ def snapshot(path: Path, out: Path) -> Path:
     if "/control/tool_position_error_mm" in chunks:
         t, v = _series(chunks["/control/tool_position_error_mm"])
         ax.plot(t, v, label="tool position error (mm)")
-    t, v = _series(chunks["/robot/gripper_width"])
-    ax.plot(t, 1000 * v, label="gripper width (mm)")
+    t, v = _series(chunks["/robot/gripper_width_mm"])
+    ax.plot(t, v, label="gripper width (mm)")
     ax.set_xlabel("simulated time (s)")
     ax.legend(fontsize=8)
-    ax.set_title("control/* and robot/gripper_width")
+    ax.set_title("control/* and robot/gripper_width_mm")
     outcome = chunks.get("/__properties/outcome")
     if outcome:
         ok = outcome[-1].column("success")[0].as_py()[0]

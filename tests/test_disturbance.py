@@ -97,13 +97,15 @@ def test_a_bottle_moved_as_the_arm_sets_off_is_seen_by_the_wrist_camera_and_gras
     import rerun.chunk as rc
 
     from pour.episode import run_episode
+    from pour.recorder import EpisodeRecorder
 
     shift = Disturbance("bottle_shift", 0.03, "approach")
     open_loop = run_episode(5, perception="oracle", disturbance=shift, closed_loop=False)
     closed = run_episode(5, perception="oracle", disturbance=shift, record_path=tmp_path / "wrist.rrd")
     store = list(rc.RrdReader(tmp_path / "wrist.rrd").store().stream())
-    lines = [t[0] if isinstance(t, list) else t for chunk in store if chunk.entity_path == "/log/phases"
-             for rb in [chunk.to_record_batch()] for t in rb.column("TextLog:text").to_pylist()]
+    lines = EpisodeRecorder.logical_lines([t[0] if isinstance(t, list) else t for chunk in store
+                                           if chunk.entity_path == "/log/phases" for rb in [chunk.to_record_batch()]
+                                           for t in rb.column("TextLog:text").to_pylist()])
     # the open loop closes where the bottle stood: on its edge, and the bottle slips out as it is lifted
     assert open_loop.failure_reason in ("grasp_failed", "grasp_slipped") and len(open_loop.result.attempts) == 1
     assert "verify" not in open_loop.phase_times and "back_off" not in open_loop.phase_times
@@ -146,7 +148,7 @@ def test_the_closed_loop_grasps_a_bottle_that_moved_after_the_first_look(tmp_pat
     open_loop = run_episode(0, perception="oracle", disturbance=shift, closed_loop=False)
     closed = run_episode(0, perception="oracle", disturbance=shift, record_path=tmp_path / "shifted.rrd")
     entities = {chunk.entity_path for chunk in rc.RrdReader(tmp_path / "shifted.rrd").store().stream()}
-    assert "/world/disturbance" in entities  # the recording draws the shift
+    assert {"/world/disturbance/arrow", "/world/disturbance/old_pose"} <= entities  # the recording draws the shift
     assert open_loop.failure_reason == "grasp_failed" and open_loop.looks == 1  # closed on where it stood
     # the first look and the one before the grasp (the world moved on) perceived; the one before the pour found
     # the pan's depth as that one saw it; and the wrist camera's saw the bottle where that look put it

@@ -15,6 +15,7 @@ from scipy.spatial import cKDTree
 
 from perception.geometry import backproject
 from pour.oracle import oracle_objects
+from pour.recorder import EpisodeRecorder
 from pour.recording import EDGE_DEPTH_SPAN
 from sim import KitchenSim
 
@@ -32,9 +33,8 @@ PHASE_LOG = "/log/phases"
 EXPECTED_ENTITIES = (
     "/world/liquid", CAMERA, AFFORDANCE_POINTS + "bottle", "/world/targets/grasp_pose", "/world/targets/pour_point",
     "/world/targets/container_opening", "/world/tool_trajectory",
-    "/world/targets/obstacles/cylinders",  # the container, always
     "/camera/rgb", "/camera/rgb/detections", "/camera/affordance_pred", "/camera/affordance_gt", "/camera/depth",
-    POURED, SPILLED, IN_BOTTLE, IN_FLIGHT, "/robot/gripper_width", "/robot/joints/q1", "/control/tool_position_error_mm",
+    POURED, SPILLED, IN_BOTTLE, IN_FLIGHT, "/robot/gripper_width_mm", "/robot/joints/q1", "/control/tool_position_error_mm",
     PHASE_LOG, "/world/scene/robot/link7", "/world/scene/bottle")
 TIMELINE = "sim_time"
 SCALARS = "Scalars:scalars"
@@ -63,6 +63,8 @@ def test_recording_has_the_entities_and_the_sim_timeline(recorded):
     assert TIMELINE in timelines
     for entity in EXPECTED_ENTITIES:
         assert entity in chunks, entity
+    target = f"/world/targets/obstacles/{outcome.target}"  # the container, always, named after its body
+    assert target in chunks or any(p.startswith(target + "_") for p in chunks), sorted(chunks)
     assert subprocess.run([str(Path(sys.executable).parent / "rerun"), "rrd", "verify", str(path)],
                           capture_output=True).returncode == 0
 
@@ -74,7 +76,7 @@ def test_logged_outcome_and_phases_agree_with_the_outcome_record(recorded):
     assert props.column("success").to_pylist()[0][0] == str(outcome.success)
     assert props.column("poured_fraction").to_pylist()[0][0] == str(outcome.poured_fraction)
     phases = [t for rb in chunks[PHASE_LOG] for t in rb.column("TextLog:text").to_pylist()]
-    phases = [p[0] if isinstance(p, list) else p for p in phases]
+    phases = EpisodeRecorder.logical_lines([p[0] if isinstance(p, list) else p for p in phases])
     assert any("phase tilt" in p for p in phases) and any(p.startswith("outcome:") for p in phases)
     assert outcome.success
     # the closed loop's steps: the lift check, one attempt that holds, the look before the pour

@@ -13,7 +13,7 @@ import pyarrow as pa
 import pytest
 import rerun.chunk as rc
 
-from pour.blueprint import CAMERA_VIEW, KITCHEN_VIEW, SERIES, WORKSPACE_EYE, WORKSPACE_VIEW
+from pour.blueprint import CAMERA_VIEW, KITCHEN_VIEW, POUR_VIEW, SERIES, WORKSPACE_EYE, WORKSPACE_VIEW
 from pour.recording import depth_edges
 from scenes.iit_aff import AFFORDANCES
 
@@ -86,7 +86,7 @@ def _latest_blueprint(recording: Path) -> list:
     """Record batches of the blueprint sent last (the viewer's default): the one with the latest log time."""
     reader = rc.RrdReader(recording)
     stores = [[c.to_record_batch() for c in reader.store(store=s).stream()] for s in reader.blueprints()]
-    assert len(stores) >= 2  # one when the recording starts, one naming the time of each look
+    assert len(stores) == 2  # one when the recording starts, one at its end with the pour's window (none per look)
 
     def sent(batches: list) -> int:
         return max(b.column("log_time").cast(pa.int64()).to_numpy().max() for b in batches
@@ -95,32 +95,49 @@ def _latest_blueprint(recording: Path) -> list:
     return max(stores, key=sent)
 
 
+def _property(entities: dict, name: str) -> dict:
+    batch = entities[f"/__properties/{name}"][-1]
+    return {n: batch.column(n)[0].as_py() for n in batch.schema.names if ":" not in n and n != "rerun.controls.RowId"}
+
+
 @pytest.mark.slow
 def test_the_blueprint_names_its_views_and_origins(recording, entities):
-    views, eyes = {}, []
-    last_look = _times(entities["/camera/rgb"], "Image:buffer")[-1]
+    views, eyes, pour_range = {}, [], None
     for batch in _latest_blueprint(recording):
         if "ViewBlueprint:display_name" in batch.schema.names:
             name = batch.column("ViewBlueprint:display_name")[0].as_py()[0]
             views[name] = (batch.column("ViewBlueprint:class_identifier")[0].as_py()[0],
                            batch.column("ViewBlueprint:space_origin")[0].as_py()[0])
         if "EyeControls3D:position" in batch.schema.names:
-            eyes.append(batch.column("EyeControls3D:position")[0].as_py()[0])
+            eyes.append((batch.column("EyeControls3D:position")[0].as_py()[0],
+                         batch.column("EyeControls3D:look_target")[0].as_py()[0]))
+        if "TimeAxis:view_range" in batch.schema.names:
+            pour_range = batch.column("TimeAxis:view_range")[0].as_py()[0]
     assert views[WORKSPACE_VIEW] == ("3D", "world") and views[KITCHEN_VIEW] == ("3D", "world")
-    assert np.allclose(eyes, [WORKSPACE_EYE], atol=1e-6)  # only the workspace view has its eye set
-    camera = [v for n, v in views.items() if n.startswith(CAMERA_VIEW)]
-    # says when it was seen: the last look's time (the look before the pour, after the lift)
-    assert last_look > 11.0 and camera == [("2D", "camera")] and any(f"t = {last_look:.2f} s" in n for n in views)
-    assert views["Predicted affordances"] == ("2D", "camera/affordance_pred")
-    assert views["Ground-truth affordances"] == ("2D", "camera/affordance_gt")
-    assert views["Affordance colours"] == ("2D", "camera/legend")
-    assert views["Phases"] == ("TextLog", "log/phases")
+    # only the workspace view has its eye set: aimed at this episode's bottle and container (the view property)
+    (eye, look_at), = eyes
+    view = _property(entities, "view")
+    assert np.allclose(eye, view["eye"], atol=1e-5) and np.allclose(look_at, view["look_at"], atol=1e-5)
+    assert not np.allclose(eye, WORKSPACE_EYE, atol=0.05)
+    bases = [np.ravel(_column(entities[f"/world/scene/{b}"], "Transform3D:translation")[0])[:3]
+             for b in ("bottle", _property(entities, "episode")["target"][0])]
+    assert np.min(np.array(bases)[:, :2], 0).tolist() <= list(look_at[:2]) <= np.max(np.array(bases)[:, :2], 0).tolist()
+    # no view title names a time (each result names its look in its data)
+    assert views[CAMERA_VIEW] == ("2D", "camera") and not [n for n in views if re.search(r"\d s\b|t = ", n)]
+    assert views["Predicted affordances"] == ("2D", "camera") == views["Ground-truth affordances"]
+    assert views["Affordance colours"] == ("2D", "legend")
+    assert views["Phases"] == ("TextLog", "log/phases") and views["Outcome"] == ("TextDocument", "log/outcome")
     plots = {origin for kind, origin in views.values() if kind == "TimeSeries"}
-    assert plots == {"metrics", "robot/joints", "robot/gripper_width", "control/tool_position_error_mm",
+    assert plots == {"metrics", "robot/joints", "robot/gripper_width_mm", "control/tool_position_error_mm",
                      "control/tool_rotation_error_deg"}
-    units = {n: re.search(r"\((rad|m|mm|deg|fraction of particles)\)$", n) for n, (k, _) in views.items()
-             if k == "TimeSeries"}
+    units = {n: re.search(r"\((rad|m|mm|deg|fraction)\)$", n) for n, (k, _) in views.items() if k == "TimeSeries"}
     assert all(units.values()), units  # one unit per plot, in its title
+    # the pour plot spans the ticks with liquid in flight, and is seconds wide, not the whole episode
+    flying = [t for t, v in zip(_times(entities["/metrics/in_flight_fraction"], "Scalars:scalars"),
+                                _column(entities["/metrics/in_flight_fraction"], "Scalars:scalars")) if v[0] >= 0.05]
+    assert views[POUR_VIEW] == ("TimeSeries", "metrics") and pour_range is not None
+    start, end = pour_range["start"] / 1e9, pour_range["end"] / 1e9
+    assert start < min(flying) < max(flying) < end and end - start < 6.0
 
 
 @pytest.mark.slow
@@ -144,21 +161,27 @@ def test_the_legend_tells_every_affordance_apart(entities):
               for i in range(1, len(AFFORDANCES))}
     assert set(colors) == set(AFFORDANCES[1:])
     assert np.abs(colors["support"] - colors["w-grasp"]).sum() > 100  # the paper's two olives, told apart
-    legend = _column(entities["/camera/legend"], "Points2D:class_ids")[0]
+    legend = _column(entities["/legend/swatches"], "Points2D:class_ids")[0]
     assert sorted(legend) == list(range(1, len(AFFORDANCES)))
 
 
 @pytest.mark.slow
 def test_perception_is_hidden_in_3d_once_its_object_moves(entities):
-    seen = _times(entities["/camera/rgb"], "Image:buffer")
-    # the images the perception saw stay: the first look's, and the look before the pour (after the lift)
+    seen = _times(entities["/camera/rgb"], "EncodedImage:blob")
+    # the images the perception saw: the first look's, and the look before the pour (after the lift)
     assert seen[0] == pytest.approx(0.3) and len(seen) == 2 and seen[1] > 11.0
     cleared = _times(entities["/world/targets/grasp_pose"], "Clear:is_recursive")
     assert len(cleared) == 1 and 11.0 < cleared[0] < seen[1]  # cleared when the bottle leaves, after the grasp
     # the bottle's points: cleared when it leaves, logged again in the hand by the second look, cleared as it moves on
     cleared = _times(entities["/world/affordance_points/bottle"], "Clear:is_recursive")
     assert len(cleared) == 2 and 11.0 < cleared[0] < seen[1] < cleared[1]
-    assert not _times(entities["/world/targets/pour_point"], "Clear:is_recursive")  # the pan stays put
+    # the pan stays put: its pour point and points go when the tilt begins (they would cover the stream), its
+    # opening stays
+    tilt = [t for t, text in zip(_times(entities["/log/phases"], "TextLog:text"),
+                                 _column(entities["/log/phases"], "TextLog:text")) if "phase tilt" in text[0]]
+    assert _times(entities["/world/targets/pour_point"], "Clear:is_recursive") == tilt
+    assert _times(entities["/world/affordance_points/pan"], "Clear:is_recursive") == tilt
+    assert not _times(entities["/world/targets/container_opening"], "Clear:is_recursive")
 
 
 def test_depth_edges_drop_a_mask_that_spills_onto_the_background():
