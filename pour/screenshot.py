@@ -32,7 +32,7 @@ import rerun.chunk as rc
 from pour.blueprint import TIMELINE, CameraTab, WorkspaceFraming, default_blueprint
 
 WINDOW = (1920, 1080)  # the viewer window, in points
-VIEWER_TIMEOUT_S = 300  # the software renderer draws a few frames per second; loading takes ~30 s
+VIEWER_TIMEOUT_S = 900  # the software renderer draws a few frames per second; loading takes ~30 s, minutes on a busy machine
 
 
 def _cut_chunk(chunk: rc.Chunk, until: timedelta) -> list[rc.Chunk]:
