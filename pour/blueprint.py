@@ -43,9 +43,9 @@ WORKSPACE_LOOK_AT = (-0.05, 0.5, 1.68)
 # eye, so that the arm above the objects stays in view; its distance per metre of the task's extent (the
 # bottle-container span plus a margin), never nearer than FRAMING_MIN_DISTANCE (m).
 FRAMING_DIRECTION = (0.83, -0.12, 0.55)
-FRAMING_DISTANCE_PER_M = 2.6
-FRAMING_MIN_DISTANCE = 1.4
-FRAMING_ABOVE = 0.18  # m: the look target above the objects' tops, where the lifted bottle and the arm move
+FRAMING_DISTANCE_PER_M = 2.3
+FRAMING_MIN_DISTANCE = 1.3
+FRAMING_ABOVE = 0.15  # m: the look target above the objects' tops, where the lifted bottle and the arm move
 
 # The paper's `support` (153, 153, 0) and `w-grasp` (141, 134, 0) are two olives a viewer cannot tell apart; the
 # recordings alone draw `support` (only the spatula's head, a distractor) in this yellow. Data, the dataset and the
