@@ -5,9 +5,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from control.phases import Phase
 from pour.recorder import EpisodeRecorder
 
-POUR_PHASE = "tilt"  # control.sequencer.TILT_PHASE: the phase whose start clears what would cover the stream
+POUR_PHASE = Phase.TILT  # the phase whose start clears what would cover the stream
 
 
 def _phase_name(phase: object) -> str:
