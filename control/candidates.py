@@ -117,7 +117,7 @@ class CandidatePlanner:
         yield from self._plans(errors)
         # the container's handle (its obstacles after the body's): a bottle standing against a handle's end can
         # be reached only with the hand over or beside the handle; the old open loop took such grasps, brushing
-        # it (learned seed 89: a pan's handle 1 cm from a jar, pushed by the hand through the grasp), and a touch
+        # it (a pan's handle 1 cm from a jar, pushed by the hand through the grasp), and a touch
         # beats giving up
         if self._target_handle and not self._handle_dropped:
             self.ik.drop_obstacles(self._target_handle)

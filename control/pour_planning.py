@@ -179,7 +179,7 @@ class PourPlanner:
         if tilt is None:
             return None
         # and back upright: the arm comes back in another configuration, where the bottle or the hand can meet
-        # something the way in did not (seed 8207: the bottle 7.5 mm from the robot's base, 10.2 mm short)
+        # something the way in did not (the bottle 7.5 mm from the robot's base, the untilt 10.2 mm short)
         untilt = run(motion.reversed(p.untilt_time), p.untilt_settle)
         return None if untilt is None else min(tilt, untilt)
 

@@ -53,7 +53,7 @@ __all__ = ["EpisodeRecorder", "RecordedRobot", "Look", "package_versions", "star
 
 # Mask pixels whose 3x3 depth neighbourhood spans more than this (m) are dropped from the recorded affordance points
 # (object edges would land on the stove behind the bottle and outside the pan rim). The task targets keep every
-# pixel: filtering them too moved the pour point 0.4-0.8 mm away from the container's true centre on seeds 0-4.
+# pixel: filtering them too moved the pour point 0.4-0.8 mm away from the container's true centre.
 EDGE_DEPTH_SPAN = 0.02
 JPEG_QUALITY = 90
 WRIST_DEPTH_RANGE = (0.05, 0.6)  # m: the wrist camera's depth colour map

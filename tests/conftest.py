@@ -21,6 +21,15 @@ def recorded_oracle_episode(tmp_path_factory):
 
 
 @pytest.fixture(scope="session")
+def geometry_scenes():
+    """The target-estimation tests' fast scenes (tests/geometry_scenes.py): every container kind once, train and
+    novel families; built once per worker."""
+    from tests.geometry_scenes import FAST_SCENES, scene
+
+    return [scene(*s) for s in FAST_SCENES]
+
+
+@pytest.fixture(scope="session")
 def fake_robot_kitchen():
     """The kitchen of seed 0 with a cup and no distractors, whose model and state a fake robot
     (`tests.fake_control.FakeRobot`) reads the Franka's names from. Shared: no test moves it."""
