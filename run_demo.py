@@ -73,7 +73,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--objects", choices=("train", "novel", "primitives", "assets_train", "assets_novel"),
                    default="train",
                    help="object family set: train (the detector's training families, default), novel (families it "
-                        "never saw), primitives (the first sessions' hand-built shapes), assets_train / assets_novel "
+                        "never saw), primitives (hand-built box shapes), assets_train / assets_novel "
                         "(LIBERO's models; pip install -e '.[assets]')")
     p.add_argument("--weights", type=Path, default=None,
                    help="AffordanceNet checkpoint (default: perception/weights/affordancenet_lite.pt)")
@@ -112,27 +112,52 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--fail-under", type=_rate, default=None, metavar="RATE",
                    help="exit 1 when a perception mode's success rate falls below RATE (0-1), for CI gates; "
                         "runs an evaluation even for one episode")
+    base = p.add_mutually_exclusive_group()
+    base.add_argument("--baseline", type=Path, default=None, metavar="BASE",
+                      help="regression test against an earlier evaluation (its .json report or .jsonl): run exactly "
+                           "its seeds, perception modes, family set, target and disturbance (options contradicting "
+                           "them are refused), then compare seed by seed (python -m pour.compare) and exit 1 on a "
+                           "significant drop; the comparison goes beside --report as .compare.md/.json/.png")
+    base.add_argument("--before", default=None, metavar="REV",
+                      help="as --baseline, with the baseline produced first at git revision REV (in a temporary "
+                           "worktree, with the options given here; its report goes beside --report)")
+    from pour.compare.cli import add_decision_arguments
+
+    add_decision_arguments(p)
     p.add_argument("-v", "--verbose", action="count", default=0, help="more output (-v phases, -vv debug)")
     p.add_argument("-q", "--quiet", action="store_true", help="print only the outcome line(s)")
     return p
+
+
+def given_options(argv: list[str]) -> dict[str, object]:
+    """The options `argv` gives explicitly (dest -> value), told apart from defaults by parsing with none."""
+    parser = build_parser()
+    for action in parser._actions:
+        action.default = argparse.SUPPRESS
+    return vars(parser.parse_args(argv))
 
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     parser = build_parser()
     args = parser.parse_args(argv)
+    args.given = given_options(argv)
     try:  # the combination is checked where a disturbance is defined, before any episode starts
         Disturbance(args.disturb, args.disturb_strength, args.disturb_at)
     except ValueError as err:
         parser.error(str(err))
     try:
+        from commandline.interrupts import sigterm_as_keyboard_interrupt
+
         if args.task == "put_away":
             from pour.put_away.cli import run_put_away_cli
 
-            return int(run_put_away_cli(args))
+            with sigterm_as_keyboard_interrupt():
+                return int(run_put_away_cli(args))
         from pour.cli import run_cli
 
-        return int(run_cli(args, argv))
+        with sigterm_as_keyboard_interrupt():  # `kill` stops a run as Ctrl-C does
+            return int(run_cli(args, argv))
     except CommandError as err:
         print(f"run_demo.py: error: {err}", file=sys.stderr)
         return int(err.exit_code)

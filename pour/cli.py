@@ -10,6 +10,8 @@ import argparse
 import json
 import shlex
 import sys
+from collections.abc import Sequence
+from dataclasses import replace
 from pathlib import Path
 
 from commandline.exit_codes import EnvironmentProblem, ExitCode, UsageError
@@ -18,7 +20,9 @@ from perception.shipped import DEFAULT_WEIGHTS
 from pour.evaluate import (
     ERROR,
     EpisodeJob,
+    EpisodePlan,
     EvaluationInterrupted,
+    OutputUnwritable,
     ResultsConflict,
     ResultsCorrupt,
     ResultsWriteFailed,
@@ -33,6 +37,7 @@ from pour.preflight import (
     check_backend,
     check_rendering,
     check_weights,
+    check_workers,
     report_paths,
 )
 
@@ -93,7 +98,7 @@ def format_summary(outcome: dict) -> str:
 def _is_single_episode(args: argparse.Namespace) -> bool:
     """One episode with a summary, unless the user asked for what only an evaluation gives (a report, a gate)."""
     return (args.episodes == 1 and args.perception != "both" and args.report is None
-            and args.fail_under is None)
+            and args.fail_under is None and args.baseline is None and args.before is None)
 
 
 def _preflight(modes: list[str], weights: Path, precision: str, recordings: Path | None) -> None:
@@ -109,7 +114,47 @@ def run_cli(args: argparse.Namespace, argv: list[str]) -> int:
     weights = args.weights or DEFAULT_WEIGHTS
     if _is_single_episode(args):
         return _run_single(args, weights)
+    if args.baseline is not None or args.before is not None:
+        return _run_against_baseline(args, weights, argv)
     return _run_evaluation(args, weights, argv)
+
+
+def _run_against_baseline(args: argparse.Namespace, weights: Path, argv: list[str]) -> int:
+    """--baseline BASE (or --before REV, which produces BASE first): the evaluation of exactly the baseline's
+    episodes, then their comparison (`pour.compare`); exits as the comparison does, unless episodes crashed or
+    the run was interrupted."""
+    from pour.compare import CompareOptions, load_evaluation, run_comparison
+    from pour.compare.against import check_options, plan_of, produce_baseline
+
+    report = report_paths(args.report or DEFAULT_REPORT)[0]
+    given = dict(getattr(args, "given", {}))
+    if args.before is not None:
+        for path in report_paths(report):
+            check_writable_file(path, "--report")
+        baseline = produce_baseline(args.before, argv, report)
+        source = f"--before {args.before}"
+    else:
+        baseline, source = args.baseline, f"--baseline {args.baseline}"
+    base = load_evaluation(baseline, "--baseline")
+    if base.path.resolve() == report.with_suffix(".jsonl").resolve():
+        raise UsageError(f"--report {report} is the baseline's own report; pass another --report for the candidate")
+    plan = plan_of(base)
+    check_options(plan, given, source)
+    kind, strength, at = plan.disturb
+    perception = plan.modes[0] if len(plan.modes) == 1 else "both"
+    run = argparse.Namespace(**{**vars(args), "perception": perception, "objects": plan.objects, "target": plan.target,
+                                "disturb": kind, "disturb_strength": args.disturb_strength if strength is None
+                                else strength, "disturb_at": at, "report": report})
+    print(f"{source}: running its {len(plan.seeds)} seeds ({plan.describe_seeds()}), {' and '.join(plan.modes)}, "
+          f"objects {plan.objects}, target {plan.target or 'chosen by each seed'}, disturbance {plan.disturbance}")
+    code = _run_evaluation(run, weights, argv, seeds=plan.seeds, modes=list(plan.modes))
+    if code not in (ExitCode.OK, ExitCode.TASK_FAILED):
+        return code  # interrupted, or episodes crashed: the comparison waits for a complete candidate
+    out = report.with_name(report.stem + ".compare")
+    compared = run_comparison(base.path, report.with_suffix(".jsonl"),
+                              CompareOptions(args.alpha, args.max_drop, out, args.junit,
+                                             (str(weights),), str(args.recordings / "compare")))
+    return max(int(code), int(compared))
 
 
 def _run_single(args: argparse.Namespace, weights: Path) -> int:
@@ -133,31 +178,51 @@ def _run_single(args: argparse.Namespace, weights: Path) -> int:
     return ExitCode.OK if outcome["success"] else ExitCode.TASK_FAILED
 
 
-def _run_evaluation(args: argparse.Namespace, weights: Path, argv: list[str]) -> int:
-    modes = ["affordancenet", "oracle"] if args.perception in (None, "both") else [args.perception]
+def _run_evaluation(args: argparse.Namespace, weights: Path, argv: list[str], seeds: Sequence[int] | None = None,
+                    modes: list[str] | None = None) -> int:
+    """The evaluation of `seeds` (default: --seed .. --seed + --episodes - 1) in `modes` (default: --perception's)."""
+    if modes is None:
+        modes = ["affordancenet", "oracle"] if args.perception in (None, "both") else [args.perception]
+    if seeds is None:  # a range, not a tuple: --episodes 1000000000 builds nothing up front
+        seeds = range(args.seed, args.seed + args.episodes)
     report, results, markdown = report_paths(args.report or DEFAULT_REPORT)
     for path in (report, results, markdown):
         check_writable_file(path, "--report")
     check_backend(args.backend)
+    warning = check_workers(args.workers, len(modes) * len(seeds))
+    if warning:
+        print(f"run_demo.py: warning: {warning}", file=sys.stderr)
     _preflight(modes, weights, args.precision, args.recordings if args.record else None)
     record_dir = str(args.recordings) if args.record else None
-    jobs = [EpisodeJob(seed, mode, args.target, record_dir, str(weights), args.precision, objects=args.objects,
+    runs = [EpisodeJob(args.seed, mode, args.target, record_dir, str(weights), args.precision, objects=args.objects,
                        disturbance=args.disturb, disturbance_strength=args.disturb_strength,
-                       closed_loop=args.closed_loop == "on", disturbance_at=args.disturb_at)
-            for mode in modes for seed in range(args.seed, args.seed + args.episodes)]
+                       closed_loop=args.closed_loop == "on", disturbance_at=args.disturb_at) for mode in modes]
+    contiguous = isinstance(seeds, range) and seeds.step == 1
+    jobs = EpisodePlan(runs, seeds.start, len(seeds)) if contiguous else \
+        [replace(run, seed=seed) for run in runs for seed in seeds]
     try:
-        records = run_evaluation(jobs, results, workers=args.workers, backend=args.backend,
-                                 ray_address=args.ray_address, progress=not args.quiet, notify=print)
+        records = run_evaluation(jobs, results, workers=args.workers,
+                                 backend=args.backend, ray_address=args.ray_address, progress=not args.quiet,
+                                 notify=print)
     except (ResultsConflict, ResultsCorrupt) as err:
         raise UsageError(str(err)) from None
     except EvaluationInterrupted as err:
         print(f"run_demo.py: interrupted; {err.finished} episodes finished in this run and every finished result is "
               f"in {results}\nresume with: python run_demo.py {shlex.join(argv)}", file=sys.stderr)
         return ExitCode.INTERRUPTED
-    except ResultsWriteFailed as err:
+    except (ResultsWriteFailed, OutputUnwritable) as err:
         raise EnvironmentProblem(str(err)) from None
-    write_report(records, report, markdown)
+    try:
+        write_report(records, report, markdown)
+    except OSError as err:
+        raise EnvironmentProblem(f"--report {report}: writing the report failed ({err.strerror or err}); every "
+                                 f"episode's result is kept in {results}: free space, then rerun the same command "
+                                 "(it reuses them and writes the report)") from None
     summaries = summarise(records)
+    for mode, s in summaries.items():
+        if s.disturbance_not_applied:
+            print(f"run_demo.py: note: {s.disturbance_not_applied} {mode} episodes could not be disturbed "
+                  f"({s.disturbance_not_applied_note}); they are left out of the rates", file=sys.stderr)
     print(markdown_report(summaries))
     if args.verbose:
         for r in records:

@@ -238,11 +238,12 @@ class Episode:
         return frame
 
     def disturb(self) -> None:
-        """The disturbance's change to the scene, now."""
-        applied = self.disturbing.disturb_scene(self.sim)
-        if self.recorder is not None:
-            self._at_now()
-            self._recording.log_disturbance(self.recorder, applied)
+        """The disturbance's change to the scene, now (in a recording: the shift, its settling and where the
+        object was)."""
+        if self.recorder is None:
+            self.disturbing.disturb_scene(self.sim)
+        else:
+            self._recording.record_disturbance(self.recorder, self.disturbing, self.sim)
 
     def before_phase(self, phase: Phase) -> None:
         """As a controller phase begins: the disturbance when it is due then, and the phase's liquid mode and
@@ -426,13 +427,13 @@ class EpisodeLookout:
                                                          targets.surface_z, self._params)
         except GeometryError:
             return None
-        if self._recorder is not None:
-            self._recording.log_pour_target(self._recorder, pour)
         # the IK model holds one geom per obstacle of the first look: the container's body takes its fresh
         # cylinder and its other parts (the handle) move with the opening, so that the tuple keeps its layout
         shift = np.asarray(pour.centre[:2]) - np.asarray(targets.pour.centre[:2])
         obstacles = tuple(container[0] if i == 0 else replace(o, centre_xy=np.asarray(o.centre_xy) + shift)
                           if o.of_target else o for i, o in enumerate(targets.obstacles))
+        if self._recorder is not None:
+            self._recording.log_pour_target(self._recorder, pour, obstacles)
         return replace(targets, pour=pour, obstacles=obstacles)
 
 

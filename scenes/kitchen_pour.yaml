@@ -149,6 +149,9 @@ geometry:
   finger_pad_half_height: 0.01     # the finger pads touch this far above and below the grasp height
   grasp_straightness_tolerance: 0.0005   # radius spread over the pads within this of the best counts
   neck_height_prior: 0.035         # mouth above the wrap-grasp top when the neck is not seen
+  neck_min_points: 10              # neck points near the axis that measure the mouth instead of the prior
+  neck_top_percentile: 99.0        # the mouth's height: this percentile of those points' heights
+  neck_radius_percentile: 90.0     # the neck's outer radius: this percentile of their distances to the axis
   # The mouth's height above the rim at full tilt (the pour point). The stream leaves the mouth with the speed
   # it gained along the neck and drifts sideways as it falls: from 5 cm a long-necked flask overshot cups in 4
   # of 5 oracle episodes, from 3 cm in none.
@@ -174,16 +177,25 @@ geometry:
   # pixels below it.
   surface_ring_px: [4, 12]
   base_surface_max_gap: 0.03
+  surface_max_spread: 0.01         # ring points farther than this from their median height are not the counter
   # A neighbour's points less than this above the counter are the counter: a learned mask pasted into its box
   # takes counter pixels around a tool, which widened hammer obstacles from 4.5 to 9.5 cm across the bottle's
   # approach (learned seeds 8039, 8068: ik_infeasible).
   obstacle_surface_margin: 0.005
+  # Points beyond median + this many robust sigmas (MADs) of their distances to the median point are strays: the
+  # bottle's regions, then a container's and a neighbour's.
+  bottle_outlier_mads: 4.0
+  outlier_mads: 5.0
+  obstacle_radius_percentile: 99.0 # a round obstacle's radius: this percentile of its points' distances
   # The closed loop's wrist camera measures the bottle again from the approach's first pose, without a mask: the
   # points of its body band within remeasure_gate beyond the body's radius of the axis the scene camera gave
   # (a bottle that slid 3 cm is still inside), fitted with the body's measured profile. A fit whose median
   # residual exceeds remeasure_max_residual saw something else (a neighbour, the hand) and is not used.
   remeasure_gate: 0.05
   remeasure_max_residual: 0.003
+  remeasure_grid_step: 0.005       # spacing of the grid of axes that fit starts from (Gauss-Newton alone can lock
+                                   # onto a wrong circle when the bottle slid by more than its radius)
+  remeasure_grid_sample: 1500      # points (a seeded subsample, to bound the search's cost) that score each axis
   # The closed loop's look before the pour renders the scene camera's depth first: when the container's pixels
   # of the perception that gave the targets (its mask) still measure their depth within `tolerance`, at least
   # `min_same` of them, and at most `max_changed` of them moved otherwise, the container has not moved and its
@@ -324,6 +336,35 @@ ik:
   # Joint speeds the IK may ask: this share of what the position actuators sustain against the joints' damping
   # (force limit / damping), capped by the datasheet's.
   actuator_speed_headroom: 0.8
+
+# Joint-space planning of the free-space motions (control/planning/: OMPL's RRT-Connect against the IK model's
+# obstacles, the whole arm watched) and their time parameterisation (ruckig): distances m, angles rad.
+planning:
+  # Whether the controller plans its free-space motions with it: the sequencer does not read it yet (its joint
+  # move to the approach and its return are the minimum-jerk joint line and the straight tool lines).
+  enabled: false
+  clearance: 0.005                 # of the hand, the fingers, the wrist and a held bottle (the IK keeps 0.008)
+  proximal_clearance: 0.02         # of the upper arm (links 2-3), which the IK does not watch
+  joint_margin: 0.02               # kept from each joint limit
+  check_step: 0.01                 # rad (Euclidean over the 7 joints) between two collision checks of a segment
+  range: 0.3                       # RRT-Connect's longest extension
+  # The planner's budget: collision checks (~0.3 ms each), the same on every machine; the wall-clock limit (s)
+  # is a safety stop only.
+  max_checks: 20000
+  time_limit: 10.0
+  seed: 0                          # OMPL's seed for an episode's first planning call; each later one adds 1
+  # Goal configurations for a pose: the IK from the nominal seed, then from random seeds within the spread of it.
+  goal_seeds: 4
+  goal_seed_spread: 0.6
+  goal_tolerance: 0.002            # m of IK residual a goal configuration may keep
+  carry_max_tilt: 0.15             # rad from upright a planned motion may tilt a held bottle (the return's)
+  # The trajectories' limits per arm joint (the velocity limit is the IK's: ik.actuator_speed_headroom of what the
+  # position actuators sustain): a tenth of the Franka's datasheet accelerations (15, 7.5, 10, 12.5, 15, 20, 20
+  # rad/s^2) and a 200th of its jerks (7500, 3750, 5000, 6250, 7500, 10000, 10000 rad/s^3). A 1.2 rad swing of
+  # joint 1 from the start pose then takes 4.9 s (the minimum-jerk line 6.2 s) and the joint servo's largest
+  # error stays at the line's (3.2 against 3.3 mrad); at a fifth and a 100th, 4.4 s and 3.5 mrad.
+  max_acceleration: [1.5, 0.75, 1.0, 1.25, 1.5, 2.0, 2.0]
+  max_jerk: [37.5, 18.75, 25.0, 31.25, 37.5, 50.0, 50.0]
 
 # Liquid is "inside" a container (or the bottle) when its centre lies inside that object's inner volume: the
 # polygon its collision wall encloses at the particle's height, between the floor and the rim.
