@@ -59,6 +59,9 @@ _distance = _number_in(0.0, 1.0, "a distance in metres", "0.05")
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=__doc__, epilog=EXIT_CODES_HELP,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--task", choices=("pour", "put_away"), default="pour",
+                   help="pour (default): pick the bottle up and pour; put_away: pick a tool up by its handle and "
+                        "put it into a bowl or a pan")
     p.add_argument("--seed", type=_whole_number(0), default=0,
                    help="seed of the (first) episode; episodes use seeds seed .. seed+episodes-1 (default 0)")
     p.add_argument("--episodes", type=_whole_number(1), default=1, help="number of seeded episodes (default 1)")
@@ -144,9 +147,17 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as err:
         parser.error(str(err))
     try:
+        from commandline.interrupts import sigterm_as_keyboard_interrupt
+
+        if args.task == "put_away":
+            from pour.put_away.cli import run_put_away_cli
+
+            with sigterm_as_keyboard_interrupt():
+                return int(run_put_away_cli(args))
         from pour.cli import run_cli
 
-        return int(run_cli(args, argv))
+        with sigterm_as_keyboard_interrupt():  # `kill` stops a run as Ctrl-C does
+            return int(run_cli(args, argv))
     except CommandError as err:
         print(f"run_demo.py: error: {err}", file=sys.stderr)
         return int(err.exit_code)

@@ -10,6 +10,8 @@ import argparse
 import json
 import shlex
 import sys
+from collections.abc import Sequence
+from dataclasses import replace
 from pathlib import Path
 
 from commandline.exit_codes import EnvironmentProblem, ExitCode, UsageError
@@ -18,7 +20,9 @@ from perception.shipped import DEFAULT_WEIGHTS
 from pour.evaluate import (
     ERROR,
     EpisodeJob,
+    EpisodePlan,
     EvaluationInterrupted,
+    OutputUnwritable,
     ResultsConflict,
     ResultsCorrupt,
     ResultsWriteFailed,
@@ -33,6 +37,7 @@ from pour.preflight import (
     check_backend,
     check_rendering,
     check_weights,
+    check_workers,
     report_paths,
 )
 
@@ -177,36 +182,51 @@ def _run_single(args: argparse.Namespace, weights: Path) -> int:
     return ExitCode.OK if outcome["success"] else ExitCode.TASK_FAILED
 
 
-def _run_evaluation(args: argparse.Namespace, weights: Path, argv: list[str], seeds: tuple[int, ...] | None = None,
+def _run_evaluation(args: argparse.Namespace, weights: Path, argv: list[str], seeds: Sequence[int] | None = None,
                     modes: list[str] | None = None) -> int:
     """The evaluation of `seeds` (default: --seed .. --seed + --episodes - 1) in `modes` (default: --perception's)."""
     if modes is None:
         modes = ["affordancenet", "oracle"] if args.perception in (None, "both") else [args.perception]
-    if seeds is None:
-        seeds = tuple(range(args.seed, args.seed + args.episodes))
+    if seeds is None:  # a range, not a tuple: --episodes 1000000000 builds nothing up front
+        seeds = range(args.seed, args.seed + args.episodes)
     report, results, markdown = report_paths(args.report or DEFAULT_REPORT)
     for path in (report, results, markdown):
         check_writable_file(path, "--report")
     check_backend(args.backend)
+    warning = check_workers(args.workers, len(modes) * len(seeds))
+    if warning:
+        print(f"run_demo.py: warning: {warning}", file=sys.stderr)
     _preflight(modes, weights, args.precision, args.recordings if args.record else None)
     record_dir = str(args.recordings) if args.record else None
-    jobs = [EpisodeJob(seed, mode, args.target, record_dir, str(weights), args.precision, objects=args.objects,
+    runs = [EpisodeJob(args.seed, mode, args.target, record_dir, str(weights), args.precision, objects=args.objects,
                        disturbance=args.disturb, disturbance_strength=args.disturb_strength,
-                       closed_loop=args.closed_loop == "on", disturbance_at=args.disturb_at)
-            for mode in modes for seed in seeds]
+                       closed_loop=args.closed_loop == "on", disturbance_at=args.disturb_at) for mode in modes]
+    contiguous = isinstance(seeds, range) and seeds.step == 1
+    jobs = EpisodePlan(runs, seeds.start, len(seeds)) if contiguous else \
+        [replace(run, seed=seed) for run in runs for seed in seeds]
     try:
-        records = run_evaluation(jobs, results, workers=args.workers, backend=args.backend,
-                                 ray_address=args.ray_address, progress=not args.quiet, notify=print)
+        records = run_evaluation(jobs, results, workers=args.workers,
+                                 backend=args.backend, ray_address=args.ray_address, progress=not args.quiet,
+                                 notify=print)
     except (ResultsConflict, ResultsCorrupt) as err:
         raise UsageError(str(err)) from None
     except EvaluationInterrupted as err:
         print(f"run_demo.py: interrupted; {err.finished} episodes finished in this run and every finished result is "
               f"in {results}\nresume with: python run_demo.py {shlex.join(argv)}", file=sys.stderr)
         return ExitCode.INTERRUPTED
-    except ResultsWriteFailed as err:
+    except (ResultsWriteFailed, OutputUnwritable) as err:
         raise EnvironmentProblem(str(err)) from None
-    write_report(records, report, markdown)
+    try:
+        write_report(records, report, markdown)
+    except OSError as err:
+        raise EnvironmentProblem(f"--report {report}: writing the report failed ({err.strerror or err}); every "
+                                 f"episode's result is kept in {results}: free space, then rerun the same command "
+                                 "(it reuses them and writes the report)") from None
     summaries = summarise(records)
+    for mode, s in summaries.items():
+        if s.disturbance_not_applied:
+            print(f"run_demo.py: note: {s.disturbance_not_applied} {mode} episodes could not be disturbed "
+                  f"({s.disturbance_not_applied_note}); they are left out of the rates", file=sys.stderr)
     print(markdown_report(summaries))
     if args.verbose:
         for r in records:
