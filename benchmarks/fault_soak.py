@@ -162,7 +162,7 @@ def main() -> int:
     ok = not (summary["missing_seeds"] or summary["seeds_recorded_twice"] or differ or summary["orphans_left"])
     summary["ok"] = ok
     print(json.dumps(summary, indent=2))
-    write_json("fault_soak", summary)
+    write_json("fault_soak.json", summary)
     return 0 if ok else 1
 
 
