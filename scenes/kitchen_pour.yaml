@@ -23,9 +23,9 @@ physics:
   # down the fingers during every transport (at the kitchen MJCF's grip, ~16 N per finger, friction 1, weight
   # 1.5 N; the doubled grip of robot.finger_grip_gain holds a jar within 3 mm for 6 s, tests/test_control.py,
   # though a jar whose body narrows above the fingers can still be squeezed out in a long pour). Elliptic cones
-  # with impratio 10 stop the creep (< 2 mm), but the pour geometry was tuned with it: then 3 of 12 seeds spill.
-  # Kept as measured until the pour is retuned without creep (see the closing note of issue 6). A bottle contact
-  # solimp of [0.99, 0.999, ...] halves the creep and saves oracle seeds 62 and 131, but over seeds 0-199 it
+  # with impratio 10 stop the creep (< 2 mm), but the pour geometry was tuned with it: then 3 of 12 episodes
+  # spill. Kept as measured until the pour is retuned without creep. A bottle contact solimp of
+  # [0.99, 0.999, ...] halves the creep and saves two oracle episodes of 200, but over those 200 it
   # spilled 3 others (learned 41, 199; oracle 70) and poured less on average: it too needs the pour retuned.
   cone: pyramidal
   impratio: 1.0
@@ -33,7 +33,7 @@ physics:
   # and its liquid while the arm approaches, the poured liquid once it rests, spilled spheres that would slide on
   # the frictionless counter for ever. The arm (actuated) never sleeps, nor anything it holds. Poured into a
   # container, a few frictionless spheres slide about its floor at 0.01-0.04 m/s for 10 s and more and keep the
-  # whole container awake (seed 0: through the untilt, return and place, 2 s of physics); 0.03 m/s, below the
+  # whole container awake (through the untilt, return and place: 2 s of physics); 0.03 m/s, below the
   # 0.05 at which the liquid metrics count a sphere as landed, lets it sleep after the untilt. null keeps
   # everything awake.
   sleep_tolerance: 0.03
@@ -43,7 +43,7 @@ physics:
   # are four fifths of an episode's simulated time but hold only the arm, what it carries and liquid at rest.
   # MuJoCo keeps a contact's time constant at least twice the timestep, so the held bottle's contacts are softer
   # (8 ms) while they last: the bottle creeps a little further down the fingers in the carry (0-0.8 mm more than
-  # at 2 ms, oracle seeds 0-7), which can change a pour by a sphere. null keeps the MJCF's timestep throughout.
+  # at 2 ms), which can change a pour by a sphere. null keeps the MJCF's timestep throughout.
   quiet_timestep: 0.004
 
 robot:
@@ -64,7 +64,7 @@ robot:
   # Position gain of each finger actuator (N/m): closed on a body the fingers squeeze it with gain x half its
   # width. The kitchen MJCF's 500 gives ~16 N per finger on a 6.5 cm bottle, and under pyramidal cones a bellied
   # jar held that loosely creeps 2-3 mm/s down the fingers until they reach its shoulder and it drops (learned
-  # seeds 8140, 8186). 1000 gives ~33 N per finger, 66 N in all: within the Franka Hand's 70 N continuous force.
+  # jar in two of the learned evaluation's episodes). 1000 gives ~33 N per finger, 66 N in all: within the Franka Hand's 70 N continuous force.
   finger_grip_gain: 1000.0
   hand_body: panda0_link7          # carries the tool site, the fingers and the wrist camera
   finger_bodies: [panda0_leftfinger, panda0_rightfinger]
@@ -124,7 +124,7 @@ liquid:
   ride_while_still: true
   # The ride carries on into the tilt until the bottle is this far from upright (rad; 0.8 = 46 deg; 0 ends it
   # as the tilt begins): below it the liquid only shifts within the bottle's bottom (the first sphere leaves the
-  # mouth at 100-110 deg, seeds 0-7), while its sloshing there cost as much as the pour itself, a third of the
+  # mouth at 100-110 deg), while its sloshing there cost as much as the pour itself, a third of the
   # tilt's physics. Released, it slides to the low side within a few tenths of a second.
   ride_into_tilt: 0.8
   # From the untilt on (untilt, return, place, retreat: control.sequencer.LIQUID_AT_REST), at the start of each
@@ -140,7 +140,7 @@ geometry:
   grasp_height_fraction: 0.5       # preferred grasp height, of the body (bottom to shoulder top)
   # The fingers' height above the counter (the base): below about 5.2 cm the hand's underside comes within the
   # IK's collision margin of the counter, and a learned base a few mm low takes a grasp there (at 6 cm, 4 of 32
-  # learned jar grasps on seeds 2000-2099 were refused by 3-6 mm).
+  # learned jar grasps of 100 episodes were refused by 3-6 mm).
   min_grasp_height: 0.065
   grasp_top_margin: 0.02           # the fingers stay this far below the top of the wrap-grasp region
   gripper_max_width: 0.07          # widest body the open fingers (8 cm) close on with clearance to spare
@@ -173,14 +173,14 @@ geometry:
   body_band_shoulder_margin: 0.035 # and below the shoulder, where the body narrows to the neck, by this
   # The bottle's base is the counter measured around it (pixels 4-12 from its mask, free of every object's mask,
   # beyond the mask's blurred edge) when its lowest wrap-grasp points lie within 3 cm of that: a learned mask
-  # often stops short of the base (seed 7071: 1.5 cm high, the grasp slipped in the tilt) or takes a few counter
+  # often stops short of the base (1.5 cm high: the grasp slipped in the tilt) or takes a few counter
   # pixels below it.
   surface_ring_px: [4, 12]
   base_surface_max_gap: 0.03
   surface_max_spread: 0.01         # ring points farther than this from their median height are not the counter
   # A neighbour's points less than this above the counter are the counter: a learned mask pasted into its box
   # takes counter pixels around a tool, which widened hammer obstacles from 4.5 to 9.5 cm across the bottle's
-  # approach (learned seeds 8039, 8068: ik_infeasible).
+  # approach (ik_infeasible).
   obstacle_surface_margin: 0.005
   # Points beyond median + this many robust sigmas (MADs) of their distances to the median point are strays: the
   # bottle's regions, then a container's and a neighbour's.
@@ -240,7 +240,7 @@ sequencer:
     # finger pads' height (their centre +- pad_half_height, as geometry.finger_pad_half_height): the squeeze
     # on a body that narrows above the fingers pushes it down through them. A round flask raised 2.5 cm above its
     # chosen grasp narrows by 4.8-4.9 mm there and slid 2.8 cm down the fingers in the transport, its base knocking
-    # the cup over (novel seeds 9044 and 9066, both modes: 1.00 spilled); straight bodies narrow by 0.0-0.1 mm.
+    # the cup over (1.00 spilled); straight bodies narrow by 0.0-0.1 mm.
     raise_max_narrowing: 0.002
     pad_half_height: 0.01
     # Picking up (closed loop): at most `attempts` tries, each ending with a short lift of verify_lift that the
@@ -267,11 +267,11 @@ sequencer:
     # the tilt axis turns with the hand, so each yaw swings the bottle's body out over another side of the
     # container (at -90 deg towards or away from the robot). A later yaw is tried only for the pick-up plans
     # whose pour found no reachable, clear tilt at the earlier ones. Only the radial pour is on: with the hand
-    # turned, the tilt passes where the arm must turn fast, the arm falls behind the path (seed 2 into a cup,
+    # turned, the tilt passes where the arm must turn fast, the arm falls behind the path (into a cup,
     # turned 30 deg: 50 mm mid-tilt, as the velocity-limited IK of the rehearsal does) and the stream misses a
-    # cup (oracle, development seeds 1 and 2 into cups with only +30 deg allowed: 0.10 and 0.25 poured; into
-    # pans, seeds 0 and 2-5: 5 of 5 filled). Positive yaws beyond 45 deg reached no pour on those seeds; a list
-    # such as [0.0, 0.5236, -0.5236, -1.0472, 0.7854, -1.5708] turns the others on.
+    # cup (oracle, cups with only +30 deg allowed: 0.10 and 0.25 poured; pans: 5 of 5 filled). Positive yaws
+    # beyond 45 deg reached no pour on the episodes tried; a list such as
+    # [0.0, 0.5236, -0.5236, -1.0472, 0.7854, -1.5708] turns the others on.
     yaws: [0.0]
     tilt_time: 3.0
     tilt_settle: 0.5               # at full tilt before the hold
@@ -299,7 +299,7 @@ sequencer:
     pour_replan_distance: 0.01
     pour_gate: 0.15
     # An opening whose radius or rim height differs from the first look's by more than this (m) is not the
-    # container either (undisturbed learned seed 8167: a confident "pan" 1 cm wide, 16 cm above the pan's rim, with
+    # container either (an undisturbed learned episode: a confident "pan" 1 cm wide, 16 cm above the pan's rim, with
     # the arm over the counter); a container that slides keeps both.
     pour_size_gate: 0.015
 
@@ -373,15 +373,15 @@ metrics:
   unstable_velocity: 50.0          # m/s or rad/s on any dof means the simulation blew up
   # A particle outside the target and the bottle is in flight (not yet spilled) while it moves faster than this
   # and touches nothing but other particles. The contact test matters: the particles are frictionless, and one
-  # that landed on a surface slides on for ever (seed 1: 0.026 m/s, 2.5 s after the episode's end).
+  # that landed on a surface slides on for ever (0.026 m/s, 2.5 s after an episode's end).
   in_flight_speed: 0.05            # m/s; a particle falling from the mouth to the rim reaches ~1 m/s
 
 # Every task object class: what all its families share (mass, friction, colours, which part carries which
 # affordance), then its shape families. A family names a `shape` (sim/objects.py `primitive`, or the mesh
 # shapes `bottle`, `vessel`, `tool` of sim/mesh_objects.py) and the ranges of that shape's parameters, and its
 # `split`: `train` families appear in the training data, `novel` families never do (they measure how the detector
-# and the geometry carry over to shapes they were not built on), `primitives` are the hand-built shapes of the
-# first sessions, kept to compare with their figures; `assets_train` and `assets_novel` are LIBERO's models
+# and the geometry carry over to shapes they were not built on), `primitives` are the hand-built primitive shapes
+# the project began with, kept to compare with their figures; `assets_train` and `assets_novel` are LIBERO's models
 # (`shape: asset`, `asset: <group>/<name>`, a `scale` range; pip install -e '.[assets]'), the held-out ones of other
 # meshes, and take the tools from the train families. `run_demo.py --objects SPLIT` picks a family set.
 # A list of words (handle_section) is a choice, drawn uniformly.
