@@ -35,6 +35,7 @@ class HandleGraspParams:
     max_width: float  # widest handle the open fingers close across with clearance to spare
     end_margin: float  # the grasp stays this far from the handle's ends (along the axis)
     working_end_offset: float  # the preferred grasp: this far along the handle from its working-part end
+    outlier_mads: float  # points farther from the median than this many robust sigmas are stray pixels
 
 
 @dataclass(frozen=True)
@@ -86,8 +87,8 @@ def handle_grasp(grasp_points: np.ndarray, working_points: np.ndarray, params: H
     if len(working_points) < MIN_POINTS:
         raise NoHandleGrasp(f"the tool's working part has {len(working_points)} valid points (< {MIN_POINTS}): "
                             "without it the handle's direction is unknown")
-    handle = reject_outliers(grasp_points, k=5.0)
-    working = reject_outliers(working_points, k=5.0)
+    handle = reject_outliers(grasp_points, k=params.outlier_mads)
+    working = reject_outliers(working_points, k=params.outlier_mads)
     working_centre = np.median(working, axis=0)
     axis = handle_axis(handle[:, :2], working_centre[:2])
     closing = np.array([-axis[1], axis[0]])
@@ -97,9 +98,10 @@ def handle_grasp(grasp_points: np.ndarray, working_points: np.ndarray, params: H
     lo, hi = np.percentile(along, [params.edge_percentile, 100.0 - params.edge_percentile])
     # the handle's width along its length: the grasp goes `working_end_offset` from the working part's end of
     # the handle (at most to its middle), or as near there as a slice wide enough to hold lies
-    # where the handle meets the working part: its own last points, or the working part's first where a tall
-    # head hides the handle's end from the camera
+    # where the handle meets the working part: its own last points, or the working part's first where the head
+    # hides the handle's end from the camera (a hammer's block head hid 6 mm of it)
     working_along = (working[:, :2] - origin) @ axis
+    handle_top = float(np.percentile(handle[:, 2], 100.0 - params.edge_percentile))
     junction = max(float(hi), float(np.percentile(working_along, params.edge_percentile)))
     preferred = max(junction - params.working_end_offset, 0.5 * (lo + junction))
     step = 0.5 * params.slice_length
@@ -126,7 +128,7 @@ def handle_grasp(grasp_points: np.ndarray, working_points: np.ndarray, params: H
                             f"{params.max_width * 1000:.0f} mm wide (measured: {seen})")
     centre_along, width, centre_across = chosen
     centre_xy = origin + centre_along * axis + centre_across * closing
-    top_z = float(np.percentile(handle[:, 2], 100.0 - params.edge_percentile))
+    top_z = handle_top
     far_end = float(np.percentile(working_along, 100.0 - params.edge_percentile))
     return HandleGrasp(centre=np.array([centre_xy[0], centre_xy[1], top_z]), axis=axis, closing=closing,
                        width=width, top_z=top_z, handle_length=float(hi - lo), working_centre=working_centre,

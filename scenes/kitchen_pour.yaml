@@ -906,6 +906,7 @@ put_away:
     # The grasp this far along the handle from the working part's end (at most at the middle): the tool's centre
     # of mass lies beyond the handle, and gripped at its middle a knife turned out of the fingers in the carry.
     working_end_offset: 0.025
+    outlier_mads: 5.0              # a handle's or a head's points this many robust sigmas from the median: stray
   # The motions (control/put_away.py): m, m/s, s.
   motion:
     approach_height: 0.08          # above the grasp before the straight descent onto the handle

@@ -148,20 +148,21 @@ def put_away_targets(objects: Sequence[PerceivedObject], frame: Frame, tool_clas
     work = AFFORDANCE_ID[WORKING_AFFORDANCE[_class_name(tool_class)]]
     grasp = handle_grasp(cloud(tool.region(AFFORDANCE_ID["grasp"])), cloud(tool.region(work)), handle)
     occupied = np.logical_or.reduce([o.mask for o in objects])
-    surface = surface_around(tool.mask, occupied, cloud, geometry.surface_ring_px)
+    surface = surface_around(tool.mask, occupied, cloud, geometry.surface_ring_px, geometry.surface_max_spread)
     if surface is None:
         surface = float(np.percentile(cloud(tool.mask)[:, 2], geometry.extreme_percentile))
     pour, container_obstacles = compute_container_targets(objects, frame.depth, frame.intrinsics,
                                                            frame.world_from_camera, container_class, surface,
                                                            geometry)
     container = max((o for o in objects if o.class_id == container_class), key=lambda o: o.score)
-    tool_obstacle = obstacle_from_points(cloud(tool.mask), tool_class, surface, geometry.obstacle_surface_margin)
+    tool_obstacle = obstacle_from_points(cloud(tool.mask), tool_class, surface, geometry, geometry.obstacle_surface_margin)
     if tool_obstacle is None:
         raise NoHandleGrasp("the tool's points give no footprint")
     obstacles = [tool_obstacle, *container_obstacles]  # the tool first: control.put_away.TOOL_OBSTACLE
     claimed = tool.mask | container.mask
     for o in sorted((o for o in objects if o is not tool and o is not container), key=lambda o: -o.score):
-        obs = obstacle_from_points(cloud(o.mask & ~claimed), o.class_id, surface, geometry.obstacle_surface_margin)
+        obs = obstacle_from_points(cloud(o.mask & ~claimed), o.class_id, surface, geometry,
+                                   geometry.obstacle_surface_margin)
         claimed = claimed | o.mask
         if obs is not None:
             obstacles.append(obs)
