@@ -143,25 +143,15 @@ class PutAway:
         the grasp (`via_heights`), or through `via_q`; raises PlanInfeasible."""
         start = self.robot.arm_qpos()
         margin = 0.5 * self.ik.params.min_distance
-        routes = [[goal]]
-        for height in self.params.via_heights:
-            pose = mink.SE3.from_rotation_and_translation(grasp.rotation(), grasp.translation() + [0, 0, height])
-            with self._ik_kept():
-                self.ik.reset(goal)
-                report = self.ik.solve(pose, max_iterations=300, collision=False)
-            if report.converged:
-                routes.append([report.q.copy(), goal])
         via = self._turned(self.params.via_q)
+        routes = [[goal]]
+        # through the hand pointing down higher above the grasp, through the ready posture, and through the ready
+        # posture's hand raised (its horizontal tool high over whatever stands in front of it)
+        raised = [self._raised(goal, grasp, h) for h in self.params.via_heights]
+        routes += [[q, goal] for q in raised if q is not None]
         routes.append([via, goal])
-        for height in self.params.via_heights:
-            # the ready posture's hand raised: its horizontal tool high over whatever stands in front of it
-            pose = self.ik.tool_pose(via)
-            pose = mink.SE3.from_rotation_and_translation(pose.rotation(), pose.translation() + [0, 0, height])
-            with self._ik_kept():
-                self.ik.reset(via)
-                report = self.ik.solve(pose, max_iterations=300, collision=False)
-            if report.converged:
-                routes.append([report.q.copy(), goal])
+        raised = [self._raised(via, self.ik.tool_pose(via), h) for h in self.params.via_heights]
+        routes += [[q, goal] for q in raised if q is not None]
         best = -np.inf
         for route in routes:
             worst = min(self._path_clearance(a, b) for a, b in zip([start, *route[:-1]], route))
@@ -170,6 +160,14 @@ class PutAway:
             best = max(best, worst)
         raise PlanInfeasible(f"no joint move to above the handle keeps {margin * 1000:.0f} mm clear (the "
                              f"clearest of {len(routes)} routes: {best * 1000:.0f} mm)")
+
+    def _raised(self, seed: np.ndarray, pose: mink.SE3, height: float) -> np.ndarray | None:
+        """The IK's configuration (from `seed`, without collisions) for `pose` raised by `height` m, or None."""
+        goal = mink.SE3.from_rotation_and_translation(pose.rotation(), pose.translation() + [0, 0, height])
+        with self._ik_kept():
+            self.ik.reset(seed)
+            report = self.ik.solve(goal, max_iterations=300, collision=False)
+        return report.q.copy() if report.converged else None
 
     def _path_clearance(self, q_from: np.ndarray, q_to: np.ndarray) -> float:
         n = self.params.joint_path_samples

@@ -14,6 +14,7 @@ import time
 from dataclasses import asdict, dataclass, field
 from typing import Any, Sequence
 
+import mujoco
 import numpy as np
 
 from control.ik import DifferentialIK
@@ -193,8 +194,6 @@ def _tool_state(sim: KitchenSim, name: str) -> ToolState:
     centres = [d.geom_xpos[m.geom(g).id] for g in geoms]
     working = np.mean(centres, axis=0) if centres else d.xipos[body].copy()
     vel = np.zeros(6)
-    import mujoco
-
     mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_BODY, body, vel, 0)
     return ToolState(d.xipos[body].copy(), np.asarray(working), float(np.linalg.norm(vel[3:])))
 
@@ -222,8 +221,6 @@ def run_put_away_episode(seed: int, perception: str = "oracle", objects: FamilyS
     tool_body = sim.model.body(tool_name).id
     sim.model.geom_condim[sim.model.geom_bodyid == tool_body] = config.tool_condim
     if config.elliptic_cone:
-        import mujoco
-
         sim.model.opt.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
     sim.model.opt.impratio = config.impratio
     start_pose = _container_pose(sim, container_name)

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 from collections import Counter, defaultdict
 from pathlib import Path
@@ -19,18 +18,9 @@ from typing import Any, Iterable
 
 from commandline.exit_codes import EXIT_CODES_HELP, CommandError, ExitCode, UsageError
 from commandline.files import check_writable_file, write_atomically
+from pour.stats import wilson_interval
 
 MODES = ("oracle", "affordancenet")
-
-
-def wilson(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
-    """The Wilson score interval of a binomial rate (low, high); (0, 1) for n = 0."""
-    if n == 0:
-        return 0.0, 1.0
-    p = successes / n
-    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
-    return max(0.0, centre - half), min(1.0, centre + half)
 
 
 def read_records(path: Path) -> list[dict[str, Any]]:
@@ -59,7 +49,7 @@ def summarise(records: Iterable[dict[str, Any]]) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for mode, recs in sorted(by_mode.items()):
         ok = sum(bool(r["success"]) for r in recs)
-        low, high = wilson(ok, len(recs))
+        low, high = wilson_interval(ok, len(recs))
 
         def rates(key) -> dict[str, Any]:
             groups: dict[str, list[bool]] = defaultdict(list)
