@@ -18,8 +18,10 @@ import argparse
 import sys
 from pathlib import Path
 
+from commandline.exit_codes import EXIT_CODES_HELP, CommandError, ExitCode, UsageError
 from pour.disturbance import Disturbance, DisturbanceKind, DisturbanceMoment
-from commandline.exit_codes import EXIT_CODES_HELP, CommandError, ExitCode
+from scenes import DEFAULT_TASK_CONFIG
+from strict_config import add_config_arguments
 
 TARGETS = ("bowl", "cup", "pan")
 
@@ -94,7 +96,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="JSON report path (default reports/eval.json; given, it makes even one episode an "
                         "evaluation); the per-episode results go beside it as .jsonl and a markdown table as .md. "
                         "A rerun reuses the finished episodes of the same run identity (perception, weights, "
-                        "precision, scene file, version) and retries those that ended in error")
+                        "precision, the scene's keys and values with its --set overrides, version) and retries "
+                        "those that ended in error")
     p.add_argument("--disturb", choices=[k.value for k in DisturbanceKind], default="none",
                    help="disturb each episode after its first look: move the container or the bottle, noise on "
                         "the depth, or an offset on the camera pose the perception believes (default none)")
@@ -124,6 +127,7 @@ def build_parser() -> argparse.ArgumentParser:
     from pour.compare.cli import add_decision_arguments
 
     add_decision_arguments(p)
+    add_config_arguments(p, DEFAULT_TASK_CONFIG)
     p.add_argument("-v", "--verbose", action="count", default=0, help="more output (-v phases, -vv debug)")
     p.add_argument("-q", "--quiet", action="store_true", help="print only the outcome line(s)")
     return p
@@ -135,6 +139,17 @@ def given_options(argv: list[str]) -> dict[str, object]:
     for action in parser._actions:
         action.default = argparse.SUPPRESS
     return vars(parser.parse_args(argv))
+
+
+def _check_scene(args: argparse.Namespace) -> None:
+    """Read the whole scene file (with its --set overrides) before anything runs: a problem is one line, exit 2."""
+    from pour.scene import cached_scene
+    from sim import SceneConfigError
+
+    try:
+        cached_scene(args.config, args.overrides)
+    except SceneConfigError as err:
+        raise UsageError(str(err)) from None
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -149,6 +164,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         from commandline.interrupts import sigterm_as_keyboard_interrupt
 
+        _check_scene(args)
         if args.task == "put_away":
             from pour.put_away.cli import run_put_away_cli
 

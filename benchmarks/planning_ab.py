@@ -63,7 +63,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=None)
     args = ap.parse_args(argv)
 
-    from pour.episode import load_control_params, run_episode
+    from pour.episode import run_episode
+    from pour.scene import load_control_params
     from sim import TaskConfig
 
     base = load_control_params(TaskConfig.load())

@@ -87,12 +87,12 @@ class CandidatePlanner:
 
     def grasp_heights(self) -> list[float]:
         """Heights above the bottle's base (m) at which the fingers may close, best first: the targets' grasp
-        height, then each of `grasp.raises` above it that keeps the fingers `grasp.top_clearance` below the top of
+        height, then each of `grasp.raises` above it that keeps the fingers `grasp.top_margin` below the top of
         the body (a neighbour lower than the bottle can block every approach at the chosen height) where the
         measured body narrows upwards over the pads' height by at most `grasp.raise_max_narrowing` (a squeeze
         on a body that narrows above the fingers pushes it down through them)."""
         g, b, p = self.targets.grasp, self.targets.bottle, self.params.grasp
-        top = float(b.shoulder_z - b.bottom_z) - p.top_clearance
+        top = float(b.shoulder_z - b.bottom_z) - p.top_margin
         heights = [float(g.height)]
         for raise_m in p.raises:
             h = float(g.height) + raise_m
@@ -255,7 +255,7 @@ class CandidatePlanner:
         ik.reset(q)
         qs = {}
         for name, pose in chain:
-            rep = ik.solve(pose, max_iterations=400, collision=True)
+            rep = ik.solve(pose, collision=True)
             if not rep.converged:
                 raise PlanInfeasible(f"{name} pose unreachable ({rep.position_error * 1000:.0f} mm, "
                                      f"{math.degrees(rep.rotation_error):.0f} deg)")

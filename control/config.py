@@ -7,11 +7,13 @@ from dataclasses import dataclass
 from typing import Any, Mapping
 
 from control.ik import IKParams
-from control.params import params_from_mapping
 from control.planning.params import PlanningParams
 from control.sequencer_params import SequencerParams
 from control.skills import SkillParams
 from control.task import VerdictParams
+from strict_config import ConfigError, NonNegative, from_mapping
+
+SECTIONS = ("sequencer", "skills", "ik", "verdict", "planning")
 
 
 @dataclass(frozen=True)
@@ -23,14 +25,16 @@ class ControlParams:
     planning: PlanningParams
 
     @staticmethod
-    def from_mapping(raw: Mapping[str, Mapping[str, Any]]) -> "ControlParams":
-        """From the scene YAML's `sequencer:`, `skills:`, `ik:`, `verdict:` and `planning:` sections; raises
-        ValueError naming the key."""
-        for section in ("sequencer", "skills", "ik", "verdict", "planning"):
+    def from_mapping(raw: Mapping[str, Mapping[str, Any]],
+                     shared: Mapping[str, tuple[Any, str]] | None = None) -> "ControlParams":
+        """From the scene YAML's `sequencer:`, `skills:`, `ik:`, `verdict:` and `planning:` sections (every number
+        >= 0 unless its field is `Signed`); `shared` gives the sequencer's fields that another section owns
+        (dotted name -> (value, key path)). Raises `strict_config.ConfigError` naming the key."""
+        for section in SECTIONS:
             if section not in raw:
-                raise ValueError(f"missing the {section}: section")
-        return ControlParams(params_from_mapping(SequencerParams, raw["sequencer"], "sequencer"),
-                             params_from_mapping(SkillParams, raw["skills"], "skills"),
-                             params_from_mapping(IKParams, raw["ik"], "ik"),
-                             params_from_mapping(VerdictParams, raw["verdict"], "verdict"),
-                             params_from_mapping(PlanningParams, raw["planning"], "planning"))
+                raise ConfigError(section, "is missing", "add the section (the shipped scenes/kitchen_pour.yaml has it)")
+        return ControlParams(from_mapping(SequencerParams, raw["sequencer"], "sequencer", shared, NonNegative),
+                             from_mapping(SkillParams, raw["skills"], "skills", numbers=NonNegative),
+                             from_mapping(IKParams, raw["ik"], "ik", numbers=NonNegative),
+                             from_mapping(VerdictParams, raw["verdict"], "verdict", numbers=NonNegative),
+                             from_mapping(PlanningParams, raw["planning"], "planning", numbers=NonNegative))

@@ -9,7 +9,7 @@ from __future__ import annotations
 import time
 from ctypes import c_int
 from dataclasses import dataclass, field
-from typing import Sequence
+from typing import Annotated, Sequence
 
 import daqp
 import mink
@@ -20,6 +20,8 @@ from mink.solve_ik import _compute_qp_objective  # mink is pinned (pyproject.tom
 from control.collision_limit import BoxCulledCollisionLimit
 from control.franka import FrankaSpec
 from control.ik_model import CARRIED_GEOM, OBSTACLE_PREFIX
+from strict_config import Ordered, Positive, Signed
+
 
 @dataclass(frozen=True)
 class IKParams:
@@ -30,7 +32,9 @@ class IKParams:
     min_distance / detection_distance: the collision-avoidance limit's minimum gap and the range at which it
     starts to act (m), collision_gain its gain; environment_box: (low corner, high corner), world m: the scene
     geoms whose bounding sphere reaches into it are the IK's obstacles; actuator_speed_headroom: the share of
-    the speed the position actuators can sustain that the IK may ask of a joint (`control.servo`).
+    the speed the position actuators can sustain that the IK may ask of a joint (`control.servo`); solve_*: the
+    static solve's integration step (s), iteration limit and the tolerances (m, rad) within which it has converged
+    (the plans' IK checks and rehearsals).
     """
 
     position_cost: float
@@ -41,8 +45,12 @@ class IKParams:
     min_distance: float
     detection_distance: float
     collision_gain: float
-    environment_box: tuple[tuple[float, ...], ...]
+    environment_box: Annotated[tuple[tuple[float, float, float], tuple[float, float, float]], Signed, Ordered]
     actuator_speed_headroom: float
+    solve_step: Annotated[float, Positive]
+    solve_max_iterations: Annotated[int, Positive]
+    solve_position_tolerance: Annotated[float, Positive]
+    solve_rotation_tolerance: Annotated[float, Positive]
 
     def __post_init__(self):
         box = self.environment_box
@@ -311,9 +319,16 @@ class DifferentialIK:
         self.timer.samples.append(time.perf_counter() - t0)
         return self.q
 
-    def solve(self, target: mink.SE3, dt: float = 0.02, max_iterations: int = 300, position_tolerance: float = 1e-3,
-              rotation_tolerance: float = 1e-2, collision: bool = True) -> IKReport:
-        """Iterate to a static solution for `target` from the current IK configuration (which it updates)."""
+    def solve(self, target: mink.SE3, collision: bool = True, max_iterations: int | None = None,
+              position_tolerance: float | None = None, rotation_tolerance: float | None = None) -> IKReport:
+        """Iterate to a static solution for `target` from the current IK configuration (which it updates), in
+        steps of `params.solve_step` s, at most `max_iterations` (default `params.solve_max_iterations`), until
+        the tool is within `position_tolerance` m and `rotation_tolerance` rad of it (default the params')."""
+        p = self.params
+        dt = p.solve_step
+        max_iterations = p.solve_max_iterations if max_iterations is None else max_iterations
+        position_tolerance = p.solve_position_tolerance if position_tolerance is None else position_tolerance
+        rotation_tolerance = p.solve_rotation_tolerance if rotation_tolerance is None else rotation_tolerance
         self.frame_task.set_target(target)
         limits = self._active_limits() if collision else self.limits
         dp = dr = np.inf

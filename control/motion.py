@@ -47,7 +47,7 @@ def rotation_about(axis: np.ndarray, angle: float) -> mink.SO3:
 
 
 def min_jerk_duration(distance: float, angle: float, max_speed: float, max_angular_speed: float,
-                      min_duration: float = 0.3) -> float:
+                      min_duration: float) -> float:
     """Shortest minimum-jerk duration (s) whose peak speeds stay within the bounds (m/s, rad/s)."""
     return max(MIN_JERK_PEAK * distance / max_speed, MIN_JERK_PEAK * angle / max_angular_speed, min_duration)
 
@@ -61,8 +61,8 @@ class LinearMotion:
     duration: float
 
     @staticmethod
-    def between(start: mink.SE3, goal: mink.SE3, max_speed: float = 0.25, max_angular_speed: float = 0.8,
-                min_duration: float = 0.3) -> "LinearMotion":
+    def between(start: mink.SE3, goal: mink.SE3, max_speed: float, max_angular_speed: float,
+                min_duration: float) -> "LinearMotion":
         dist = float(np.linalg.norm(goal.translation() - start.translation()))
         ang = float(np.linalg.norm((start.rotation().inverse() @ goal.rotation()).log()))
         return LinearMotion(start, goal, min_jerk_duration(dist, ang, max_speed, max_angular_speed, min_duration))

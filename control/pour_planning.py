@@ -160,7 +160,7 @@ class PourPlanner:
         ik, sp, p = self.ik, self.skill_params, self.params.pour
         lo, hi = ik.model.jnt_range[:, 0], ik.model.jnt_range[:, 1]
         ik.reset(q_from)
-        if not ik.solve(motion.pose_at(0.0), max_iterations=400, collision=True).converged:
+        if not ik.solve(motion.pose_at(0.0), collision=True).converged:
             return None
 
         def run(leg: PourMotion, settle: float) -> float | None:

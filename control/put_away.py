@@ -196,7 +196,7 @@ class PutAway:
                 if name == "at the grasp":
                     self.ik.drop_obstacles([TOOL_OBSTACLE])
                 self.ik.set_minimum_distance(self.params.grasp_min_distance if name == "at the grasp" else None)
-                report = self.ik.solve(pose, max_iterations=400, position_tolerance=sk.ik_position_tolerance / 2,
+                report = self.ik.solve(pose, position_tolerance=sk.ik_position_tolerance / 2,
                                        rotation_tolerance=sk.ik_rotation_tolerance / 2)
                 if not report.converged:
                     raise PlanInfeasible(f"{name}: IK residual {report.position_error * 1000:.0f} mm / "
@@ -253,7 +253,8 @@ class PutAway:
             (P.GRASP, lambda: self._grasp(plan)),
             (P.LIFT, lambda: sk.move_to(plan.lifted, max_speed=p.carry_speed, settle=0.0)),
             (P.TRANSPORT, lambda: sk.follow(LinearMotion.between(sk.ik.tool_pose(), plan.over_container,
-                                                                 p.carry_speed, p.carry_angular_speed))),
+                                                                 p.carry_speed, p.carry_angular_speed,
+                                                                 sk.params.min_motion_time))),
             (P.PLACE, lambda: sk.move_to(plan.release, max_speed=p.descend_speed)),
             (P.RELEASE, self._release),
             (P.RETREAT, lambda: sk.move_to(plan.retreat, max_speed=p.carry_speed)),

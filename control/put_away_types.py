@@ -7,11 +7,13 @@ from __future__ import annotations
 
 import enum
 from dataclasses import dataclass, field
+from typing import Annotated
 
 import mink
 import numpy as np
 
 from control.outcome import FailureReason
+from strict_config import Signed
 
 TOOL_OBSTACLE = 0  # the tool is the first of the IK model's obstacles: avoided until the hand is above it
 
@@ -63,10 +65,10 @@ class PutAwayMotionParams:
     release_clearance: float  # of the tool's lowest point above the rim at the release
     release_settle: float  # the open hand holds still while the tool falls in
     retreat_lift: float  # the open hand straight up after the release
-    place_yaws: tuple[float, ...]  # the tool's heading at the release from the base -> container direction (rad)
+    place_yaws: Annotated[tuple[float, ...], Signed]  # the tool's heading at the release from the base -> container direction (rad)
     keep_clear_margin: float  # the released tool lies at least this far from the container's handle
-    ready_q: tuple[float, ...]  # the IK's seed for the first pose, turned about joint 1 towards the tool
-    via_q: tuple[float, ...]  # the joint move from the start passes here (turned the same way): clear of the hood
+    ready_q: Annotated[tuple[float, ...], Signed]  # the IK's seed for the first pose, turned about joint 1 towards the tool
+    via_q: Annotated[tuple[float, ...], Signed]  # the joint move from the start passes here (turned the same way): clear of the hood
 
 
 @dataclass(frozen=True)

@@ -1,24 +1,32 @@
 """The pick-and-pour's tuning, grouped by the stage of the task it tunes: distances (m), speeds (m/s), times (s)
-and angles (rad). Its one owner is the scene YAML's `sequencer:` section, one sub-section per group (each value
-explained there), read by `control.config.ControlParams`.
+and angles (rad, written in degrees in the YAML where marked `Degrees`: the reader converts them once). Its one
+owner is the scene YAML's `sequencer:` section, one sub-section per group (each value explained there), read by
+`control.config.ControlParams`; every number is >= 0 unless marked `Signed`. The two grasp margins it shares
+with target estimation are read where they are written once: `geometry.grasp_top_margin` and
+`robot.finger_pad_half_height`.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Annotated
+
+from strict_config import Degrees, Positive, Signed
+
+Angles = Annotated[tuple[float, ...], Degrees, Signed]  # written in degrees, held in rad
 
 
 @dataclass(frozen=True)
 class ApproachParams:
     """From the ready posture to the pregrasp: the candidate approaches and the approach line."""
 
-    ready_q: tuple[float, ...]  # the posture target and IK seed before the approach (rotated about joint 1)
+    ready_q: Annotated[tuple[float, ...], Signed]  # rad; the posture target and IK seed before the approach (rotated about joint 1)
     pregrasp_distance: float  # behind the grasp along the approach
     pregrasp_lift: float  # above the grasp height
     pregrasp_high_lift: float  # the first approach pose, above the pregrasp
     speed: float  # pregrasp_high -> pregrasp
-    pitches: tuple[float, ...]  # tool axis below horizontal, tried in order
-    yaws: tuple[float, ...]  # offsets from the radial base -> bottle direction, tried for each pitch
+    pitches: Angles  # tool axis below horizontal, tried in order
+    yaws: Angles  # offsets from the radial base -> bottle direction, tried for each pitch
 
 
 @dataclass(frozen=True)
@@ -28,10 +36,10 @@ class GraspParams:
     speed: float  # pregrasp -> grasp
     settle: float  # at the grasp before the fingers close
     raises: tuple[float, ...]  # above perception's grasp height, tried once none lower is feasible
-    top_clearance: float  # of the fingers' centre below the top of the body
+    top_margin: float  # of the fingers' centre below the top of the body (geometry.grasp_top_margin)
     raise_max_narrowing: float  # of the body's radius over the pads' height, for a raised grasp
-    pad_half_height: float  # of the finger pads
-    attempts: int  # tries at picking the bottle up
+    pad_half_height: float  # of the finger pads (robot.finger_pad_half_height)
+    attempts: Annotated[int, Positive]  # tries at picking the bottle up
     verify_lift: float  # the check that the bottle follows the hand; 0: no check
 
 
@@ -50,12 +58,12 @@ class CarryParams:
 class PourParams:
     """The tilt about the mouth and its return upright (`control.pour_planning`)."""
 
-    angle: float  # the full tilt
+    angle: Annotated[float, Degrees]  # the full tilt
     tilt_clearance: float  # of the tilting bottle and hand above the rim and the objects near the container
     rim_margin: float  # within it of the opening's edge (horizontally) counts as beyond it
     radius_margin: float  # padding of the bottle's measured radii
     raise_steps: tuple[float, ...]  # raises of the pour point tried when the full tilt is not reachable
-    yaws: tuple[float, ...]  # the hand's yaw at the pour start from the radial direction, tried in order
+    yaws: Angles  # the hand's yaw at the pour start from the radial direction, tried in order
     tilt_time: float
     tilt_settle: float  # at full tilt before the hold
     untilt_time: float

@@ -77,6 +77,7 @@ class SkillParams:
     control_dt: float
     max_speed: float
     max_angular_speed: float
+    min_motion_time: float  # s: the shortest straight move, however short its distance
     settle_time: float
     ik_position_tolerance: float
     ik_rotation_tolerance: float
@@ -193,7 +194,7 @@ class Skills:
         """Minimum-jerk straight-line move of the tool from its commanded pose to `goal`."""
         start = self.ik.tool_pose()
         motion = LinearMotion.between(start, goal, max_speed or self.params.max_speed,
-                                      self.params.max_angular_speed)
+                                      self.params.max_angular_speed, self.params.min_motion_time)
         return self.follow(motion, settle)
 
     def move_joints(self, q_goal: np.ndarray, max_joint_speed: float = 0.8) -> SkillResult:

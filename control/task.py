@@ -7,17 +7,19 @@ judges the outcome from the liquid and the simulation's health, as a task enviro
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Annotated
 
 from control.outcome import ControlRun, FailureReason, PourResult
 from control.robot import RobotInterface
+from strict_config import Between
 
 
 @dataclass(frozen=True)
 class VerdictParams:
     """The scene YAML's `verdict:` section: fractions of all the liquid's particles."""
 
-    success_poured_fraction: float  # poured at least this: success
-    spill_fraction_limit: float  # spilled more than this: the failure is `spilled`
+    success_poured_fraction: Annotated[float, Between(0.0, 1.0)]  # poured at least this: success
+    spill_fraction_limit: Annotated[float, Between(0.0, 1.0)]  # spilled more than this: the failure is `spilled`
 
 
 class PourTask:

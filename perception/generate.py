@@ -17,14 +17,18 @@ from __future__ import annotations
 
 import argparse
 import multiprocessing as mp
+import sys
 import time
 from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
 
+from commandline.exit_codes import ExitCode
 from perception.dataset import Sample, write_meta, write_sample
+from scenes import DEFAULT_TASK_CONFIG
 from sim.families import FamilySet
+from strict_config import add_config_arguments
 
 # test_primitives shares v6's test seeds: its images are exactly that test split's.
 SPLIT_SEED_BASE = {"train": 1_000_000, "val": 2_000_000, "test": 3_000_000, "test_novel": 4_000_000,
@@ -59,15 +63,16 @@ def sample_from_sim(sim, sample_id: str) -> Sample:
     )
 
 
-def _render_one(job: tuple[str, int, str]) -> tuple[str, int]:
-    split, seed, root = job
+def _render_one(job: tuple[str, int, str, str | None, tuple[str, ...]]) -> tuple[str, int]:
+    split, seed, root, config, overrides = job
     family_set = SPLIT_FAMILY_SET[split]
     folder = SPLIT_FOLDER.get(split, split)
-    if family_set not in _worker_sims:
-        from sim import KitchenSim
+    key = (family_set, config, overrides)
+    if key not in _worker_sims:
+        from sim import KitchenSim, TaskConfig
 
-        _worker_sims[family_set] = KitchenSim(family_set=family_set)
-    sim = _worker_sims[family_set]
+        _worker_sims[key] = KitchenSim(TaskConfig.load(config, overrides), family_set=family_set)
+    sim = _worker_sims[key]
     sim.reset(seed)
     sample = sample_from_sim(sim, f"{seed:08d}")
     write_sample(Path(root), folder, sample)
@@ -75,19 +80,25 @@ def _render_one(job: tuple[str, int, str]) -> tuple[str, int]:
 
 
 def generate(out: Path, counts: dict[str, int], workers: int = 1,
-             seed_base: dict[str, int] | None = None) -> dict[str, float]:
+             seed_base: dict[str, int] | None = None, config: Path | None = None,
+             overrides: tuple[str, ...] = ()) -> dict[str, float]:
     """Write `counts[split]` samples per split under `out`; returns images per second. Existing samples are kept
     (a rerun continues where an interrupted one stopped).
 
     `seed_base`: first seed per split where it differs from `SPLIT_SEED_BASE` (e.g. `{"test": 5_000_000}` for
-    scenes that no shipped model has seen); sample ids are the seeds."""
+    scenes that no shipped model has seen); sample ids are the seeds. `config` / `overrides`: the scene file
+    (default the shipped one) and its `key.path=value` overrides; a bad one raises `sim.SceneConfigError`
+    before any image."""
+    from sim import TaskConfig
+
+    scene = TaskConfig.load(config, overrides).source
     bases = {**SPLIT_SEED_BASE, **(seed_base or {})}
     jobs = []
     for split, n in counts.items():
         for k in range(n):
             seed = bases[split] + k
             if not (out / SPLIT_FOLDER.get(split, split) / "rgb" / f"{seed:08d}.png").exists():
-                jobs.append((split, seed, str(out)))
+                jobs.append((split, seed, str(out), str(config) if config else None, tuple(overrides)))
     start = time.perf_counter()
     done = 0
     if jobs:
@@ -106,7 +117,8 @@ def generate(out: Path, counts: dict[str, int], workers: int = 1,
     for split, n in counts.items():
         if n > 0 and split not in SPLIT_FOLDER:  # a split asked for zero images gets no folder
             meta = {"generator": "perception.generate", "seed_base": bases[split], "count": n,
-                    "camera": "scene_camera", "object_families": SPLIT_FAMILY_SET[split].value}
+                    "camera": "scene_camera", "object_families": SPLIT_FAMILY_SET[split].value,
+                    "scene": scene.describe(), "scene_sha256": scene.sha256}
             mixed = {m: {"count": counts[m], "seed_base": bases[m], "object_families": SPLIT_FAMILY_SET[m].value}
                      for m, folder in SPLIT_FOLDER.items() if folder == split and counts.get(m, 0) > 0}
             if mixed:
@@ -138,6 +150,7 @@ def main(argv: list[str] | None = None) -> None:
                         help="first seed of a split instead of the default "
                              f"({', '.join(f'{k} {v}' for k, v in SPLIT_SEED_BASE.items())}); repeatable. "
                              "Pick a range no model was trained or validated on, e.g. test=5000000")
+    add_config_arguments(parser, DEFAULT_TASK_CONFIG)
     args = parser.parse_args(argv)
     for name in ("train", "val", "test", "test_novel", "test_primitives", "train_assets", "test_assets",
                  "test_assets_novel", "workers"):
@@ -150,11 +163,16 @@ def main(argv: list[str] | None = None) -> None:
             parser.error(f"--seed-base {item!r}: write SPLIT=SEED with SPLIT one of {list(SPLIT_SEED_BASE)} and "
                          "SEED a non-negative integer, e.g. --seed-base test=5000000")
         seed_base[split] = int(seed)
-    generate(args.out, {"train": args.train, "val": args.val, "test": args.test, "test_novel": args.test_novel,
-                        "test_primitives": args.test_primitives, "train_assets": args.train_assets,
-                        "test_assets": args.test_assets, "test_assets_novel": args.test_assets_novel},
-             workers=args.workers,
-             seed_base=seed_base)
+    from sim import SceneConfigError
+
+    try:
+        generate(args.out, {"train": args.train, "val": args.val, "test": args.test, "test_novel": args.test_novel,
+                            "test_primitives": args.test_primitives, "train_assets": args.train_assets,
+                            "test_assets": args.test_assets, "test_assets_novel": args.test_assets_novel},
+                 workers=args.workers, seed_base=seed_base, config=args.config, overrides=tuple(args.overrides))
+    except SceneConfigError as err:
+        print(f"perception.generate: error: {err}", file=sys.stderr)
+        sys.exit(ExitCode.USAGE)
 
 
 if __name__ == "__main__":

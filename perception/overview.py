@@ -3,6 +3,7 @@
     python -m perception.overview --seed 0 --out docs/overview.png
     python -m perception.overview --families --out docs/families.png   # a grid of train and novel families
     python -m perception.overview --objects assets_novel --seeds 0 1 2 --scale 0.5 --out docs/assets_novel.png
+    python -m perception.overview --set camera.fovy_deg=60 --out /tmp/wide.png   # a scene key overridden
 
 Like the data generator, this tool renders with the simulator; the drawing itself is `perception.affordance_map`'s.
 """
@@ -10,14 +11,19 @@ Like the data generator, this tool renders with the simulator; the drawing itsel
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 import cv2
 import numpy as np
 
+from commandline.exit_codes import ExitCode
 from perception.affordance_map import affordance_overlay, draw_boxes
+from scenes import DEFAULT_TASK_CONFIG
+from sim import SceneConfigError, TaskConfig
 from sim.env import Frame, KitchenSim
 from sim.families import FamilySet
+from strict_config import add_config_arguments
 
 def colorize_depth(depth: np.ndarray, near: float | None = None, far: float | None = None) -> np.ndarray:
     """Depth (m) as an RGB uint8 image (turbo colormap, near = red)."""
@@ -37,12 +43,14 @@ def overview_image(frame: Frame) -> np.ndarray:
 FAMILY_SEEDS = (1, 5, 6, 11, 14)  # two cups, a pan, two bowls, and every bottle family between them
 
 
-def families_image(sets: list[str], seeds: list[int], scale: float = 0.5) -> np.ndarray:
+def families_image(sets: list[str], seeds: list[int], scale: float = 0.5,
+                   config: TaskConfig | None = None) -> np.ndarray:
     """A grid of scene-camera RGB images, one row per family set and one column per seed, each tile titled
-    with its set and the bottle's and the container's families (RGB uint8)."""
+    with its set and the bottle's and the container's families (RGB uint8); `config`: the scene (default the
+    shipped one)."""
     rows = []
     for family_set in sets:
-        sim = KitchenSim(family_set=family_set)
+        sim = KitchenSim(config, family_set=family_set)
         tiles = []
         for seed in seeds:
             sim.reset(seed)
@@ -70,13 +78,21 @@ def main(argv: list[str] | None = None) -> Path:
                         help="with --objects: one overview row per seed (RGB | depth | ground truth)")
     parser.add_argument("--scale", type=float, default=1.0, help="resize the picture by this factor (default 1)")
     parser.add_argument("--out", type=Path, default=Path("docs/overview.png"), help="output PNG path")
+    add_config_arguments(parser, DEFAULT_TASK_CONFIG)
     args = parser.parse_args(argv)
+    try:  # the scene (and the target asked of it) is checked before anything renders
+        config = TaskConfig.load(args.config, args.overrides)
+        if args.target is not None:
+            config.check_target(args.target)
+    except SceneConfigError as err:
+        print(f"perception.overview: error: {err}", file=sys.stderr)
+        sys.exit(ExitCode.USAGE)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     if args.families:
-        cv2.imwrite(str(args.out), families_image(["train", "novel"], list(FAMILY_SEEDS))[..., ::-1])
+        cv2.imwrite(str(args.out), families_image(["train", "novel"], list(FAMILY_SEEDS), config=config)[..., ::-1])
         print(f"wrote {args.out}")
         return args.out
-    sim = KitchenSim(target=args.target, family_set=args.objects)
+    sim = KitchenSim(config, target=args.target, family_set=args.objects)
     rows = []
     for seed in args.seeds or [args.seed]:
         sim.reset(seed)

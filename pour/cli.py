@@ -33,6 +33,7 @@ from pour.evaluate import (
     write_report,
 )
 from pour.evaluate.jobs import LEARNED_MODES
+from sim.errors import SceneConfigError
 from pour.preflight import (
     check_backend,
     check_rendering,
@@ -113,6 +114,12 @@ def _preflight(modes: list[str], weights: Path, precision: str, recordings: Path
     check_rendering()
 
 
+def scene_options(args: argparse.Namespace) -> dict:
+    """The episode options naming the scene `--config` / `--set` give (none for the shipped scene as it is)."""
+    config, overrides = getattr(args, "config", None), tuple(getattr(args, "overrides", ()))
+    return {"config": None if config is None else str(config), "config_overrides": overrides}
+
+
 def run_cli(args: argparse.Namespace, argv: list[str]) -> int:
     """Run what the arguments ask for; returns the exit code (`ExitCode`), raises `CommandError`."""
     weights = args.weights or DEFAULT_WEIGHTS
@@ -174,7 +181,7 @@ def _run_single(args: argparse.Namespace, weights: Path) -> int:
                           precision=args.precision, record_path=record_path, verbose=args.verbose,
                           objects=args.objects,
                           disturbance=Disturbance(args.disturb, args.disturb_strength, args.disturb_at),
-                          closed_loop=args.closed_loop == "on").to_dict()
+                          closed_loop=args.closed_loop == "on", **scene_options(args)).to_dict()
     print(format_summary(outcome) if not args.quiet else
           f"seed {args.seed}: {'success' if outcome['success'] else outcome['failure_reason']}")
     if record_path is not None:
@@ -200,7 +207,8 @@ def _run_evaluation(args: argparse.Namespace, weights: Path, argv: list[str], se
     record_dir = str(args.recordings) if args.record else None
     runs = [EpisodeJob(args.seed, mode, args.target, record_dir, str(weights), args.precision, objects=args.objects,
                        disturbance=args.disturb, disturbance_strength=args.disturb_strength,
-                       closed_loop=args.closed_loop == "on", disturbance_at=args.disturb_at) for mode in modes]
+                       closed_loop=args.closed_loop == "on", disturbance_at=args.disturb_at, **scene_options(args))
+            for mode in modes]
     contiguous = isinstance(seeds, range) and seeds.step == 1
     jobs = EpisodePlan(runs, seeds.start, len(seeds)) if contiguous else \
         [replace(run, seed=seed) for run in runs for seed in seeds]
@@ -208,7 +216,7 @@ def _run_evaluation(args: argparse.Namespace, weights: Path, argv: list[str], se
         records = run_evaluation(jobs, results, workers=args.workers,
                                  backend=args.backend, ray_address=args.ray_address, progress=not args.quiet,
                                  notify=print)
-    except (ResultsConflict, ResultsCorrupt) as err:
+    except (ResultsConflict, ResultsCorrupt, SceneConfigError) as err:
         raise UsageError(str(err)) from None
     except EvaluationInterrupted as err:
         print(f"run_demo.py: interrupted; {err.finished} episodes finished in this run and every finished result is "

@@ -13,6 +13,7 @@ from __future__ import annotations
 import threading
 import time
 from dataclasses import dataclass, replace
+from pathlib import Path
 from typing import Any, Callable, Sequence
 
 import numpy as np
@@ -20,7 +21,6 @@ import numpy as np
 from control import FailureReason, FrankaSpec, PickAndPour, PourResult, PourTask
 from control.observer import EpisodeObserver, ObserverGroup
 from control.config import ControlParams
-from control.params import params_from_mapping
 from control.ik import DifferentialIK
 from control.ik_model import ik_model_builder
 from control.phases import PHASE_SIMULATION, LiquidMode, Phase, PhaseSimulation
@@ -44,9 +44,10 @@ from perception.geometry import (
 from pour.disturbance import Disturbance, DisturbanceMoment, DisturbanceRun
 from pour.perception import OraclePerception, Perception, PerceptionResult
 from pour.record import EpisodeRecord
+from pour.scene import franka_spec, load_control_params, load_geometry_params
 from scenes import DEFAULT_TASK_CONFIG
 from scenes.iit_aff import OBJECT_ID
-from sim import Frame, KitchenSim, SceneConfigError, TaskConfig
+from sim import Frame, KitchenSim, TaskConfig
 from sim.families import FamilySet
 
 def make_perception(perception: str = "oracle", weights=None, precision: str = "auto") -> Perception:
@@ -62,52 +63,28 @@ def make_perception(perception: str = "oracle", weights=None, precision: str = "
 _WARM = threading.local()  # per thread: an EGL context is current in one thread only
 
 
-def warm_sim(objects: FamilySet | str = FamilySet.TRAIN) -> KitchenSim:
-    """The simulator of the default scene YAML that this thread reuses for every episode drawing from `objects`.
+def warm_sim(objects: FamilySet | str = FamilySet.TRAIN, config: Path | str | None = None,
+             overrides: Sequence[str] = ()) -> KitchenSim:
+    """The simulator of the scene file `config` (default: the shipped one) with `key.path=value` overrides that
+    this thread reuses for every episode drawing from `objects`.
 
     A reset rebuilds the whole scene, so reuse changes no outcome; it saves building the simulator and its
-    renderer's GPU resources again (about 1 s of each episode, see `sim.rendering`). A changed YAML gets a new one.
+    renderer's GPU resources again (about 1 s of each episode, see `sim.rendering`). A changed file gets a new one.
     """
-    stat = DEFAULT_TASK_CONFIG.stat()
-    key = (FamilySet.parse(objects), stat.st_mtime_ns, stat.st_size)
+    path = Path(config) if config is not None else DEFAULT_TASK_CONFIG
+    stat = path.stat() if path.is_file() else None
+    key = (FamilySet.parse(objects), str(path), tuple(overrides), stat and stat.st_mtime_ns, stat and stat.st_size)
     sims: dict = _WARM.__dict__.setdefault("sims", {})
     if key not in sims:
         for stale in [k for k in sims if k[0] == key[0]]:
             sims.pop(stale).close()
-        sims[key] = KitchenSim(family_set=key[0])
+        sims[key] = KitchenSim(TaskConfig.load(path, overrides), family_set=key[0])
     return sims[key]
 
 
 def perceive(perceiver: Perception, frame: Frame, required_classes: Sequence[int]) -> PerceptionResult:
     """One look: what `perceiver` makes of `frame` (kept as a function so that profiles can time it)."""
     return perceiver.perceive(frame, tuple(required_classes))
-
-
-def load_control_params(config: TaskConfig) -> ControlParams:
-    """The controller's tuning and the task's verdict from the scene YAML's `sequencer:`, `skills:`, `ik:` and
-    `verdict:` sections; a bad section is a SceneConfigError naming the key and the file."""
-    try:
-        return ControlParams.from_mapping(config.control)
-    except ValueError as err:
-        raise SceneConfigError(f"{config.source_path}: {err}") from None
-
-
-def franka_spec(config: TaskConfig) -> FrankaSpec:
-    """The controller's names and limits of the Franka, from the scene YAML's `robot:` section."""
-    r = config.robot
-    return FrankaSpec(arm_joints=r.arm_joints, finger_joints=r.finger_joints, arm_actuators=r.arm_actuators,
-                      tool_site=r.tool_site, hand_body=r.hand_body, finger_bodies=r.finger_bodies,
-                      link_prefix=r.link_prefix, base_body=r.base_body, velocity_limits=r.velocity_limits,
-                      finger_open_width=r.finger_open_width, pad_centre_depth=r.pad_centre_depth)
-
-
-def load_geometry_params(config: TaskConfig) -> GeometryParams:
-    """Target estimation's tuning from the scene YAML's `geometry:` section; a bad section is a SceneConfigError
-    naming the key and the file."""
-    try:
-        return params_from_mapping(GeometryParams, config.geometry, "geometry")
-    except ValueError as err:
-        raise SceneConfigError(f"{config.source_path}: {err}") from None
 
 
 def targets_from_frame(frame: Frame, objects: Sequence[PerceivedObject], target_kind: str,
@@ -148,7 +125,8 @@ class EpisodeOptions:
     (`pour.disturbance`) acts at its moment. `closed_loop` looks again before the grasp (when the world has moved
     on since the first look), verifies the grasp with a short lift and retries a failed one after a new look (up
     to the YAML's `sequencer.grasp.attempts`), and looks at the container again before the pour; off, it runs
-    the plan of the first look once.
+    the plan of the first look once. `config` / `config_overrides`: the scene file (None: the shipped one) and
+    its `key.path=value` overrides (`--set`), for the warm simulator (ignored when a simulator is given).
     """
 
     perception: str = "oracle"
@@ -164,6 +142,8 @@ class EpisodeOptions:
     objects: FamilySet | str = FamilySet.TRAIN
     disturbance: Disturbance = Disturbance()
     closed_loop: bool = True
+    config: str | None = None
+    config_overrides: tuple[str, ...] = ()
 
 
 class Episode:
@@ -184,7 +164,7 @@ class Episode:
         self._wall0 = time.perf_counter()
         self.perceiver = OraclePerception() if options.perception == "oracle" else \
             detector or make_perception(options.perception, options.weights, options.precision)
-        self.sim = sim or warm_sim(options.objects)
+        self.sim = sim or warm_sim(options.objects, options.config, options.config_overrides)
         self.kind: str | None = None  # the container's class, once the scene is reset
         self.recorder = None
         self.disturbing = DisturbanceRun(options.disturbance, seed)

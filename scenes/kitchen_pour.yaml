@@ -1,5 +1,8 @@
 # The pick-and-pour task in the Franka Kitchen: every physical constant and randomisation range lives here.
-# Units: metres, kilograms, seconds, radians. Colours are RGB in [0, 1]. Ranges are [low, high] (uniform).
+# Units: metres, kilograms, seconds; angles in radians unless the key or its section says degrees (the reader
+# converts those once). Colours are RGB in [0, 1]. Ranges are [low, high] (uniform). Every key is required and
+# checked, an unknown one is an error; commands that build a scene take `--config FILE` and
+# `--set key.path=value` (docs/scene.md).
 
 kitchen:
   # Located inside the installed gymnasium-robotics wheel (never copied into this repository).
@@ -73,6 +76,9 @@ robot:
   velocity_limits: [2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61]   # rad/s, Franka's datasheet
   # The finger pads (capsules) span about -0.01 .. +0.043 m along the tool z axis; their middle:
   pad_centre_depth: 0.025
+  # The height over which the pads grip a body: they touch this far above and below the grasp height (target
+  # estimation's straightness test, the controller's narrowing test of a raised grasp).
+  finger_pad_half_height: 0.01
 
 workspace:
   # The flat stove top in front of the robot (oven collision box top at z = 1.618).
@@ -142,11 +148,12 @@ geometry:
   # IK's collision margin of the counter, and a learned base a few mm low takes a grasp there (at 6 cm, 4 of 32
   # learned jar grasps of 100 episodes were refused by 3-6 mm).
   min_grasp_height: 0.065
-  grasp_top_margin: 0.02           # the fingers stay this far below the top of the wrap-grasp region
+  # The fingers stay this far below the top of the wrap-grasp region (the shoulder): for the grasp perception
+  # chooses and for the controller's raised grasps.
+  grasp_top_margin: 0.02
   gripper_max_width: 0.07          # widest body the open fingers (8 cm) close on with clearance to spare
   profile_slice: 0.005             # height of one slice of the measured body profile
   profile_min_points: 12           # points a slice needs to give a radius
-  finger_pad_half_height: 0.01     # the finger pads touch this far above and below the grasp height
   grasp_straightness_tolerance: 0.0005   # radius spread over the pads within this of the best counts
   neck_height_prior: 0.035         # mouth above the wrap-grasp top when the neck is not seen
   neck_min_points: 10              # neck points near the axis that measure the mouth instead of the prior
@@ -210,7 +217,7 @@ geometry:
     max_changed: 0.01
 
 # The pick-and-pour's tuning (control/sequencer_params.py), one group per stage: distances m, speeds m/s,
-# times s, angles rad.
+# times s, angles degrees (ready_q: joint angles, rad).
 sequencer:
   episode_time_limit: 45.0         # of simulated time
   approach:
@@ -221,28 +228,26 @@ sequencer:
     pregrasp_lift: 0.07            # above the grasp height (the last approach leg is diagonal)
     pregrasp_high_lift: 0.08       # the first approach pose, above the pregrasp
     speed: 0.15                    # pregrasp_high -> pregrasp
-    # Approach pitches (tool axis below horizontal; 0, 20 and 35 degrees), tried in order: a close bottle needs a
-    # pitched approach so that the wrist stays clear of the robot's own base.
-    pitches: [0.0, 0.3490658503988659, 0.6108652381980153]
+    # Approach pitches (tool axis below horizontal), tried in order: a close bottle needs a pitched approach so
+    # that the wrist stays clear of the robot's own base.
+    pitches: [0.0, 20.0, 35.0]
     # Approach yaw offsets from the radial base -> bottle direction, tried for each pitch: swinging the approach
-    # sideways moves the wrist away from the robot's base for bottles close to it.
-    yaws: [0.0, 0.5, -0.5, 0.8, -0.8]
+    # sideways moves the wrist away from the robot's base for bottles close to it (0.5 and 0.8 rad, exactly).
+    yaws: [0.0, 28.64788975654116, -28.64788975654116, 45.83662361046586, -45.83662361046586]
   grasp:
     speed: 0.08                    # pregrasp -> grasp, the fingers sliding round the bottle
     settle: 0.4                    # at the grasp before the fingers close
     # Grasp heights above the one perception chose (m), each tried with every pitch and yaw once no plan at the
     # lower ones is feasible: a neighbour lower than the bottle (a hammer's head beside it) can block every
-    # approach at the chosen height. A raise that brings the fingers within top_clearance of the top of the body
-    # (the shoulder) is not tried.
+    # approach at the chosen height. A raise that brings the fingers within geometry.grasp_top_margin of the top
+    # of the body (the shoulder) is not tried.
     raises: [0.0, 0.025, 0.05]
-    top_clearance: 0.02
     # A raised grasp is tried only where the measured body narrows upwards by at most this (m of radius) over the
-    # finger pads' height (their centre +- pad_half_height, as geometry.finger_pad_half_height): the squeeze
+    # finger pads' height (their centre +- robot.finger_pad_half_height): the squeeze
     # on a body that narrows above the fingers pushes it down through them. A round flask raised 2.5 cm above its
     # chosen grasp narrows by 4.8-4.9 mm there and slid 2.8 cm down the fingers in the transport, its base knocking
     # the cup over (1.00 spilled); straight bodies narrow by 0.0-0.1 mm.
     raise_max_narrowing: 0.002
-    pad_half_height: 0.01
     # Picking up (closed loop): at most `attempts` tries, each ending with a short lift of verify_lift that the
     # bottle must follow; a failed one opens the hand, backs off, looks again and takes the next plan. The open
     # loop (`--closed-loop off`) makes one attempt without the lift check.
@@ -255,7 +260,7 @@ sequencer:
     pour_start_speed: 0.15
     pour_start_settle: 0.5
   pour:
-    angle: 2.443460952792061       # 140 degrees: 130 leaves a few particles in the shoulder
+    angle: 140.0                   # 130 leaves a few particles in the shoulder
     # The tilting bottle: its parts beyond the opening stay tilt_clearance above the rim and any object near the
     # container; parts within rim_margin of the opening's edge (horizontally) count as beyond it; its measured
     # radii are padded by radius_margin.
@@ -263,15 +268,15 @@ sequencer:
     rim_margin: 0.01
     radius_margin: 0.005
     raise_steps: [0.0, 0.02, 0.04, 0.06]   # raises of the pour point tried when the full tilt is not reachable
-    # The hand's yaw at the pour start from the radial robot base -> container direction (rad), tried in order:
+    # The hand's yaw at the pour start from the radial robot base -> container direction, tried in order:
     # the tilt axis turns with the hand, so each yaw swings the bottle's body out over another side of the
-    # container (at -90 deg towards or away from the robot). A later yaw is tried only for the pick-up plans
+    # container (at -90 towards or away from the robot). A later yaw is tried only for the pick-up plans
     # whose pour found no reachable, clear tilt at the earlier ones. Only the radial pour is on: with the hand
     # turned, the tilt passes where the arm must turn fast, the arm falls behind the path (into a cup,
     # turned 30 deg: 50 mm mid-tilt, as the velocity-limited IK of the rehearsal does) and the stream misses a
     # cup (oracle, cups with only +30 deg allowed: 0.10 and 0.25 poured; pans: 5 of 5 filled). Positive yaws
-    # beyond 45 deg reached no pour on the episodes tried; a list such as
-    # [0.0, 0.5236, -0.5236, -1.0472, 0.7854, -1.5708] turns the others on.
+    # beyond 45 reached no pour on the episodes tried; a list such as [0, 30, -30, -60, 45, -90] turns the
+    # others on.
     yaws: [0.0]
     tilt_time: 3.0
     tilt_settle: 0.5               # at full tilt before the hold
@@ -313,6 +318,7 @@ skills:
   control_dt: 0.02                 # s between IK updates (50 Hz)
   max_speed: 0.25                  # m/s peak tool speed of a straight move
   max_angular_speed: 0.8           # rad/s
+  min_motion_time: 0.3             # s: the shortest straight move, however short its distance
   settle_time: 0.3                 # s held at the end of each motion unless the sequencer says otherwise
   ik_position_tolerance: 0.01      # m: an IK residual above this at a motion's end is ik_infeasible
   ik_rotation_tolerance: 0.05      # rad
@@ -336,6 +342,12 @@ ik:
   # Joint speeds the IK may ask: this share of what the position actuators sustain against the joints' damping
   # (force limit / damping), capped by the datasheet's.
   actuator_speed_headroom: 0.8
+  # The static solve of the plans' IK checks and rehearsals: integration step (s), iteration limit and the
+  # tolerances (m, rad) within which it has converged.
+  solve_step: 0.02
+  solve_max_iterations: 400
+  solve_position_tolerance: 0.001
+  solve_rotation_tolerance: 0.01
 
 # Joint-space planning of the free-space motions (control/planning/: OMPL's RRT-Connect against the IK model's
 # obstacles, the whole arm watched) and their time parameterisation (ruckig): distances m, angles rad.
@@ -357,6 +369,7 @@ planning:
   goal_seeds: 4
   goal_seed_spread: 0.6
   goal_tolerance: 0.002            # m of IK residual a goal configuration may keep
+  goal_max_iterations: 200         # of the IK's solve from each goal seed
   carry_max_tilt: 0.15             # rad from upright a planned motion may tilt a held bottle (the return's)
   # The trajectories' limits per arm joint (the velocity limit is the IK's: ik.actuator_speed_headroom of what the
   # position actuators sustain): a tenth of the Franka's datasheet accelerations (15, 7.5, 10, 12.5, 15, 20, 20

@@ -1,76 +1,37 @@
-"""Typed view of the task configuration in `scenes/kitchen_pour.yaml`.
+"""Typed view of the task configuration in `scenes/kitchen_pour.yaml`, read by `strict_config`.
 
-The YAML is the single place where physical constants and randomisation ranges live; this module only reads and
-validates it, so that a typo in a name fails once, at load time, with a message that says what to fix.
+The YAML is the single place where physical constants and randomisation ranges live; this module only says what
+each of its simulator sections may hold (types and checks in the field annotations) and what must hold across
+sections. Any problem is one `SceneConfigError` line naming the file, the key path and the fix, at load time.
+The sections of the layers above (the controller's `sequencer:`, `skills:`, `ik:`, `planning:`, the pour's
+`verdict:`, target estimation's `geometry:`, the put-away's `put_away:`) are handed over as written and read by
+the same reader where their parameter classes live (`pour.scene` reads them all before anything runs).
 """
 
 from __future__ import annotations
 
+import difflib
 import math
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
-
-import yaml
+from typing import Annotated, Any, Iterable, Literal, Mapping
 
 from scenes import DEFAULT_TASK_CONFIG
 from sim.errors import SceneConfigError
 from sim.families import FamilySet, ObjectFamily, families_in, parse_families
+from strict_config import (Between, ConfigError, ConfigSource, NonNegative, Ordered, Positive, Range,
+                           from_mapping)
 
+Vec3 = tuple[float, float, float]
+PositiveFloat = Annotated[float, Positive]
+NonNegativeFloat = Annotated[float, NonNegative]
+PositiveInt = Annotated[int, Positive]
+Fraction = Annotated[float, Between(0.0, 1.0)]
+FieldOfView = Annotated[float, Between(0.0, 180.0, low_open=True, high_open=True)]  # degrees, as MuJoCo's fovy
 
-Range = tuple[float, float]
-
-
-def _range(value: Any, key: str) -> Range:
-    if isinstance(value, (int, float)):
-        return float(value), float(value)
-    if isinstance(value, (list, tuple)) and len(value) == 2 and float(value[0]) <= float(value[1]):
-        return float(value[0]), float(value[1])
-    raise SceneConfigError(f"'{key}' must be a number or a [low, high] range with low <= high, got {value!r}")
-
-
-def _positive(value: Any, key: str) -> float:
-    if isinstance(value, (int, float)) and not isinstance(value, bool) and value > 0:
-        return float(value)
-    raise SceneConfigError(f"'{key}' must be a positive number, got {value!r}")
-
-
-def _sleep_tolerance(value: Any, path: Path) -> float | None:
-    if value is None:
-        return None
-    if isinstance(value, (int, float)) and not isinstance(value, bool) and value > 0:
-        return float(value)
-    raise SceneConfigError(f"{path}: physics.sleep_tolerance must be a positive speed in m/s, or null to keep every "
-                           f"body awake; got {value!r}")
-
-
-def _quiet_timestep(value: Any, control_dt: Any, path: Path) -> float | None:
-    """None, or a positive timestep (s) that divides the control period (`skills.control_dt`) into whole steps."""
-    if value is None:
-        return None
-    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and value > 0
-    if ok and isinstance(control_dt, (int, float)):
-        steps = control_dt / value
-        ok = steps >= 1 and abs(steps - round(steps)) < 1e-9
-    if ok:
-        return float(value)
-    raise SceneConfigError(f"{path}: physics.quiet_timestep must be a positive timestep in s that divides "
-                           f"skills.control_dt ({control_dt}) into whole steps, or null to keep the model's; "
-                           f"got {value!r}")
-
-
-def _tilt(value: Any, key: str, path: Path) -> float:
-    if not isinstance(value, bool) and isinstance(value, (int, float)) and 0.0 <= value < math.pi / 2:
-        return float(value)
-    raise SceneConfigError(f"{path}: {key} must be an angle in radians from 0 up to (not including) pi/2, "
-                           f"got {value!r}")
-
-
-def _flag(value: Any, key: str, path: Path) -> bool:
-    if isinstance(value, bool):
-        return value
-    raise SceneConfigError(f"{path}: {key} must be true or false, got {value!r}")
+SOLVERS = ("Newton", "CG", "PGS")
+CONES = ("pyramidal", "elliptic")
 
 
 @dataclass(frozen=True)
@@ -78,37 +39,33 @@ class KitchenConfig:
     package: str
     model: str
     remove_bodies: tuple[str, ...]
-    shadowsize: int
-    offsamples: int
-    offscreen_size: tuple[int, int]
-
-
-SOLVERS = ("Newton", "CG", "PGS")
-CONES = ("pyramidal", "elliptic")
+    shadowsize: PositiveInt
+    offsamples: Annotated[int, NonNegative]
+    offscreen_size: tuple[PositiveInt, PositiveInt]
 
 
 @dataclass(frozen=True)
 class PhysicsConfig:
     """MuJoCo solver options (``mjOption``) that the scene sets on top of the kitchen MJCF's."""
 
-    solver: str  # one of SOLVERS
-    iterations: int
-    tolerance: float
-    ls_iterations: int
-    cone: str  # friction cone, one of CONES
-    impratio: float  # frictional / normal constraint impedance ratio (> 1: stiffer friction, less creep)
-    sleep_tolerance: float | None = None  # m/s; set: islands at rest below it sleep (MuJoCo's mjENBL_SLEEP)
+    solver: Literal["Newton", "CG", "PGS"]
+    iterations: PositiveInt
+    tolerance: PositiveFloat
+    ls_iterations: PositiveInt
+    cone: Literal["pyramidal", "elliptic"]  # friction cone
+    impratio: Annotated[float, Between(1.0)]  # frictional / normal constraint impedance ratio (> 1: stiffer friction)
+    sleep_tolerance: PositiveFloat | None  # m/s; set: islands at rest below it sleep (MuJoCo's mjENBL_SLEEP)
     # s; set: the physics timestep of the episode phases in which no liquid moves (control.phases.PHASE_SIMULATION)
-    quiet_timestep: float | None = None
+    quiet_timestep: PositiveFloat | None
 
 
 @dataclass(frozen=True)
 class RobotConfig:
-    base_position: tuple[float, float, float]
+    base_position: Vec3
     home_qpos: tuple[float, ...]
     gravity_compensation: bool
     tool_site: str
-    finger_open_width: float
+    finger_open_width: PositiveFloat
     arm_joints: tuple[str, ...]
     finger_joints: tuple[str, ...]
     arm_actuators: tuple[str, ...]
@@ -117,9 +74,10 @@ class RobotConfig:
     finger_bodies: tuple[str, ...]
     base_body: str
     link_prefix: str
-    velocity_limits: tuple[float, ...]  # rad/s
-    pad_centre_depth: float  # m along the tool's z axis
-    finger_grip_gain: float  # N/m: position gain of each finger actuator (the squeeze is gain x half the width)
+    velocity_limits: tuple[PositiveFloat, ...]  # rad/s
+    pad_centre_depth: NonNegativeFloat  # m along the tool's z axis
+    finger_pad_half_height: PositiveFloat  # m: the pads touch this far above and below their centre
+    finger_grip_gain: PositiveFloat  # N/m: position gain of each finger actuator (the squeeze is gain x half the width)
 
 
 @dataclass(frozen=True)
@@ -127,55 +85,56 @@ class WorkspaceConfig:
     surface_height: float
     x_range: Range
     y_range: Range
-    reach_radius: Range
-    min_clearance: float
-    max_placement_tries: int
-    layout_restarts: int
+    reach_radius: Annotated[Range, NonNegative]
+    min_clearance: NonNegativeFloat
+    max_placement_tries: PositiveInt
+    layout_restarts: PositiveInt
 
 
 @dataclass(frozen=True)
 class CameraConfig:
     name: str
-    width: int
-    height: int
-    fovy_deg: float
-    position: tuple[float, float, float]
-    look_at: tuple[float, float, float]
-    position_jitter: float
-    look_at_jitter: float
+    width: PositiveInt
+    height: PositiveInt
+    fovy_deg: FieldOfView
+    position: Vec3
+    look_at: Vec3
+    position_jitter: NonNegativeFloat
+    look_at_jitter: NonNegativeFloat
     wrist_camera: bool
-    wrist_camera_position: tuple[float, float, float]  # m, in the hand body's frame
-    wrist_camera_xyaxes: tuple[float, ...]
-    wrist_camera_fovy_deg: float
+    wrist_camera_position: Vec3  # m, in the hand body's frame
+    wrist_camera_xyaxes: tuple[float, float, float, float, float, float]
+    wrist_camera_fovy_deg: FieldOfView
 
 
 @dataclass(frozen=True)
 class LightingConfig:
-    directional_diffuse: Range
-    headlight_ambient: Range
+    directional_diffuse: Annotated[Range, Between(0.0, 1.0)]
+    headlight_ambient: Annotated[Range, Between(0.0, 1.0)]
 
 
 @dataclass(frozen=True)
 class LiquidConfig:
-    particle_count: int
-    particle_radius: float
-    particle_mass: float
-    particle_condim: int
-    particle_friction: tuple[float, float, float]
-    particle_rgba: tuple[float, float, float, float]
-    spawn_gap: float
-    solref: tuple[float, float]
-    settle_time: float
+    particle_count: Annotated[int, NonNegative]
+    particle_radius: PositiveFloat
+    particle_mass: PositiveFloat
+    particle_condim: Literal[1, 3, 4, 6]
+    particle_friction: tuple[NonNegativeFloat, NonNegativeFloat, NonNegativeFloat]
+    particle_rgba: tuple[Fraction, Fraction, Fraction, Fraction]
+    spawn_gap: NonNegativeFloat
+    solref: tuple[PositiveFloat, PositiveFloat]  # MuJoCo's (time constant s, damping ratio)
+    settle_time: NonNegativeFloat
     ride_while_still: bool  # held upright and still, the liquid moves rigidly with the bottle (sim.liquid_ride)
     rest_after_pour: bool  # after the pour, the liquid at rest moves rigidly with its vessel (KitchenSim.rest_liquid)
-    ride_into_tilt: float  # rad; the ride carries on into the tilt until the bottle is this far from upright
+    # rad; the ride carries on into the tilt until the bottle is this far from upright
+    ride_into_tilt: Annotated[float, Between(0.0, math.pi / 2, high_open=True)]
 
 
 @dataclass(frozen=True)
 class MetricsConfig:
-    bottle_upright_max_tilt: float
-    unstable_velocity: float
-    in_flight_speed: float  # m/s; a particle outside every vessel and faster than this, touching nothing, is in flight
+    bottle_upright_max_tilt: Annotated[float, Between(0.0, math.pi, low_open=True)]  # rad
+    unstable_velocity: PositiveFloat
+    in_flight_speed: PositiveFloat  # m/s; a particle outside every vessel and faster than this, touching nothing, is in flight
 
 
 @dataclass(frozen=True)
@@ -183,9 +142,25 @@ class TaskSpec:
     source: str
     targets: tuple[str, ...]
     distractors: tuple[str, ...]
-    distractor_count: tuple[int, int]
+    distractor_count: Annotated[tuple[int, int], NonNegative, Ordered]  # inclusive
     object_yaw: Range
-    bottle_target_distance: Range
+    bottle_target_distance: Annotated[Range, Positive]
+
+
+def _check_quiet_timestep(value: float | None, control_dt: Any) -> None:
+    """None, or a timestep (s) that divides the control period (`skills.control_dt`) into whole steps."""
+    if value is None or not isinstance(control_dt, (int, float)) or isinstance(control_dt, bool):
+        return  # skills.control_dt itself is checked where the skills are read
+    steps = control_dt / value
+    if steps < 1 or abs(steps - round(steps)) >= 1e-9:
+        raise ConfigError("physics.quiet_timestep", f"is {value} s, which does not divide skills.control_dt "
+                          f"({control_dt} s) into whole steps", "choose a divisor of it, or null to keep the model's")
+
+
+# the top-level sections of a scene file: those read here, and those handed over as written
+SIM_SECTIONS = ("kitchen", "physics", "robot", "workspace", "camera", "lighting", "liquid", "metrics", "task")
+CONTROL_SECTIONS = ("sequencer", "skills", "ik", "verdict", "planning")
+SECTIONS = (*SIM_SECTIONS, "objects", *CONTROL_SECTIONS, "geometry", "put_away")
 
 
 @dataclass(frozen=True)
@@ -200,89 +175,78 @@ class TaskConfig:
     metrics: MetricsConfig
     task: TaskSpec
     objects: dict[str, dict[str, Any]] = field(default_factory=dict)  # the YAML's blocks, as written
-    # the controller's tuning and the task's verdict (the sequencer:, skills:, ik:, verdict: and planning:
-    # sections), as written; read by pour
+    # the controller's tuning and the pour's verdict (the sequencer:, skills:, ik:, verdict: and planning:
+    # sections), as written; read by pour.scene
     control: dict[str, dict[str, Any]] = field(default_factory=dict)
-    geometry: dict[str, Any] = field(default_factory=dict)  # target estimation's tuning, as written; read by pour
+    geometry: dict[str, Any] = field(default_factory=dict)  # target estimation's tuning, as written; read by pour.scene
     put_away: dict[str, Any] = field(default_factory=dict)  # the put-away task's section, as written; read by pour
     families: dict[str, tuple[ObjectFamily, ...]] = field(default_factory=dict)  # class -> its shape families
     source_path: Path | None = None
+    source: ConfigSource | None = None  # the file and the --set overrides this was read from
 
     @staticmethod
-    def load(path: Path | str | None = None) -> "TaskConfig":
-        """Read and validate a task YAML (default: `scenes/kitchen_pour.yaml`)."""
+    def load(path: Path | str | None = None, overrides: Iterable[str] = ()) -> "TaskConfig":
+        """Read and validate a task YAML (default: `scenes/kitchen_pour.yaml`) with `key.path=value` overrides
+        on top; raises `SceneConfigError` (one line: file, key path, fix)."""
         path = Path(path) if path is not None else DEFAULT_TASK_CONFIG
-        if not path.is_file():
-            raise SceneConfigError(f"task configuration {path} does not exist; pass the path of a YAML like "
-                                   f"{DEFAULT_TASK_CONFIG}")
-        raw = yaml.safe_load(path.read_text())
         try:
-            return TaskConfig._from_dict(raw, path)
-        except KeyError as err:
-            raise SceneConfigError(f"{path}: missing key {err}; compare with {DEFAULT_TASK_CONFIG}") from None
+            return TaskConfig.from_source(ConfigSource.read(path, overrides))
+        except ConfigError as err:
+            raise SceneConfigError(str(err.in_file(path))) from None
 
     @staticmethod
-    def _from_dict(raw: dict[str, Any], path: Path) -> "TaskConfig":
-        k, r, w, c = raw["kitchen"], raw["robot"], raw["workspace"], raw["camera"]
-        lq, m, t, ph = raw["liquid"], raw["metrics"], raw["task"], raw["physics"]
-        if ph["solver"] not in SOLVERS:
-            raise SceneConfigError(f"{path}: physics.solver is {ph['solver']!r}; choose one of {list(SOLVERS)}")
-        if ph["cone"] not in CONES:
-            raise SceneConfigError(f"{path}: physics.cone is {ph['cone']!r}; choose one of {list(CONES)}")
+    def from_source(source: ConfigSource) -> "TaskConfig":
+        """Validate an already read file (its effective mapping); raises `ConfigError` or `SceneConfigError`."""
+        try:
+            return TaskConfig._from_dict(source.raw, source)
+        except ConfigError as err:
+            raise SceneConfigError(str(err.in_file(source.path))) from None
+
+    @staticmethod
+    def _from_dict(raw: Mapping[str, Any], source: ConfigSource) -> "TaskConfig":
+        path = source.path
+        for key in raw:
+            if key not in SECTIONS:
+                close = difflib.get_close_matches(str(key), SECTIONS, n=1)
+                raise ConfigError(str(key), "is not a known section",
+                                  f"did you mean '{close[0]}'?" if close else f"the sections are {', '.join(SECTIONS)}")
+        for key in SECTIONS:
+            if key not in raw:
+                raise ConfigError(key, "is missing", "add the section (the shipped scenes/kitchen_pour.yaml has it)")
+            if not isinstance(raw[key], Mapping):
+                raise ConfigError(key, f"is {raw[key]!r}, not a mapping of its keys", "write its keys indented below it")
+        sections = {name: from_mapping(kind, raw[name], name) for name, kind in
+                    zip(SIM_SECTIONS, (KitchenConfig, PhysicsConfig, RobotConfig, WorkspaceConfig, CameraConfig,
+                                       LightingConfig, LiquidConfig, MetricsConfig, TaskSpec))}
+        robot = sections["robot"]
+        if len(robot.home_qpos) != 9:
+            raise ConfigError("robot.home_qpos", f"has {len(robot.home_qpos)} values", "write 9 (7 arm joints, 2 fingers)")
+        if len(robot.velocity_limits) != len(robot.arm_joints):
+            raise ConfigError("robot.velocity_limits", f"has {len(robot.velocity_limits)} values",
+                              f"write one per arm joint ({len(robot.arm_joints)})")
+        _check_quiet_timestep(sections["physics"].quiet_timestep, raw["skills"].get("control_dt"))
         cfg = TaskConfig(
-            kitchen=KitchenConfig(k["package"], k["model"], tuple(k.get("remove_bodies", [])), int(k["shadowsize"]),
-                                  int(k["offsamples"]), tuple(k["offscreen_size"])),
-            physics=PhysicsConfig(ph["solver"], int(ph["iterations"]), float(ph["tolerance"]),
-                                  int(ph["ls_iterations"]), ph["cone"], float(ph["impratio"]),
-                                  _sleep_tolerance(ph.get("sleep_tolerance"), path),
-                                  _quiet_timestep(ph.get("quiet_timestep"), raw.get("skills", {}).get("control_dt"),
-                                                  path)),
-            robot=RobotConfig(tuple(r["base_position"]), tuple(float(q) for q in r["home_qpos"]),
-                              bool(r["gravity_compensation"]), r["tool_site"], float(r["finger_open_width"]),
-                              tuple(r["arm_joints"]), tuple(r["finger_joints"]), tuple(r["arm_actuators"]),
-                              tuple(r["finger_actuators"]), r["hand_body"], tuple(r["finger_bodies"]),
-                              r["base_body"], r["link_prefix"], tuple(float(v) for v in r["velocity_limits"]),
-                              float(r["pad_centre_depth"]), _positive(r["finger_grip_gain"], "robot.finger_grip_gain")),
-            workspace=WorkspaceConfig(float(w["surface_height"]), _range(w["x_range"], "workspace.x_range"),
-                                      _range(w["y_range"], "workspace.y_range"),
-                                      _range(w["reach_radius"], "workspace.reach_radius"),
-                                      float(w["min_clearance"]), int(w["max_placement_tries"]),
-                                      int(w["layout_restarts"])),
-            camera=CameraConfig(c["name"], int(c["width"]), int(c["height"]), float(c["fovy_deg"]),
-                                tuple(c["position"]), tuple(c["look_at"]), float(c["position_jitter"]),
-                                float(c["look_at_jitter"]), bool(c["wrist_camera"]),
-                                tuple(float(v) for v in c["wrist_camera_position"]),
-                                tuple(float(v) for v in c["wrist_camera_xyaxes"]), float(c["wrist_camera_fovy_deg"])),
-            lighting=LightingConfig(_range(raw["lighting"]["directional_diffuse"], "lighting.directional_diffuse"),
-                                    _range(raw["lighting"]["headlight_ambient"], "lighting.headlight_ambient")),
-            liquid=LiquidConfig(int(lq["particle_count"]), float(lq["particle_radius"]), float(lq["particle_mass"]),
-                                int(lq["particle_condim"]),
-                                tuple(lq["particle_friction"]), tuple(lq["particle_rgba"]), float(lq["spawn_gap"]),
-                                tuple(lq["solref"]), float(lq["settle_time"]),
-                                _flag(lq["ride_while_still"], "liquid.ride_while_still", path),
-                                _flag(lq["rest_after_pour"], "liquid.rest_after_pour", path),
-                                _tilt(lq["ride_into_tilt"], "liquid.ride_into_tilt", path)),
-            metrics=MetricsConfig(float(m["bottle_upright_max_tilt"]),
-                                  float(m["unstable_velocity"]), float(m["in_flight_speed"])),
-            task=TaskSpec(t["source"], tuple(t["targets"]), tuple(t["distractors"]),
-                          tuple(int(v) for v in t["distractor_count"]), _range(t["object_yaw"], "task.object_yaw"),
-                          _range(t["bottle_target_distance"], "task.bottle_target_distance")),
+            **sections,
             objects=dict(raw["objects"]),
-            control={section: dict(raw[section]) for section in ("sequencer", "skills", "ik", "verdict", "planning")},
+            control={section: dict(raw[section]) for section in CONTROL_SECTIONS},
             geometry=dict(raw["geometry"]),
             put_away=dict(raw["put_away"]),
-            families=parse_families(raw["objects"], path, float(r["finger_open_width"])),
+            families=parse_families(raw["objects"], path, robot.finger_open_width),
             source_path=path,
+            source=source,
         )
-        for name in (cfg.task.source, *cfg.task.targets, *cfg.task.distractors):
-            if name not in cfg.objects:
-                raise SceneConfigError(f"{path}: task names object '{name}' but 'objects' defines only "
-                                       f"{sorted(cfg.objects)}; add its parameter block")
+        task = cfg.task
+        for key, names in (("task.source", (task.source,)), ("task.targets", task.targets),
+                           ("task.distractors", task.distractors)):
+            for name in names:
+                if name not in cfg.objects:
+                    raise ConfigError(key, f"names object '{name}', but 'objects' defines only {sorted(cfg.objects)}",
+                                      "add its parameter block or choose one of those")
+        if not task.targets:
+            raise ConfigError("task.targets", "is empty", "name at least one container, e.g. [bowl]")
         for family_set in FamilySet:  # every set must be able to build every object the task names
-            for name in (cfg.task.source, *cfg.task.targets, *cfg.task.distractors):
+            for name in (task.source, *task.targets, *task.distractors):
                 families_in(cfg.families, name, family_set, path)
-        if len(cfg.robot.home_qpos) != 9:
-            raise SceneConfigError(f"{path}: robot.home_qpos needs 9 values (7 arm joints, 2 fingers)")
         return cfg
 
     def families_of(self, cls: str, family_set: FamilySet | str) -> tuple[ObjectFamily, ...]:

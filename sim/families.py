@@ -8,7 +8,9 @@ the families of its class in the chosen set, and then the family's parameters fr
 
 from __future__ import annotations
 
+import difflib
 import enum
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from types import MappingProxyType
@@ -16,7 +18,9 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from scenes.iit_aff import AFFORDANCE_ID, OBJECT_ID
 from sim.errors import SceneConfigError
+from strict_config.errors import shown
 
 
 class FamilyConfigError(SceneConfigError):
@@ -54,8 +58,18 @@ SHAPE_KEYS: dict[str, tuple[str, ...]] = {
     "vessel": ("wall", "sides", "radius", "floor_radius_ratio", "height", "wall_thickness"),
     "tool": ("head", "head_length", "head_width", "head_thickness", "handle_section", "handle_length",
              "handle_width", "handle_thickness"),
-    "primitive": (),  # the hand-built builders; their keys are those of the blocks that ship
+    "primitive": (),  # sim/objects.py's builders: their keys depend on the class (PRIMITIVE_KEYS)
     "asset": ("asset", "scale"),  # a LIBERO model by <group>/<name> (sim/asset_objects.py), scaled uniformly
+}
+PRIMITIVE_KEYS: dict[str, tuple[str, ...]] = {
+    "bottle": ("sides", "radius", "body_height", "shoulder_height", "neck_height", "opening_radius", "wall_thickness"),
+    "bowl": ("sides", "radius", "floor_radius_ratio", "height", "wall_thickness"),
+    "cup": ("sides", "radius", "floor_radius_ratio", "height", "wall_thickness"),
+    "pan": ("sides", "radius", "floor_radius_ratio", "height", "wall_thickness", "handle_length", "handle_width",
+            "handle_thickness"),
+    "knife": ("blade_length", "blade_width", "handle_length", "handle_width", "thickness"),
+    "spatula": ("head_length", "head_width", "handle_length", "handle_width", "thickness"),
+    "hammer": ("head_length", "head_width", "handle_length", "handle_width", "thickness"),
 }
 # what an imported bottle needs besides (its revolved collision wall)
 ASSET_BOTTLE_KEYS = ("wall_thickness", "sides")
@@ -66,6 +80,10 @@ HEAD_KEYS = {"blade": ("tip_drop",), "paddle": ("end_depth",), "slanted": ("slan
 SHAPE_CLASSES = {"bottle": ("bottle",), "vessel": ("bowl", "cup", "pan"), "tool": ("knife", "spatula", "hammer"),
                  "asset": ("bowl", "cup", "pan", "bottle")}
 FAMILY_KEYS = ("split", "shape")
+SHARED_KEYS = ("mass", "friction", "color_value", "affordances")  # every class block has them
+# what a class's families share: any family may hold them (a family's value replaces the class's)
+OPTIONAL_KEYS = ("class", "mass", "friction", "color_hue", "color_saturation", "color_value", "handle_color_value",
+                 "band_probability", "affordances", "handle")
 
 
 @dataclass(frozen=True)
@@ -91,27 +109,97 @@ def _low(value: Any) -> float:
     return float(value[0]) if isinstance(value, (list, tuple)) else float(value)
 
 
-def _check_value(value: Any, where: str) -> None:
-    """A number, a [low, high] range with low <= high, or a non-empty list of words (a choice)."""
-    if isinstance(value, bool) or value is None:
-        raise FamilyConfigError(f"{where} is {value!r}; give a number, a [low, high] range or words")
-    if isinstance(value, (int, float)):
-        return
-    if isinstance(value, str):
-        return
-    if isinstance(value, (list, tuple)) and value and all(isinstance(v, str) for v in value):
-        return
-    if (isinstance(value, (list, tuple)) and len(value) == 2
-            and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)):
-        if float(value[0]) > float(value[1]):
+class Kind(enum.Enum):
+    """What an object parameter holds."""
+
+    SIZE = "a positive size in m, or a [low, high] range of them"
+    FRACTION = "a fraction in [0, 1], or a [low, high] range of them"
+    POSITIVE_FRACTION = "a fraction in (0, 1], or a [low, high] range of them"
+    ANGLE = "an angle in rad within [-pi/2, pi/2], or a [low, high] range of them"
+    MASS = "a positive mass in kg"
+    COUNT = "a whole number >= 3"
+    FRICTION = "three friction coefficients >= 0 (sliding, torsional, rolling)"
+    WORD = "a word"
+    WORDS = "a word or a non-empty list of words (a choice)"
+    AFFORDANCES = "a mapping of part names to IIT-AFF affordance names"
+
+
+# every key an object block or a family may hold, and what it holds; a key outside this table is a misspelling
+PARAM_KINDS: dict[str, Kind] = {
+    "class": Kind.WORD, "mass": Kind.MASS, "friction": Kind.FRICTION, "color_hue": Kind.FRACTION,
+    "color_saturation": Kind.FRACTION, "color_value": Kind.FRACTION, "handle_color_value": Kind.FRACTION,
+    "band_probability": Kind.FRACTION, "affordances": Kind.AFFORDANCES,
+    "sides": Kind.COUNT, "radius": Kind.SIZE, "body_radius": Kind.SIZE, "body_height": Kind.SIZE,
+    "belly": Kind.FRACTION, "shoulder_height": Kind.SIZE, "neck_radius": Kind.SIZE, "neck_height": Kind.SIZE,
+    "opening_radius": Kind.SIZE, "wall_thickness": Kind.SIZE, "wall": Kind.WORD,
+    "floor_radius_ratio": Kind.POSITIVE_FRACTION, "height": Kind.SIZE, "handle": Kind.WORD,
+    "handle_radius": Kind.SIZE, "handle_reach": Kind.SIZE, "handle_angle": Kind.ANGLE, "handle_length": Kind.SIZE,
+    "handle_width": Kind.SIZE, "handle_thickness": Kind.SIZE, "handle_section": Kind.WORDS, "head": Kind.WORD,
+    "head_length": Kind.SIZE, "head_width": Kind.SIZE, "head_thickness": Kind.SIZE, "tip_drop": Kind.FRACTION,
+    "end_depth": Kind.FRACTION, "slant": Kind.FRACTION, "blade_length": Kind.SIZE, "blade_width": Kind.SIZE,
+    "thickness": Kind.SIZE, "asset": Kind.WORD, "scale": Kind.SIZE,
+}
+_BOUNDS = {Kind.SIZE: (0.0, math.inf, True), Kind.FRACTION: (0.0, 1.0, False),
+           Kind.POSITIVE_FRACTION: (0.0, 1.0, True), Kind.ANGLE: (-math.pi / 2, math.pi / 2, False)}
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def _choices(key: str) -> tuple[str, ...] | None:
+    """The words a word-valued key may take (None: any word)."""
+    from sim.mesh_objects import HANDLE_SECTIONS, HEADS, WALLS
+
+    return {"wall": WALLS, "head": HEADS, "handle_section": HANDLE_SECTIONS,
+            "handle": tuple(HANDLE_KEYS), "class": None}.get(key)
+
+
+def _check_value(key: str, value: Any, where: str) -> None:
+    """`value` is what `PARAM_KINDS[key]` says; raises FamilyConfigError naming `where` and the fix."""
+    if key not in PARAM_KINDS:
+        close = difflib.get_close_matches(key, list(PARAM_KINDS), n=1)
+        raise FamilyConfigError(f"{where} is not a known object parameter; "
+                                + (f"did you mean '{close[0]}'?" if close else
+                                   f"the parameters are {', '.join(sorted(PARAM_KINDS))}"))
+    kind = PARAM_KINDS[key]
+    bad = FamilyConfigError(f"{where} is {shown(value)}; write {kind.value}")
+    if kind in _BOUNDS:
+        low, high, low_open = _BOUNDS[kind]
+        pair = isinstance(value, (list, tuple)) and len(value) == 2
+        numbers = list(value) if pair else [value]
+        if not all(_is_number(v) for v in numbers):
+            raise bad
+        if any(v < low or v > high or (low_open and v <= low) for v in numbers):
+            raise bad
+        if pair and numbers[0] > numbers[1]:
             raise FamilyConfigError(f"{where} is the range {list(value)}, whose low end is above its high end; "
                                     "write [low, high]")
-        return
-    if isinstance(value, dict):
-        return
-    if isinstance(value, (list, tuple)) and len(value) > 2 and all(isinstance(v, (int, float)) for v in value):
-        return  # a vector (friction)
-    raise FamilyConfigError(f"{where} is {value!r}; give a number, a [low, high] range or a list of words")
+    elif kind is Kind.MASS:
+        if not _is_number(value) or value <= 0:
+            raise bad
+    elif kind is Kind.COUNT:
+        if not isinstance(value, int) or isinstance(value, bool) or value < 3:
+            raise bad
+    elif kind is Kind.FRICTION:
+        if not (isinstance(value, (list, tuple)) and len(value) == 3
+                and all(_is_number(v) and v >= 0 for v in value)):
+            raise bad
+    elif kind in (Kind.WORD, Kind.WORDS):
+        words = value if kind is Kind.WORDS and isinstance(value, (list, tuple)) else [value]
+        if not words or not all(isinstance(w, str) for w in words):
+            raise bad
+        allowed = _choices(key)
+        for w in words:
+            if allowed is not None and w not in allowed:
+                raise FamilyConfigError(f"{where} is '{w}'; choose one of {list(allowed)}")
+    elif kind is Kind.AFFORDANCES:
+        if not isinstance(value, dict) or not value:
+            raise bad
+        for part, name in value.items():
+            if name not in AFFORDANCE_ID or name == "background":
+                raise FamilyConfigError(f"{where}.{part} is {shown(name)}, not an IIT-AFF affordance; choose one "
+                                        f"of {[a for a in AFFORDANCE_ID if a != 'background']}")
 
 
 def parse_families(objects: Mapping[str, Any], path: Path, gripper_width: float) -> dict[str, tuple[ObjectFamily, ...]]:
@@ -120,42 +208,59 @@ def parse_families(objects: Mapping[str, Any], path: Path, gripper_width: float)
     for cls, block in objects.items():
         where_cls = f"{path}: objects.{cls}"
         if not isinstance(block, dict) or not isinstance(block.get("families"), dict) or not block["families"]:
-            raise FamilyConfigError(f"{where_cls} needs a 'families' block with at least one family")
+            raise FamilyConfigError(f"{where_cls}.families is missing or empty; add at least one family")
         shared = {k: v for k, v in block.items() if k != "families"}
         for key, value in shared.items():
-            _check_value(value, f"{where_cls}.{key}")
+            _check_value(str(key), value, f"{where_cls}.{key}")
+        if shared.get("class", cls) not in OBJECT_ID or shared.get("class", cls) == "background":
+            raise FamilyConfigError(f"{where_cls}.class is '{shared.get('class', cls)}', not an IIT-AFF object class; "
+                                    f"choose one of {[c for c in OBJECT_ID if c != 'background']}")
+        for key in SHARED_KEYS:
+            if key not in shared:
+                raise FamilyConfigError(f"{where_cls}.{key} is missing; add it (every class has its {key})")
         families = []
         for name, own in block["families"].items():
             where = f"{where_cls}.families.{name}"
             if not isinstance(own, dict):
-                raise FamilyConfigError(f"{where} must be a mapping of parameters")
+                raise FamilyConfigError(f"{where} is {shown(own)}; write its parameters indented below it")
             for key in FAMILY_KEYS:
                 if key not in own:
-                    raise FamilyConfigError(f"{where} has no '{key}'; add it (split: one of "
+                    raise FamilyConfigError(f"{where}.{key} is missing; add it (split: one of "
                                             f"{[s.value for s in FamilySet]}, shape: one of {sorted(SHAPE_KEYS)})")
             try:
                 split = FamilySet(own["split"])
             except ValueError:
-                raise FamilyConfigError(f"{where}.split is '{own['split']}'; choose one of "
+                raise FamilyConfigError(f"{where}.split is {shown(own['split'])}; choose one of "
                                         f"{[s.value for s in FamilySet]}") from None
             shape = own["shape"]
-            if shape not in SHAPE_KEYS:
-                raise FamilyConfigError(f"{where}.shape is '{shape}'; choose one of {sorted(SHAPE_KEYS)}")
+            if not isinstance(shape, str) or shape not in SHAPE_KEYS:
+                raise FamilyConfigError(f"{where}.shape is {shown(shape)}; choose one of {sorted(SHAPE_KEYS)}")
             params = {**shared, **{k: v for k, v in own.items() if k not in FAMILY_KEYS}}
-            if shape != "primitive" and params.get("class", cls) not in SHAPE_CLASSES[shape]:
-                raise FamilyConfigError(f"{where}: shape '{shape}' builds {list(SHAPE_CLASSES[shape])}, not "
-                                        f"'{params.get('class', cls)}'")
-            needed = (SHAPE_KEYS[shape] + HANDLE_KEYS.get(str(params.get("handle", "none")), ())
-                      + HEAD_KEYS.get(str(params.get("head", "")), ())
-                      + (ASSET_BOTTLE_KEYS if shape == "asset" and params.get("class", cls) == "bottle" else ()))
+            cls_name = str(params.get("class", cls))
+            if shape != "primitive" and cls_name not in SHAPE_CLASSES[shape]:
+                raise FamilyConfigError(f"{where}.shape '{shape}' builds {list(SHAPE_CLASSES[shape])}, not "
+                                        f"'{cls_name}'; choose the shape of a {cls_name}")
+            if shape == "primitive" and cls_name not in PRIMITIVE_KEYS:
+                raise FamilyConfigError(f"{where}.shape 'primitive' builds {sorted(PRIMITIVE_KEYS)}, not "
+                                        f"'{cls_name}'; choose another shape")
             if str(params.get("handle", "none")) not in HANDLE_KEYS:
-                raise FamilyConfigError(f"{where}.handle is '{params['handle']}'; choose one of {sorted(HANDLE_KEYS)}")
-            for key in needed:
-                if key not in params:
-                    raise FamilyConfigError(f"{where} has no '{key}', which shape '{shape}' needs")
+                raise FamilyConfigError(f"{where}.handle is {shown(params['handle'])}; choose one of "
+                                        f"{sorted(HANDLE_KEYS)}")
+            needed = (PRIMITIVE_KEYS[cls_name] if shape == "primitive" else
+                      SHAPE_KEYS[shape] + HANDLE_KEYS.get(str(params.get("handle", "none")), ())
+                      + HEAD_KEYS.get(str(params.get("head", "")), ())
+                      + (ASSET_BOTTLE_KEYS if shape == "asset" and cls_name == "bottle" else ()))
             for key, value in own.items():
                 if key not in FAMILY_KEYS:
-                    _check_value(value, f"{where}.{key}")
+                    _check_value(str(key), value, f"{where}.{key}")
+            for key in needed:
+                if key not in params:
+                    raise FamilyConfigError(f"{where}.{key} is missing; add it (shape '{shape}' needs it)")
+            for key in params:
+                if key not in needed and key not in OPTIONAL_KEYS:
+                    raise FamilyConfigError(f"{where}.{key} is not a parameter of shape '{shape}'"
+                                            + (f" with head '{params.get('head')}'" if "head" in params else "")
+                                            + f"; remove it (its parameters: {', '.join(needed)})")
             _check_shape(shape, params, where, gripper_width)
             families.append(ObjectFamily(name, cls, split, shape, MappingProxyType(params)))
         out[cls] = tuple(families)

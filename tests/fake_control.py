@@ -18,7 +18,7 @@ from control.ik import IKTimer
 from control.outcome import PourPlacement
 from control.phases import Phase
 from control.task import PourTask
-from pour.episode import franka_spec, load_control_params
+from pour.scene import franka_spec, load_control_params
 from sim import KitchenSim, TaskConfig
 
 PARTICLES = 40

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from perception.geometry import PerceivedObject, TaskTargets, compute_task_targets
-from pour.episode import load_geometry_params
+from pour.scene import load_geometry_params
 from pour.oracle import oracle_objects
 from scenes.iit_aff import OBJECT_ID
 from sim import KitchenSim, TaskConfig

@@ -16,7 +16,8 @@ from control.sequencer_params import SequencerParams
 from control.servo import actuator_velocity_limits
 from control.skills import Skills
 from perception.geometry import TaskTargets
-from pour.episode import franka_spec, load_control_params, load_geometry_params, targets_from_frame
+from pour.episode import targets_from_frame
+from pour.scene import franka_spec, load_control_params, load_geometry_params
 from pour.oracle import oracle_objects
 from sim import KitchenSim, TaskConfig
 

@@ -50,7 +50,7 @@ def planner(targets=BottleTargets(), params=PARAMS, ik=None, pour_planner=None) 
 
 
 def test_grasp_heights_go_up_the_body_from_perceptions_choice_and_stop_below_the_shoulder():
-    assert PARAMS.grasp.raises == (0.0, 0.025, 0.05) and PARAMS.grasp.top_clearance == 0.02
+    assert PARAMS.grasp.raises == (0.0, 0.025, 0.05) and PARAMS.grasp.top_margin == 0.02
     # 7 cm, 9.5 cm; 12 cm would put the fingers on the shoulder (top of the body 12 cm, less 2 cm)
     assert planner().grasp_heights() == pytest.approx([0.07, 0.095])
 

@@ -18,11 +18,9 @@ import pytest
 import xmlschema
 
 from commandline.exit_codes import ExitCode
-from commandline.files import file_sha256
 from pour.compare.cli import main
-from pour.evaluate.jobs import RunIdentity, package_version
+from pour.evaluate.jobs import RunIdentity, package_version, scene_sha256
 from pour.stats import mcnemar_exact
-from scenes import DEFAULT_TASK_CONFIG
 
 ROOT = Path(__file__).resolve().parent.parent
 SCHEMA = Path(__file__).parent / "data" / "junit.xsd"
@@ -32,7 +30,7 @@ FAMILIES = {"bowl": "conical", "cup": "mug", "pan": "straight"}
 
 def identity(mode: str = "oracle", objects: str = "train", closed_loop: bool = True, scene: str | None = None,
              disturbance: str = "none") -> dict:
-    return RunIdentity(mode, None, None, scene or file_sha256(DEFAULT_TASK_CONFIG), package_version(), objects,
+    return RunIdentity(mode, None, None, scene or scene_sha256(), package_version(), objects,
                        disturbance, closed_loop).to_dict()
 
 

@@ -13,7 +13,8 @@ from control import LinearMotion, min_jerk
 from control.ik import DifferentialIK, pose_error
 from control.ik_model import build_ik_model, ik_model_builder
 from control.motion import PourMotion, trapezoid
-from pour.episode import franka_spec, load_control_params, load_geometry_params, targets_from_frame
+from pour.episode import targets_from_frame
+from pour.scene import franka_spec, load_control_params, load_geometry_params
 from pour.oracle import oracle_objects
 from sim import KitchenSim, TaskConfig
 from tests.oracle_control import oracle_control
@@ -148,7 +149,7 @@ def test_min_jerk_and_trapezoid_profiles():
 def test_linear_motion_respects_speed_bounds():
     a = mink.SE3.from_translation(np.array([0.0, 0.5, 1.8]))
     b = mink.SE3.from_rotation_and_translation(mink.SO3.from_z_radians(1.0), np.array([0.3, 0.4, 1.9]))
-    m = LinearMotion.between(a, b, max_speed=0.2, max_angular_speed=0.5)
+    m = LinearMotion.between(a, b, max_speed=0.2, max_angular_speed=0.5, min_duration=0.3)
     ts = np.linspace(0, m.duration, 400)
     poses = [m.pose(t) for t in ts]
     dt = ts[1] - ts[0]
@@ -240,14 +241,15 @@ def test_the_controller_tuning_comes_from_the_yaml_and_a_bad_section_is_one_clea
     assert params.skills.control_dt == 0.02 and params.ik.environment_box == ((-0.7, 0.15, 1.55), (0.7, 1.1, 2.5))
     path = tmp_path / "task.yaml"
     for section, change, message in (
-            ("sequencer", {"tilt_speed": 1.0}, r"task\.yaml: sequencer: unknown tilt_speed \(the keys are"),
+            ("sequencer", {"tilt_speed": 1.0}, r"task\.yaml: sequencer\.tilt_speed is not a known key; the keys of "
+                                               r"sequencer are approach, grasp"),
             ("sequencer.pour", {"tilt_time": "slow"},
-             r"task\.yaml: sequencer\.pour\.tilt_time must be a number"),
-            ("sequencer.approach", {"yaws": 0.5}, r"task\.yaml: sequencer\.approach\.yaws must be a list"),
+             r"task\.yaml: sequencer\.pour\.tilt_time is 'slow', not a number; write a number"),
+            ("sequencer.approach", {"yaws": 0.5}, r"task\.yaml: sequencer\.approach\.yaws is 0\.5, not a list"),
             ("verdict", {"success_poured_fraction": "most"},
-             r"task\.yaml: verdict\.success_poured_fraction must be a number"),
-            ("skills", {"control_dt": True}, r"task\.yaml: skills\.control_dt must be a number"),
-            ("ik", {"environment_box": [[0, 0, 2], [1, 1, 1]]}, r"task\.yaml: ik\.environment_box must be .*low < high")):
+             r"task\.yaml: verdict\.success_poured_fraction is 'most', not a number"),
+            ("skills", {"control_dt": True}, r"task\.yaml: skills\.control_dt is True, not a number"),
+            ("ik", {"environment_box": [[0, 0, 2], [1, 1, 1]]}, r"task\.yaml: ik\.environment_box is .*whose first corner is above its second")):
         bad = yaml.safe_load(DEFAULT_TASK_CONFIG.read_text())
         group = bad
         for key in section.split("."):
@@ -259,21 +261,28 @@ def test_the_controller_tuning_comes_from_the_yaml_and_a_bad_section_is_one_clea
     bad = yaml.safe_load(DEFAULT_TASK_CONFIG.read_text())
     del bad["sequencer"]["pour"]["tilt_time"], bad["sequencer"]["pour"]["yaws"]
     path.write_text(yaml.safe_dump(bad))
-    with pytest.raises(SceneConfigError, match=r"sequencer\.pour: missing tilt_time, yaws"):
+    with pytest.raises(SceneConfigError, match=r"sequencer\.pour misses yaws, tilt_time; add them"):
         load_control_params(TaskConfig.load(path))
     for cls, section in ((SequencerParams, "sequencer"), (SkillParams, "skills"), (IKParams, "ik"),
                          (VerdictParams, "verdict"),
                          (GeometryParams, "geometry")):
-        assert set(cls.__dataclass_fields__) == set(raw[section])  # every value has its one owner in the YAML
+        # every value has its one owner in the YAML (the finger pads' height is the robot's)
+        assert set(cls.__dataclass_fields__) - {"finger_pad_half_height"} == set(raw[section])
+    shared = {"grasp": {"top_margin", "pad_half_height"}}  # read from geometry: and robot:
     for name, group in SequencerParams.__dataclass_fields__.items():
         if name != "episode_time_limit":
-            assert set(getattr(params.sequencer, name).__dataclass_fields__) == set(raw["sequencer"][name]), name
+            own = set(getattr(params.sequencer, name).__dataclass_fields__) - shared.get(name, set())
+            assert own == set(raw["sequencer"][name]), name
+    assert params.sequencer.grasp.top_margin == raw["geometry"]["grasp_top_margin"]
+    assert params.sequencer.grasp.pad_half_height == raw["robot"]["finger_pad_half_height"]
     geometry = load_geometry_params(TaskConfig.load())
     assert geometry.pour_mouth_clearance == raw["geometry"]["pour_mouth_clearance"]
     assert isinstance(geometry.profile_min_points, int) and geometry.profile_min_points == 12
-    for change, message in (({"profile_min_points": 12.5}, r"geometry\.profile_min_points must be a whole number"),
-                            ({"rim_band": "wide"}, r"geometry\.rim_band must be a number"),
-                            ({"rim_width": 0.01}, r"geometry: unknown rim_width")):
+    for change, message in (({"profile_min_points": 12.5}, r"geometry\.profile_min_points is 12\.5, not a whole number"),
+                            ({"rim_band": "wide"}, r"geometry\.rim_band is 'wide', not a number"),
+                            ({"rim_width": 0.01}, r"geometry\.rim_width is not a known key; did you mean"),
+                            ({"finger_pad_half_height": 0.01}, r"geometry\.finger_pad_half_height is set elsewhere; "
+                                                                r"remove it here: it is read from robot\.")):
         bad = yaml.safe_load(DEFAULT_TASK_CONFIG.read_text())
         bad["geometry"].update(change)
         path.write_text(yaml.safe_dump(bad))

@@ -123,12 +123,12 @@ def test_bad_family_blocks_fail_with_one_line_naming_key_and_file(tmp_path):
 
     raw = yaml.safe_load(DEFAULT_TASK_CONFIG.read_text())
     del raw["objects"]["knife"]["families"]["chef"]["head_width"]
-    with pytest.raises(SceneConfigError, match=r"objects\.knife\.families\.chef has no 'head_width'"):
+    with pytest.raises(SceneConfigError, match=r"objects\.knife\.families\.chef\.head_width is missing; add it \(shape 'tool' needs it\)"):
         TaskConfig.load(_write(tmp_path, raw))
 
     raw = yaml.safe_load(DEFAULT_TASK_CONFIG.read_text())
     del raw["objects"]["spatula"]["families"]["paddle"]["end_depth"]
-    with pytest.raises(SceneConfigError, match=r"objects\.spatula\.families\.paddle has no 'end_depth'"):
+    with pytest.raises(SceneConfigError, match=r"objects\.spatula\.families\.paddle\.end_depth is missing; add it"):
         TaskConfig.load(_write(tmp_path, raw))
 
     with pytest.raises(SceneConfigError, match=r"unknown object family set 'shiny'.*train.*novel.*primitives"):

@@ -1,7 +1,8 @@
 """The package layering (README, Layout): `sim`, `perception` (model code) and `control` do not import each other;
 `perception.generate` (the dataset generator), `perception.overview` (a labelled picture of a rendered scene) and
 `perception.family_scores` (which rebuilds a test image's scene to name its families) may use `sim`; `pour` sits above all; `scenes` (data and label
-tables) and `commandline` (exit codes, output-file checks) are below all. Checked on the source, every import statement (those inside functions included), and on a
+tables), `commandline` (exit codes, output-file checks) and `strict_config` (the configuration reader) are below
+all. Checked on the source, every import statement (those inside functions included), and on a
 fresh interpreter for what `control` and `perception.geometry` load.
 """
 
@@ -13,18 +14,19 @@ import sys
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-FIRST_PARTY = {"commandline", "scenes", "sim", "perception", "control", "pour", "benchmarks", "run_demo"}
+FIRST_PARTY = {"commandline", "strict_config", "scenes", "sim", "perception", "control", "pour", "benchmarks", "run_demo"}
 # layer (package, or one module of it) -> the first-party packages it may import besides itself
 MAY_IMPORT = {
     "commandline": set(),
+    "strict_config": set(),
     "scenes": set(),
-    "sim": {"commandline", "scenes"},
-    "control": {"commandline"},
-    "perception": {"commandline", "scenes"},
-    "perception.generate": {"commandline", "scenes", "sim"},
-    "perception.overview": {"commandline", "scenes", "sim"},
-    "perception.family_scores": {"commandline", "scenes", "sim"},
-    "pour": {"commandline", "scenes", "sim", "perception", "control"},
+    "sim": {"commandline", "strict_config", "scenes"},
+    "control": {"commandline", "strict_config"},
+    "perception": {"commandline", "strict_config", "scenes"},
+    "perception.generate": {"commandline", "strict_config", "scenes", "sim"},
+    "perception.overview": {"commandline", "strict_config", "scenes", "sim"},
+    "perception.family_scores": {"commandline", "strict_config", "scenes", "sim"},
+    "pour": {"commandline", "strict_config", "scenes", "sim", "perception", "control"},
 }
 
 
@@ -57,7 +59,7 @@ def _violations(module: str, imported: str) -> list[str]:
 
 def test_every_package_imports_only_the_layers_below_it():
     checked, bad = 0, []
-    for package in ("commandline", "scenes", "sim", "perception", "control", "pour"):
+    for package in ("commandline", "strict_config", "scenes", "sim", "perception", "control", "pour"):
         for path in sorted((REPO / package).rglob("*.py")):
             module = ".".join(path.relative_to(REPO).with_suffix("").parts).removesuffix(".__init__")
             for line, imported in _imports(path):

@@ -23,7 +23,7 @@ from control.planning import (
     ik_arm_geoms,
     time_parameterise,
 )
-from pour.episode import franka_spec, load_control_params
+from pour.scene import franka_spec, load_control_params
 from sim import TaskConfig
 from sim.kitchen import kitchen_spec
 

@@ -279,7 +279,7 @@ def test_resting_bodies_sleep_and_the_arm_never_does(tmp_path):
     assert always.data.ntree_awake == always.model.ntree
     raw["physics"]["sleep_tolerance"] = -1
     path.write_text(yaml.safe_dump(raw))
-    with pytest.raises(SceneConfigError, match=r"awake\.yaml: physics\.sleep_tolerance must be a positive speed"):
+    with pytest.raises(SceneConfigError, match=r"awake\.yaml: physics\.sleep_tolerance is -1\.0; write a positive number, or null"):
         KitchenSim(path)
 
 
@@ -484,7 +484,7 @@ def test_a_ride_into_the_tilt_must_be_an_angle_below_a_right_angle(tmp_path, val
     raw["liquid"]["ride_into_tilt"] = value
     path = tmp_path / "tilt.yaml"
     path.write_text(yaml.safe_dump(raw))
-    with pytest.raises(SceneConfigError, match=r"tilt\.yaml: liquid\.ride_into_tilt must be an angle in radians"):
+    with pytest.raises(SceneConfigError, match=r"tilt\.yaml: liquid\.ride_into_tilt is .*; write a number( in \[0, 1\.5708\))?"):
         TaskConfig.load(path)
 
 
@@ -498,8 +498,8 @@ def test_the_quiet_timestep_must_divide_the_control_period(tmp_path, value):
     raw["physics"]["quiet_timestep"] = value
     path = tmp_path / "quiet.yaml"
     path.write_text(yaml.safe_dump(raw))
-    with pytest.raises(SceneConfigError, match=r"quiet\.yaml: physics\.quiet_timestep must be a positive timestep in s "
-                                               r"that divides skills\.control_dt \(0\.02\)"):
+    with pytest.raises(SceneConfigError, match=r"quiet\.yaml: physics\.quiet_timestep is .*; (write a (positive )?number, "
+                                               r"or null|choose a divisor of it)"):
         TaskConfig.load(path)
     raw["physics"]["quiet_timestep"] = None
     path.write_text(yaml.safe_dump(raw))

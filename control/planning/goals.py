@@ -31,7 +31,7 @@ def _solve(ik, pose, nominal, checker, params, rng, rotation_tolerance, out, sav
             seed = np.asarray(nominal, dtype=float) if k == 0 else \
                 np.clip(nominal + rng.uniform(-spread, spread, len(nominal)), checker.lower, checker.upper)
             ik.reset(seed)
-            rep = ik.solve(pose, max_iterations=200, collision=False)
+            rep = ik.solve(pose, collision=False, max_iterations=params.goal_max_iterations)
             if rep.position_error > params.goal_tolerance or rep.rotation_error > rotation_tolerance:
                 continue
             if not checker.valid(rep.q) or any(np.linalg.norm(rep.q - q) < 0.05 for q in out):

@@ -19,7 +19,8 @@ class PlanningParams:
     not a time, so that a planning call ends the same way on any machine); time_limit (s of wall clock): a
     safety stop on top of it. seed: the OMPL random seed of an episode's first planning call (each later call
     of the episode adds one). goal_seeds: IK seeds tried for a goal pose (the nominal one, then random ones
-    within goal_seed_spread rad of it); goal_tolerance (m): the IK residual a goal configuration may keep.
+    within goal_seed_spread rad of it); goal_tolerance (m): the IK residual a goal configuration may keep; goal_max_iterations: the IK solve's
+    iteration limit for each of them.
     carry_max_tilt (rad): how far from upright a planned motion may tilt a held bottle.
     max_acceleration (rad/s^2) and max_jerk (rad/s^3), per arm joint: the trajectories' limits (the velocity
     limit is the IK's: what the position actuators sustain, `control.servo.actuator_velocity_limits`).
@@ -37,6 +38,7 @@ class PlanningParams:
     goal_seeds: int
     goal_seed_spread: float
     goal_tolerance: float
+    goal_max_iterations: int  # of the IK's solve for each goal seed
     carry_max_tilt: float
     max_acceleration: tuple[float, ...]
     max_jerk: tuple[float, ...]

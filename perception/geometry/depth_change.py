@@ -12,8 +12,11 @@ otherwise (`DepthChangeParams`, from the scene YAML's `geometry.container_unchan
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Annotated
 
 import numpy as np
+
+from strict_config import Between
 
 
 @dataclass(frozen=True)
@@ -23,8 +26,8 @@ class DepthChangeParams:
 
     tolerance: float  # a pixel whose depth moved by at most this is the same
     occluder_gap: float  # a pixel nearer by more than this sees something in front (hidden), not the object
-    min_same: float  # unchanged: at least this fraction the same ...
-    max_changed: float  # ... and at most this fraction neither the same nor hidden
+    min_same: Annotated[float, Between(0.0, 1.0)]  # unchanged: at least this fraction the same ...
+    max_changed: Annotated[float, Between(0.0, 1.0)]  # ... and at most this fraction neither the same nor hidden
 
 
 @dataclass(frozen=True)

@@ -3,16 +3,22 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Annotated
 
 from perception.geometry.depth_change import DepthChangeParams
+from strict_config import Between, Ordered
+
+Percentile = Annotated[float, Between(0.0, 100.0)]
+Fraction = Annotated[float, Between(0.0, 1.0)]
 
 
 @dataclass(frozen=True)
 class GeometryParams:
     """Tunable constants of target estimation (m unless said), read from the scene YAML's `geometry:` section
-    (`pour.episode.load_geometry_params`), where each one's reason is written."""
+    (`pour.scene.load_geometry_params`, every number >= 0), where each one's reason is written;
+    `finger_pad_half_height` is the robot's (`robot.finger_pad_half_height`)."""
 
-    grasp_height_fraction: float  # preferred grasp height, of the body (bottom to shoulder top)
+    grasp_height_fraction: Fraction  # preferred grasp height, of the body (bottom to shoulder top)
     min_grasp_height: float  # the fingers' lowest height above the counter
     grasp_top_margin: float  # the fingers stay this far below the top of the wrap-grasp region
     gripper_max_width: float  # widest body the open fingers close on with clearance to spare
@@ -28,10 +34,10 @@ class GeometryParams:
     rim_slice: float  # height of one slice of that profile
     bottle_axis_margin: float  # points farther than radius + this from the bottle's axis are not the bottle's
     container_axis_margin: float  # a neighbour's points within outer radius + this of the container's axis are its
-    extreme_percentile: float  # a region's lowest / highest point: this percentile / 100 minus it (stray pixels)
+    extreme_percentile: Percentile  # a region's lowest / highest point: this percentile / 100 minus it (stray pixels)
     body_band_base_margin: float  # the body's circle is fitted above the base by this
     body_band_shoulder_margin: float  # and below the shoulder (where the body narrows to the neck) by this
-    surface_ring_px: tuple[int, int]  # the counter around the bottle: pixels this many from its mask (inner, outer)
+    surface_ring_px: Annotated[tuple[int, int], Ordered]  # the counter around the bottle: pixels this many from its mask (inner, outer)
     base_surface_max_gap: float  # the counter there is the bottle's base when within this of its lowest points
     obstacle_surface_margin: float  # a neighbour's points less than this above the counter are the counter's
     remeasure_gate: float  # a second view's points farther than radius + this from the known axis are not the bottle's
@@ -41,8 +47,8 @@ class GeometryParams:
     bottle_outlier_mads: float  # the bottle's points beyond median + this many MADs from their median are strays
     outlier_mads: float  # likewise for a container's and a neighbour's points
     neck_min_points: int  # neck points (near the body's axis) needed to measure the mouth instead of the prior
-    neck_top_percentile: float  # the mouth's height: this percentile of the neck points' heights
-    neck_radius_percentile: float  # the neck's outer radius: this percentile of their distances to the axis
-    obstacle_radius_percentile: float  # a round obstacle's radius: this percentile of its points' distances
+    neck_top_percentile: Percentile  # the mouth's height: this percentile of the neck points' heights
+    neck_radius_percentile: Percentile  # the neck's outer radius: this percentile of their distances to the axis
+    obstacle_radius_percentile: Percentile  # a round obstacle's radius: this percentile of its points' distances
     remeasure_grid_step: float  # spacing of the grid of axes a second view's fit starts from
     remeasure_grid_sample: int  # points (a seeded subsample) that score each axis of that grid

@@ -30,11 +30,9 @@ class RerunCommands:
 
 
 def _this_tree() -> dict[str, str]:
-    from commandline.files import file_sha256
-    from pour.evaluate.jobs import package_version
-    from scenes import DEFAULT_TASK_CONFIG
+    from pour.evaluate.jobs import package_version, scene_sha256
 
-    return {"scene_sha256": file_sha256(DEFAULT_TASK_CONFIG), "version": package_version()}
+    return {"scene_sha256": scene_sha256(), "version": package_version()}
 
 
 def _weights_by_sha(weights: tuple[str, ...]) -> dict[str, str]:

@@ -48,6 +48,8 @@ class EpisodeJob:
     disturbance_strength: float = 0.0  # m
     closed_loop: bool = True  # look again, verify and retry the grasp (False: perceive once, one attempt)
     disturbance_at: str = "first_look"  # pour.disturbance.DisturbanceMoment value
+    config: str | None = None  # the scene file (None: the shipped scenes/kitchen_pour.yaml)
+    config_overrides: tuple[str, ...] = ()  # its `key.path=value` overrides (--set)
 
     def key(self) -> tuple[int, str, str | None]:
         return (self.seed, self.perception, self.target)
@@ -99,8 +101,9 @@ def record_key(record: dict[str, Any]) -> tuple[int, str, str | None]:
 @dataclass(frozen=True)
 class RunIdentity:
     """What produced a result. A stored result is reused only by a run of the same identity: the same
-    perception mode, weights file (by content), resolved compute precision, scene YAML (by content), object
-    family set and package version. `weights_sha256` and `precision` are None for modes that run no network."""
+    perception mode, weights file (by content), resolved compute precision, scene (the effective configuration:
+    the file's keys and values with the --set overrides applied, `scene_sha256`), object family set and package
+    version. `weights_sha256` and `precision` are None for modes that run no network."""
 
     perception: str
     weights_sha256: str | None
@@ -147,8 +150,6 @@ def identity_of(job: EpisodeJob) -> RunIdentity:
     """The identity of the run `job` belongs to. For learned jobs this reads the weights file and resolves the
     precision on this machine ("auto" becomes "bf16" or "fp32"; without importing torch where the kernel lists the
     CPU's features)."""
-    from scenes import DEFAULT_TASK_CONFIG
-
     weights_sha = precision = None
     if job.learned:
         from perception.precision_choice import choose_precision, cpu_has_native_bf16_without_torch
@@ -159,8 +160,40 @@ def identity_of(job: EpisodeJob) -> RunIdentity:
     disturbance = "none" if job.disturbance == "none" or job.disturbance_strength <= 0 else \
         f"{job.disturbance} {job.disturbance_strength:g}" + \
         ("" if job.disturbance_at == "first_look" else f" at {job.disturbance_at}")
-    return RunIdentity(job.perception, weights_sha, precision, file_sha256(DEFAULT_TASK_CONFIG), package_version(),
-                       job.objects, disturbance, job.closed_loop)
+    return RunIdentity(job.perception, weights_sha, precision, scene_sha256(job.config, job.config_overrides),
+                       package_version(), job.objects, disturbance, job.closed_loop)
+
+
+@lru_cache(maxsize=32)
+def _scene_sha256(path: str, overrides: tuple[str, ...], mtime_ns: int, size: int) -> str:
+    from strict_config import ConfigSource
+
+    return ConfigSource.read(path, overrides).sha256
+
+
+def scene_sha256(config: Path | str | None = None, overrides: Sequence[str] = ()) -> str:
+    """The identity of the effective scene configuration: the keys and values of the file `config` (None: the
+    shipped one) with `overrides` applied, not its layout or comments (cached while the file's modification time
+    and size stay the same). Raises `strict_config.ConfigError` for a file that cannot be read."""
+    from scenes import DEFAULT_TASK_CONFIG
+
+    path = Path(config) if config is not None else DEFAULT_TASK_CONFIG
+    try:
+        stat = path.stat()
+    except OSError:
+        from strict_config import ConfigSource
+
+        return ConfigSource.read(path, overrides).sha256  # a missing file: its one-line error
+    return _scene_sha256(str(path.resolve()), tuple(overrides), stat.st_mtime_ns, stat.st_size)
+
+
+def check_scenes(jobs: Sequence[EpisodeJob]) -> None:
+    """Read every scene the jobs name (file and overrides) whole, before the first episode: a bad one raises
+    `sim.SceneConfigError` (one line naming the file, the key and the fix) instead of failing every episode."""
+    from pour.scene import cached_scene
+
+    for config, overrides in dict.fromkeys((job.config, tuple(job.config_overrides)) for job in jobs):
+        cached_scene(config, overrides)
 
 
 def recording_path(folder: Path | str, seed: int, perception: str, objects: str = "train") -> Path:
@@ -212,6 +245,8 @@ def run_job(job: EpisodeJob) -> dict[str, Any]:
                                                              job.disturbance_at)}
         if job.weights is not None:
             kwargs["weights"] = Path(job.weights)
+        if job.config is not None or job.config_overrides:
+            kwargs.update(config=job.config, config_overrides=tuple(job.config_overrides))
         if job.record_dir is not None:
             kwargs["record_path"] = recording_path(job.record_dir, job.seed, job.perception, job.objects)
         outcome = run_episode(job.seed, **kwargs).to_dict()

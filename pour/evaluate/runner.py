@@ -33,6 +33,7 @@ from pour.evaluate.jobs import (
     EpisodePlan,
     OutputUnwritable,
     RunIdentity,
+    check_scenes,
     error_record,
     identity_of,
     record_key,
@@ -262,7 +263,8 @@ def run_evaluation(jobs: Iterable[EpisodeJob], results_path, workers: int = 1, b
 
     `jobs`: an `EpisodePlan` (built lazily) or any iterable of jobs. `notify` receives one-line messages for the
     user (results reused, errors retried, a torn line dropped). The results file is locked for the run.
-    Raises `ResultsConflict` when the file holds another run's results for these modes (`ResultsLocked` while
+    Raises `sim.SceneConfigError` before any episode when a scene the jobs name is bad, `ResultsConflict` when
+    the file holds another run's results for these modes (`ResultsLocked` while
     another run writes it), `ResultsCorrupt` for a line that is not a record, `EvaluationInterrupted` on Ctrl-C
     or SIGTERM, `ResultsWriteFailed` when a result cannot be written or the file vanished (the run stops at once,
     so do the workers) and `OutputUnwritable` when an episode's recording could not be written (a full disk).
@@ -273,6 +275,7 @@ def run_evaluation(jobs: Iterable[EpisodeJob], results_path, workers: int = 1, b
         jobs = list(jobs)
     identity = _Identities()
     runs = jobs.runs() if isinstance(jobs, EpisodePlan) else jobs
+    check_scenes(runs)
     identities = {job.perception: identity(job) for job in runs}
     store = ResultsStore(results_path)
     store.lock()

@@ -30,6 +30,16 @@ def format_summary(rec: dict) -> str:
     return "\n".join(lines)
 
 
+def _scene_sim(args: argparse.Namespace):
+    """The simulator of the scene `--config` / `--set` give, or None for the shipped scene as it is."""
+    config, overrides = getattr(args, "config", None), tuple(getattr(args, "overrides", ()))
+    if config is None and not overrides:
+        return None
+    from sim import KitchenSim, TaskConfig
+
+    return KitchenSim(TaskConfig.load(config, overrides), family_set=args.objects)
+
+
 def run_put_away_cli(args: argparse.Namespace) -> int:
     for name, default in UNSUPPORTED.items():
         if getattr(args, name, default) != default:
@@ -44,7 +54,7 @@ def run_put_away_cli(args: argparse.Namespace) -> int:
         from pour.put_away.episode import run_put_away_episode
 
         rec = run_put_away_episode(args.seed, perception=modes[0], objects=args.objects, weights=args.weights,
-                                   precision=args.precision, target=args.target).to_dict()
+                                   precision=args.precision, target=args.target, sim=_scene_sim(args)).to_dict()
         print(format_summary(rec))
         return int(ExitCode.OK if rec["success"] else ExitCode.TASK_FAILED)
     from pour.put_away import evaluate
@@ -54,7 +64,8 @@ def run_put_away_cli(args: argparse.Namespace) -> int:
     out.parent.mkdir(parents=True, exist_ok=True)
     check_writable_file(out, "--report", ".jsonl")
     seeds = range(args.seed, args.seed + args.episodes)
-    summary = evaluate.run(seeds, modes, args.objects, out, weights=args.weights, precision=args.precision)
+    summary = evaluate.run(seeds, modes, args.objects, out, weights=args.weights, precision=args.precision,
+                           sim=_scene_sim(args))
     title = f"Put-away, objects {args.objects}, seeds {seeds.start}-{seeds.stop - 1}"
     write_atomically(out.with_suffix(".json"), json.dumps(summary, indent=2) + "\n")
     write_atomically(out.with_suffix(".md"), evaluate.markdown(summary, title))

@@ -21,7 +21,6 @@ from control.ik import DifferentialIK
 from control.ik_model import ik_model_builder
 from control.observer import EpisodeObserver, ObserverGroup
 from control.outcome import FailureReason
-from control.params import params_from_mapping
 from control.put_away import PutAway, PutAwayMotionParams, PutAwayPhase, PutAwayTargets
 from control.servo import actuator_velocity_limits
 from perception.geometry import (
@@ -35,7 +34,9 @@ from perception.geometry import (
     surface_around,
 )
 from perception.handle_grasp import HandleGrasp, HandleGraspParams, NoHandleGrasp, handle_grasp
-from pour.episode import franka_spec, load_control_params, load_geometry_params, make_perception, perceive
+from pour.episode import make_perception, perceive
+from pour.put_away.config import PutAwayConfig
+from pour.scene import franka_spec, load_control_params, load_geometry_params
 from pour.perception import OraclePerception, Perception
 from pour.put_away.verdict import (
     ContainerPose,
@@ -46,54 +47,12 @@ from pour.put_away.verdict import (
     judge_put_away,
 )
 from scenes.iit_aff import AFFORDANCE_ID, OBJECT_ID
-from sim import Frame, KitchenSim, SceneConfigError, TaskConfig
+from sim import Frame, KitchenSim
 from sim.families import FamilySet
 
 # The affordance of each tool's working part (the scene YAML's `objects.<tool>.affordances`).
 WORKING_AFFORDANCE = {"knife": "cut", "spatula": "support", "hammer": "pound"}
 PUT_AWAY_SEED_STREAM = 0x9A7  # the task's own draws (which tool, which container) come from (seed, this)
-
-
-@dataclass(frozen=True)
-class PutAwayConfig:
-    """The scene YAML's `put_away:` section."""
-
-    tools: tuple[str, ...]
-    containers: tuple[str, ...]
-    distractor_count: tuple[int, int]
-    handle: HandleGraspParams
-    motion: PutAwayMotionParams
-    verdict: VerdictParams
-    rest_wait: float
-    episode_time_limit: float
-    tool_condim: int
-    elliptic_cone: bool
-    impratio: float
-
-    @staticmethod
-    def from_task_config(config: TaskConfig) -> "PutAwayConfig":
-        raw = dict(config.put_away)
-        try:
-            sections = {"handle": HandleGraspParams, "motion": PutAwayMotionParams, "verdict": VerdictParams}
-            parsed = {k: params_from_mapping(cls, raw.pop(k), f"put_away.{k}") for k, cls in sections.items()}
-            out = PutAwayConfig(tools=tuple(raw.pop("tools")), containers=tuple(raw.pop("containers")),
-                                distractor_count=tuple(int(v) for v in raw.pop("distractor_count")),
-                                rest_wait=float(raw.pop("rest_wait")),
-                                episode_time_limit=float(raw.pop("episode_time_limit")),
-                                tool_condim=int(raw.pop("tool_condim")),
-                                elliptic_cone=bool(raw.pop("elliptic_cone")), impratio=float(raw.pop("impratio")),
-                                **parsed)
-        except KeyError as err:
-            raise SceneConfigError(f"{config.source_path}: put_away: missing key {err}") from None
-        except (TypeError, ValueError) as err:
-            raise SceneConfigError(f"{config.source_path}: {err}") from None
-        if raw:
-            raise SceneConfigError(f"{config.source_path}: put_away: unknown keys {sorted(raw)}")
-        for name in (*out.tools, *out.containers):
-            if name not in config.objects:
-                raise SceneConfigError(f"{config.source_path}: put_away names object '{name}' but 'objects' "
-                                       f"defines only {sorted(config.objects)}")
-        return out
 
 
 @dataclass(frozen=True)

@@ -80,8 +80,9 @@ def markdown(summary: dict[str, Any], title: str) -> str:
 
 
 def run(seeds: range, modes: tuple[str, ...], objects: str, out: Path, weights=None, precision: str = "auto",
-        progress: bool = True) -> dict[str, Any]:
-    """Run the episodes not yet in `out`, appending each record as it finishes; returns the summary of all."""
+        progress: bool = True, sim=None) -> dict[str, Any]:
+    """Run the episodes not yet in `out`, appending each record as it finishes; returns the summary of all.
+    `sim`: the simulator to run on (default: the shipped scene's, drawing from `objects`)."""
     from tqdm import tqdm
 
     from pour.episode import make_perception
@@ -90,7 +91,7 @@ def run(seeds: range, modes: tuple[str, ...], objects: str, out: Path, weights=N
 
     done = {(r["perception"], int(r["seed"])) for r in read_records(out) if r.get("objects") == objects}
     todo = [(m, s) for m in modes for s in seeds if (m, s) not in done]
-    sim = KitchenSim(family_set=objects)
+    sim = sim or KitchenSim(family_set=objects)
     detectors = {m: make_perception(m, weights, precision) for m in modes if m != "oracle"}
     with out.open("a") as f:
         for mode, seed in tqdm(todo, desc="put-away episodes", disable=not progress):
