@@ -22,6 +22,7 @@ from sim.errors import SceneConfigError
 from sim.families import FamilySet, ObjectFamily, families_in, parse_families
 from strict_config import (Between, ConfigError, ConfigSource, NonNegative, Ordered, Positive, Range,
                            from_mapping)
+from strict_config.errors import shown
 
 Vec3 = tuple[float, float, float]
 PositiveFloat = Annotated[float, Positive]
@@ -149,7 +150,7 @@ class TaskSpec:
 
 def _check_quiet_timestep(value: float | None, control_dt: Any) -> None:
     """None, or a timestep (s) that divides the control period (`skills.control_dt`) into whole steps."""
-    if value is None or not isinstance(control_dt, (int, float)) or isinstance(control_dt, bool):
+    if value is None or not isinstance(control_dt, (int, float)) or isinstance(control_dt, bool) or control_dt <= 0:
         return  # skills.control_dt itself is checked where the skills are read
     steps = control_dt / value
     if steps < 1 or abs(steps - round(steps)) >= 1e-9:
@@ -157,8 +158,12 @@ def _check_quiet_timestep(value: float | None, control_dt: Any) -> None:
                           f"({control_dt} s) into whole steps", "choose a divisor of it, or null to keep the model's")
 
 
-# the top-level sections of a scene file: those read here, and those handed over as written
-SIM_SECTIONS = ("kitchen", "physics", "robot", "workspace", "camera", "lighting", "liquid", "metrics", "task")
+# the top-level sections of a scene file: those read here (and their types), and those handed over as written
+SIM_SECTION_TYPES: dict[str, type] = {
+    "kitchen": KitchenConfig, "physics": PhysicsConfig, "robot": RobotConfig, "workspace": WorkspaceConfig,
+    "camera": CameraConfig, "lighting": LightingConfig, "liquid": LiquidConfig, "metrics": MetricsConfig,
+    "task": TaskSpec}
+SIM_SECTIONS = tuple(SIM_SECTION_TYPES)
 CONTROL_SECTIONS = ("sequencer", "skills", "ik", "verdict", "planning")
 SECTIONS = (*SIM_SECTIONS, "objects", *CONTROL_SECTIONS, "geometry", "put_away")
 
@@ -214,10 +219,9 @@ class TaskConfig:
             if key not in raw:
                 raise ConfigError(key, "is missing", "add the section (the shipped scenes/kitchen_pour.yaml has it)")
             if not isinstance(raw[key], Mapping):
-                raise ConfigError(key, f"is {raw[key]!r}, not a mapping of its keys", "write its keys indented below it")
-        sections = {name: from_mapping(kind, raw[name], name) for name, kind in
-                    zip(SIM_SECTIONS, (KitchenConfig, PhysicsConfig, RobotConfig, WorkspaceConfig, CameraConfig,
-                                       LightingConfig, LiquidConfig, MetricsConfig, TaskSpec))}
+                raise ConfigError(key, f"is {shown(raw[key])}, not a mapping of its keys",
+                                  "write its keys indented below it")
+        sections = {name: from_mapping(kind, raw[name], name) for name, kind in SIM_SECTION_TYPES.items()}
         robot = sections["robot"]
         if len(robot.home_qpos) != 9:
             raise ConfigError("robot.home_qpos", f"has {len(robot.home_qpos)} values", "write 9 (7 arm joints, 2 fingers)")

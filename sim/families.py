@@ -204,67 +204,69 @@ def _check_value(key: str, value: Any, where: str) -> None:
 
 def parse_families(objects: Mapping[str, Any], path: Path, gripper_width: float) -> dict[str, tuple[ObjectFamily, ...]]:
     """Every class's families from the YAML's ``objects`` block, checked; raises FamilyConfigError."""
-    out: dict[str, tuple[ObjectFamily, ...]] = {}
-    for cls, block in objects.items():
-        where_cls = f"{path}: objects.{cls}"
-        if not isinstance(block, dict) or not isinstance(block.get("families"), dict) or not block["families"]:
-            raise FamilyConfigError(f"{where_cls}.families is missing or empty; add at least one family")
-        shared = {k: v for k, v in block.items() if k != "families"}
-        for key, value in shared.items():
-            _check_value(str(key), value, f"{where_cls}.{key}")
-        if shared.get("class", cls) not in OBJECT_ID or shared.get("class", cls) == "background":
-            raise FamilyConfigError(f"{where_cls}.class is '{shared.get('class', cls)}', not an IIT-AFF object class; "
-                                    f"choose one of {[c for c in OBJECT_ID if c != 'background']}")
-        for key in SHARED_KEYS:
-            if key not in shared:
-                raise FamilyConfigError(f"{where_cls}.{key} is missing; add it (every class has its {key})")
-        families = []
-        for name, own in block["families"].items():
-            where = f"{where_cls}.families.{name}"
-            if not isinstance(own, dict):
-                raise FamilyConfigError(f"{where} is {shown(own)}; write its parameters indented below it")
-            for key in FAMILY_KEYS:
-                if key not in own:
-                    raise FamilyConfigError(f"{where}.{key} is missing; add it (split: one of "
-                                            f"{[s.value for s in FamilySet]}, shape: one of {sorted(SHAPE_KEYS)})")
-            try:
-                split = FamilySet(own["split"])
-            except ValueError:
-                raise FamilyConfigError(f"{where}.split is {shown(own['split'])}; choose one of "
-                                        f"{[s.value for s in FamilySet]}") from None
-            shape = own["shape"]
-            if not isinstance(shape, str) or shape not in SHAPE_KEYS:
-                raise FamilyConfigError(f"{where}.shape is {shown(shape)}; choose one of {sorted(SHAPE_KEYS)}")
-            params = {**shared, **{k: v for k, v in own.items() if k not in FAMILY_KEYS}}
-            cls_name = str(params.get("class", cls))
-            if shape != "primitive" and cls_name not in SHAPE_CLASSES[shape]:
-                raise FamilyConfigError(f"{where}.shape '{shape}' builds {list(SHAPE_CLASSES[shape])}, not "
-                                        f"'{cls_name}'; choose the shape of a {cls_name}")
-            if shape == "primitive" and cls_name not in PRIMITIVE_KEYS:
-                raise FamilyConfigError(f"{where}.shape 'primitive' builds {sorted(PRIMITIVE_KEYS)}, not "
-                                        f"'{cls_name}'; choose another shape")
-            if str(params.get("handle", "none")) not in HANDLE_KEYS:
-                raise FamilyConfigError(f"{where}.handle is {shown(params['handle'])}; choose one of "
-                                        f"{sorted(HANDLE_KEYS)}")
-            needed = (PRIMITIVE_KEYS[cls_name] if shape == "primitive" else
-                      SHAPE_KEYS[shape] + HANDLE_KEYS.get(str(params.get("handle", "none")), ())
-                      + HEAD_KEYS.get(str(params.get("head", "")), ())
-                      + (ASSET_BOTTLE_KEYS if shape == "asset" and cls_name == "bottle" else ()))
-            for key, value in own.items():
-                if key not in FAMILY_KEYS:
-                    _check_value(str(key), value, f"{where}.{key}")
-            for key in needed:
-                if key not in params:
-                    raise FamilyConfigError(f"{where}.{key} is missing; add it (shape '{shape}' needs it)")
-            for key in params:
-                if key not in needed and key not in OPTIONAL_KEYS:
-                    raise FamilyConfigError(f"{where}.{key} is not a parameter of shape '{shape}'"
-                                            + (f" with head '{params.get('head')}'" if "head" in params else "")
-                                            + f"; remove it (its parameters: {', '.join(needed)})")
-            _check_shape(shape, params, where, gripper_width)
-            families.append(ObjectFamily(name, cls, split, shape, MappingProxyType(params)))
-        out[cls] = tuple(families)
-    return out
+    return {cls: parse_class(cls, block, path, gripper_width) for cls, block in objects.items()}
+
+
+def parse_class(cls: str, block: Any, path: Path, gripper_width: float) -> tuple[ObjectFamily, ...]:
+    """The families of one class from its block ``objects.<cls>``, checked; raises FamilyConfigError."""
+    where_cls = f"{path}: objects.{cls}"
+    if not isinstance(block, dict) or not isinstance(block.get("families"), dict) or not block["families"]:
+        raise FamilyConfigError(f"{where_cls}.families is missing or empty; add at least one family")
+    shared = {k: v for k, v in block.items() if k != "families"}
+    for key, value in shared.items():
+        _check_value(str(key), value, f"{where_cls}.{key}")
+    if shared.get("class", cls) not in OBJECT_ID or shared.get("class", cls) == "background":
+        raise FamilyConfigError(f"{where_cls}.class is '{shared.get('class', cls)}', not an IIT-AFF object class; "
+                                f"choose one of {[c for c in OBJECT_ID if c != 'background']}")
+    for key in SHARED_KEYS:
+        if key not in shared:
+            raise FamilyConfigError(f"{where_cls}.{key} is missing; add it (every class has its {key})")
+    families = []
+    for name, own in block["families"].items():
+        where = f"{where_cls}.families.{name}"
+        if not isinstance(own, dict):
+            raise FamilyConfigError(f"{where} is {shown(own)}; write its parameters indented below it")
+        for key in FAMILY_KEYS:
+            if key not in own:
+                raise FamilyConfigError(f"{where}.{key} is missing; add it (split: one of "
+                                        f"{[s.value for s in FamilySet]}, shape: one of {sorted(SHAPE_KEYS)})")
+        try:
+            split = FamilySet(own["split"])
+        except ValueError:
+            raise FamilyConfigError(f"{where}.split is {shown(own['split'])}; choose one of "
+                                    f"{[s.value for s in FamilySet]}") from None
+        shape = own["shape"]
+        if not isinstance(shape, str) or shape not in SHAPE_KEYS:
+            raise FamilyConfigError(f"{where}.shape is {shown(shape)}; choose one of {sorted(SHAPE_KEYS)}")
+        params = {**shared, **{k: v for k, v in own.items() if k not in FAMILY_KEYS}}
+        cls_name = str(params.get("class", cls))
+        if shape != "primitive" and cls_name not in SHAPE_CLASSES[shape]:
+            raise FamilyConfigError(f"{where}.shape '{shape}' builds {list(SHAPE_CLASSES[shape])}, not "
+                                    f"'{cls_name}'; choose the shape of a {cls_name}")
+        if shape == "primitive" and cls_name not in PRIMITIVE_KEYS:
+            raise FamilyConfigError(f"{where}.shape 'primitive' builds {sorted(PRIMITIVE_KEYS)}, not "
+                                    f"'{cls_name}'; choose another shape")
+        if str(params.get("handle", "none")) not in HANDLE_KEYS:
+            raise FamilyConfigError(f"{where}.handle is {shown(params['handle'])}; choose one of "
+                                    f"{sorted(HANDLE_KEYS)}")
+        needed = (PRIMITIVE_KEYS[cls_name] if shape == "primitive" else
+                  SHAPE_KEYS[shape] + HANDLE_KEYS.get(str(params.get("handle", "none")), ())
+                  + HEAD_KEYS.get(str(params.get("head", "")), ())
+                  + (ASSET_BOTTLE_KEYS if shape == "asset" and cls_name == "bottle" else ()))
+        for key, value in own.items():
+            if key not in FAMILY_KEYS:
+                _check_value(str(key), value, f"{where}.{key}")
+        for key in needed:
+            if key not in params:
+                raise FamilyConfigError(f"{where}.{key} is missing; add it (shape '{shape}' needs it)")
+        for key in params:
+            if key not in needed and key not in OPTIONAL_KEYS:
+                raise FamilyConfigError(f"{where}.{key} is not a parameter of shape '{shape}'"
+                                        + (f" with head '{params.get('head')}'" if "head" in params else "")
+                                        + f"; remove it (its parameters: {', '.join(needed)})")
+        _check_shape(shape, params, where, gripper_width)
+        families.append(ObjectFamily(name, cls, split, shape, MappingProxyType(params)))
+    return tuple(families)
 
 
 def _check_shape(shape: str, p: Mapping[str, Any], where: str, gripper_width: float) -> None:

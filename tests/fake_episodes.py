@@ -37,3 +37,15 @@ def run(seed: int, perception: str = "oracle", target=None, objects: str = "trai
     if seed % 4 == 0:
         return FakeOutcome(False, 0.3, 0.6, "spilled", {"pour": 3.0}, **scene)
     return FakeOutcome(True, 0.9 + 0.01 * (seed % 3), 0.02, None, {"pour": 2.0}, **scene)
+
+
+@dataclass
+class EchoOutcome(FakeOutcome):
+    config: str | None = None
+    config_overrides: list = field(default_factory=list)
+
+
+def run_echo_config(seed: int, perception: str = "oracle", config=None, config_overrides=(), **_):
+    """Succeeds, and says which scene file and overrides it was handed."""
+    return EchoOutcome(True, 0.9, config=None if config is None else str(config),
+                       config_overrides=list(config_overrides))
