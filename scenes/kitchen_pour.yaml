@@ -40,7 +40,7 @@ physics:
   # 0.05 at which the liquid metrics count a sphere as landed, lets it sleep after the untilt. null keeps
   # everything awake.
   sleep_tolerance: 0.03
-  # The timestep (s) of the phases in which the liquid does not flow (control.sequencer.LIQUID_QUIET: the
+  # The timestep (s) of the phases in which the liquid does not flow (control.phases.PHASE_SIMULATION, quiet: the
   # approach; the verify lift, lift and transport, the liquid riding in the held bottle; the untilt, return,
   # place and retreat after the flow has stopped); the grasp, tilt and hold keep the MJCF's 0.002. Those phases
   # are four fifths of an episode's simulated time but hold only the arm, what it carries and liquid at rest.
@@ -123,7 +123,7 @@ liquid:
   # 0.02 s a 5 mm sphere falling at 1.5 m/s sinks through a 5 mm floor before the contact pushes it back.
   solref: [0.004, 1.0]
   settle_time: 0.3                 # s of physics run by reset() so that the scene starts at rest
-  # From the fingers' closing to the tilt (grasp, verify, lift, look, transport: control.sequencer.LIQUID_STILL),
+  # From the fingers' closing to the tilt (grasp, verify, lift, look, transport: control.phases.LiquidMode.RIDE),
   # while the bottle stays within metrics.bottle_upright_max_tilt of upright, the liquid moves rigidly with it
   # and its weight hangs on it (sim/liquid_ride.py): its ~140 contacts made those phases cost 3-15x the arm's
   # physics. false simulates the liquid throughout.
@@ -133,7 +133,7 @@ liquid:
   # mouth at 100-110 deg), while its sloshing there cost as much as the pour itself, a third of the
   # tilt's physics. Released, it slides to the low side within a few tenths of a second.
   ride_into_tilt: 0.8
-  # From the untilt on (untilt, return, place, retreat: control.sequencer.LIQUID_AT_REST), at the start of each
+  # From the untilt on (untilt, return, place, retreat: control.phases.LiquidMode.REST), at the start of each
   # phase, the particles that can no longer leave the target (inside it, too slow to rise to its rim) ride with
   # it, and those trapped in the upright bottle with the bottle (KitchenSim.rest_liquid): frictionless spheres
   # slide about a container's floor for 10 s and more and kept it and its liquid awake, 25-40% of those phases'
