@@ -32,7 +32,8 @@ class ControlParams:
         (dotted name -> (value, key path)). Raises `strict_config.ConfigError` naming the key."""
         for section in SECTIONS:
             if section not in raw:
-                raise ConfigError(section, "is missing", "add the section (the shipped scenes/kitchen_pour.yaml has it)")
+                raise ConfigError(section, "is missing",
+                                  "add the section (the shipped scenes/kitchen_pour.yaml has it)")
         return ControlParams(from_mapping(SequencerParams, raw["sequencer"], "sequencer", shared, NonNegative),
                              from_mapping(SkillParams, raw["skills"], "skills", numbers=NonNegative),
                              from_mapping(IKParams, raw["ik"], "ik", numbers=NonNegative),

@@ -65,10 +65,12 @@ class PutAwayMotionParams:
     release_clearance: float  # of the tool's lowest point above the rim at the release
     release_settle: float  # the open hand holds still while the tool falls in
     retreat_lift: float  # the open hand straight up after the release
-    place_yaws: Annotated[tuple[float, ...], Signed]  # the tool's heading at the release from the base -> container direction (rad)
+    # the tool's heading at the release from the base -> container direction (rad)
+    place_yaws: Annotated[tuple[float, ...], Signed]
     keep_clear_margin: float  # the released tool lies at least this far from the container's handle
-    ready_q: Annotated[tuple[float, ...], Signed]  # the IK's seed for the first pose, turned about joint 1 towards the tool
-    via_q: Annotated[tuple[float, ...], Signed]  # the joint move from the start passes here (turned the same way): clear of the hood
+    ready_q: Annotated[tuple[float, ...], Signed]  # the IK's seed for the first pose, turned about joint 1 to the tool
+    # the joint move from the start passes here (turned the same way): clear of the hood; the pour's ready posture
+    via_q: Annotated[tuple[float, ...], Signed]
 
 
 @dataclass(frozen=True)

@@ -20,7 +20,8 @@ Angles = Annotated[tuple[float, ...], Degrees, Signed]  # written in degrees, he
 class ApproachParams:
     """From the ready posture to the pregrasp: the candidate approaches and the approach line."""
 
-    ready_q: Annotated[tuple[float, ...], Signed]  # rad; the posture target and IK seed before the approach (rotated about joint 1)
+    # rad; the posture target and IK seed before the approach (rotated about joint 1)
+    ready_q: Annotated[tuple[float, ...], Signed]
     pregrasp_distance: float  # behind the grasp along the approach
     pregrasp_lift: float  # above the grasp height
     pregrasp_high_lift: float  # the first approach pose, above the pregrasp

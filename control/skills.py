@@ -78,6 +78,8 @@ class SkillParams:
     max_speed: float
     max_angular_speed: float
     min_motion_time: float  # s: the shortest straight move, however short its distance
+    max_joint_speed: float  # rad/s: the fastest joint's peak speed in a joint-space move
+    min_joint_move_time: float  # s: the shortest joint-space move
     settle_time: float
     ik_position_tolerance: float
     ik_rotation_tolerance: float
@@ -197,12 +199,14 @@ class Skills:
                                       self.params.max_angular_speed, self.params.min_motion_time)
         return self.follow(motion, settle)
 
-    def move_joints(self, q_goal: np.ndarray, max_joint_speed: float = 0.8) -> SkillResult:
-        """Minimum-jerk joint-space move of the commanded configuration to q_goal (used from the home pose)."""
-        from control.motion import min_jerk
+    def move_joints(self, q_goal: np.ndarray) -> SkillResult:
+        """Minimum-jerk joint-space move of the commanded configuration to q_goal (used from the home pose), its
+        fastest joint's peak speed within `params.max_joint_speed`, lasting at least `params.min_joint_move_time`."""
+        from control.motion import MIN_JERK_PEAK, min_jerk
 
         q0 = self.q_cmd.copy()
-        duration = max(1.875 * float(np.max(np.abs(q_goal - q0))) / max_joint_speed, 0.5)
+        duration = max(MIN_JERK_PEAK * float(np.max(np.abs(q_goal - q0))) / self.params.max_joint_speed,
+                       self.params.min_joint_move_time)
         dt = self.params.control_dt
         s = [min_jerk(k * dt / duration) for k in range(int(np.ceil(duration / dt)) + 1)]
         return self.follow_joints(q0 + np.outer(s, q_goal - q0), joint_error=False)

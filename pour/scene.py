@@ -14,7 +14,7 @@ from functools import lru_cache
 from pathlib import Path
 from typing import Iterable
 
-from sim import SceneConfigError, TaskConfig  # first: it chooses the GL backend before MuJoCo loads
+from sim import TaskConfig  # first: it chooses the GL backend before MuJoCo loads
 
 from control import FrankaSpec  # noqa: E402
 from control.config import ControlParams  # noqa: E402
@@ -38,10 +38,6 @@ class Scene:
         return self.config.source.sha256 if self.config.source is not None else ""
 
 
-def _in_file(err: ConfigError, config: TaskConfig) -> SceneConfigError:
-    return SceneConfigError(str(err.in_file(config.source_path)) if config.source_path else str(err))
-
-
 def load_geometry_params(config: TaskConfig) -> GeometryParams:
     """Target estimation's tuning from the `geometry:` section (every number >= 0), with the finger pads' height
     from `robot:`; a bad key is a SceneConfigError naming it and the file."""
@@ -49,7 +45,7 @@ def load_geometry_params(config: TaskConfig) -> GeometryParams:
     try:
         return from_mapping(GeometryParams, config.geometry, "geometry", shared, NonNegative)
     except ConfigError as err:
-        raise _in_file(err, config) from None
+        raise config.locate(err) from None
 
 
 def load_control_params(config: TaskConfig) -> ControlParams:
@@ -62,7 +58,7 @@ def load_control_params(config: TaskConfig) -> ControlParams:
     try:
         return ControlParams.from_mapping(config.control, shared)
     except ConfigError as err:
-        raise _in_file(err, config) from None
+        raise config.locate(err) from None
 
 
 def franka_spec(config: TaskConfig) -> FrankaSpec:

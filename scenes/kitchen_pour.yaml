@@ -319,6 +319,8 @@ skills:
   max_speed: 0.25                  # m/s peak tool speed of a straight move
   max_angular_speed: 0.8           # rad/s
   min_motion_time: 0.3             # s: the shortest straight move, however short its distance
+  max_joint_speed: 0.8             # rad/s: the fastest joint's peak speed in a joint-space move
+  min_joint_move_time: 0.5         # s: the shortest joint-space move
   settle_time: 0.3                 # s held at the end of each motion unless the sequencer says otherwise
   ik_position_tolerance: 0.01      # m: an IK residual above this at a motion's end is ik_infeasible
   ik_rotation_tolerance: 0.05      # rad
@@ -956,9 +958,9 @@ put_away:
     retreat_lift: 0.12
     # The IK's seed for the first pose: the hand pointing down at (0, 0.5, 1.75) m, turned about joint 1 to the tool.
     ready_q: [0.0, 0.69, 0.0, -2.28, 0.0, 1.4, 0.0]
-    # The joint move from the start passes the pour's ready posture (the tool horizontal, sequencer.ready_q):
-    # straight from the start to a hand pointing down, the wrist swings through the hood.
-    via_q: [1.08, 1.5, -0.54, -2.19, -2.3, 0.12, 0.73]
+    # The joint move from the start passes the pour's ready posture (the tool horizontal,
+    # sequencer.approach.ready_q, read from there): straight from the start to a hand pointing down, the wrist
+    # swings through the hood.
   # The verdict (pour/put_away/verdict.py): m, m/s, rad.
   verdict:
     container_max_shift: 0.02

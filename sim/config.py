@@ -135,7 +135,8 @@ class LiquidConfig:
 class MetricsConfig:
     bottle_upright_max_tilt: Annotated[float, Between(0.0, math.pi, low_open=True)]  # rad
     unstable_velocity: PositiveFloat
-    in_flight_speed: PositiveFloat  # m/s; a particle outside every vessel and faster than this, touching nothing, is in flight
+    # m/s; a particle outside every vessel and faster than this, touching nothing, is in flight
+    in_flight_speed: PositiveFloat
 
 
 @dataclass(frozen=True)
@@ -195,9 +196,10 @@ class TaskConfig:
         on top; raises `SceneConfigError` (one line: file, key path, fix)."""
         path = Path(path) if path is not None else DEFAULT_TASK_CONFIG
         try:
-            return TaskConfig.from_source(ConfigSource.read(path, overrides))
+            source = ConfigSource.read(path, overrides)
         except ConfigError as err:
             raise SceneConfigError(str(err.in_file(path))) from None
+        return TaskConfig.from_source(source)
 
     @staticmethod
     def from_source(source: ConfigSource) -> "TaskConfig":
@@ -205,7 +207,14 @@ class TaskConfig:
         try:
             return TaskConfig._from_dict(source.raw, source)
         except ConfigError as err:
-            raise SceneConfigError(str(err.in_file(source.path))) from None
+            raise SceneConfigError(str(source.locate(err))) from None
+
+    def locate(self, err: ConfigError) -> SceneConfigError:
+        """A reader's error about this configuration as the one line a user sees: the file (and the `--set`
+        that wrote the key, when one did)."""
+        if self.source is not None:
+            return SceneConfigError(str(self.source.locate(err)))
+        return SceneConfigError(str(err.in_file(self.source_path)) if self.source_path else str(err))
 
     @staticmethod
     def _from_dict(raw: Mapping[str, Any], source: ConfigSource) -> "TaskConfig":
@@ -224,7 +233,8 @@ class TaskConfig:
         sections = {name: from_mapping(kind, raw[name], name) for name, kind in SIM_SECTION_TYPES.items()}
         robot = sections["robot"]
         if len(robot.home_qpos) != 9:
-            raise ConfigError("robot.home_qpos", f"has {len(robot.home_qpos)} values", "write 9 (7 arm joints, 2 fingers)")
+            raise ConfigError("robot.home_qpos", f"has {len(robot.home_qpos)} values",
+                              "write 9 (7 arm joints, 2 fingers)")
         if len(robot.velocity_limits) != len(robot.arm_joints):
             raise ConfigError("robot.velocity_limits", f"has {len(robot.velocity_limits)} values",
                               f"write one per arm joint ({len(robot.arm_joints)})")

@@ -110,6 +110,15 @@ class ConfigSource:
             raise err.in_file(path) from None
         return ConfigSource(path, overrides, raw, canonical_sha256(raw))
 
+    def locate(self, err: ConfigError) -> ConfigError:
+        """`err` naming this file, and the `--set` override that wrote its key when one did."""
+        for text in self.overrides:
+            key = text.partition("=")[0].strip()
+            if err.key == key or err.key.startswith((f"{key}.", f"{key}[")):
+                err = ConfigError(err.key, f"{err.problem} (from --set {text})", err.fix, err.source)
+                break
+        return err.in_file(self.path)
+
     def describe(self) -> str:
         """The file and its overrides, as a user would write them on the command line."""
         return " ".join([str(self.path), *(f"--set {o}" for o in self.overrides)])

@@ -157,7 +157,7 @@ def _read_section(raw: dict, path: tuple) -> None:
     """The same reader's part for the section `path` lies in, the other sections taken as shipped (a whole read
     costs ~15 ms; thousands of cases must stay fast)."""
     section = path[0]
-    base = replace(SHIPPED, source_path=FILE)
+    base = replace(SHIPPED, source_path=FILE, source=ConfigSource(FILE, (), RAW, ""))
     if section not in RAW:  # a new top-level key: the whole file's check of its sections
         _read_whole(raw)
     elif section in SIM_SECTION_TYPES:
@@ -203,7 +203,8 @@ def test_the_shipped_scene_reads_whole_with_its_angles_in_radians_and_the_mutati
     assert seq.grasp.top_margin == scene.geometry.grasp_top_margin == RAW["geometry"]["grasp_top_margin"]
     assert scene.franka.pad_centre_depth == scene.config.robot.pad_centre_depth
     assert {kind for kind, _, _ in CASES} == set(KINDS) and len(CASES) > 2000
-    assert {_group(path) for _, path, _ in CASES} >= {*RAW.keys() - {"objects"}, *(f"objects.{c}" for c in RAW["objects"])}
+    groups = {*RAW.keys() - {"objects"}, *(f"objects.{c}" for c in RAW["objects"])}
+    assert {_group(path) for _, path, _ in CASES} >= groups
 
 
 @pytest.mark.parametrize("kind", KINDS)
@@ -294,7 +295,8 @@ def test_overrides_set_existing_keys_only_parse_as_yaml_and_change_the_identity(
     scene = load_scene(None, ["sequencer.pour.angle=130", "camera.fovy_deg=60", "put_away.motion.carry_speed=0.1"])
     assert scene.control.sequencer.pour.angle == pytest.approx(2.2689280275926285, abs=1e-15)
     assert scene.config.camera.fovy_deg == 60.0 and scene.config.put_away["motion"]["carry_speed"] == 0.1
-    with pytest.raises(SceneConfigError, match=r"kitchen_pour\.yaml: camera\.fovy_deg is 'wide', not a number"):
+    with pytest.raises(SceneConfigError, match=r"kitchen_pour\.yaml: camera\.fovy_deg is 'wide', not a number "
+                                               r"\(from --set camera\.fovy_deg=wide\)"):
         load_scene(None, ["camera.fovy_deg=wide"])
 
 
@@ -309,14 +311,22 @@ BAD_SCENES = {
     "typo": (["--config", "{typo}"], "typo.yaml: objects.bottle.families.wine.body_heigth is not a known object "
                                      "parameter; did you mean 'body_height'?"),
     "negative": (["--set", "liquid.particle_radius=-0.005"],
-                 "kitchen_pour.yaml: liquid.particle_radius is -0.005; write a positive number"),
+                 "kitchen_pour.yaml: liquid.particle_radius is -0.005 (from --set liquid.particle_radius=-0.005); "
+                 "write a positive number"),
     "inverted": (["--set", "task.distractor_count=[2, 0]"],
-                 "kitchen_pour.yaml: task.distractor_count is the range [2, 0], whose low end is above its high end"),
-    "wrong type": (["--set", "camera.fovy_deg=wide"], "kitchen_pour.yaml: camera.fovy_deg is 'wide', not a number"),
+                 "kitchen_pour.yaml: task.distractor_count is the range [2, 0], whose low end is above its high end "
+                 "(from --set task.distractor_count=[2, 0])"),
+    "wrong type": (["--set", "camera.fovy_deg=wide"], "kitchen_pour.yaml: camera.fovy_deg is 'wide', not a number "
+                                                      "(from --set camera.fovy_deg=wide); write a number"),
     "unknown path": (["--set", "sequencer.grasp.sped=0.1"],
                      "kitchen_pour.yaml: sequencer.grasp.sped (--set sequencer.grasp.sped=0.1) is not a key of the "
                      "file; did you mean 'speed'?"),
 }
+# run_demo.py reads every section; the dataset and picture tools the simulator's and the objects' (the layers
+# above the simulator are not theirs to import) and every key path of an override
+ABOVE_SIM = {"wrong type, a layer above": (["--set", "put_away.motion.carry_speed=[1]"],
+                                           "kitchen_pour.yaml: put_away.motion.carry_speed is [1], not a number "
+                                           "(from --set put_away.motion.carry_speed=[1]); write a number")}
 
 
 def _main(command: str, argv: list[str]) -> int:
@@ -342,7 +352,8 @@ COMMANDS = {"run_demo": [], "put_away": ["--task", "put_away", "--perception", "
 def test_every_scene_command_refuses_a_bad_config_or_set_with_one_line_and_exit_2(tmp_path, capsys, command):
     extra = ["--report", str(tmp_path / "r.json")] if command == "evaluation" else []
     extra += ["--out", str(tmp_path / "out")] if command in ("generate", "overview") else []
-    for flags, expected in BAD_SCENES.values():
+    bad = {**BAD_SCENES, **(ABOVE_SIM if command in ("run_demo", "put_away", "evaluation") else {})}
+    for flags, expected in bad.values():
         flags = [f.format(typo=_typo_file(tmp_path)) for f in flags]
         with time_limit(60.0):
             code = _main(command, [*COMMANDS[command], *extra, *flags])
@@ -359,8 +370,8 @@ def test_run_demo_exits_2_as_a_process_too():
     done = subprocess.run([sys.executable, "run_demo.py", "--set", "liquid.particle_count=forty"],
                           cwd=Path(__file__).resolve().parents[1], capture_output=True, text=True, timeout=120)
     assert done.returncode == 2 and done.stderr.strip().splitlines() == [
-        f"run_demo.py: error: {DEFAULT_TASK_CONFIG}: liquid.particle_count is 'forty', not a whole number; write a "
-        "whole number"], done.stderr
+        f"run_demo.py: error: {DEFAULT_TASK_CONFIG}: liquid.particle_count is 'forty', not a whole number (from "
+        "--set liquid.particle_count=forty); write a whole number"], done.stderr
 
 
 def test_an_evaluation_hands_the_scene_to_every_episode_and_its_identity_is_the_effective_config(tmp_path):
@@ -374,7 +385,8 @@ def test_an_evaluation_hands_the_scene_to_every_episode_and_its_identity_is_the_
     assert ours.scene_sha256 == ConfigSource.read(DEFAULT_TASK_CONFIG, ["liquid.particle_count=20"]).sha256
     assert shipped.scene_sha256 == ConfigSource.read(DEFAULT_TASK_CONFIG).sha256 != ours.scene_sha256
     bad = [EpisodeJob(s, "oracle", runner=echo, config_overrides=("liquid.particle_count=-1",)) for s in range(2)]
-    with pytest.raises(SceneConfigError, match=r"liquid\.particle_count is -1; write a number >= 0"):
+    with pytest.raises(SceneConfigError, match=r"liquid\.particle_count is -1 \(from --set "
+                                               r"liquid\.particle_count=-1\); write a number >= 0"):
         run_evaluation(bad, tmp_path / "bad.jsonl", progress=False)
     assert not (tmp_path / "bad.jsonl").exists() or not (tmp_path / "bad.jsonl").read_text()
 

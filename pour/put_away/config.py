@@ -8,7 +8,7 @@ from typing import Annotated, Literal
 from control.put_away_types import PutAwayMotionParams
 from perception.handle_grasp import HandleGraspParams
 from pour.put_away.verdict import VerdictParams
-from sim import SceneConfigError, TaskConfig
+from sim import TaskConfig
 from strict_config import Between, ConfigError, NonNegative, Ordered, Positive, from_mapping
 
 
@@ -31,9 +31,14 @@ class PutAwayConfig:
 
     @staticmethod
     def from_task_config(config: TaskConfig) -> "PutAwayConfig":
-        """From `config.put_away`; raises SceneConfigError (one line: file, key path, fix)."""
+        """From `config.put_away`, the joint move's via posture from `sequencer.approach.ready_q`; raises
+        SceneConfigError (one line: file, key path, fix)."""
+        from pour.scene import load_control_params
+
+        ready_q = load_control_params(config).sequencer.approach.ready_q
+        shared = {"motion.via_q": (ready_q, "sequencer.approach.ready_q")}
         try:
-            out = from_mapping(PutAwayConfig, config.put_away, "put_away", numbers=NonNegative)
+            out = from_mapping(PutAwayConfig, config.put_away, "put_away", shared, NonNegative)
             for key, names in (("put_away.tools", out.tools), ("put_away.containers", out.containers)):
                 for name in names:
                     if name not in config.objects:
@@ -42,5 +47,5 @@ class PutAwayConfig:
                 if not names:
                     raise ConfigError(key, "is empty", "name at least one object class")
         except ConfigError as err:
-            raise SceneConfigError(str(err.in_file(config.source_path) if config.source_path else err)) from None
+            raise config.locate(err) from None
         return out
