@@ -5,10 +5,17 @@ loads torch for them."""
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+from typing import TYPE_CHECKING, Any
+
 import cv2
 import numpy as np
 
-from scenes.iit_aff import AFFORDANCE_COLORS, AFFORDANCE_PRIORITY, OBJECT_CLASSES
+from perception.image_size import TRAINING_SIZE_WH, network_input_size
+from scenes.iit_aff import AFFORDANCE_COLORS, AFFORDANCE_PRIORITY, AFFORDANCES, OBJECT_CLASSES
+
+if TYPE_CHECKING:
+    from perception.affordancenet.predict import Prediction
 
 PALETTE = np.asarray(AFFORDANCE_COLORS, dtype=np.uint8)  # RGB per affordance id
 
@@ -63,3 +70,54 @@ def draw_boxes(image: np.ndarray, boxes: np.ndarray, classes: np.ndarray,
         cv2.putText(out, text, (x1, max(10, y1 - 3)), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (255, 255, 255), 1,
                     cv2.LINE_AA)
     return out
+
+
+LEGEND_ROW_PX = 22  # height of one legend row under the picture
+LEGEND_FONT_SCALE = 0.45
+
+
+def overlay_image(rgb: np.ndarray, prediction: "Prediction", min_size: int = TRAINING_SIZE_WH[1],
+                  max_size: int = TRAINING_SIZE_WH[0]) -> np.ndarray:
+    """The picture of a prediction: affordance map blended over the image in the paper's colours, boxes with
+    class names and scores, and a legend of the affordances present below it (RGB uint8).
+
+    Drawn at the network's input size (``network_input_size`` with ``min_size``/``max_size``: the model's own
+    resize), so text stays legible on large and small inputs alike; a 640x480 image is drawn as it is.
+    """
+    height, width = rgb.shape[:2]
+    net_h, net_w, scale = network_input_size(height, width, min_size, max_size)
+    if (net_h, net_w) != (height, width):
+        rgb = cv2.resize(rgb, (net_w, net_h), interpolation=cv2.INTER_AREA if scale < 1 else cv2.INTER_LINEAR)
+        label_map = cv2.resize(prediction.affordance_map, (net_w, net_h), interpolation=cv2.INTER_NEAREST)
+    else:
+        label_map = prediction.affordance_map
+    dets = prediction.detections
+    boxes = np.asarray([d.box_xyxy for d in dets], np.float64).reshape(-1, 4) * scale
+    picture = draw_boxes(affordance_overlay(rgb, label_map), boxes, np.asarray([d.object_class for d in dets]),
+                         np.asarray([d.score for d in dets]))
+    present = [int(a) for a in np.unique(label_map) if a > 0]
+    return np.vstack([picture, _legend(present, net_w)])
+
+
+def _legend(affordance_ids: Iterable[int], width: int) -> np.ndarray:
+    """Rows of colour swatches and affordance names, wrapped to ``width`` pixels (RGB uint8)."""
+    entries = [(AFFORDANCES[a], AFFORDANCE_COLORS[a]) for a in affordance_ids] or [("no affordance found", None)]
+    font, swatch, gap = cv2.FONT_HERSHEY_SIMPLEX, 12, 14
+    rows: list[list[tuple[int, str, Any]]] = [[]]
+    x = gap // 2
+    for name, colour in entries:
+        item = swatch + 4 + cv2.getTextSize(name, font, LEGEND_FONT_SCALE, 1)[0][0]
+        if rows[-1] and x + item > width:
+            rows.append([])
+            x = gap // 2
+        rows[-1].append((x, name, colour))
+        x += item + gap
+    strip = np.full((LEGEND_ROW_PX * len(rows), width, 3), 40, np.uint8)
+    for r, row in enumerate(rows):
+        mid = r * LEGEND_ROW_PX + LEGEND_ROW_PX // 2
+        for x, name, colour in row:
+            if colour is not None:
+                cv2.rectangle(strip, (x, mid - swatch // 2), (x + swatch, mid + swatch // 2), colour, -1)
+            cv2.putText(strip, name, (x + swatch + 4, mid + 5), font, LEGEND_FONT_SCALE, (255, 255, 255), 1,
+                        cv2.LINE_AA)
+    return strip

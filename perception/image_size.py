@@ -9,6 +9,7 @@ come out under one feature cell (an empty array, or an extreme aspect such as 10
 from __future__ import annotations
 
 MIN_NETWORK_SIDE = 16  # px after the network's resize: one cell of its stride-16 feature map
+TRAINING_SIZE_WH = (640, 480)  # every training image is a 640x480 scene-camera render (model card)
 
 
 class ImageSizeError(ValueError):
