@@ -43,6 +43,7 @@ LINE_WIDTH = 60  # characters of a phase-log line: what the Phases view shows at
 CONTINUATION = " " * 10  # a wrapped line's continuation entries start with this (past the time column)
 LOOK_FIELDS = ("look", "look_time_s", "look_camera")  # the components every perception result carries
 IN_FLIGHT = "metrics/in_flight_fraction"
+TOOL_TRAJECTORY = "world/tool_trajectory"  # the tool frame's path, one child entity per flushed stretch
 # The pour plot spans the ticks with at least this fraction of the liquid in flight (two of 40 particles: a drop
 # falling from the mouth after the untilt is not the pour), with a margin (s) before and after.
 POUR_IN_FLIGHT = 0.05
@@ -156,7 +157,9 @@ class EpisodeRecorder:
         self.target_body: str | None = None
         self.instances: dict[str, int] = {}
         self._flow: list[float] = []  # first and last tick (s) with liquid in flight
-        self._tool_path: list[np.ndarray] = []
+        self._tool_path: list[np.ndarray] = []  # the tool's positions since the last sent segment (its first: the
+        # previous segment's last, so that the segments join)
+        self._tool_segments = 0
         # buffered ticks: times (s), body poses (T, B, 7), liquid (T, P, 3), named scalars
         self._tick_times: list[float] = []
         self._tick_poses: list[np.ndarray] = []
@@ -283,11 +286,15 @@ class EpisodeRecorder:
             ticks = [t for t, _ in rows]
             self.rec.send_columns(path, indexes=[rr.TimeColumn(TIMELINE, duration=_sim_times(times[ticks]))],
                                   columns=rr.Scalars.columns(scalars=[v for _, v in rows]))
-        if len(self._tool_path) >= 2:  # one row at the last tick; send_columns leaves the stream's time alone
-            self.rec.send_columns("world/tool_trajectory",
+        if len(self._tool_path) >= 2:
+            # each flush's new stretch is an entity of its own, sent once at its last tick (send_columns leaves the
+            # stream's time alone): re-sending the whole path at every flush grew the file quadratically
+            self._tool_segments += 1
+            self.rec.send_columns(f"{TOOL_TRAJECTORY}/segment_{self._tool_segments:04d}",
                                   indexes=[rr.TimeColumn(TIMELINE, duration=_sim_times(times[-1:]))],
                                   columns=[*rr.LineStrips3D.columns(strips=[np.asarray(self._tool_path)]),
                                            *rr.LineStrips3D.columns(radii=[0.002], colors=[(255, 200, 0)])])
+            self._tool_path = self._tool_path[-1:]
         self._tick_times, self._tick_poses, self._tick_liquid, self._tick_scalars = [], [], [], {}
 
     # ------------------------------------------------------------------ perception results

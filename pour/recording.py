@@ -14,7 +14,7 @@ the edge):
                                   (`world/scene/<body>`)
     world/targets/...             grasp pose, bottle mouth, pour point, container opening, obstacles/<body>
     world/disturbance/...         a shift's arrow (at the moved object's rim) and the object's old pose (wireframe)
-    world/tool_trajectory         the tool frame's path (updated at every flush of the state buffer)
+    world/tool_trajectory/segment_N  the tool frame's path, one stretch per flush of the state buffer
     camera/rgb (JPEG), camera/rgb/detections, camera/affordance_pred, camera/affordance_gt, camera/depth (PNG,
     mm), camera/look; wrist/rgb, wrist/depth, wrist/look; legend
     metrics/*, robot/*, control/* time series (each names its unit); log/phases text log; log/outcome

@@ -32,7 +32,7 @@ OUTCOME_PROPERTIES = "/__properties/outcome"
 PHASE_LOG = "/log/phases"
 EXPECTED_ENTITIES = (
     "/world/liquid", CAMERA, AFFORDANCE_POINTS + "bottle", "/world/targets/grasp_pose", "/world/targets/pour_point",
-    "/world/targets/container_opening", "/world/tool_trajectory",
+    "/world/targets/container_opening", "/world/tool_trajectory/segment_0001",
     "/camera/rgb", "/camera/rgb/detections", "/camera/affordance_pred", "/camera/affordance_gt", "/camera/depth",
     POURED, SPILLED, IN_BOTTLE, IN_FLIGHT, "/robot/gripper_width_mm", "/robot/joints/q1", "/control/tool_position_error_mm",
     PHASE_LOG, "/world/scene/robot/link7", "/world/scene/bottle")
