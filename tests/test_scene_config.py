@@ -405,3 +405,30 @@ def test_a_resume_with_another_set_is_another_run_and_error_lines_of_another_sce
         run_evaluation([EpisodeJob(0, "broken", runner="tests.fake_episodes:run_echo_config",
                                    config_overrides=("liquid.particle_count=20",))], results, progress=False)
     assert json.loads(results.read_text().splitlines()[-1])["failure_reason"] is None
+
+
+def test_an_episode_builds_its_simulator_from_the_scene_its_options_name():
+    from pour.episode import Episode, EpisodeOptions
+
+    episode = Episode(0, EpisodeOptions(config_overrides=("liquid.particle_count=20", "camera.fovy_deg=50")))
+    assert episode.sim.config.liquid.particle_count == 20 and episode.sim.config.camera.fovy_deg == 50.0
+    assert Episode(0, EpisodeOptions()).sim.config.liquid.particle_count == RAW["liquid"]["particle_count"]
+
+
+@pytest.mark.slow
+def test_overview_and_generate_render_the_scene_the_overrides_describe(tmp_path):
+    import cv2
+
+    from perception import generate, overview
+
+    out = tmp_path / "overview.png"
+    overview.main(["--set", "camera.width=320", "--set", "camera.height=240", "--out", str(out)])
+    assert cv2.imread(str(out)).shape[:2] == (240, 3 * 320)
+    root = tmp_path / "data"
+    generate.main(["--train", "1", "--val", "0", "--test", "0", "--out", str(root),
+                   "--set", "camera.width=320", "--set", "camera.height=240"])
+    assert cv2.imread(str(next((root / "train" / "rgb").glob("*.png")))).shape[:2] == (240, 320)
+    meta = json.loads((root / "train" / "meta.json").read_text())
+    assert meta["scene"].endswith("--set camera.width=320 --set camera.height=240")
+    assert meta["scene_sha256"] == ConfigSource.read(DEFAULT_TASK_CONFIG, ["camera.width=320",
+                                                                          "camera.height=240"]).sha256
