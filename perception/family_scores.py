@@ -24,6 +24,8 @@ from pathlib import Path
 import numpy as np
 
 from commandline.exit_codes import ExitCode
+from scenes import DEFAULT_TASK_CONFIG
+from strict_config import add_config_arguments
 
 
 @dataclass(frozen=True)
@@ -83,6 +85,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("report", type=Path, help="JSON written by `python -m perception.evaluate --out`")
     p.add_argument("--markdown", type=Path, default=None)
     p.add_argument("--out", type=Path, default=None, help="the table as JSON")
+    add_config_arguments(p, DEFAULT_TASK_CONFIG)  # the scene file the dataset was generated from
     args = p.parse_args(argv)
 
     def fail(msg: str, code: ExitCode = ExitCode.USAGE) -> int:
@@ -101,9 +104,12 @@ def main(argv: Sequence[str] | None = None) -> int:
                     "still there")
     from tqdm import tqdm
 
-    from sim.config import TaskConfig
+    from sim import SceneConfigError, TaskConfig
 
-    cfg = TaskConfig.load()
+    try:
+        cfg = TaskConfig.load(args.config, args.overrides)
+    except SceneConfigError as e:
+        return fail(str(e))
     families_of = {r["id"]: scene_families(int(r["id"]), family_set, cfg)
                    for r in tqdm(report["per_image"], desc="scenes", unit="img", dynamic_ncols=True)}
     class_affordances = {cls: list(dict.fromkeys(block.get("affordances", {}).values()))
