@@ -153,7 +153,7 @@ def main(argv: list[str] | None = None) -> int:
             from pour.put_away.cli import run_put_away_cli
 
             with sigterm_as_keyboard_interrupt():
-                return int(run_put_away_cli(args))
+                return int(run_put_away_cli(args, argv))
         from pour.cli import run_cli
 
         with sigterm_as_keyboard_interrupt():  # `kill` stops a run as Ctrl-C does

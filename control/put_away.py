@@ -5,8 +5,9 @@ metres, seconds, radians. Tool frame as everywhere in `control`: z along the app
 along the fingers' closing axis, x = y x z.
 
 Placing: the tool is carried level with its handle's axis along the robot base -> container direction, the
-handle on the robot's side, and lowered until its lowest point is `release_clearance` above the rim with its far
-end `far_end_inset` inside the far wall; the open hand lets it fall the rest of the way, working part first,
+handle on the robot's side, and lowered until its lowest point is `release_clearance` above the rim with its
+working part's centre over the opening's centre (its far end at least `far_end_inset` inside the far wall); the
+open hand lets it fall the rest of the way, working part first,
 the handle coming to rest on or over the near rim (a tool longer than the opening need not fit inside).
 """
 
@@ -35,6 +36,7 @@ from control.put_away_types import (
     PutAwayResult,
     PutAwayTargets,
     quat_z_to,
+    segment_distance,
     top_down_rotation,
 )
 
@@ -47,14 +49,17 @@ class PutAway:
     `before_phase(name)` is called as each phase starts (the episode's hook: disturbances, the liquid's mode);
     the IK model's obstacles are those the targets were perceived with, the tool's own first
     (`TOOL_OBSTACLE`). `release_after`: the phase after which the hand opens ("place"; an earlier one drops the
-    tool where the hand is, e.g. to check that the verdict sees it).
+    tool where the hand is, e.g. to check that the verdict sees it). `look_again()`, called once the tool is
+    lifted, returns the targets of a second look at the container (None: keep the first look's); the place is
+    re-planned for them.
     """
 
     def __init__(self, robot: RobotInterface, ik: DifferentialIK, targets: PutAwayTargets,
                  robot_base: np.ndarray, params: PutAwayMotionParams, skill_params: SkillParams,
                  franka: FrankaSpec, observer: EpisodeObserver = NullObserver(),
                  before_phase: Callable[[PutAwayPhase], None] | None = None, time_limit: float = float("inf"),
-                 release_after: PutAwayPhase | str = PutAwayPhase.PLACE):
+                 release_after: PutAwayPhase | str = PutAwayPhase.PLACE,
+                 look_again: Callable[[], PutAwayTargets | None] | None = None):
         self.robot, self.ik, self.targets, self.params, self.franka = robot, ik, targets, params, franka
         self.base = np.asarray(robot_base, dtype=float)
         self.observer = observer
@@ -65,17 +70,19 @@ class PutAway:
         if release_after not in [p.value for p in allowed]:
             raise ValueError(f"release_after must be one of {[p.value for p in allowed]}, got {release_after!r}")
         self.release_after = PutAwayPhase(release_after)
+        self._look_again = look_again
+        self.plan_made: PutAwayPlan | None = None  # the plan the run executes (its place re-planned in place)
         self.phase_times: dict[str, float] = {}
         self._off_since: float | None = None  # since when (s) a finger has been off the held tool
 
     # ------------------------------------------------------------------ planning
     def _site_height(self) -> float:
-        """Height of the tool site above the handle's top at the grasp: the fingers' lowest pads
-        `tip_pad_below_top` below the handle's top (a handle lying on the counter is 1-2 cm high: only the tips
-        hold it, and a pad above pressing on its top edge would squeeze it down out of the fingers), their tips
-        at least `fingertip_clearance` above the counter."""
+        """Height of the tool site above the handle's top at the grasp: the fingers' lowest pads at the handle's
+        mid-height (+ `tip_pad_above_middle`), where a round handle's sides face the pads (gripped higher, the
+        squeeze pushes it down out of the fingers), their tips at least `fingertip_clearance` above the counter
+        (a thin handle lying on the counter is then gripped a little above its middle)."""
         t, p = self.targets, self.params
-        wanted = t.grasp_centre[2] - p.tip_pad_below_top
+        wanted = 0.5 * (t.grasp_centre[2] + t.tool_bottom_z) + p.tip_pad_above_middle
         lowest = t.tool_bottom_z + p.fingertip_clearance + p.tip_pad_radius
         return max(wanted, lowest) + p.tip_pad_depth - t.grasp_centre[2]
 
@@ -90,16 +97,18 @@ class PutAway:
     def _release_segment(self, axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The released tool's footprint as a segment (far end, handle end) for a heading `axis`."""
         t, p = self.targets, self.params
-        far_end = np.asarray(t.opening_centre[:2]) + (t.opening_radius - p.far_end_inset) * axis
+        # the working part's centre over the opening's centre (a hammer's head sinks deepest there; released with
+        # its far end at the far wall, a block head lay across a bowl's rim), the far end no nearer the far wall
+        # than far_end_inset
+        beyond = min(t.reach - t.working_along, t.opening_radius - p.far_end_inset)
+        far_end = np.asarray(t.opening_centre[:2]) + beyond * axis
         return far_end, far_end - (t.reach + t.tail) * axis
 
     def clear_of_handle(self, axis: np.ndarray) -> bool:
         """Whether the released tool along `axis` lies clear of every `keep_clear` footprint."""
         a, b = self._release_segment(axis)
         for x, y, radius in self.targets.keep_clear:
-            c = np.array([x, y])
-            u = np.clip(np.dot(c - a, b - a) / max(np.dot(b - a, b - a), 1e-12), 0.0, 1.0)
-            if np.linalg.norm(a + u * (b - a) - c) < radius + self.params.keep_clear_margin:
+            if segment_distance(np.array([x, y]), a, b) < radius + self.params.keep_clear_margin:
                 return False
         return True
 
@@ -113,22 +122,8 @@ class PutAway:
         grasp_pos = t.grasp_centre + [0.0, 0.0, dz]
         above = grasp_pos + [0.0, 0.0, p.approach_height]
         high = grasp_pos + [0.0, 0.0, p.approach_high]
-        # carried: the tool's lowest point lift_clearance above the tallest thing it passes over
-        tool_depth = t.grasp_centre[2] + dz - t.tool_bottom_z  # site above the tool's lowest point
-        rim_z = float(t.opening_centre[2])
-        carry_z = max(t.obstacles_top_z, rim_z) + p.lift_clearance + tool_depth
-        far_end, _ = self._release_segment(place_axis)
-        hand_xy = far_end - t.reach * place_axis
-        # the handle's axis turns from `axis` to `place_axis`: the fingers turn with it
-        turn = signed_yaw(np.array([*t.axis, 0.0]), np.array([*place_axis, 0.0]))
-        c, s = math.cos(turn), math.sin(turn)
-        closing_now = closing_sign * np.array([c * t.closing[0] - s * t.closing[1], s * t.closing[0] + c * t.closing[1]])
-        place_rot = top_down_rotation(closing_now)
-        release_z = rim_z + p.release_clearance + tool_depth
+        carry_z, over, release, retreat = self._place_poses(closing_sign, place_axis, float(grasp_pos[2]))
         lifted = mink.SE3.from_rotation_and_translation(grasp_rot, np.array([*grasp_pos[:2], carry_z]))
-        over = mink.SE3.from_rotation_and_translation(place_rot, np.array([*hand_xy, carry_z]))
-        release = mink.SE3.from_rotation_and_translation(place_rot, np.array([*hand_xy, release_z]))
-        retreat = mink.SE3.from_rotation_and_translation(place_rot, np.array([*hand_xy, release_z + p.retreat_lift]))
         plan = PutAwayPlan(mink.SE3.from_rotation_and_translation(grasp_rot, high),
                            mink.SE3.from_rotation_and_translation(grasp_rot, above),
                            mink.SE3.from_rotation_and_translation(grasp_rot, grasp_pos), lifted, over, release,
@@ -136,6 +131,81 @@ class PutAway:
         plan.approach_q = self._rehearse(plan)
         plan.route = self._route(plan.approach_q, plan.grasp)
         return plan
+
+    def _place_poses(self, closing_sign: float, place_axis: np.ndarray, grasp_z: float
+                     ) -> tuple[float, mink.SE3, mink.SE3, mink.SE3]:
+        """The carry height and the poses over the container, at the release and of the retreat, for the tool
+        gripped with the site at `grasp_z` and released along `place_axis`."""
+        t, p = self.targets, self.params
+        # carried: the tool's lowest point lift_clearance above the tallest thing it passes over
+        tool_depth = grasp_z - t.tool_bottom_z  # site above the tool's lowest point
+        rim_z = float(t.opening_centre[2])
+        far_end, _ = self._release_segment(place_axis)
+        hand_xy = far_end - t.reach * place_axis
+        carry_z = max(self.swept_top(hand_xy, place_axis), rim_z) + p.lift_clearance + tool_depth
+        # the handle's axis turns from `axis` to `place_axis`: the fingers turn with it
+        turn = signed_yaw(np.array([*t.axis, 0.0]), np.array([*place_axis, 0.0]))
+        c, s = math.cos(turn), math.sin(turn)
+        closing_now = closing_sign * np.array([c * t.closing[0] - s * t.closing[1], s * t.closing[0] + c * t.closing[1]])
+        place_rot = top_down_rotation(closing_now)
+        release_z = rim_z + p.release_clearance + tool_depth
+        over = mink.SE3.from_rotation_and_translation(place_rot, np.array([*hand_xy, carry_z]))
+        release = mink.SE3.from_rotation_and_translation(place_rot, np.array([*hand_xy, release_z]))
+        retreat = mink.SE3.from_rotation_and_translation(place_rot, np.array([*hand_xy, release_z + p.retreat_lift]))
+        return carry_z, over, release, retreat
+
+    def swept_top(self, hand_xy: np.ndarray, place_axis: np.ndarray) -> float:
+        """The top (m) of the highest obstacle the carried tool passes near on the transport from above the
+        grasp to the hand at `hand_xy` with the tool along `place_axis` (the hand moving straight, the tool's
+        heading turning evenly: `LinearMotion`), or -inf."""
+        t, p = self.targets, self.params
+        start = np.asarray(t.grasp_centre[:2], dtype=float)
+        turn = signed_yaw(np.array([*t.axis, 0.0]), np.array([*place_axis, 0.0]))
+        top = -np.inf
+        for k in range(p.sweep_samples + 1):
+            f = k / p.sweep_samples
+            c, s = math.cos(f * turn), math.sin(f * turn)
+            axis = np.array([c * t.axis[0] - s * t.axis[1], s * t.axis[0] + c * t.axis[1]])
+            hand = start + f * (np.asarray(hand_xy) - start)
+            a, b = hand + t.reach * axis, hand - t.tail * axis
+            for x, y, radius, obstacle_top in t.passing:
+                if segment_distance(np.array([x, y]), a, b) < radius + p.sweep_margin:
+                    top = max(top, obstacle_top)
+        return top
+
+    def _headings(self) -> list[tuple[float, np.ndarray]]:
+        """The release headings (yaw, axis) to try, least turn of the held tool first (its far end swings
+        through the turn while it is carried), those across the container's handle left out."""
+        axes = [(yaw, self.place_direction(yaw)) for yaw in self.params.place_yaws]
+        axes.sort(key=lambda ya: abs(signed_yaw(np.array([*self.targets.axis, 0.0]), np.array([*ya[1], 0.0]))))
+        return [(yaw, axis) for yaw, axis in axes if self.clear_of_handle(axis)]
+
+    def replan_place(self, plan: PutAwayPlan, targets: PutAwayTargets) -> None:
+        """Re-plan the transport's end, the release and the retreat of `plan` (in place) for `targets` (a second
+        look's container; the grasp is made): the first heading whose poses the IK reaches from the arm's
+        configuration now with the held tool. Raises PlanInfeasible (the targets are then kept as they were)."""
+        before, self.targets = self.targets, targets
+        sk = self.skills.params
+        failures = []
+        grasp_z = float(plan.grasp.translation()[2])
+        for yaw, axis in self._headings():
+            _, over, release, retreat = self._place_poses(plan.closing_sign, axis, grasp_z)
+            with self._ik_kept():
+                self.ik.reset(self.robot.arm_qpos())
+                reports = [(name, self.ik.solve(pose, max_iterations=400,
+                                                position_tolerance=sk.ik_position_tolerance / 2,
+                                                rotation_tolerance=sk.ik_rotation_tolerance / 2))
+                           for name, pose in (("over the container", over), ("at the release", release))]
+            bad = [(name, r) for name, r in reports if not r.converged]
+            if not bad:
+                plan.over_container, plan.release, plan.retreat = over, release, retreat
+                return
+            name, r = bad[0]
+            failures.append(f"release heading {math.degrees(yaw):.0f} deg: {name}: IK residual "
+                            f"{r.position_error * 1000:.0f} mm")
+        self.targets = before
+        raise PlanInfeasible("after the second look: " + ("; ".join(failures) or
+                                                          "every release heading lies across the container's handle"))
 
     def _route(self, goal: np.ndarray, grasp: mink.SE3) -> list[np.ndarray]:
         """Joint-move goals from the arm's configuration now to `goal` whose straight joint paths keep the
@@ -228,10 +298,7 @@ class PutAway:
     def run(self) -> PutAwayResult:
         failures = []
         plan = None
-        axes = [(yaw, self.place_direction(yaw)) for yaw in self.params.place_yaws]
-        # the least turn of the held tool first: its far end swings through the turn while it is carried
-        axes.sort(key=lambda ya: abs(signed_yaw(np.array([*self.targets.axis, 0.0]), np.array([*ya[1], 0.0]))))
-        clear = [(yaw, axis) for yaw, axis in axes if self.clear_of_handle(axis)]
+        clear = self._headings()
         if not clear:
             failures.append("every release heading lies across the container's handle")
         for yaw, axis in clear:
@@ -246,12 +313,13 @@ class PutAway:
                 break
         if plan is None:
             return self._result(SkillResult.failure(FailureReason.IK_INFEASIBLE, "; ".join(failures)), "plan", 1.0)
+        self.plan_made = plan
         sk, p = self.skills, self.params
         P = PutAwayPhase
         steps: list[tuple[PutAwayPhase, Callable[[], SkillResult]]] = [
             (P.APPROACH, lambda: self._approach(plan)),
             (P.GRASP, lambda: self._grasp(plan)),
-            (P.LIFT, lambda: sk.move_to(plan.lifted, max_speed=p.carry_speed, settle=0.0)),
+            (P.LIFT, lambda: self._lift(plan)),
             (P.TRANSPORT, lambda: sk.follow(LinearMotion.between(sk.ik.tool_pose(), plan.over_container,
                                                                  p.carry_speed, p.carry_angular_speed))),
             (P.PLACE, lambda: sk.move_to(plan.release, max_speed=p.descend_speed)),
@@ -275,6 +343,22 @@ class PutAway:
                 if not res.ok:
                     return self._result(res, P.RELEASE, plan.closing_sign)
         return self._result(SkillResult.success(), "retreat", plan.closing_sign)
+
+    def _lift(self, plan: PutAwayPlan) -> SkillResult:
+        """Up to the carry height, then the second look (`look_again`): a container seen elsewhere re-plans the
+        place."""
+        sk = self.skills
+        res = sk.move_to(plan.lifted, max_speed=self.params.carry_speed, settle=0.0)
+        if not res.ok or self._look_again is None:
+            return res
+        fresh = self._look_again()
+        if fresh is None:
+            return res
+        try:
+            self.replan_place(plan, fresh)
+        except PlanInfeasible as err:
+            return SkillResult.failure(FailureReason.IK_INFEASIBLE, err.detail)
+        return res
 
     def _turned(self, q: tuple[float, ...]) -> np.ndarray:
         """`q` turned about joint 1 from +y towards the tool."""

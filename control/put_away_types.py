@@ -48,7 +48,7 @@ class PutAwayMotionParams:
     via_heights: tuple[float, ...]  # a blocked joint move is tried through the hand this high above the grasp
     tip_pad_depth: float  # the fingers' lowest pad (a capsule across each finger) below the tool site, along z
     tip_pad_radius: float  # that capsule's radius
-    tip_pad_below_top: float  # the lowest pad's centre this far below the handle's top (the next pad clears it)
+    tip_pad_above_middle: float  # the lowest pad's centre this far above the handle's mid-height
     fingertip_clearance: float  # the fingertips never go nearer the counter than this
     grasp_min_distance: float  # the IK's margin to every obstacle (the counter) on the last leg down and back up
     finger_gap_offset: float  # the finger gap reads this much more than a thin handle's width when closed on it
@@ -57,6 +57,8 @@ class PutAwayMotionParams:
     descend_speed: float  # the last approach leg and the place
     grasp_settle: float  # at the grasp before the fingers close
     lift_clearance: float  # of the held tool's lowest point above the tallest obstacle and the rim
+    sweep_margin: float  # an obstacle this near the carried tool's axis anywhere along the transport is passed over
+    sweep_samples: int  # poses of the transport checked against the obstacles
     carry_speed: float
     carry_angular_speed: float  # rad/s: the held tool turning to its release heading (its far end swings fast)
     far_end_inset: float  # the tool's far end this far inside the container's far wall at the release
@@ -76,8 +78,10 @@ class PutAwayTargets:
     grasp_centre: (3,) on the handle's axis at its top; axis: (2,) along the handle towards the working part;
     closing: (2,) across it; width: the handle's width at the grasp; tool_bottom_z: the counter under the tool;
     reach / tail: from the grasp centre to the tool's far end / back to the handle's end, along the axis;
+    working_along: from the grasp centre to the working part's centroid, along the axis;
     opening_centre: (3,) the container's opening at rim height; opening_radius: its inner radius;
-    obstacles_top_z: the highest obstacle the carried tool passes over; keep_clear: footprints (the
+    passing: every perceived obstacle but the tool, (x, y, radius, top_z): the carried tool is lifted over those
+    near its path; the container's parts first (its body, then the `keep_clear` ones); keep_clear: footprints (the
     container's handle) the released tool must not lie across, or it rests on them instead of falling in.
     """
 
@@ -90,7 +94,8 @@ class PutAwayTargets:
     tail: float
     opening_centre: np.ndarray
     opening_radius: float
-    obstacles_top_z: float
+    passing: tuple[tuple[float, float, float, float], ...]
+    working_along: float = 0.0  # from the grasp centre along the axis to the working part's centroid
     keep_clear: tuple[tuple[float, float, float], ...] = ()  # (x, y, radius): the container's handle, not under the tool
 
 
@@ -129,6 +134,13 @@ def top_down_rotation(closing_xy: np.ndarray, pitch: float = 0.0) -> mink.SO3:
     y /= np.linalg.norm(y)
     z = np.array([0.0, 0.0, -1.0])
     return mink.SO3.from_matrix(np.column_stack([np.cross(y, z), y, z]))
+
+
+def segment_distance(point: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
+    """Distance from `point` to the segment a-b (any dimension, m)."""
+    ab = np.asarray(b, dtype=float) - a
+    u = float(np.clip(np.dot(np.asarray(point) - a, ab) / max(float(np.dot(ab, ab)), 1e-12), 0.0, 1.0))
+    return float(np.linalg.norm(a + u * ab - point))
 
 
 def quat_z_to(direction: np.ndarray) -> np.ndarray:

@@ -200,7 +200,8 @@ def _run_evaluation(args: argparse.Namespace, weights: Path, argv: list[str], se
     record_dir = str(args.recordings) if args.record else None
     runs = [EpisodeJob(args.seed, mode, args.target, record_dir, str(weights), args.precision, objects=args.objects,
                        disturbance=args.disturb, disturbance_strength=args.disturb_strength,
-                       closed_loop=args.closed_loop == "on", disturbance_at=args.disturb_at) for mode in modes]
+                       closed_loop=args.closed_loop == "on", disturbance_at=args.disturb_at,
+                       task=getattr(args, "task", "pour")) for mode in modes]
     contiguous = isinstance(seeds, range) and seeds.step == 1
     jobs = EpisodePlan(runs, seeds.start, len(seeds)) if contiguous else \
         [replace(run, seed=seed) for run in runs for seed in seeds]

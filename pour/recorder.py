@@ -374,13 +374,18 @@ class EpisodeRecorder:
 
         line = (f"outcome: {verdict} at {self._time:.2f} s, poured {fraction('poured_fraction')}, spilled "
                 f"{fraction('spilled_fraction')}")
+        summary = (f"poured {fraction('poured_fraction')}, spilled {fraction('spilled_fraction')}, in the bottle "
+                   f"{fraction('in_bottle_fraction')}")
+        if outcome.get("task") == "put_away":
+            summary = (f"the {outcome.get('tool')} at rest {outcome.get('placement')} the {outcome.get('target')}, "
+                       f"which moved {100 * float(outcome.get('container_shift_m') or 0.0):.1f} cm")
+            line = f"outcome: {verdict} at {self._time:.2f} s, {summary}"
         detail = f"\n\n{outcome['failure_detail']}" if not success and outcome.get("failure_detail") else ""
         disturbance = outcome.get("disturbance")
         disturbed = (f"; disturbed: {disturbance.get('kind')} {100 * float(disturbance.get('strength_m', 0)):.1f} cm"
                      if isinstance(disturbance, dict) else "")
         self.rec.log(OUTCOME_ENTITY, rr.TextDocument(
-            f"**{verdict}** at {self._time:.2f} s: poured {fraction('poured_fraction')}, spilled "
-            f"{fraction('spilled_fraction')}, in the bottle {fraction('in_bottle_fraction')}{detail}\n\n"
+            f"**{verdict}** at {self._time:.2f} s: {summary}{detail}\n\n"
             f"{outcome.get('looks', '?')} look(s){disturbed}", media_type=rr.MediaType.MARKDOWN))
         self.log_text(line, level="INFO" if success else "WARN")
 

@@ -914,13 +914,13 @@ put_away:
     joint_path_samples: 24         # configurations checked for clearance along each joint move
     via_heights: [0.35, 0.5]       # a blocked joint move is tried through the hand this high above the grasp
     # The fingers' lowest pads (a capsule across each finger, 7 mm radius, its centre 42.9 mm below the tool site
-    # along the approach; the next 10 mm above it, 7.5 mm radius) close on the handle with their centre this far
-    # below its top, so that the next pad clears it: pressing on the top edge of a 14 mm handle from above, it
-    # squeezed the handle down out of the fingers in the lift. Their tips stay above the counter by
+    # along the approach) close on the handle with their centre this far above its mid-height: there a round
+    # handle's sides face the pads; closed 4 mm below its top, the contact normals tilted 20-30 deg and the squeeze
+    # pushed the handle down out of the fingers in the lift. Their tips stay above the counter by
     # fingertip_clearance.
     tip_pad_depth: 0.0429
     tip_pad_radius: 0.007
-    tip_pad_below_top: 0.004
+    tip_pad_above_middle: 0.0
     fingertip_clearance: 0.0015
     # Closed on an 18 mm spatula handle the finger gap reads 21.7-21.8 mm: the pads meet it above their tips.
     finger_gap_offset: 0.003
@@ -930,9 +930,14 @@ put_away:
     descend_speed: 0.08
     grasp_settle: 0.3
     lift_clearance: 0.05           # of the held tool's lowest point above the tallest obstacle and the rim
+    # The carried tool passes over an obstacle whose footprint comes this near (m) the tool's axis anywhere along
+    # the planned transport (its half-width and a margin); carried over every obstacle on the counter, the
+    # hand went out of the arm's reach above a tool 65-70 cm from the base.
+    sweep_margin: 0.03
+    sweep_samples: 20              # poses of the transport checked
     carry_speed: 0.15
     carry_angular_speed: 0.3       # rad/s; at the skills' 0.8 a knife's blade swung out of the fingers
-    far_end_inset: 0.015           # the tool's far end this far inside the far wall at the release
+    far_end_inset: 0.015           # the tool's far end at least this far inside the far wall at the release
     release_clearance: 0.015       # of the tool's lowest point above the rim at the release
     release_settle: 1.0            # the open hand waits while the tool falls in
     # The tool's heading at the release from the base -> container direction (rad), tried in the order of the
@@ -962,5 +967,15 @@ put_away:
   # them in the lift. Elliptic cones at impratio 10 stop the creep; the pour keeps the physics it was tuned with.
   elliptic_cone: true
   impratio: 10.0
+  # N per finger on the handle: the fingers' position gain is set from the handle's expected width so that they
+  # squeeze this hard (robot.finger_grip_gain squeezes a 1-2 cm handle with 5-10 N, a bottle with 33 N).
+  grip_force: 30.0
+  # MuJoCo's soft contacts let a held handle creep down the finger pads (on a round handle gripped above its
+  # middle, as a thin one on the counter must be, the squeeze pushes it down): the no-slip solver's passes on the
+  # friction forces stop the creep, for the put-away only.
+  noslip_iterations: 5
+  # The second look (once the tool is lifted) re-plans the place when the container's opening moved more than
+  # this (m); nearer, the first look's targets stand (the hand and the held tool now hide part of the container).
+  relook_min_shift: 0.015
   rest_wait: 3.0                   # s of physics after the retreat for the tool to come to rest
   episode_time_limit: 40.0         # of simulated time

@@ -58,7 +58,8 @@ def test_the_report_breaks_success_down_by_target_class_and_family(tmp_path):
     assert summary.by_family == {"bottle/jar": [4, 4], "bottle/wine": [2, 4], "bowl/straight": [4, 4],
                                  "cup/mug": [2, 4]}  # distractors' families are not the task's
     md = markdown_report(summarise(records))
-    assert "| cup | 2/4 |" in md and "| bottle/wine | 2/4 |" in md and "| bowl/straight | 4/4 |" in md
+    assert "| cup | 2/4 (15-85%) |" in md and "| bottle/wine | 2/4 (15-85%) |" in md
+    assert "| bowl/straight | 4/4 (51-100%) |" in md  # successes / episodes (Wilson 95%)
     # results of another family set are another run: refused, not merged
     with pytest.raises(ResultsConflict, match="objects novel there, train here"):
         run_evaluation([EpisodeJob(0, "oracle", runner=FAKE)], tmp_path / "eval.jsonl", progress=False)

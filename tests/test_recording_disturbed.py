@@ -9,10 +9,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import rerun.chunk as rc
 
 from pour.disturbance import Disturbance
 from pour.recorder import LOOK_FIELDS, EpisodeRecorder
+from tests.recording_rows import temporal_rows
 
 pytestmark = pytest.mark.slow
 
@@ -36,19 +36,7 @@ def recorded(tmp_path_factory) -> tuple[Path, object]:
 @pytest.fixture(scope="module")
 def rows(recorded) -> dict[str, list[tuple[float, dict]]]:
     """Entity path -> its temporal rows as (sim time s, {column: value}) in time order (None values left out)."""
-    out: dict[str, list[tuple[float, dict]]] = {}
-    for chunk in rc.RrdReader(recorded[0]).store().stream():
-        batch = chunk.to_record_batch()
-        if "sim_time" not in batch.schema.names:
-            continue
-        names = [n for n in batch.schema.names if n not in ("sim_time", "log_time", "rerun.controls.RowId")]
-        for i in range(batch.num_rows):
-            values = {n: batch.column(n)[i].as_py() for n in names}
-            t = batch.column("sim_time")[i].as_py().total_seconds()
-            out.setdefault(chunk.entity_path, []).append((t, {n: v for n, v in values.items() if v is not None}))
-    for entity in out.values():
-        entity.sort(key=lambda r: r[0])
-    return out
+    return temporal_rows(recorded[0])
 
 
 def _latest(rows: list[tuple[float, dict]], t: float) -> dict | None:

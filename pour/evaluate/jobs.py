@@ -25,6 +25,8 @@ ERROR = "error"
 # over another number of threads rounds differently, and a record must not depend on --workers.
 EPISODE_TORCH_THREADS = 1
 DISK_FULL_ERRNOS = (errno.ENOSPC, errno.EDQUOT)
+# What one episode of each task runs ("module:function"; run_demo.py --task picks the task).
+TASK_RUNNERS = {"pour": "pour.episode:run_episode", "put_away": "pour.put_away.episode:run_put_away_episode"}
 
 
 class OutputUnwritable(RuntimeError):
@@ -34,7 +36,7 @@ class OutputUnwritable(RuntimeError):
 
 @dataclass(frozen=True)
 class EpisodeJob:
-    """One episode to run. `target` None lets the seed choose the container."""
+    """One episode to run. `target` None lets the seed choose the container; `task` one of `TASK_RUNNERS`."""
 
     seed: int
     perception: str
@@ -42,12 +44,22 @@ class EpisodeJob:
     record_dir: str | None = None
     weights: str | None = None  # AffordanceNet checkpoint for perception="affordancenet"
     precision: str = "auto"  # AffordanceNet compute precision (perception/affordancenet/precision.py)
-    runner: str = "pour.episode:run_episode"  # "module:function" that runs one episode (tests plug in fakes)
+    runner: str | None = None  # "module:function" that runs one episode (None: the task's; tests plug in fakes)
     objects: str = "train"  # the object family set (sim.families.FamilySet) the scenes draw from
     disturbance: str = "none"  # pour.disturbance.DisturbanceKind value, applied after the first look
     disturbance_strength: float = 0.0  # m
     closed_loop: bool = True  # look again, verify and retry the grasp (False: perceive once, one attempt)
     disturbance_at: str = "first_look"  # pour.disturbance.DisturbanceMoment value
+    task: str = "pour"  # a key of TASK_RUNNERS
+
+    def __post_init__(self) -> None:
+        if self.task not in TASK_RUNNERS:
+            raise ValueError(f"unknown task '{self.task}'; choose one of {sorted(TASK_RUNNERS)}")
+
+    @property
+    def episode_runner(self) -> str:
+        """The "module:function" this job runs."""
+        return self.runner or TASK_RUNNERS[self.task]
 
     def key(self) -> tuple[int, str, str | None]:
         return (self.seed, self.perception, self.target)
@@ -111,6 +123,7 @@ class RunIdentity:
     disturbance: str = "none"  # "KIND STRENGTH_M" (+ " at MOMENT" after the first look), or "none"
     closed_loop: bool = True
     torch_threads: int = EPISODE_TORCH_THREADS  # math threads of each episode (results differ with them)
+    task: str = "pour"  # what the episodes did (a key of TASK_RUNNERS)
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -119,6 +132,8 @@ class RunIdentity:
     def from_dict(raw: Any) -> "RunIdentity | None":
         """The identity stored with a result, or None when the line has none (written before identities)."""
         names = {f.name for f in fields(RunIdentity)}
+        if isinstance(raw, dict) and "task" not in raw:  # written before there was a second task: a pour's
+            raw = {**raw, "task": "pour"}
         if not isinstance(raw, dict) or set(raw) != names:
             return None
         return RunIdentity(**raw)
@@ -160,20 +175,21 @@ def identity_of(job: EpisodeJob) -> RunIdentity:
         f"{job.disturbance} {job.disturbance_strength:g}" + \
         ("" if job.disturbance_at == "first_look" else f" at {job.disturbance_at}")
     return RunIdentity(job.perception, weights_sha, precision, file_sha256(DEFAULT_TASK_CONFIG), package_version(),
-                       job.objects, disturbance, job.closed_loop)
+                       job.objects, disturbance, job.closed_loop, task=job.task)
 
 
-def recording_path(folder: Path | str, seed: int, perception: str, objects: str = "train") -> Path:
+def recording_path(folder: Path | str, seed: int, perception: str, objects: str = "train", task: str = "pour") -> Path:
     """Where an episode's Rerun recording goes inside `folder` (scenes of the default `train` families carry no
-    family-set suffix)."""
+    family-set suffix; the pour's episodes no task prefix)."""
     suffix = "" if objects == "train" else f"_{objects}"
-    return Path(folder) / f"episode_seed{seed}_{perception}{suffix}.rrd"
+    prefix = "episode" if task == "pour" else f"{task}_episode"
+    return Path(folder) / f"{prefix}_seed{seed}_{perception}{suffix}.rrd"
 
 
 def error_record(job: EpisodeJob, detail: str) -> dict[str, Any]:
     """The stored line of an episode that crashed: kept for the report, retried by the next run."""
     return {"seed": job.seed, "perception": job.perception, "requested_target": job.target, "objects": job.objects,
-            "success": False, "failure_reason": ERROR, "failure_detail": detail}
+            "success": False, "failure_reason": ERROR, "failure_detail": detail, "task": job.task}
 
 
 def _disk_full(job: EpisodeJob, err: BaseException | None) -> str | None:
@@ -202,7 +218,7 @@ def run_job(job: EpisodeJob) -> dict[str, Any]:
     if full is not None:
         return {**error_record(job, full), "output_unwritable": full, "wall_time": 0.0}
     try:
-        module_name, function_name = job.runner.split(":")
+        module_name, function_name = job.episode_runner.split(":")
         run_episode = getattr(importlib.import_module(module_name), function_name)
         from pour.disturbance import Disturbance
 
@@ -213,7 +229,7 @@ def run_job(job: EpisodeJob) -> dict[str, Any]:
         if job.weights is not None:
             kwargs["weights"] = Path(job.weights)
         if job.record_dir is not None:
-            kwargs["record_path"] = recording_path(job.record_dir, job.seed, job.perception, job.objects)
+            kwargs["record_path"] = recording_path(job.record_dir, job.seed, job.perception, job.objects, job.task)
         outcome = run_episode(job.seed, **kwargs).to_dict()
     except Exception as err:
         outcome = error_record(job, f"{type(err).__name__}: {err}\n{traceback.format_exc(limit=5)}")
@@ -221,5 +237,5 @@ def run_job(job: EpisodeJob) -> dict[str, Any]:
         if full is not None:
             outcome["output_unwritable"] = full
     outcome.update(seed=job.seed, perception=job.perception, requested_target=job.target, objects=job.objects,
-                   wall_time=outcome.get("wall_time") or time.perf_counter() - start)
+                   task=job.task, wall_time=outcome.get("wall_time") or time.perf_counter() - start)
     return outcome

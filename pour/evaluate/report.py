@@ -44,6 +44,8 @@ class ModeSummary:
     by_target_class: dict[str, list[int]] = field(default_factory=dict)
     disturbance_not_applied: int = 0  # episodes whose disturbance could not be applied, in no rate
     disturbance_not_applied_note: str = ""  # why, as the first such record says
+    task: str = "pour"  # what the episodes did (records without a task are pours)
+    placements: dict[str, int] = field(default_factory=dict)  # put-away: where the tools came to rest
 
 
 def _tally(records: list[dict[str, Any]], keys_of) -> dict[str, list[int]]:
@@ -57,11 +59,27 @@ def _tally(records: list[dict[str, Any]], keys_of) -> dict[str, list[int]]:
     return dict(sorted(out.items()))
 
 
+def task_of(record: dict[str, Any]) -> str:
+    return str(record.get("task") or "pour")
+
+
+def held_object(record: dict[str, Any]) -> str:
+    """What the robot picks up: the bottle, or the put-away's tool (its class names it in the scene)."""
+    return str(record.get("tool") or "bottle") if task_of(record) == "put_away" else "bottle"
+
+
 def family_keys(record: dict[str, Any]) -> list[str]:
-    """The bottle's and the target's 'class/family' (records written before families existed have none)."""
+    """The held object's (bottle or tool) and the target's 'class/family' (records written before families
+    existed have none)."""
     families = record.get("families") or {}
     target = record.get("target")
-    return [f"{name}/{families[name]}" for name in ("bottle", target) if name in families]
+    return [f"{name}/{families[name]}" for name in (held_object(record), target) if name in families]
+
+
+def class_keys(record: dict[str, Any]) -> list[str]:
+    """The target's class, and for a put-away the tool's."""
+    keys = [record["target"]] if record.get("target") else []
+    return keys + ([held_object(record)] if task_of(record) == "put_away" else [])
 
 
 def not_disturbed(record: dict[str, Any]) -> bool:
@@ -88,7 +106,8 @@ def summarise(records: list[dict[str, Any]]) -> dict[str, ModeSummary]:
             perception=mode, episodes=len(rs), successes=len(wins), success_rate=len(wins) / max(len(rs), 1),
             success_interval=wilson_interval(len(wins), len(rs)),
             mean_poured=statistics.fmean([float(r.get("poured_fraction", 0.0)) for r in rs]) if rs else 0.0,
-            mean_poured_of_successes=statistics.fmean([float(r["poured_fraction"]) for r in wins]) if wins else 0.0,
+            mean_poured_of_successes=statistics.fmean([float(r.get("poured_fraction", 0.0)) for r in wins])
+            if wins else 0.0,
             mean_spilled=statistics.fmean([float(r.get("spilled_fraction", 0.0)) for r in rs]) if rs else 0.0,
             failure_reasons=dict(Counter(r.get("failure_reason") for r in rs if not r.get("success"))),
             mean_phase_times={k: statistics.fmean(v) for k, v in sorted(phases.items())},
@@ -98,9 +117,11 @@ def summarise(records: list[dict[str, Any]]) -> dict[str, ModeSummary]:
             errored=len(errored),
             identity=next((r["identity"] for r in records if r["perception"] == mode and r.get("identity")), None),
             by_family=_tally(rs, family_keys),
-            by_target_class=_tally(rs, lambda r: [r["target"]] if r.get("target") else []),
+            by_target_class=_tally(rs, class_keys),
             disturbance_not_applied=len(undisturbed),
             disturbance_not_applied_note=str(undisturbed[0]["disturbance"].get("note", "")) if undisturbed else "",
+            task=next((task_of(r) for r in rs + errored), "pour"),
+            placements=dict(Counter(str(r["placement"]) for r in rs if r.get("placement"))),
         )
     return out
 
@@ -110,9 +131,12 @@ def markdown_report(summaries: dict[str, ModeSummary]) -> str:
     rows = [("episodes", lambda s: str(s.episodes)),
             ("success rate", lambda s: f"{100 * s.success_rate:.1f}%"),
             ("95% interval (Wilson)", lambda s: f"{100 * s.success_interval[0]:.1f}-{100 * s.success_interval[1]:.1f}%"),
-            ("mean poured", lambda s: f"{s.mean_poured:.3f}"),
-            ("mean poured (successes)", lambda s: f"{s.mean_poured_of_successes:.3f}"),
-            ("mean spilled", lambda s: f"{s.mean_spilled:.3f}"),
+            *([("mean poured", lambda s: f"{s.mean_poured:.3f}"),
+               ("mean poured (successes)", lambda s: f"{s.mean_poured_of_successes:.3f}"),
+               ("mean spilled", lambda s: f"{s.mean_spilled:.3f}")]
+              if any(s.task == "pour" for s in summaries.values()) else
+              [("tool at rest", lambda s: ", ".join(f"{k}: {v}" for k, v in sorted(s.placements.items()))
+                or "none")]),
             ("failures", lambda s: ", ".join(f"{k}: {v}" for k, v in sorted(s.failure_reasons.items(),
                                                                            key=lambda kv: str(kv[0]))) or "none"),
             ("errored (not counted; the next run retries them)", lambda s: str(s.errored)),
@@ -126,13 +150,14 @@ def markdown_report(summaries: dict[str, ModeSummary]) -> str:
     breakdown = sorted({k for s in summaries.values() for k in (*s.by_target_class, *s.by_family)},
                        key=lambda k: ("/" in k, k))
     if breakdown:
-        lines += ["", "Success by target class and by family (successes / episodes):", "",
+        lines += ["", "Success by class and by family (successes / episodes, Wilson 95% interval):", "",
                   "| class or class/family | " + " | ".join(modes) + " |", "| --- |" + " --- |" * len(modes)]
         for key in breakdown:
             cells = []
             for m in modes:
                 s, n = {**summaries[m].by_target_class, **summaries[m].by_family}.get(key, (0, 0))
-                cells.append(f"{s}/{n}" if n else "")
+                lo, hi = wilson_interval(s, n) if n else (0.0, 0.0)
+                cells.append(f"{s}/{n} ({100 * lo:.0f}-{100 * hi:.0f}%)" if n else "")
             lines.append(f"| {key} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 

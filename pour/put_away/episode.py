@@ -11,14 +11,15 @@ Perception, depth projection, the IK model and the skills are the pour's; what d
 from __future__ import annotations
 
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
 from typing import Any, Sequence
 
 import mujoco
 import numpy as np
 
 from control.ik import DifferentialIK
-from control.ik_model import ik_model_builder
+from control.ik_model import ik_model_builder, move_obstacle
 from control.observer import EpisodeObserver, ObserverGroup
 from control.outcome import FailureReason
 from control.params import params_from_mapping
@@ -35,7 +36,8 @@ from perception.geometry import (
     surface_around,
 )
 from perception.handle_grasp import HandleGrasp, HandleGraspParams, NoHandleGrasp, handle_grasp
-from pour.episode import franka_spec, load_control_params, load_geometry_params, make_perception, perceive
+from pour.disturbance import Disturbance, DisturbanceKind, DisturbanceMoment, DisturbanceRun
+from pour.episode import franka_spec, load_control_params, warm_sim, load_geometry_params, make_perception, perceive
 from pour.perception import OraclePerception, Perception
 from pour.put_away.verdict import (
     ContainerPose,
@@ -69,6 +71,9 @@ class PutAwayConfig:
     tool_condim: int
     elliptic_cone: bool
     impratio: float
+    grip_force: float
+    noslip_iterations: int
+    relook_min_shift: float
 
     @staticmethod
     def from_task_config(config: TaskConfig) -> "PutAwayConfig":
@@ -82,6 +87,9 @@ class PutAwayConfig:
                                 episode_time_limit=float(raw.pop("episode_time_limit")),
                                 tool_condim=int(raw.pop("tool_condim")),
                                 elliptic_cone=bool(raw.pop("elliptic_cone")), impratio=float(raw.pop("impratio")),
+                                grip_force=float(raw.pop("grip_force")),
+                                noslip_iterations=int(raw.pop("noslip_iterations")),
+                                relook_min_shift=float(raw.pop("relook_min_shift")),
                                 **parsed)
         except KeyError as err:
             raise SceneConfigError(f"{config.source_path}: put_away: missing key {err}") from None
@@ -119,6 +127,9 @@ class PutAwayRecord:
     container_shift_m: float = 0.0
     tool_com_m: tuple[float, ...] = ()
     wall_time: float = 0.0
+    looks: int = 1  # scene-camera looks (the first, and the closed loop's before the transport)
+    look_notes: tuple[str, ...] = ()  # what each look after the first saw
+    disturbance: dict[str, Any] | None = None  # pour.disturbance.AppliedDisturbance.to_dict(), when one was asked
     task: str = "put_away"
 
     def to_dict(self) -> dict[str, Any]:
@@ -136,9 +147,9 @@ def _record_targets(g: HandleGrasp, pour_centre: np.ndarray, radius: float) -> d
 
 def put_away_targets(objects: Sequence[PerceivedObject], frame: Frame, tool_class: int, container_class: int,
                      geometry: GeometryParams, handle: HandleGraspParams
-                     ) -> tuple[HandleGrasp, PutAwayTargets, tuple[Obstacle, ...]]:
-    """The handle grasp, the controller's targets and the obstacles (the tool's first, then every other perceived
-    object's) from one look; raises NoHandleGrasp (the tool) or NoPourTarget (the container), both GeometryErrors."""
+                     ) -> tuple[HandleGrasp, PutAwayTargets, tuple[Obstacle, ...], np.ndarray]:
+    """The handle grasp, the controller's targets, the obstacles (the tool's first, then every other perceived
+    object's) and the handle's points (N, 3) from one look; raises NoHandleGrasp (the tool) or NoPourTarget (the container), both GeometryErrors."""
     def cloud(mask: np.ndarray) -> np.ndarray:
         return backproject(mask, frame.depth, frame.intrinsics, frame.world_from_camera)
 
@@ -147,7 +158,8 @@ def put_away_targets(objects: Sequence[PerceivedObject], frame: Frame, tool_clas
         raise NoHandleGrasp(f"no object of class {tool_class} among the perceived objects")
     tool = tools[0]
     work = AFFORDANCE_ID[WORKING_AFFORDANCE[_class_name(tool_class)]]
-    grasp = handle_grasp(cloud(tool.region(AFFORDANCE_ID["grasp"])), cloud(tool.region(work)), handle)
+    handle_points = cloud(tool.region(AFFORDANCE_ID["grasp"]))
+    grasp = handle_grasp(handle_points, cloud(tool.region(work)), handle)
     occupied = np.logical_or.reduce([o.mask for o in objects])
     surface = surface_around(tool.mask, occupied, cloud, geometry.surface_ring_px, geometry.surface_max_spread)
     if surface is None:
@@ -167,14 +179,15 @@ def put_away_targets(objects: Sequence[PerceivedObject], frame: Frame, tool_clas
         claimed = claimed | o.mask
         if obs is not None:
             obstacles.append(obs)
-    # the carried tool passes over the obstacles between the tool and the container: all of them, to be safe
-    top = max([float(o.top_z) for o in obstacles[1:]] + [pour.rim_z])
+    passing = tuple((float(o.centre_xy[0]), float(o.centre_xy[1]), float(o.radius), float(o.top_z))
+                    for o in obstacles[1:])
     handles = tuple((float(o.centre_xy[0]), float(o.centre_xy[1]), float(o.radius)) for o in container_obstacles[1:])
     targets = PutAwayTargets(grasp_centre=grasp.centre, axis=grasp.axis, closing=grasp.closing, width=grasp.width,
                              tool_bottom_z=surface, reach=grasp.reach, tail=grasp.tail,
                              opening_centre=np.asarray(pour.centre), opening_radius=float(pour.radius),
-                             obstacles_top_z=top, keep_clear=handles)
-    return grasp, targets, tuple(obstacles)
+                             passing=passing, keep_clear=handles,
+                             working_along=float(np.dot(grasp.working_centre[:2] - grasp.centre[:2], grasp.axis)))
+    return grasp, targets, tuple(obstacles), handle_points
 
 
 def _class_name(class_id: int) -> str:
@@ -198,18 +211,34 @@ def _tool_state(sim: KitchenSim, name: str) -> ToolState:
     return ToolState(d.xipos[body].copy(), np.asarray(working), float(np.linalg.norm(vel[3:])))
 
 
+def set_grip_force(sim: KitchenSim, force: float, width: float) -> None:
+    """Set each finger actuator's position gain so that, closed (target 0) on a handle `width` m wide, it squeezes
+    with `force` N: a position actuator squeezes with gain x its finger's travel (half the width), so the pour's
+    gain holds a 1-2 cm handle with a fifth of a bottle's force."""
+    gain = force / max(0.5 * width, 1e-3)
+    for name in sim.config.robot.finger_actuators:
+        act = sim.model.actuator(name)
+        act.gainprm[0], act.biasprm[1] = gain, -gain
+
+
 def run_put_away_episode(seed: int, perception: str = "oracle", objects: FamilySet | str = FamilySet.TRAIN,
                          detector: Perception | None = None, sim: KitchenSim | None = None,
                          weights=None, precision: str = "auto", observer: EpisodeObserver | None = None,
                          verbose: bool = False, tool: str | None = None, target: str | None = None,
-                         release_after: str = "place") -> PutAwayRecord:
+                         release_after: str = "place", closed_loop: bool = True,
+                         disturbance: Disturbance = Disturbance(), record_path: Path | str | None = None
+                         ) -> PutAwayRecord:
     """Run one put-away episode and return its record; task failures become a failure reason, never an
     exception. `tool` / `target` pin the tool's and the container's classes (else drawn from the seed);
-    `release_after` is the controller's (`control.put_away.PutAway`)."""
+    `release_after` is the controller's (`control.put_away.PutAway`). `closed_loop`: look at the container
+    again once the tool is lifted and re-plan the place when it moved; `disturbance` (`pour.disturbance`: the
+    container's shift, depth noise, a camera offset) acts at its moment; `record_path`: a Rerun recording."""
+    if disturbance.kind is DisturbanceKind.BOTTLE_SHIFT:
+        raise ValueError("a put-away picks up a tool, not the bottle: bottle_shift does not apply to it")
     wall0 = time.perf_counter()
     perceiver = OraclePerception() if perception == "oracle" else \
         detector or make_perception(perception, weights, precision)
-    sim = sim or KitchenSim(family_set=objects)
+    sim = sim or warm_sim(objects)
     config = PutAwayConfig.from_task_config(sim.config)
     rng = np.random.default_rng([seed, PUT_AWAY_SEED_STREAM])
     tool_kind = tool or str(rng.choice(config.tools))
@@ -223,31 +252,71 @@ def run_put_away_episode(seed: int, perception: str = "oracle", objects: FamilyS
     if config.elliptic_cone:
         sim.model.opt.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
     sim.model.opt.impratio = config.impratio
+    sim.model.opt.noslip_iterations = config.noslip_iterations
+    disturbing = DisturbanceRun(disturbance, seed)
     start_pose = _container_pose(sim, container_name)
     families = {o.name: o.family for o in sim.scene.objects}
+
+    looks: list[str] = []
+    recorder = None
+    if record_path is not None:
+        from pour import recording  # rerun loads only for a recorded episode
+        from pour.put_away import recording as put_away_recording
+
+        recorder = recording.start_episode_recording(record_path, seed, perception, sim)
+
+    def look(required: tuple[int, ...]):
+        """A scene-camera look: the frame as perceived (a disturbance's noise or offset) and what it shows."""
+        now = disturbing.perceived(sim.render(rgb=perceiver.needs_rgb or recorder is not None, depth=True,
+                                              labels=perceiver.needs_labels or recorder is not None))
+        result = perceive(perceiver, now, required)
+        if recorder is not None:
+            recorder.set_time(float(sim.data.time))
+            recording.log_perception(recorder, now, result.objects, result)
+        return now, result
 
     def record(ok: bool, reason: FailureReason | None, detail: str, **kw: Any) -> PutAwayRecord:
         rec = PutAwayRecord(seed=seed, tool=tool_kind, target=container_kind, perception=perception,
                             objects=sim.family_set.value, success=ok,
                             failure_reason=None if reason is None else FailureReason(reason).value,
-                            failure_detail=detail, families=families, wall_time=time.perf_counter() - wall0, **kw)
+                            failure_detail=detail, families=families, wall_time=time.perf_counter() - wall0,
+                            looks=1 + len(looks), look_notes=tuple(looks),
+                            disturbance=disturbing.applied.to_dict() if disturbance.active else None, **kw)
         if verbose:
             print(f"put-away seed {seed} {tool_kind} -> {container_kind}: "
                   f"{'success' if rec.success else rec.failure_reason} {rec.placement} {rec.failure_detail}")
+        if recorder is not None:
+            recorder.set_time(float(sim.data.time))
+            recorder.log_outcome(rec.to_dict())
+            recorder.close()
         return rec
 
-    frame = sim.render(rgb=perceiver.needs_rgb, depth=True, labels=perceiver.needs_labels)
-    seen = perceive(perceiver, frame, (OBJECT_ID[tool_kind], OBJECT_ID[container_kind]))
+    frame, seen = look((OBJECT_ID[tool_kind], OBJECT_ID[container_kind]))
+
+    def disturb() -> None:
+        nonlocal start_pose
+        if recorder is not None:  # applied with its settling recorded
+            recording.record_disturbance(recorder, disturbing, sim)
+        else:
+            disturbing.disturb_scene(sim)
+        # the verdict's "moved" is the robot's doing: measured from where the disturbance left the container
+        start_pose = _container_pose(sim, container_name)
+
+    if disturbing.due(DisturbanceMoment.FIRST_LOOK):
+        disturb()
     detections = tuple(d.to_dict() for d in seen.detections)
     geometry = load_geometry_params(sim.config)
     try:
-        grasp, targets, obstacles = put_away_targets(seen.objects, frame, OBJECT_ID[tool_kind],
+        grasp, targets, obstacles, handle_points = put_away_targets(seen.objects, frame, OBJECT_ID[tool_kind],
                                                      OBJECT_ID[container_kind], geometry, config.handle)
     except NoHandleGrasp as err:
         return record(False, FailureReason.NO_TOOL_TARGET, str(err), detections=detections)
     except GeometryError as err:
         return record(False, FailureReason.NO_PLACE_TARGET, str(err), detections=detections)
     summary = _record_targets(grasp, targets.opening_centre, targets.opening_radius)
+    if recorder is not None:
+        put_away_recording.log_handle(recorder, handle_points, grasp, tool_name)
+        recording.log_obstacles(recorder, obstacles, recorder.last_look)
 
     franka = franka_spec(sim.config)
     control = load_control_params(sim.config)
@@ -258,15 +327,62 @@ def run_put_away_episode(seed: int, perception: str = "oracle", objects: FamilyS
     quiet = sim.config.physics.quiet_timestep
 
     def before_phase(phase: PutAwayPhase) -> None:
-        # the liquid stays in the bottle on the counter, riding with it; the quiet timestep where no finger
-        # contact forms
+        # the disturbance when it is due (a shift as the arm sets off, or as the tool is lifted); the liquid
+        # stays in the bottle on the counter, riding with it; the quiet timestep where no finger contact forms
+        if disturbing.due(phase.value):
+            disturb()
+        if recorder is not None and (phase is PutAwayPhase.APPROACH or (phase is PutAwayPhase.TRANSPORT and
+                                                                      replanned)):
+            recorder.set_time(float(sim.data.time))
+            put_away_recording.log_plan(recorder, controller.plan_made, controller.targets, container_name)
         sim.ride_liquid()
         sim.set_timestep(None if phase.forms_contacts else quiet)
 
-    controller = PutAway(sim, ik, targets, base, config.motion, control.skills, franka,
-                         observer=ObserverGroup(*([observer] if observer is not None else [])),
+    def look_again() -> PutAwayTargets | None:
+        """The second look, with the tool lifted: the container's opening again; new targets when it moved
+        more than `relook_min_shift` (a nearer estimate of an unmoved container is not worth a re-plan)."""
+        nonlocal replanned
+        now, fresh = look((OBJECT_ID[container_kind],))
+        try:
+            pour, container_obstacles = compute_container_targets(
+                fresh.objects, now.depth, now.intrinsics, now.world_from_camera, OBJECT_ID[container_kind],
+                targets.tool_bottom_z, geometry)
+        except GeometryError as err:
+            looks.append(f"{now.time:.2f} s before the transport: no {container_kind} ({err}); the first look's kept")
+            return None
+        shift = np.asarray(pour.centre[:2]) - np.asarray(controller.targets.opening_centre[:2])
+        if float(np.linalg.norm(shift)) < config.relook_min_shift:
+            looks.append(f"{now.time:.2f} s before the transport: the {container_kind} is where it was "
+                         f"({1000 * float(np.linalg.norm(shift)):.0f} mm)")
+            return None
+        looks.append(f"{now.time:.2f} s before the transport: the {container_kind} moved "
+                     f"{100 * float(np.linalg.norm(shift)):.1f} cm; the place re-planned")
+        replanned = True
+        # the IK model holds one geom per obstacle of the first look: the container's parts move with its opening
+        for i in range(1, 1 + n_container_obstacles):
+            moved[i] = moved[i] + shift
+            move_obstacle(ik.model, i, moved[i])
+        dx, dy = float(shift[0]), float(shift[1])
+        t = controller.targets
+        keep_clear = tuple((x + dx, y + dy, r) for x, y, r in t.keep_clear)
+        passing = tuple((x + dx, y + dy, r, top) if i < n_container_obstacles else (x, y, r, top)
+                        for i, (x, y, r, top) in enumerate(t.passing))
+        return replace(t, opening_centre=np.asarray(pour.centre), opening_radius=float(pour.radius),
+                       keep_clear=keep_clear, passing=passing)
+
+    replanned = False
+    n_container_obstacles = 1 + len(targets.keep_clear)
+    moved = {i: np.asarray(o.centre_xy, dtype=float) for i, o in enumerate(obstacles)}
+    robot, watchers = sim, [observer] if observer is not None else []
+    if recorder is not None:
+        robot = recording.RecordedRobot(sim, recorder, franka.tool_site)
+        watchers.append(robot)
+    controller = PutAway(robot, ik, targets, base, config.motion, control.skills, franka,
+                         observer=ObserverGroup(*watchers),
                          before_phase=before_phase, time_limit=config.episode_time_limit,
-                         release_after=release_after)
+                         release_after=release_after, look_again=look_again if closed_loop else None)
+    if config.grip_force > 0:
+        set_grip_force(sim, config.grip_force, controller.expected_grip_width())
     result = controller.run()
     if result.ok:
         # let the released tool come to rest (or the time run out)

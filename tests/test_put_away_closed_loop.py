@@ -1,0 +1,54 @@
+"""The put-away's closed loop and recording: a container moved after the first look is found again by the look
+before the transport (open loop, the tool falls beside it), and the episode's recording holds the handle, the
+grasp, the placement, the phase log and the outcome."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pour.disturbance import Disturbance
+from pour.put_away.episode import run_put_away_episode
+from tests.recording_rows import temporal_rows
+
+SEED = 3  # a knife into a pan (train families); the pan slides 5 cm after the first look
+SHIFT = Disturbance("container_shift", 0.05)
+
+
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory):
+    path = tmp_path_factory.mktemp("put_away") / "put_away.rrd"
+    return path, run_put_away_episode(SEED, perception="oracle", disturbance=SHIFT, record_path=path)
+
+
+@pytest.mark.slow
+def test_the_look_before_the_transport_finds_the_moved_container_and_the_open_loop_misses_it(recorded):
+    _, closed = recorded
+    assert closed.disturbance["applied"] and closed.looks == 2
+    assert closed.success, closed.failure_detail
+    assert "moved 5.0 cm; the place re-planned" in closed.look_notes[0]
+    opened = run_put_away_episode(SEED, perception="oracle", disturbance=SHIFT, closed_loop=False)
+    assert opened.looks == 1 and not opened.success and opened.failure_reason == "dropped"
+
+
+@pytest.mark.slow
+def test_the_recording_holds_the_handle_the_grasp_the_placement_and_the_outcome(recorded):
+    path, record = recorded
+    rows = temporal_rows(path)
+    handle = np.asarray(rows["/world/targets/handle_points"][0][1]["Points3D:positions"], dtype=float)
+    centre = np.asarray(record.targets["handle_centre_m"])
+    assert len(handle) > 20 and np.linalg.norm(np.median(handle, axis=0)[:2] - centre[:2]) < 0.05
+    for entity in ("/world/targets/grasp_pose", "/world/targets/handle_axis", "/world/targets/container_opening",
+                   "/world/targets/placement/footprint", "/world/targets/placement/release_pose"):
+        assert entity in rows, entity
+    # the place was planned twice (the second look's container moved): the last release is over the moved pan
+    footprints = rows["/world/targets/placement/footprint"]
+    assert len(footprints) == 2
+    log = [v["TextLog:text"] for _, v in rows["/log/phases"]]
+    text = "\n".join(str(line) for line in log)
+    for phase in ("approach", "grasp", "lift", "transport", "place", "release", "retreat"):
+        assert f"phase {phase}" in text
+    assert "handle grasp at" in text and "placement: release at" in text
+    (_, outcome), = rows["/log/outcome"]
+    assert outcome["TextDocument:text"][0].startswith("**SUCCESS**")
+    assert f"at rest {record.placement} the pan" in outcome["TextDocument:text"][0]
