@@ -7,11 +7,13 @@ from __future__ import annotations
 
 import enum
 from dataclasses import dataclass, field
+from typing import Annotated
 
 import mink
 import numpy as np
 
 from control.outcome import FailureReason
+from strict_config import Signed
 
 TOOL_OBSTACLE = 0  # the tool is the first of the IK model's obstacles: avoided until the hand is above it
 
@@ -48,7 +50,7 @@ class PutAwayMotionParams:
     via_heights: tuple[float, ...]  # a blocked joint move is tried through the hand this high above the grasp
     tip_pad_depth: float  # the fingers' lowest pad (a capsule across each finger) below the tool site, along z
     tip_pad_radius: float  # that capsule's radius
-    tip_pad_above_middle: float  # the lowest pad's centre this far above the handle's mid-height
+    tip_pad_above_middle: Annotated[float, Signed]  # the lowest pad's centre this far above the handle's mid-height
     fingertip_clearance: float  # the fingertips never go nearer the counter than this
     grasp_min_distance: float  # the IK's margin to every obstacle (the counter) on the last leg down and back up
     finger_gap_offset: float  # the finger gap reads this much more than a thin handle's width when closed on it
@@ -65,10 +67,10 @@ class PutAwayMotionParams:
     release_clearance: float  # of the tool's lowest point above the rim at the release
     release_settle: float  # the open hand holds still while the tool falls in
     retreat_lift: float  # the open hand straight up after the release
-    place_yaws: tuple[float, ...]  # the tool's heading at the release from the base -> container direction (rad)
+    place_yaws: Annotated[tuple[float, ...], Signed]  # the tool's heading at the release from the base -> container direction (rad)
     keep_clear_margin: float  # the released tool lies at least this far from the container's handle
-    ready_q: tuple[float, ...]  # the IK's seed for the first pose, turned about joint 1 towards the tool
-    via_q: tuple[float, ...]  # the joint move from the start passes here (turned the same way): clear of the hood
+    ready_q: Annotated[tuple[float, ...], Signed]  # the IK's seed for the first pose, turned about joint 1 towards the tool
+    via_q: Annotated[tuple[float, ...], Signed]  # the joint move from the start passes here (turned the same way): clear of the hood
 
 
 @dataclass(frozen=True)

@@ -54,7 +54,7 @@ def check_options(args: argparse.Namespace) -> None:
 
 def run_put_away_cli(args: argparse.Namespace, argv: list[str]) -> int:
     """Run what the arguments ask for with --task put_away; returns the exit code, raises `CommandError`."""
-    from pour.cli import _is_single_episode, _preflight, _run_evaluation
+    from pour.cli import _is_single_episode, _preflight, _run_evaluation, scene_options
 
     check_options(args)
     weights = args.weights or DEFAULT_WEIGHTS
@@ -73,8 +73,8 @@ def run_put_away_cli(args: argparse.Namespace, argv: list[str]) -> int:
     rec = run_put_away_episode(args.seed, perception=perception, objects=args.objects, weights=weights,
                                precision=args.precision, target=args.target, record_path=path,
                                closed_loop=args.closed_loop == "on",
-                               disturbance=Disturbance(args.disturb, args.disturb_strength, args.disturb_at)
-                               ).to_dict()
+                               disturbance=Disturbance(args.disturb, args.disturb_strength, args.disturb_at),
+                               **scene_options(args)).to_dict()
     print(format_summary(rec) if not args.quiet else
           f"put-away seed {args.seed}: {'success' if rec['success'] else rec['failure_reason']}")
     if path is not None:

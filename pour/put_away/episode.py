@@ -22,7 +22,6 @@ from control.ik import DifferentialIK
 from control.ik_model import ik_model_builder, move_obstacle
 from control.observer import EpisodeObserver, ObserverGroup
 from control.outcome import FailureReason
-from control.params import params_from_mapping
 from control.put_away import PutAway, PutAwayMotionParams, PutAwayPhase, PutAwayTargets
 from control.servo import actuator_velocity_limits
 from perception.geometry import (
@@ -37,7 +36,9 @@ from perception.geometry import (
 )
 from perception.handle_grasp import HandleGrasp, HandleGraspParams, NoHandleGrasp, handle_grasp
 from pour.disturbance import Disturbance, DisturbanceKind, DisturbanceMoment, DisturbanceRun
-from pour.episode import franka_spec, load_control_params, warm_sim, load_geometry_params, make_perception, perceive
+from pour.episode import make_perception, perceive, warm_sim
+from pour.put_away.config import PutAwayConfig
+from pour.scene import franka_spec, load_control_params, load_geometry_params
 from pour.perception import OraclePerception, Perception
 from pour.put_away.verdict import (
     ContainerPose,
@@ -48,60 +49,12 @@ from pour.put_away.verdict import (
     judge_put_away,
 )
 from scenes.iit_aff import AFFORDANCE_ID, OBJECT_ID
-from sim import Frame, KitchenSim, SceneConfigError, TaskConfig
+from sim import Frame, KitchenSim
 from sim.families import FamilySet
 
 # The affordance of each tool's working part (the scene YAML's `objects.<tool>.affordances`).
 WORKING_AFFORDANCE = {"knife": "cut", "spatula": "support", "hammer": "pound"}
 PUT_AWAY_SEED_STREAM = 0x9A7  # the task's own draws (which tool, which container) come from (seed, this)
-
-
-@dataclass(frozen=True)
-class PutAwayConfig:
-    """The scene YAML's `put_away:` section."""
-
-    tools: tuple[str, ...]
-    containers: tuple[str, ...]
-    distractor_count: tuple[int, int]
-    handle: HandleGraspParams
-    motion: PutAwayMotionParams
-    verdict: VerdictParams
-    rest_wait: float
-    episode_time_limit: float
-    tool_condim: int
-    elliptic_cone: bool
-    impratio: float
-    grip_force: float
-    noslip_iterations: int
-    relook_min_shift: float
-
-    @staticmethod
-    def from_task_config(config: TaskConfig) -> "PutAwayConfig":
-        raw = dict(config.put_away)
-        try:
-            sections = {"handle": HandleGraspParams, "motion": PutAwayMotionParams, "verdict": VerdictParams}
-            parsed = {k: params_from_mapping(cls, raw.pop(k), f"put_away.{k}") for k, cls in sections.items()}
-            out = PutAwayConfig(tools=tuple(raw.pop("tools")), containers=tuple(raw.pop("containers")),
-                                distractor_count=tuple(int(v) for v in raw.pop("distractor_count")),
-                                rest_wait=float(raw.pop("rest_wait")),
-                                episode_time_limit=float(raw.pop("episode_time_limit")),
-                                tool_condim=int(raw.pop("tool_condim")),
-                                elliptic_cone=bool(raw.pop("elliptic_cone")), impratio=float(raw.pop("impratio")),
-                                grip_force=float(raw.pop("grip_force")),
-                                noslip_iterations=int(raw.pop("noslip_iterations")),
-                                relook_min_shift=float(raw.pop("relook_min_shift")),
-                                **parsed)
-        except KeyError as err:
-            raise SceneConfigError(f"{config.source_path}: put_away: missing key {err}") from None
-        except (TypeError, ValueError) as err:
-            raise SceneConfigError(f"{config.source_path}: {err}") from None
-        if raw:
-            raise SceneConfigError(f"{config.source_path}: put_away: unknown keys {sorted(raw)}")
-        for name in (*out.tools, *out.containers):
-            if name not in config.objects:
-                raise SceneConfigError(f"{config.source_path}: put_away names object '{name}' but 'objects' "
-                                       f"defines only {sorted(config.objects)}")
-        return out
 
 
 @dataclass(frozen=True)
@@ -226,19 +179,21 @@ def run_put_away_episode(seed: int, perception: str = "oracle", objects: FamilyS
                          weights=None, precision: str = "auto", observer: EpisodeObserver | None = None,
                          verbose: bool = False, tool: str | None = None, target: str | None = None,
                          release_after: str = "place", closed_loop: bool = True,
-                         disturbance: Disturbance = Disturbance(), record_path: Path | str | None = None
-                         ) -> PutAwayRecord:
+                         disturbance: Disturbance = Disturbance(), record_path: Path | str | None = None,
+                         config: Path | str | None = None, config_overrides: Sequence[str] = ()) -> PutAwayRecord:
     """Run one put-away episode and return its record; task failures become a failure reason, never an
     exception. `tool` / `target` pin the tool's and the container's classes (else drawn from the seed);
     `release_after` is the controller's (`control.put_away.PutAway`). `closed_loop`: look at the container
     again once the tool is lifted and re-plan the place when it moved; `disturbance` (`pour.disturbance`: the
-    container's shift, depth noise, a camera offset) acts at its moment; `record_path`: a Rerun recording."""
+    container's shift, depth noise, a camera offset) acts at its moment; `record_path`: a Rerun recording;
+    `config` / `config_overrides`: the scene file (None: the shipped one) and its `key.path=value` overrides
+    (ignored when a simulator is given)."""
     if disturbance.kind is DisturbanceKind.BOTTLE_SHIFT:
         raise ValueError("a put-away picks up a tool, not the bottle: bottle_shift does not apply to it")
     wall0 = time.perf_counter()
     perceiver = OraclePerception() if perception == "oracle" else \
         detector or make_perception(perception, weights, precision)
-    sim = sim or warm_sim(objects)
+    sim = sim or warm_sim(objects, config, config_overrides)
     config = PutAwayConfig.from_task_config(sim.config)
     rng = np.random.default_rng([seed, PUT_AWAY_SEED_STREAM])
     tool_kind = tool or str(rng.choice(config.tools))
