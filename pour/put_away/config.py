@@ -28,6 +28,9 @@ class PutAwayConfig:
     tool_condim: Literal[1, 3, 4, 6]  # the tool's contacts' dimensionality (4: torsional friction)
     elliptic_cone: bool  # the held tool's friction cones: elliptic, else the scene's
     impratio: Annotated[float, Between(1.0)]  # frictional / normal constraint impedance ratio for this task
+    grip_force: float  # N per finger on the handle (0: the scene's finger gain as it is)
+    noslip_iterations: int  # MuJoCo's no-slip solver passes for this task (0: none)
+    relook_min_shift: float  # m: the second look re-plans the place when the opening moved more than this
 
     @staticmethod
     def from_task_config(config: TaskConfig) -> "PutAwayConfig":
