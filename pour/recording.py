@@ -56,7 +56,8 @@ __all__ = ["EpisodeRecorder", "RecordedRobot", "Look", "package_versions", "star
 # pixel: filtering them too moved the pour point 0.4-0.8 mm away from the container's true centre.
 EDGE_DEPTH_SPAN = 0.02
 JPEG_QUALITY = 90
-WRIST_DEPTH_RANGE = (0.05, 0.6)  # m: the wrist camera's depth colour map
+WRIST_DEPTH_RANGE = (0.05, 1.0)  # m: the wrist camera's depth colour map (the hand to the counter below it)
+MM_PER_M = 1000.0  # depth images are stored as 16-bit millimetres
 DEPTH_MARGIN = (0.1, 0.15)  # m nearer than the nearest and farther than the farthest object pixel: the depth map
 OBSTACLE_COLOR = (255, 140, 0)
 POUR_POINT_COLOR = (255, 0, 255)
@@ -132,13 +133,17 @@ def jpeg(rgb: np.ndarray) -> rr.EncodedImage:
 
 
 def png_depth(depth: np.ndarray, depth_range: tuple[float, float]) -> rr.EncodedDepthImage:
-    """A metric depth image (m) as a 16-bit PNG of millimetres (0: no depth), coloured over `depth_range` (m)."""
+    """A metric depth image (m) as a 16-bit PNG of millimetres (0: no depth), coloured over `depth_range` (m).
+
+    The viewer reads the colour map's range in the image's own units (mm here), not in metres: a range in metres
+    clamps every pixel to the far end of the map."""
     from PIL import Image
 
-    mm = np.clip(np.round(np.nan_to_num(np.asarray(depth, dtype=np.float64)) * 1000.0), 0, 65535).astype(np.uint16)
+    mm = np.clip(np.round(np.nan_to_num(np.asarray(depth, dtype=np.float64)) * MM_PER_M), 0, 65535).astype(np.uint16)
     buf = io.BytesIO()
     Image.fromarray(mm).save(buf, format="PNG")
-    return rr.EncodedDepthImage(buf.getvalue(), media_type="image/png", meter=1000.0, depth_range=depth_range)
+    return rr.EncodedDepthImage(buf.getvalue(), media_type="image/png", meter=MM_PER_M,
+                                depth_range=(depth_range[0] * MM_PER_M, depth_range[1] * MM_PER_M))
 
 
 def scene_depth_range(frame: Frame) -> tuple[float, float]:

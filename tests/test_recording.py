@@ -180,3 +180,23 @@ def test_logged_liquid_fractions_start_in_the_bottle_and_end_at_the_records(reco
     assert (poured[0][1], spilled[0][1], in_bottle[0][1]) == (0.0, 0.0, 1.0)
     assert (poured[-1][1], spilled[-1][1], in_bottle[-1][1], in_flight[-1][1]) == (
         outcome.poured_fraction, outcome.spilled_fraction, outcome.in_bottle_fraction, 0.0)
+
+
+def test_the_depth_images_colour_range_spans_their_pixels_in_the_images_own_units(recorded):
+    """The viewer reads `depth_range` in the stored units (mm): a range in metres would clamp every pixel."""
+    import io
+
+    from PIL import Image
+
+    chunks, _ = _read(recorded[0])
+    for entity in ("/camera/depth", "/wrist/depth"):
+        batch = chunks[entity][0]
+        blob = batch.column("EncodedDepthImage:blob")[0].as_py()
+        mm = np.asarray(Image.open(io.BytesIO(bytes(blob[0] if isinstance(blob, list) else blob))))
+        low, high = batch.column("EncodedDepthImage:depth_range")[0].as_py()[0]
+        meter = batch.column("EncodedDepthImage:meter")[0].as_py()[0]
+        valid = mm[mm > 0]
+        assert meter == 1000.0 and mm.dtype == np.uint16
+        inside = np.mean((valid >= low) & (valid <= high))
+        assert 0.05 < inside, (entity, low, high, np.percentile(valid, [2, 50, 98]))
+        assert high - low > 100.0  # at least 10 cm of depth over the colour map
