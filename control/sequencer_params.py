@@ -11,9 +11,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Annotated
 
-from strict_config import Degrees, Positive, Signed
+from strict_config import Between, Degrees, Positive, Signed
 
-Angles = Annotated[tuple[float, ...], Degrees, Signed]  # written in degrees, held in rad
+# written in degrees, held in rad
+Angles = Annotated[tuple[float, ...], Degrees, Signed, Between(-180.0, 180.0)]
+Pitches = Annotated[tuple[float, ...], Degrees, Signed, Between(-90.0, 90.0)]
 
 
 @dataclass(frozen=True)
@@ -26,7 +28,7 @@ class ApproachParams:
     pregrasp_lift: float  # above the grasp height
     pregrasp_high_lift: float  # the first approach pose, above the pregrasp
     speed: float  # pregrasp_high -> pregrasp
-    pitches: Angles  # tool axis below horizontal, tried in order
+    pitches: Pitches  # tool axis below horizontal, tried in order
     yaws: Angles  # offsets from the radial base -> bottle direction, tried for each pitch
 
 
@@ -59,7 +61,7 @@ class CarryParams:
 class PourParams:
     """The tilt about the mouth and its return upright (`control.pour_planning`)."""
 
-    angle: Annotated[float, Degrees]  # the full tilt
+    angle: Annotated[float, Degrees, Between(90.0, 180.0)]  # the full tilt (the mouth points down past 90)
     tilt_clearance: float  # of the tilting bottle and hand above the rim and the objects near the container
     rim_margin: float  # within it of the opening's edge (horizontally) counts as beyond it
     radius_margin: float  # padding of the bottle's measured radii

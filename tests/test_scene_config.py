@@ -261,6 +261,8 @@ def test_a_class_without_a_novel_family_and_an_unknown_shape_split_class_or_targ
              r"families\.wine\.body_heigth is not a known object parameter; did you mean 'body_height'\?"),
             (("sequencer", "grasp", "top_clearance"), 0.02,
              r"sequencer\.grasp\.top_clearance is not a known key"),
+            (("sequencer", "pour", "angle"), 2.44,  # radians where the key takes degrees
+             r"sequencer\.pour\.angle is 2\.44; write a number in \[90, 180\] \(degrees\)"),
             (("geometry", "finger_pad_half_height"), 0.01, r"is set elsewhere; remove it here: it is read from "
                                                            r"robot\.finger_pad_half_height")):
         with pytest.raises(SceneConfigError, match=expected):
