@@ -80,6 +80,13 @@ HEAD_KEYS = {"blade": ("tip_drop",), "paddle": ("end_depth",), "slanted": ("slan
 SHAPE_CLASSES = {"bottle": ("bottle",), "vessel": ("bowl", "cup", "pan"), "tool": ("knife", "spatula", "hammer"),
                  "asset": ("bowl", "cup", "pan", "bottle")}
 FAMILY_KEYS = ("split", "shape")
+# The parts each class's builders label (sim/objects.py, sim/mesh_objects.py, sim/asset_objects.py): the keys of
+# its `affordances` mapping, every one of them
+CLASS_PARTS: dict[str, tuple[str, ...]] = {
+    "bottle": ("body", "shoulder", "neck", "bottom"), "bowl": ("inner", "outer", "floor"),
+    "cup": ("inner", "outer", "floor", "handle"), "pan": ("inner", "outer", "floor", "handle"),
+    "knife": ("blade", "handle"), "spatula": ("head", "handle"), "hammer": ("head", "handle"),
+}
 SHARED_KEYS = ("mass", "friction", "color_value", "affordances")  # every class block has them
 # what a class's families share: any family may hold them (a family's value replaces the class's)
 OPTIONAL_KEYS = ("class", "mass", "friction", "color_hue", "color_saturation", "color_value", "handle_color_value",
@@ -264,9 +271,29 @@ def parse_class(cls: str, block: Any, path: Path, gripper_width: float) -> tuple
                 raise FamilyConfigError(f"{where}.{key} is not a parameter of shape '{shape}'"
                                         + (f" with head '{params.get('head')}'" if "head" in params else "")
                                         + f"; remove it (its parameters: {', '.join(needed)})")
+        _check_parts(cls_name, params["affordances"], where if "affordances" in own else where_cls)
         _check_shape(shape, params, where, gripper_width)
         families.append(ObjectFamily(name, cls, split, shape, MappingProxyType(params)))
     return tuple(families)
+
+
+def _check_parts(cls: str, affordances: Mapping[str, Any], where: str) -> None:
+    """The affordance mapping names exactly the parts the class's builders make."""
+    parts = CLASS_PARTS.get(cls)
+    if parts is None:
+        return
+    for part in affordances:
+        if part not in parts:
+            close = difflib.get_close_matches(str(part), parts, n=1)
+            raise FamilyConfigError(f"{where}.affordances.{part} is not a part of a {cls}; "
+                                    + (f"did you mean '{close[0]}'?" if close else f"its parts are {', '.join(parts)}"))
+    missing = [part for part in parts if part not in affordances]
+    if len(missing) == 1:
+        raise FamilyConfigError(f"{where}.affordances.{missing[0]} is missing; give it its IIT-AFF affordance "
+                                f"(a {cls}'s parts: {', '.join(parts)})")
+    if missing:
+        raise FamilyConfigError(f"{where}.affordances misses {', '.join(missing)}; give each part of a {cls} its "
+                                "IIT-AFF affordance")
 
 
 def _check_shape(shape: str, p: Mapping[str, Any], where: str, gripper_width: float) -> None:

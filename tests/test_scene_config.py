@@ -41,7 +41,7 @@ NOT_RANGES = ("liquid.solref", "put_away.motion.via_heights")
 OPTIONAL = ("objects.*.class", "objects.*.band_probability", "objects.*.handle_color_value", "objects.*.color_hue",
             "objects.*.color_saturation", "objects.*.families.*.mass")
 # Mappings whose keys are names, not parameters: an extra entry there is a new part, family or class.
-FREE_KEYS = ("objects", "objects.*.families", "objects.*.affordances")
+FREE_KEYS = ("objects", "objects.*.families")
 _DELETE = object()
 
 
@@ -121,8 +121,7 @@ def _cases():
                 and (_numbers(value) and value[0] < value[1]
                      or all(isinstance(v, list) for v in value) and value[0] != value[1])):
             yield "inverted", path, [value[1], value[0]]
-        if not _matches(path, OPTIONAL) and not (len(path) >= 3 and path[0] == "objects"
-                                                  and path[2] == "affordances"):
+        if not _matches(path, OPTIONAL):
             yield "missing", path, _DELETE
     for path, _ in _mappings(RAW):
         if not _matches(path, FREE_KEYS):
@@ -257,6 +256,9 @@ def test_a_class_without_a_novel_family_and_an_unknown_shape_split_class_or_targ
             (("task", "targets"), ["bowl", "kettle"], r"task\.targets names object 'kettle'"),
             (("put_away", "tools"), ["knife", "fork"], r"put_away\.tools names object 'fork'"),
             (("objects", "pan", "class"), "wok", r"objects\.pan\.class is 'wok'"),
+            (("objects", "bottle", "affordances"), {"bdy": "w-grasp", "shoulder": "w-grasp", "neck": "contain",
+                                                    "bottom": "w-grasp"},
+             r"objects\.bottle\.affordances\.bdy is not a part of a bottle; did you mean 'body'\?"),
             (("objects", "bottle", "families", "wine", "body_heigth"), 0.1,
              r"families\.wine\.body_heigth is not a known object parameter; did you mean 'body_height'\?"),
             (("sequencer", "grasp", "top_clearance"), 0.02,
