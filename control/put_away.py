@@ -43,6 +43,19 @@ from control.put_away_types import (
 __all__ = ["PUT_AWAY_PHASES", "TOOL_OBSTACLE", "PutAway", "PutAwayMotionParams", "PutAwayPhase", "PutAwayPlan",
            "PutAwayResult", "PutAwayTargets", "top_down_rotation"]
 
+PITCH_STEPS = 15  # release pitches tried, up to `release_pitch`
+
+
+def pitched(rotation: mink.SO3, along: np.ndarray, pitch: float) -> mink.SO3:
+    """A top-down tool orientation turned about its closing (y) axis so that the held tool's direction `along`
+    (horizontal, (2,)) points `pitch` rad below the horizontal."""
+    m = rotation.as_matrix()
+    d = np.array([*along, 0.0]) / np.linalg.norm(along)
+    sign = float(np.sign(np.dot(m[:, 0], d))) or 1.0
+    x = sign * (math.cos(pitch) * d + math.sin(pitch) * np.array([0.0, 0.0, -1.0]))
+    return mink.SO3.from_matrix(np.column_stack([x, m[:, 1], np.cross(x, m[:, 1])]))
+
+
 class PutAway:
     """Runs the put-away of one tool (`PutAwayTargets`) over one robot, skill by skill.
 
@@ -149,10 +162,31 @@ class PutAway:
         closing_now = closing_sign * np.array([c * t.closing[0] - s * t.closing[1], s * t.closing[0] + c * t.closing[1]])
         place_rot = top_down_rotation(closing_now)
         release_z = rim_z + p.release_clearance + tool_depth
+        pitch = self._release_pitch(float(np.linalg.norm(far_end - np.asarray(t.opening_centre[:2]))))
         over = mink.SE3.from_rotation_and_translation(place_rot, np.array([*hand_xy, carry_z]))
-        release = mink.SE3.from_rotation_and_translation(place_rot, np.array([*hand_xy, release_z]))
+        release = mink.SE3.from_rotation_and_translation(pitched(place_rot, place_axis, pitch),
+                                                         np.array([*hand_xy, release_z]))
         retreat = mink.SE3.from_rotation_and_translation(place_rot, np.array([*hand_xy, release_z + p.retreat_lift]))
         return carry_z, over, release, retreat
+
+    def _release_pitch(self, far_end_radius: float) -> float:
+        """How far (rad, at most `release_pitch`) the held tool's far end dips below the horizontal at the release:
+        a heavy head then falls less far (a hammer dropped level from above a pan's rim knocked the pan away);
+        only a compact head dips (its centroid within `compact_head_length` of the far end). The far end stays inside the cone from the rim down to the floor's centre (`floor_clearance` above the
+        counter), which every bowl and pan contains: a bowl's wall curves in below its rim."""
+        t, p = self.targets, self.params
+        if t.reach - t.working_along > p.compact_head_length:
+            return 0.0  # a blade or a broad head: level (a spatula's, dipped, slid out of a bowl)
+        depth = float(t.opening_centre[2]) - (t.tool_bottom_z + p.floor_clearance)
+        best = 0.0
+        for k in range(1, PITCH_STEPS + 1):
+            pitch = p.release_pitch * k / PITCH_STEPS
+            radius = far_end_radius - t.reach * (1.0 - math.cos(pitch))
+            below_rim = t.reach * math.sin(pitch) - p.release_clearance
+            if below_rim > depth * (1.0 - max(radius, 0.0) / t.opening_radius):
+                break
+            best = pitch
+        return best
 
     def swept_top(self, hand_xy: np.ndarray, place_axis: np.ndarray) -> float:
         """The top (m) of the highest obstacle the carried tool passes near on the transport from above the
@@ -385,15 +419,18 @@ class PutAway:
         self.ik.set_minimum_distance(self.params.grasp_min_distance)
         return sk.move_to(plan.grasp, max_speed=self.params.descend_speed, settle=self.params.grasp_settle)
 
-    def expected_grip_width(self) -> float:
-        """The finger gap expected on the handle (m): its measured width, or its height where that is more (a
-        round handle seen from above shows less than its diameter), plus `finger_gap_offset`."""
+    def expected_grip_widths(self) -> tuple[float, float]:
+        """The finger gap expected on the handle (m), least and most, each plus `finger_gap_offset`: between the
+        handle's height and its measured width (a round handle seen from above shows less than its diameter, a
+        flat one is wider than high, and a learned mask's spill widens the measured width)."""
         t = self.targets
-        return max(float(t.width), float(t.grasp_centre[2] - t.tool_bottom_z)) + self.params.finger_gap_offset
+        height = float(t.grasp_centre[2] - t.tool_bottom_z)
+        lo, hi = sorted((float(t.width), height))
+        return lo + self.params.finger_gap_offset, hi + self.params.finger_gap_offset
 
     def _grasp(self, plan: PutAwayPlan) -> SkillResult:
         sk = self.skills
-        res = sk.close_gripper(self.expected_grip_width())
+        res = sk.close_gripper(*self.expected_grip_widths())
         if not res.ok:
             return res
         # the held tool, as a cylinder along its axis from the handle's end to its far end, joins the hand in the

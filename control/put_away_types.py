@@ -65,6 +65,9 @@ class PutAwayMotionParams:
     carry_angular_speed: float  # rad/s: the held tool turning to its release heading (its far end swings fast)
     far_end_inset: float  # the tool's far end this far inside the container's far wall at the release
     release_clearance: float  # of the tool's lowest point above the rim at the release
+    release_pitch: float  # rad: the most the held tool's far end dips below the horizontal at the release
+    floor_clearance: float  # the dipped far end stays this far above the counter's height
+    compact_head_length: float  # only a working part whose centroid is this near the far end dips (a hammer's)
     release_settle: float  # the open hand holds still while the tool falls in
     retreat_lift: float  # the open hand straight up after the release
     # the tool's heading at the release from the base -> container direction (rad)

@@ -107,6 +107,7 @@ class Skills:
         self.q_cmd = robot.arm_qpos()
         self.ik.reset(self.q_cmd)
         self.expected_width = franka.finger_open_width
+        self.widest_width = franka.finger_open_width  # the grasp check's upper end (close_gripper's `widest`)
         self.holding = False  # a grasp is being monitored
         self.monitor: Callable[[], SkillResult | None] | None = None
         self.deadline = float("inf")  # simulated time (s) after which any skill fails with `timeout`
@@ -135,7 +136,7 @@ class Skills:
         """Finger gap within the expected object width band and both fingers on the same free body."""
         w = self.robot.gripper_width()
         lo = self.params.grasp_min_width_ratio * self.expected_width
-        hi = self.params.grasp_max_width_ratio * self.expected_width
+        hi = self.params.grasp_max_width_ratio * self.widest_width
         if not lo <= w <= hi:
             return SkillResult.failure(FailureReason.GRASP_FAILED, f"finger gap {w * 1000:.1f} mm outside "
                                        f"[{lo * 1000:.1f}, {hi * 1000:.1f}] mm")
@@ -238,9 +239,11 @@ class Skills:
         self.servo.gripper_width = self.franka.finger_open_width
         return self.hold(self.params.open_time)
 
-    def close_gripper(self, expected_width: float) -> SkillResult:
-        """Close on an object of `expected_width` m and check the grasp (finger gap and contacts)."""
+    def close_gripper(self, expected_width: float, widest: float | None = None) -> SkillResult:
+        """Close on an object of `expected_width` m (or of a width between it and `widest`, when its width is
+        known only that well) and check the grasp (finger gap and contacts)."""
         self.expected_width = expected_width
+        self.widest_width = expected_width if widest is None else max(widest, expected_width)
         self.servo.gripper_width = 0.0
         res = self.hold(self.params.close_time)
         if not res.ok:

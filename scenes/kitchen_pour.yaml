@@ -954,6 +954,14 @@ put_away:
     carry_angular_speed: 0.3       # rad/s; at the skills' 0.8 a knife's blade swung out of the fingers
     far_end_inset: 0.015           # the tool's far end at least this far inside the far wall at the release
     release_clearance: 0.015       # of the tool's lowest point above the rim at the release
+    # At the release the held tool's far end dips into the container by up to release_pitch (rad) below the
+    # horizontal, staying inside the cone from the rim to floor_clearance above the counter at the centre (a
+    # bowl's wall curves in): dropped level from above a pan's rim, a hammer's head knocked the pan 3-10 cm away.
+    release_pitch: 0.5236
+    floor_clearance: 0.015
+    # Only a compact head dips (its centroid within this of the far end: a hammer's); a spatula's broad head,
+    # dipped, slid out of a bowl.
+    compact_head_length: 0.025
     release_settle: 1.0            # the open hand waits while the tool falls in
     # The tool's heading at the release from the base -> container direction (rad), tried in the order of the
     # turn the held tool needs to reach it, least first; a heading whose tool would lie across the container's

@@ -136,3 +136,40 @@ def test_a_handle_with_no_working_part_in_view_gives_no_grasp():
 def test_an_episode_whose_fingers_open_after_the_lift_ends_dropped():
     record = run_put_away_episode(4, perception="oracle", release_after="lift")
     assert not record.success and record.failure_reason == "dropped" and record.placement == "outside"
+
+
+def test_the_carried_tool_is_lifted_over_the_obstacles_its_sweep_passes_near_and_no_other():
+    from types import SimpleNamespace
+
+    from control.put_away import PutAway, PutAwayTargets
+
+    motion = PutAwayConfig.from_task_config(TaskConfig.load()).motion
+    near = (0.2, 0.05, 0.03, 1.90)  # 5 cm beside the straight path of the hand
+    far = (0.2, 0.30, 0.03, 2.00)  # 30 cm beside it: the 10 cm tool never comes near
+    aside = (0.2, -0.14, 0.03, 1.95)  # 14 cm beside the path: reached only by a tool turning across it
+    targets = PutAwayTargets(grasp_centre=np.array([0.0, 0.0, 1.63]), axis=np.array([1.0, 0.0]),
+                             closing=np.array([0.0, 1.0]), width=0.02, tool_bottom_z=1.618, reach=0.1, tail=0.1,
+                             opening_centre=np.array([0.5, 0.0, 1.68]), opening_radius=0.08,
+                             passing=(near, far, aside))
+    controller = SimpleNamespace(targets=targets, params=motion)
+    assert PutAway.swept_top(controller, np.array([0.4, 0.0]), np.array([1.0, 0.0])) == pytest.approx(1.90)
+    # turned a half turn on the way, the tool lies across the path half way and reaches the obstacle aside
+    assert PutAway.swept_top(controller, np.array([0.4, 0.0]), np.array([-1.0, 0.0])) == pytest.approx(1.95)
+    targets_clear = PutAwayTargets(**{**targets.__dict__, "passing": (far,)})
+    assert PutAway.swept_top(SimpleNamespace(targets=targets_clear, params=motion), np.array([0.4, 0.0]),
+                             np.array([1.0, 0.0])) == -np.inf
+
+
+@pytest.mark.parametrize("closing", [(0.0, 1.0), (0.0, -1.0), (0.6, -0.8)])
+def test_the_release_pitch_dips_the_tools_far_end_and_keeps_the_fingers_closing_axis(closing):
+    from control.put_away import pitched, top_down_rotation
+
+    closing = np.asarray(closing)
+    along = np.array([-closing[1], closing[0]])  # the tool lies across the fingers' closing axis
+    level = top_down_rotation(closing).as_matrix()
+    turned = pitched(top_down_rotation(closing), along, 0.4).as_matrix()
+    assert np.allclose(turned.T @ turned, np.eye(3)) and np.linalg.det(turned) == pytest.approx(1.0)
+    assert np.allclose(turned[:, 1], level[:, 1])  # the closing axis stays
+    # the hand-frame direction that pointed along the tool now points 0.4 rad below the horizontal, same heading
+    far = turned @ (level.T @ np.array([*along, 0.0]))
+    assert far[2] == pytest.approx(-math.sin(0.4)) and np.allclose(far[:2], math.cos(0.4) * along)

@@ -286,6 +286,8 @@ def run_put_away_episode(seed: int, perception: str = "oracle", objects: FamilyS
         # stays in the bottle on the counter, riding with it; the quiet timestep where no finger contact forms
         if disturbing.due(phase.value):
             disturb()
+        if phase is PutAwayPhase.LIFT and config.grip_force > 0:  # the squeeze from the fingers' travel now
+            set_grip_force(sim, config.grip_force, sim.gripper_width())
         if recorder is not None and (phase is PutAwayPhase.APPROACH or (phase is PutAwayPhase.TRANSPORT and
                                                                       replanned)):
             recorder.set_time(float(sim.data.time))
@@ -337,7 +339,7 @@ def run_put_away_episode(seed: int, perception: str = "oracle", objects: FamilyS
                          before_phase=before_phase, time_limit=config.episode_time_limit,
                          release_after=release_after, look_again=look_again if closed_loop else None)
     if config.grip_force > 0:
-        set_grip_force(sim, config.grip_force, controller.expected_grip_width())
+        set_grip_force(sim, config.grip_force, controller.expected_grip_widths()[0])
     result = controller.run()
     if result.ok:
         # let the released tool come to rest (or the time run out)
