@@ -147,7 +147,9 @@ def _check_scene(args: argparse.Namespace) -> None:
     from sim import SceneConfigError
 
     try:
-        cached_scene(args.config, args.overrides)
+        scene = cached_scene(args.config, args.overrides)
+        if args.task == "pour" and args.target is not None:
+            scene.config.check_target(args.target)
     except SceneConfigError as err:
         raise UsageError(str(err)) from None
 

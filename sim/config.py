@@ -279,5 +279,6 @@ class TaskConfig:
 
     def check_target(self, target: str) -> str:
         if target not in self.task.targets:
-            raise SceneConfigError(f"unknown target container '{target}'; choose one of {list(self.task.targets)}")
+            raise SceneConfigError(f"unknown target container '{target}' ({self.source_path}: task.targets); "
+                                   f"choose one of {list(self.task.targets)}")
         return target

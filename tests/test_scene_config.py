@@ -366,6 +366,15 @@ def test_every_scene_command_refuses_a_bad_config_or_set_with_one_line_and_exit_
     assert not list(tmp_path.glob("r.*")) and not (tmp_path / "out").exists()  # refused before any work
 
 
+def test_a_target_the_scene_file_does_not_name_is_one_line_and_exit_2(capsys):
+    import run_demo
+
+    assert run_demo.main(["--target", "cup", "--set", "task.targets=[bowl, pan]"]) == 2
+    assert capsys.readouterr().err.strip().splitlines() == [
+        f"run_demo.py: error: unknown target container 'cup' ({DEFAULT_TASK_CONFIG}: task.targets); choose one of "
+        "['bowl', 'pan']"]
+
+
 @pytest.mark.slow
 def test_run_demo_exits_2_as_a_process_too():
     import subprocess
