@@ -270,3 +270,24 @@ def test_the_module_runs_as_a_command_with_one_line_for_a_bad_file(base, tmp_pat
                             cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert result.returncode == 2 and "Traceback" not in result.stderr
     assert result.stderr.count("\n") == 1 and "missing.json" in result.stderr
+
+
+def test_a_side_run_with_set_overrides_is_rerun_with_them_and_named_as_the_scene_difference(tmp_path):
+    overrides = ["sequencer.pour.angle=110"]
+    tilted = scene_sha256(None, overrides)
+    assert tilted != scene_sha256()
+    base = write_evaluation(tmp_path / "b" / "e.json",
+                            [{**record(s, True), "config": None, "config_overrides": []} for s in SEEDS])
+    cand = write_evaluation(tmp_path / "c" / "e.json", [
+        {**record(s, s != 500, scene=tilted), "config": None, "config_overrides": overrides} for s in SEEDS])
+    out = tmp_path / "o"
+    main([str(base), str(cand), "--out", str(out)])
+    data = json.loads(out.with_suffix(".json").read_text())
+    flip = data["modes"][0]["flips"][0]
+    # this tree rebuilds the candidate's scene from its overrides, so its command is given without a note
+    assert flip["rerun"]["candidate_note"] == "" and flip["rerun"]["base_note"] == ""
+    assert "--set sequencer.pour.angle=110" in flip["rerun"]["candidate"]
+    assert "--set" not in flip["rerun"]["base"]
+    scene_rows = [d for d in data["identity_differences"] if d["field"] == "scene"]
+    assert scene_rows == [{"mode": "oracle", "field": "scene", "base": "scenes/kitchen_pour.yaml",
+                           "candidate": "scenes/kitchen_pour.yaml --set sequencer.pour.angle=110"}]

@@ -394,6 +394,13 @@ def test_an_evaluation_hands_the_scene_to_every_episode_and_its_identity_is_the_
     jobs = [EpisodeJob(s, "oracle", runner=echo, config_overrides=("liquid.particle_count=20",)) for s in range(2)]
     records = run_evaluation(jobs, tmp_path / "eval.jsonl", progress=False)
     assert [r["config_overrides"] for r in records] == [["liquid.particle_count=20"]] * 2
+    # every record names its scene as the command line did, whatever the episode returns (a rerun passes them)
+    mine = tmp_path / "my_scene.yaml"
+    mine.write_text(DEFAULT_TASK_CONFIG.read_text())
+    plain = [EpisodeJob(0, "oracle", runner="tests.fake_episodes:run", config=str(mine),
+                        config_overrides=("liquid.particle_count=20",))]
+    stamped = run_evaluation(plain, tmp_path / "plain.jsonl", progress=False)[0]
+    assert (stamped["config"], stamped["config_overrides"]) == (str(mine), ["liquid.particle_count=20"])
     ours, shipped = identity_of(jobs[0]), identity_of(EpisodeJob(0, "oracle", runner=echo))
     assert ours.scene_sha256 == ConfigSource.read(DEFAULT_TASK_CONFIG, ["liquid.particle_count=20"]).sha256
     assert shipped.scene_sha256 == ConfigSource.read(DEFAULT_TASK_CONFIG).sha256 != ours.scene_sha256

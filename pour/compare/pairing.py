@@ -59,6 +59,15 @@ class Evaluation:
         """The RunIdentity (as stored) of `mode`'s episodes; None for records written before identities."""
         return next((r["identity"] for r in self.records if r["perception"] == mode and r.get("identity")), None)
 
+    def scene_source(self, mode: str) -> str | None:
+        """`mode`'s scene as its command line named it: the file (the shipped one when none) and its --set
+        overrides; None for records written before they were stored."""
+        record = next((r for r in self.records if r["perception"] == mode and "config_overrides" in r), None)
+        if record is None:
+            return None
+        return " ".join([str(record.get("config") or "scenes/kitchen_pour.yaml"),
+                         *(f"--set {o}" for o in record["config_overrides"])])
+
 
 def disturbance_of(record: dict[str, Any]) -> str:
     """The record's disturbance as RunIdentity writes it ("none", "shift_container 0.05", "... at lift")."""
@@ -205,6 +214,9 @@ def identity_differences(base: Evaluation, candidate: Evaluation, modes: list[st
         for name in IDENTITY_FIELDS:
             if b.get(name) != c.get(name):
                 out.append(IdentityDifference(mode, name, b.get(name), c.get(name)))
+        sources = base.scene_source(mode), candidate.scene_source(mode)
+        if b.get("scene_sha256") != c.get("scene_sha256") and sources[0] != sources[1]:
+            out.append(IdentityDifference(mode, "scene", *sources))  # the hash says that they differ, this how
     return out
 
 

@@ -1,8 +1,9 @@
 """The one `run_demo.py` command that reruns and records a paired episode on either side.
 
-A record names its seed, family set, requested target and disturbance, and its run identity the closed loop and
-the resolved precision; the weights appear only by their SHA-256. A side's command is given where this tree can
-rebuild its identity: the same scene YAML and package version as this tree, and (learned modes) a weights file
+A record names its task, seed, family set, requested target, disturbance, scene file and --set overrides, and its
+run identity the closed loop and the resolved precision; the weights appear only by their SHA-256. A side's command
+is given where this tree can rebuild its identity: its scene file with its overrides reads to the same effective
+configuration here, the package version is this tree's, and (learned modes) a weights file
 of that SHA-256 among the shipped weights and the `--weights` files passed to the comparison. What the identity
 does not hold (the code itself, between two versions) it cannot check: a command for another commit's run
 belongs in a checkout of that commit.
@@ -29,10 +30,17 @@ class RerunCommands:
     base_note: str = ""
 
 
-def _this_tree() -> dict[str, str]:
+def _this_tree(record: dict[str, Any]) -> dict[str, str]:
+    """This tree's identity fields for `record`'s scene: its file (the shipped one unless the record names
+    another) with its --set overrides, and the package version."""
     from pour.evaluate.jobs import package_version, scene_sha256
+    from strict_config import ConfigError
 
-    return {"scene_sha256": scene_sha256(), "version": package_version()}
+    try:
+        scene = scene_sha256(record.get("config"), record.get("config_overrides") or ())
+    except ConfigError as err:  # the file is gone or no longer takes the overrides
+        scene = f"unreadable here ({err})"
+    return {"scene_sha256": scene, "version": package_version()}
 
 
 def _weights_by_sha(weights: tuple[str, ...]) -> dict[str, str]:
@@ -51,6 +59,12 @@ def command_for(record: dict[str, Any], recordings: str, weights_path: str | Non
     identity = record.get("identity") or {}
     args = ["python", "run_demo.py", "--perception", str(record["perception"]), "--seed", str(record["seed"]),
             "--objects", str(record.get("objects") or "train")]
+    if record.get("task", "pour") != "pour":
+        args += ["--task", str(record["task"])]
+    if record.get("config"):
+        args += ["--config", str(record["config"])]
+    for override in record.get("config_overrides") or ():
+        args += ["--set", str(override)]
     if record.get("requested_target"):
         args += ["--target", str(record["requested_target"])]
     disturbance = str(identity.get("disturbance", "none"))
@@ -68,9 +82,9 @@ def command_for(record: dict[str, Any], recordings: str, weights_path: str | Non
     return shlex.join([*args, "--record", "--recordings", recordings])
 
 
-def _side(record: dict[str, Any], tree: dict[str, str], weights: dict[str, str],
-          recordings: str) -> tuple[str | None, str]:
+def _side(record: dict[str, Any], weights: dict[str, str], recordings: str) -> tuple[str | None, str]:
     identity = record.get("identity")
+    tree = _this_tree(record)
     if not identity:
         return None, "its record has no run identity (written by an older version)"
     differs = [f"{name} {str(identity.get(name))[:12]} (this tree {value[:12]})" for name, value in tree.items()
@@ -87,9 +101,9 @@ def _side(record: dict[str, Any], tree: dict[str, str], weights: dict[str, str],
 
 def rerun_commands(p: Pair, pairing: Pairing, recordings: str, weights: tuple[str, ...] = ()) -> RerunCommands:
     """The rerun commands of both sides of pair `p` (recordings under `recordings`/candidate and /base)."""
-    tree, by_sha = _this_tree(), _weights_by_sha(weights)
-    cand, cand_note = _side(p.candidate, tree, by_sha, f"{recordings}/candidate")
-    base, base_note = _side(p.base, tree, by_sha, f"{recordings}/base")
+    by_sha = _weights_by_sha(weights)
+    cand, cand_note = _side(p.candidate, by_sha, f"{recordings}/candidate")
+    base, base_note = _side(p.base, by_sha, f"{recordings}/base")
     if cand is None:  # the candidate's command, even where this tree is not its tree: the note says so
         weights_path = by_sha.get((p.candidate.get("identity") or {}).get("weights_sha256") or "", None)
         cand = command_for(p.candidate, f"{recordings}/candidate", weights_path)

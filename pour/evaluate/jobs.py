@@ -271,6 +271,8 @@ def run_job(job: EpisodeJob) -> dict[str, Any]:
         full = _disk_full(job, err)
         if full is not None:
             outcome["output_unwritable"] = full
+    # the scene's file and overrides beside its hash in the identity: what a rerun of this one episode passes
     outcome.update(seed=job.seed, perception=job.perception, requested_target=job.target, objects=job.objects,
-                   task=job.task, wall_time=outcome.get("wall_time") or time.perf_counter() - start)
+                   task=job.task, config=job.config, config_overrides=list(job.config_overrides),
+                   wall_time=outcome.get("wall_time") or time.perf_counter() - start)
     return outcome
