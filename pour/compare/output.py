@@ -158,7 +158,8 @@ def write_png(comparison: Comparison, path: Path) -> None:
         title = f"{m.mode}: {m.overall.mcnemar.worse} worse, {m.overall.mcnemar.better} better, " \
                 f"p(worse) {_p(m.overall.mcnemar.p_worse)}"
         ax.set_title(title, fontsize=9, color="tab:red" if m.regressed else "black")
-        ax.legend(loc="lower right", fontsize=8)
+        # under the class names: inside the axes it covered the flipped seeds listed at the foot of a class
+        ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=2, fontsize=8, frameon=False)
         ax.grid(axis="y", alpha=0.3)
     fig.suptitle("v: seed the candidate failed and the base did not; ^: the reverse", fontsize=8)
     fig.tight_layout()
