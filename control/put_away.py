@@ -170,12 +170,13 @@ class PutAway:
         return carry_z, over, release, retreat
 
     def _release_pitch(self, far_end_radius: float) -> float:
-        """How far (rad, at most `release_pitch`) the held tool's far end dips below the horizontal at the release:
-        a heavy head then falls less far (a hammer dropped level from above a pan's rim knocked the pan away);
-        only a compact head dips (its centroid within `compact_head_length` of the far end). The far end stays inside the cone from the rim down to the floor's centre (`floor_clearance` above the
-        counter), which every bowl and pan contains: a bowl's wall curves in below its rim."""
+        """How far (rad, at most `release_pitch`) the held tool's far end dips below the horizontal at the
+        release: a heavy head then falls less far (a hammer dropped level from above a pan's rim knocked the pan away); only a
+        tool whose targets say `dips` (a compact heavy head: the scene's `put_away.dipping_tools`). The far end
+        stays inside the cone from the rim down to the floor's centre (`floor_clearance` above the counter),
+        which every bowl and pan contains: a bowl's wall curves in below its rim."""
         t, p = self.targets, self.params
-        if t.reach - t.working_along > p.compact_head_length:
+        if not t.dips:
             return 0.0  # a blade or a broad head: level (a spatula's, dipped, slid out of a bowl)
         depth = float(t.opening_centre[2]) - (t.tool_bottom_z + p.floor_clearance)
         best = 0.0

@@ -67,7 +67,6 @@ class PutAwayMotionParams:
     release_clearance: float  # of the tool's lowest point above the rim at the release
     release_pitch: float  # rad: the most the held tool's far end dips below the horizontal at the release
     floor_clearance: float  # the dipped far end stays this far above the counter's height
-    compact_head_length: float  # only a working part whose centroid is this near the far end dips (a hammer's)
     release_settle: float  # the open hand holds still while the tool falls in
     retreat_lift: float  # the open hand straight up after the release
     # the tool's heading at the release from the base -> container direction (rad)
@@ -103,6 +102,7 @@ class PutAwayTargets:
     opening_radius: float
     passing: tuple[tuple[float, float, float, float], ...]
     working_along: float = 0.0  # from the grasp centre along the axis to the working part's centroid
+    dips: bool = False  # a compact heavy head (a hammer's): its far end dips into the container at the release
     keep_clear: tuple[tuple[float, float, float], ...] = ()  # (x, y, radius): the container's handle, not under the tool
 
 

@@ -911,6 +911,10 @@ put_away:
   tools: [knife, spatula, hammer]  # each episode names one of these
   containers: [bowl, pan]          # and one of these (a tool lies across a cup's opening rather than in it)
   distractor_count: [0, 1]         # other tools besides, inclusive
+  # The tools whose far end dips into the container at the release (motion.release_pitch): a compact heavy head,
+  # dropped level, knocked a pan away; a spatula's broad head, dipped, slid out of a bowl. By class: the head's
+  # extent seen through the learned masks (its junction with the handle blurred) did not tell a hammer's apart.
+  dipping_tools: [hammer]
   # The handle grasp from the tool's `grasp` points (perception/handle_grasp.py), m.
   handle:
     edge_percentile: 1.0           # a handle's ends and sides: this percentile and 100 minus it
@@ -959,9 +963,6 @@ put_away:
     # bowl's wall curves in): dropped level from above a pan's rim, a hammer's head knocked the pan 3-10 cm away.
     release_pitch: 0.5236
     floor_clearance: 0.015
-    # Only a compact head dips (its centroid within this of the far end: a hammer's); a spatula's broad head,
-    # dipped, slid out of a bowl.
-    compact_head_length: 0.025
     release_settle: 1.0            # the open hand waits while the tool falls in
     # The tool's heading at the release from the base -> container direction (rad), tried in the order of the
     # turn the held tool needs to reach it, least first; a heading whose tool would lie across the container's

@@ -19,6 +19,7 @@ class PutAwayConfig:
 
     tools: tuple[str, ...]  # object classes an episode picks its tool from
     containers: tuple[str, ...]  # and its container
+    dipping_tools: tuple[str, ...]  # tool classes whose far end dips into the container at the release
     distractor_count: Annotated[tuple[int, int], Ordered]  # other tools besides, inclusive
     handle: HandleGraspParams
     motion: PutAwayMotionParams

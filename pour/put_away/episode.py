@@ -102,7 +102,8 @@ def put_away_targets(objects: Sequence[PerceivedObject], frame: Frame, tool_clas
                      geometry: GeometryParams, handle: HandleGraspParams
                      ) -> tuple[HandleGrasp, PutAwayTargets, tuple[Obstacle, ...], np.ndarray]:
     """The handle grasp, the controller's targets, the obstacles (the tool's first, then every other perceived
-    object's) and the handle's points (N, 3) from one look; raises NoHandleGrasp (the tool) or NoPourTarget (the container), both GeometryErrors."""
+    object's) and the handle's points (N, 3) from one look; raises NoHandleGrasp (the tool) or NoPourTarget (the
+    container), both GeometryErrors."""
     def cloud(mask: np.ndarray) -> np.ndarray:
         return backproject(mask, frame.depth, frame.intrinsics, frame.world_from_camera)
 
@@ -268,6 +269,7 @@ def run_put_away_episode(seed: int, perception: str = "oracle", objects: FamilyS
         return record(False, FailureReason.NO_TOOL_TARGET, str(err), detections=detections)
     except GeometryError as err:
         return record(False, FailureReason.NO_PLACE_TARGET, str(err), detections=detections)
+    targets = replace(targets, dips=tool_kind in config.dipping_tools)
     summary = _record_targets(grasp, targets.opening_centre, targets.opening_radius)
     if recorder is not None:
         put_away_recording.log_handle(recorder, handle_points, grasp, tool_name)
