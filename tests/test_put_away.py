@@ -139,9 +139,8 @@ def test_an_episode_whose_fingers_open_after_the_lift_ends_dropped():
 
 
 def test_the_carried_tool_is_lifted_over_the_obstacles_its_sweep_passes_near_and_no_other():
-    from types import SimpleNamespace
-
-    from control.put_away import PutAway, PutAwayTargets
+    from control.put_away import PutAwayTargets
+    from control.put_away_placing import Placing
 
     motion = PutAwayConfig.from_task_config(TaskConfig.load()).motion
     near = (0.2, 0.05, 0.03, 1.90)  # 5 cm beside the straight path of the hand
@@ -151,18 +150,19 @@ def test_the_carried_tool_is_lifted_over_the_obstacles_its_sweep_passes_near_and
                              closing=np.array([0.0, 1.0]), width=0.02, tool_bottom_z=1.618, reach=0.1, tail=0.1,
                              opening_centre=np.array([0.5, 0.0, 1.68]), opening_radius=0.08,
                              passing=(near, far, aside))
-    controller = SimpleNamespace(targets=targets, params=motion)
-    assert PutAway.swept_top(controller, np.array([0.4, 0.0]), np.array([1.0, 0.0])) == pytest.approx(1.90)
+    base = np.zeros(3)
+    placing = Placing(targets, motion, base)
+    assert placing.swept_top(np.array([0.4, 0.0]), np.array([1.0, 0.0])) == pytest.approx(1.90)
     # turned a half turn on the way, the tool lies across the path half way and reaches the obstacle aside
-    assert PutAway.swept_top(controller, np.array([0.4, 0.0]), np.array([-1.0, 0.0])) == pytest.approx(1.95)
+    assert placing.swept_top(np.array([0.4, 0.0]), np.array([-1.0, 0.0])) == pytest.approx(1.95)
     targets_clear = PutAwayTargets(**{**targets.__dict__, "passing": (far,)})
-    assert PutAway.swept_top(SimpleNamespace(targets=targets_clear, params=motion), np.array([0.4, 0.0]),
-                             np.array([1.0, 0.0])) == -np.inf
+    assert Placing(targets_clear, motion, base).swept_top(np.array([0.4, 0.0]), np.array([1.0, 0.0])) == -np.inf
 
 
 @pytest.mark.parametrize("closing", [(0.0, 1.0), (0.0, -1.0), (0.6, -0.8)])
 def test_the_release_pitch_dips_the_tools_far_end_and_keeps_the_fingers_closing_axis(closing):
-    from control.put_away import pitched, top_down_rotation
+    from control.put_away import top_down_rotation
+    from control.put_away_placing import pitched
 
     closing = np.asarray(closing)
     along = np.array([-closing[1], closing[0]])  # the tool lies across the fingers' closing axis
