@@ -18,7 +18,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from commandline.exit_codes import EXIT_CODES_HELP, CommandError, ExitCode, UsageError
+from commandline.exit_codes import EXIT_CODES_HELP, UsageError, run_command
 from pour.disturbance import Disturbance, DisturbanceKind, DisturbanceMoment
 from scenes import DEFAULT_TASK_CONFIG
 from strict_config import add_config_arguments
@@ -163,25 +163,23 @@ def main(argv: list[str] | None = None) -> int:
         Disturbance(args.disturb, args.disturb_strength, args.disturb_at)
     except ValueError as err:
         parser.error(str(err))
-    try:
-        from commandline.interrupts import sigterm_as_keyboard_interrupt
+    return run_command("run_demo.py", lambda: _run(args, argv))
 
-        _check_scene(args)
-        if args.task == "put_away":
-            from pour.put_away.cli import run_put_away_cli
 
-            with sigterm_as_keyboard_interrupt():
-                return int(run_put_away_cli(args, argv))
-        from pour.cli import run_cli
+def _run(args: argparse.Namespace, argv: list[str]) -> int:
+    """The command once its arguments are known: the scene checked, then the task's runner, SIGTERM as Ctrl-C."""
+    from commandline.interrupts import sigterm_as_keyboard_interrupt
 
-        with sigterm_as_keyboard_interrupt():  # `kill` stops a run as Ctrl-C does
-            return int(run_cli(args, argv))
-    except CommandError as err:
-        print(f"run_demo.py: error: {err}", file=sys.stderr)
-        return int(err.exit_code)
-    except KeyboardInterrupt:
-        print("run_demo.py: interrupted", file=sys.stderr)
-        return int(ExitCode.INTERRUPTED)
+    _check_scene(args)
+    if args.task == "put_away":
+        from pour.put_away.cli import run_put_away_cli
+
+        with sigterm_as_keyboard_interrupt():
+            return int(run_put_away_cli(args, argv))
+    from pour.cli import run_cli
+
+    with sigterm_as_keyboard_interrupt():  # `kill` stops a run as Ctrl-C does
+        return int(run_cli(args, argv))
 
 
 if __name__ == "__main__":

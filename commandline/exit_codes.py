@@ -6,6 +6,8 @@ front end prints it without a traceback.
 
 from __future__ import annotations
 
+import sys
+from collections.abc import Callable
 from enum import IntEnum
 
 
@@ -53,3 +55,17 @@ class EnvironmentProblem(CommandError):
 
 class CheckpointProblem(CommandError):
     exit_code = ExitCode.CHECKPOINT
+
+
+def run_command(prog: str, body: Callable[[], int]) -> int:
+    """The exit code of `body()`, a command's work after its arguments were parsed: a `CommandError` becomes the
+    one line `PROG: error: MESSAGE` on stderr and its exit code, Ctrl-C the line `PROG: interrupted` and
+    `ExitCode.INTERRUPTED`, neither with a traceback."""
+    try:
+        return int(body())
+    except CommandError as err:
+        print(f"{prog}: error: {err}", file=sys.stderr)
+        return int(err.exit_code)
+    except KeyboardInterrupt:
+        print(f"{prog}: interrupted", file=sys.stderr)
+        return int(ExitCode.INTERRUPTED)

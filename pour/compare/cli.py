@@ -1,18 +1,17 @@
 """`python -m pour.compare BASE CANDIDATE`: the command line of a comparison, shared with `run_demo.py --baseline`.
 
-Exit codes (`pour.exit_codes.ExitCode`): 0 no significant drop, 1 a significant drop or one beyond --max-drop,
+Exit codes (`commandline.ExitCode`): 0 no significant drop, 1 a significant drop or one beyond --max-drop,
 2 usage (a file that cannot be read or compared: one line naming it and the fix).
 """
 
 from __future__ import annotations
 
 import argparse
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
-from commandline.exit_codes import CommandError, ExitCode, UsageError
+from commandline.exit_codes import CommandError, ExitCode, UsageError, run_command
 from pour.stats import SIGNIFICANCE
 
 DESCRIPTION = """Compare two evaluations (run_demo.py --report) seed by seed: the episodes of the same perception mode,
@@ -143,14 +142,11 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     options = CompareOptions(args.alpha, args.max_drop, args.out, args.junit, tuple(args.weights), args.recordings,
                              max(1, args.resamples), args.bootstrap_seed)
-    try:
+
+    def compare() -> int:
         if args.out is not None and args.out.is_dir():
             raise UsageError(f"--out {args.out} is a folder; pass a path such as {args.out / 'compare'} "
                              "(.md, .json and .png are written beside it)")
         return int(run_comparison(args.base, args.candidate, options))
-    except CommandError as err:
-        print(f"pour.compare: error: {err}", file=sys.stderr)
-        return int(err.exit_code)
-    except KeyboardInterrupt:
-        print("pour.compare: interrupted", file=sys.stderr)
-        return int(ExitCode.INTERRUPTED)
+
+    return run_command("pour.compare", compare)
