@@ -70,9 +70,14 @@ class PhaseActions:
         return self.skills.move_to(plan.pregrasp_high)
 
     def close_in(self, plan: PourPlan) -> SkillResult:
-        """Along the approach line to the pregrasp, then round the bottle to the grasp."""
+        """Along the approach line to the pregrasp (with a free-space planner, a timed joint segment where its
+        tool keeps to the line: `FreeSpacePlanner.plan_line`), then round the bottle to the grasp."""
         sk, p = self.skills, self.params
-        res = sk.move_to(plan.pregrasp, max_speed=p.approach.speed)
+        line = lambda: sk.move_to(plan.pregrasp, max_speed=p.approach.speed)  # noqa: E731
+        if plan.pregrasp_q is None:
+            res = line()
+        else:
+            res = self.moves.move_straight("descend", plan.pregrasp_q, line)
         return res if not res.ok else sk.move_to(plan.grasp, max_speed=p.grasp.speed, settle=p.grasp.settle)
 
     def grasp(self, plan: PourPlan, bottle: BottleLike) -> SkillResult:

@@ -214,7 +214,7 @@ class CandidatePlanner:
                         approach_q=qs["pregrasp_high"], grasp_q=qs["grasp"], mouth_in_tool=mouth_tool,
                         base_in_tool=base_tool, approach_pitch=pitch, approach_yaw=yaw, grasp_height=height,
                         grasp_width=self.grasp_width(height), pour_placement=poured.placement, lift_q=qs["lift"],
-                        approach_path=approach)
+                        approach_path=approach, pregrasp_q=qs["pregrasp"])
 
     def _solve_chain(self, chain: list[tuple[str, mink.SE3]], seed: np.ndarray) -> dict[str, np.ndarray]:
         """The IK's configurations for the approach's poses in order, each solved from the one before (the

@@ -38,5 +38,23 @@ class JointMoves:
             except PlanningError as err:
                 self.warn(f"{motion}: not planned ({err.detail}), moved unplanned")
                 return unplanned(), False
+        return self._follow(timed), True
+
+    def move_straight(self, motion: str, q_goal: np.ndarray, line: Callable[[], SkillResult]) -> SkillResult:
+        """To `q_goal` (rad) along a timed straight joint segment whose tool keeps to the straight line
+        (`FreeSpacePlanner.plan_line`); `line` (the differential IK's straight tool line) without a planner or
+        when the segment is blocked or bows off the line."""
+        if self.planner is None:
+            return line()
+        try:
+            timed = self.planner.plan_line(motion, self.skills.q_cmd, q_goal)
+        except PlanningError:
+            return line()
+        return self._follow(timed)
+
+    def _follow(self, timed: TimedPath) -> SkillResult:
+        sk = self.skills
         self.records.append(timed.record)
-        return sk.follow_joints(timed.trajectory.positions), True
+        trajectory = timed.trajectory
+        return sk.follow_joints(trajectory.positions, settle=self.planner.params.settle_time,
+                                accelerations=trajectory.accelerations)

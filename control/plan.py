@@ -41,3 +41,4 @@ class PourPlan:
     may_touch_target_handle: bool = False  # planned without the container's handle: no plan avoiding it was found
     lift_q: np.ndarray | None = None  # (7,) joint configuration at `lift` (the planned return's goal)
     approach_path: TimedPath | None = None  # the planned, timed joint path to approach_q (planning on)
+    pregrasp_q: np.ndarray | None = None  # (7,) joint configuration at `pregrasp` (the planned descent's goal)

@@ -2,12 +2,15 @@
 
 The kitchen Franka's position actuators apply tau = kp (ctrl - q); the joints also have viscous damping and the
 links body gravity compensation. Commanding ctrl = q_des + (D qdot_des + qfrc_bias - qfrc_gravcomp) / kp cancels
-the damping lag during motion and the residual sag at rest, so the arm tracks q_des closely. Between two IK
-updates the target is interpolated linearly at the physics rate.
+the damping lag during motion and the residual sag at rest, so the arm tracks q_des closely. A timed trajectory
+that knows its accelerations (a planned joint path) also has the arm's inertia torque M(q) qddot_des fed forward,
+so that its acceleration phases do not lag either. Between two IK updates the target is interpolated linearly at
+the physics rate.
 """
 
 from __future__ import annotations
 
+import mujoco
 import numpy as np
 
 from control.franka import FrankaSpec
@@ -42,17 +45,37 @@ class JointServo:
         self.damping = m.dof_damping[self.dof].copy()
         self.gripper_width = franka.finger_open_width
 
-    def track(self, q_from: np.ndarray, q_to: np.ndarray, duration: float) -> None:
+    def track(self, q_from: np.ndarray, q_to: np.ndarray, duration: float,
+              acceleration: np.ndarray | None = None) -> None:
         """Move the target from q_from to q_to over `duration` s (linear), stepping physics meanwhile (at the
-        model's timestep when the call begins: the simulator may change it between phases)."""
+        model's timestep when the call begins: the simulator may change it between phases). `acceleration`
+        (rad/s^2 per arm joint, the trajectory's over the period) marks a timed trajectory: its inertia torque
+        is fed forward too, and the arm is at `q_to` at the period's end."""
         timestep = float(self.robot.model.opt.timestep)
         n = max(1, int(round(duration / timestep)))
         q_from, q_to = np.asarray(q_from, dtype=float), np.asarray(q_to, dtype=float)
         qd = (q_to - q_from) / (n * timestep)
         damping = self.damping * qd  # fixed through the period: a physics step then costs one bias read
+        # A physics step's command moves the arm to it within that step (the feed-forward cancels the lag), so
+        # that a timed trajectory, whose samples are where the arm should be at the end of each period, is
+        # commanded one step behind: the arm then is at each sample at its time, not a step early.
+        lag = 0
+        if acceleration is not None:
+            damping = damping + self.inertia_torque(np.asarray(acceleration, dtype=float))
+            lag = 1
         for i in range(1, n + 1):
-            self.send(q_from + (q_to - q_from) * (i / n), damping)
+            self.send(q_from + (q_to - q_from) * ((i - lag) / n), damping)
             self.robot.step(1)
+
+    def inertia_torque(self, acceleration: np.ndarray) -> np.ndarray:
+        """The arm joints' torques (N m) that give them `acceleration` (rad/s^2) from rest of the others: the
+        arm's rows of M(q) times it, M from the last physics step (whatever the arm carries included)."""
+        m, d = self.robot.model, self.robot.data
+        qdd = np.zeros(m.nv)
+        qdd[self.dof] = acceleration
+        out = np.empty(m.nv)
+        mujoco.mj_mulM(m, d, out, qdd)
+        return out[self.dof]
 
     def send(self, q_des: np.ndarray, damping_torque: np.ndarray) -> None:
         """Write one actuator command for the desired joint angles (rad): q_des plus the feed-forward torque

@@ -213,13 +213,17 @@ class Skills:
         return self.follow_joints(q0 + np.outer(s, q_goal - q0), joint_error=False)
 
     def follow_joints(self, positions: np.ndarray, settle: float | None = None,
-                      joint_error: bool = True) -> SkillResult:
+                      joint_error: bool = True, accelerations: np.ndarray | None = None) -> SkillResult:
         """Track joint positions (n, 7) rad sampled one control period apart, the first being the commanded
         configuration (a time-parameterised planned path, `control.planning`), then hold for `settle` s;
-        `joint_error`: keep the joint tracking error in `tracking`."""
+        `joint_error`: keep the joint tracking error in `tracking`. `accelerations` (n, 7) rad/s^2: the
+        trajectory's at the samples, whose inertia torque the servo feeds forward (the mean of a period's two
+        ends over it)."""
         dt = self.params.control_dt
-        for q_next in np.asarray(positions, dtype=float)[1:]:
-            self.servo.track(self.q_cmd, q_next, dt)
+        positions = np.asarray(positions, dtype=float)
+        mean_acc = None if accelerations is None else 0.5 * (accelerations[:-1] + accelerations[1:])
+        for k, q_next in enumerate(positions[1:]):
+            self.servo.track(self.q_cmd, q_next, dt, None if mean_acc is None else mean_acc[k])
             self.q_cmd = q_next
             if joint_error:
                 self.tracking.joint_moving.append(float(np.max(np.abs(self.robot.arm_qpos() - q_next))))

@@ -286,8 +286,10 @@ class Episode:
                                           (frame, objects))
         else:  # the open loop: one attempt, no lift check, no new look
             sequencer = replace(sequencer, grasp=replace(sequencer.grasp, attempts=1, verify_lift=0.0))
-        free_space = FreeSpacePlanner(ik, params.planning, params.skills.control_dt,
-                                      params.skills.ik_rotation_tolerance) if params.planning.enabled else None
+        free_space = FreeSpacePlanner(
+            ik, params.planning, params.skills.control_dt, params.skills.ik_rotation_tolerance,
+            actuator_velocity_limits(sim.model, franka, params.planning.velocity_headroom)) \
+            if params.planning.enabled else None
         run = PickAndPour(robot, ik, targets, base, sequencer, params.skills, franka,
                           observer=ObserverGroup(*watchers), lookout=self.lookout, before_phase=self.before_phase,
                           free_space=free_space).run()

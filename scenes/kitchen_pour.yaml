@@ -354,9 +354,9 @@ ik:
 # Joint-space planning of the free-space motions (control/planning/: OMPL's RRT-Connect against the IK model's
 # obstacles, the whole arm watched) and their time parameterisation (ruckig): distances m, angles rad.
 planning:
-  # true: the approach's joint move, the back-off's and the return's motions are planned and timed here; false:
-  # they are the minimum-jerk joint line and the straight tool lines.
-  enabled: false
+  # true: the approach's joint move and its descent to the pregrasp, the back-off's and the return's motions are
+  # planned and timed here; false: they are the minimum-jerk joint line and the straight tool lines.
+  enabled: true
   clearance: 0.005                 # of the hand, the fingers, the wrist and a held bottle (the IK keeps 0.008)
   proximal_clearance: 0.02         # of the upper arm (links 2-3), which the IK does not watch
   joint_margin: 0.02               # kept from each joint limit
@@ -373,13 +373,24 @@ planning:
   goal_tolerance: 0.002            # m of IK residual a goal configuration may keep
   goal_max_iterations: 200         # of the IK's solve from each goal seed
   carry_max_tilt: 0.15             # rad from upright a planned motion may tilt a held bottle (the return's)
-  # The trajectories' limits per arm joint (the velocity limit is the IK's: ik.actuator_speed_headroom of what the
-  # position actuators sustain): a tenth of the Franka's datasheet accelerations (15, 7.5, 10, 12.5, 15, 20, 20
-  # rad/s^2) and a 200th of its jerks (7500, 3750, 5000, 6250, 7500, 10000, 10000 rad/s^3). A 1.2 rad swing of
-  # joint 1 from the start pose then takes 4.9 s (the minimum-jerk line 6.2 s) and the joint servo's largest
-  # error stays at the line's (3.2 against 3.3 mrad); at a fifth and a 100th, 4.4 s and 3.5 mrad.
-  max_acceleration: [1.5, 0.75, 1.0, 1.25, 1.5, 2.0, 2.0]
-  max_jerk: [37.5, 18.75, 25.0, 31.25, 37.5, 50.0, 50.0]
+  # The trajectories' velocity limit per arm joint: this share of what the position actuators sustain against the
+  # joints' damping (force limit / damping: 0.87 rad/s for joints 1-4, 1.2 for 5-7; the IK asks at most
+  # ik.actuator_speed_headroom of it): the rest of the force limit is the accelerations' and the bias forces'.
+  velocity_headroom: 0.95
+  # Their acceleration and jerk limits per arm joint: half the Franka's datasheet accelerations (15, 7.5, 10, 12.5,
+  # 15, 20, 20 rad/s^2) and a 40th of its jerks (7500, 3750, 5000, 6250, 7500, 10000, 10000 rad/s^3). The joint
+  # servo feeds their inertia torque forward: along the approach's joint move from the start pose (oracle seed 0,
+  # 3.1 s) the largest joint's error stays below 0.2 mrad (the minimum-jerk line without planning: 3.2 mrad).
+  max_acceleration: [7.5, 3.75, 5.0, 6.25, 7.5, 10.0, 10.0]
+  max_jerk: [187.5, 93.75, 125.0, 156.25, 187.5, 250.0, 250.0]
+  # s held at the end of a planned trajectory: it ends at rest on its target (the servo within 0.2 mrad of it),
+  # so nothing is left to settle.
+  settle_time: 0.0
+  # The approach's descent from its first pose to the pregrasp (8 cm down) runs as a timed joint segment when its
+  # tool stays within this (m) of the straight line the differential IK would follow; else as that line. The
+  # bottle itself is no obstacle of the planner's: at the pregrasp the finger pads stand pregrasp_distance (7 cm)
+  # behind its axis, 2 cm or more from its body, and the segment bows 3-4 mm (oracle seed 0: 3.5 mm).
+  line_tolerance: 0.005
 
 # Liquid is "inside" a container (or the bottle) when its centre lies inside that object's inner volume: the
 # polygon its collision wall encloses at the particle's height, between the floor and the rim.

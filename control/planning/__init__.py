@@ -6,7 +6,8 @@ approach to the grasp, the tilt about the mouth) stay with the differential IK.
 
 from control.planning.collision import ArmCollisionChecker, ArmGeoms, Contact, Upright, arm_geoms, ik_arm_geoms
 from control.planning.free_space import FreeSpacePlanner, PlannedMotion, TimedPath
-from control.planning.errors import NoPathFound, NoValidGoal, PlanningError, StartInCollision, TrajectoryError
+from control.planning.errors import (NoPathFound, NoValidGoal, OffTheLine, PlanningError, StartInCollision,
+                                     TrajectoryError)
 from control.planning.goals import goal_configurations
 from control.planning.params import PlanningParams
 from control.planning.path import JointPath
@@ -24,6 +25,7 @@ __all__ = [
     "JointTrajectory",
     "NoPathFound",
     "NoValidGoal",
+    "OffTheLine",
     "PlanningError",
     "PlannedMotion",
     "PlanningParams",

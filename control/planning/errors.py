@@ -25,3 +25,8 @@ class NoPathFound(PlanningError):
 
 class TrajectoryError(PlanningError):
     """The time parameterisation failed (limits that are not positive, or the generator's own error)."""
+
+
+class OffTheLine(PlanningError):
+    """A motion that must keep the tool on a straight line (the approach's descent beside the bottle, which the
+    planner's obstacles do not include) would stray from it by more than the tolerance along the joint path."""

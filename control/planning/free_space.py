@@ -3,7 +3,8 @@
 `FreeSpacePlanner` plans against the differential IK's model as the IK sees it at that moment (the obstacles it
 has not dropped, the held bottle while it carries one), seeds OMPL with the YAML's seed plus the number of
 planning calls made so far in the episode (the same episode plans the same paths), and times each path under the
-IK's joint speed limits and the YAML's acceleration and jerk limits, sampled at the control period.
+joint speed limits it is given (what the position actuators sustain, `planning.velocity_headroom` of it) and the
+YAML's acceleration and jerk limits, sampled at the control period.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ import numpy as np
 
 from control.ik import DifferentialIK
 from control.planning.collision import ArmCollisionChecker, Upright, ik_arm_geoms
+from control.planning.errors import OffTheLine
 from control.planning.goals import goal_configurations
 from control.planning.params import PlanningParams
 from control.planning.path import JointPath
@@ -58,14 +60,17 @@ class TimedPath:
 
 
 class FreeSpacePlanner:
-    """Plans the free-space motions of one episode on `ik`'s model (see the module's docstring)."""
+    """Plans the free-space motions of one episode on `ik`'s model (see the module's docstring); its trajectories
+    keep within `velocity_limits` (rad/s per arm joint; default the IK's)."""
 
-    def __init__(self, ik: DifferentialIK, params: PlanningParams, control_dt: float, rotation_tolerance: float):
+    def __init__(self, ik: DifferentialIK, params: PlanningParams, control_dt: float, rotation_tolerance: float,
+                 velocity_limits: np.ndarray | None = None):
         self.ik, self.params = ik, params
         self.control_dt, self.rotation_tolerance = float(control_dt), float(rotation_tolerance)
         self.checker = ArmCollisionChecker(ik.model, ik_arm_geoms(ik), params.clearance, params.proximal_clearance,
                                            params.joint_margin)
-        self.limits = JointLimits(ik.velocity_limits, np.asarray(params.max_acceleration),
+        velocity = ik.velocity_limits if velocity_limits is None else np.asarray(velocity_limits, dtype=float)
+        self.limits = JointLimits(velocity, np.asarray(params.max_acceleration),
                                   np.asarray(params.max_jerk))
         self.calls = 0  # planning calls so far: each one's OMPL seed is params.seed plus this
 
@@ -85,6 +90,26 @@ class FreeSpacePlanner:
         record = PlannedMotion(motion, path.planner, path.planning_time, path.checks, path.length,
                                len(path.waypoints), trajectory.duration)
         return TimedPath(path, trajectory, record)
+
+    def plan_line(self, motion: str, start: np.ndarray, goal: np.ndarray) -> TimedPath:
+        """The straight joint segment from `start` to `goal` (rad), timed, when it is clear and keeps the tool
+        within `params.line_tolerance` (m) of the straight line between its two ends at every sample (a short
+        move between two nearby configurations, whose tool path the planner's obstacles alone would not keep
+        where the differential IK's line runs). Raises `control.planning.PlanningError` (`OffTheLine` when
+        only a detour or a bowed tool path is found)."""
+        timed = self.plan(motion, start, [goal])
+        if timed.path.planner != "direct":
+            raise OffTheLine(f"{motion}: the straight joint segment is blocked")
+        ends = [self.ik.tool_pose(q).translation() for q in (start, goal)]
+        axis = ends[1] - ends[0]
+        axis = axis / max(float(np.linalg.norm(axis)), 1e-12)
+        worst = 0.0
+        for q in timed.trajectory.positions:
+            off = self.ik.tool_pose(q).translation() - ends[0]
+            worst = max(worst, float(np.linalg.norm(off - np.dot(off, axis) * axis)))
+        if worst > self.params.line_tolerance:
+            raise OffTheLine(f"{motion}: the tool strays {worst * 1000:.1f} mm from the straight line")
+        return timed
 
     def goal_configurations(self, pose: mink.SE3, nominal: np.ndarray) -> list[np.ndarray]:
         """Clear configurations for the tool at `pose` from several IK seeds around `nominal` (rad), as

@@ -22,8 +22,13 @@ class PlanningParams:
     within goal_seed_spread rad of it); goal_tolerance (m): the IK residual a goal configuration may keep; goal_max_iterations: the IK solve's
     iteration limit for each of them.
     carry_max_tilt (rad): how far from upright a planned motion may tilt a held bottle.
-    max_acceleration (rad/s^2) and max_jerk (rad/s^3), per arm joint: the trajectories' limits (the velocity
-    limit is the IK's: what the position actuators sustain, `control.servo.actuator_velocity_limits`).
+    velocity_headroom: the trajectories' velocity limit per joint as this share of what the position actuators
+    sustain against the joints' damping (`control.servo.actuator_velocity_limits`; the IK asks at most
+    `ik.actuator_speed_headroom` of it). max_acceleration (rad/s^2) and max_jerk (rad/s^3), per arm joint: the
+    trajectories' other limits. settle_time (s): held at the end of a planned trajectory (which ends at rest)
+    before the next motion. line_tolerance (m): how far from the straight line the tool of a planned straight
+    move (the approach's descent from its first pose to the pregrasp, a timed joint segment) may stray; one
+    that strays further runs as the differential IK's line.
     """
 
     enabled: bool
@@ -40,14 +45,19 @@ class PlanningParams:
     goal_tolerance: float
     goal_max_iterations: int  # of the IK's solve for each goal seed
     carry_max_tilt: float
+    velocity_headroom: float
     max_acceleration: tuple[float, ...]
     max_jerk: tuple[float, ...]
+    settle_time: float
+    line_tolerance: float
 
     def __post_init__(self):
         for name in ("clearance", "proximal_clearance", "check_step", "range", "time_limit", "goal_seed_spread",
-                     "goal_tolerance", "carry_max_tilt"):
+                     "goal_tolerance", "carry_max_tilt", "line_tolerance"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"planning.{name} must be positive, got {getattr(self, name)}")
+        if not 0 < self.velocity_headroom <= 1:
+            raise ValueError(f"planning.velocity_headroom must be in (0, 1], got {self.velocity_headroom}")
         if self.joint_margin < 0 or self.max_checks < 1 or self.goal_seeds < 1:
             raise ValueError("planning.joint_margin must be >= 0, planning.max_checks and planning.goal_seeds >= 1")
         for name in ("max_acceleration", "max_jerk"):
