@@ -14,10 +14,12 @@ from control.ik import DifferentialIK
 from control.ik_model import ik_model_builder
 from control.planning import (
     ArmCollisionChecker,
+    FreeSpacePlanner,
     JointLimits,
     JointPath,
     JointSpacePlanner,
     NoValidGoal,
+    OffTheLine,
     StartInCollision,
     goal_configurations,
     ik_arm_geoms,
@@ -178,6 +180,62 @@ def test_goal_configurations_reach_the_pose_clear_and_distinct(blocked):
                                CONTROL.skills.ik_rotation_tolerance) == []
 
 
+def test_a_straight_move_is_planned_only_where_its_tool_keeps_to_the_line(blocked):
+    """`plan_line`: a joint-1 turn moves the tool on an arc about the joint's axis, which strays from the chord
+    between its ends by the arc's sagitta; the move is planned under a tolerance above that and refused below,
+    and a segment through the box is refused as blocked."""
+    ik, _ = blocked
+    dt, tol = CONTROL.skills.control_dt, CONTROL.skills.ik_rotation_tolerance
+    turn = 0.3
+    goal = LEFT + [turn, 0, 0, 0, 0, 0, 0]  # away from the box
+    # the tool's distance from joint 1's (vertical) axis, from the model itself
+    d = mujoco.MjData(ik.model)
+    d.qpos[:] = LEFT
+    mujoco.mj_kinematics(ik.model, d)
+    j1 = ik.model.joint(FRANKA.arm_joints[0]).id
+    radius = float(np.linalg.norm((d.site(FRANKA.tool_site).xpos - d.xanchor[j1])[:2]))
+    sagitta = radius * (1.0 - np.cos(turn / 2))
+    assert sagitta > 0.004
+    loose = FreeSpacePlanner(ik, replace(PLANNING, line_tolerance=sagitta + 0.001), dt, tol)
+    timed = loose.plan_line("descend", LEFT, goal)
+    assert timed.record.planner == "direct" and np.allclose(timed.trajectory.positions[-1], goal)
+    strict = FreeSpacePlanner(ik, replace(PLANNING, line_tolerance=sagitta - 0.001), dt, tol)
+    with pytest.raises(OffTheLine, match="strays") as err:
+        strict.plan_line("descend", LEFT, goal)
+    strayed = float(err.value.detail.split("strays ")[1].split(" mm")[0]) / 1000
+    assert abs(strayed - sagitta) < 3e-4
+    with pytest.raises(OffTheLine, match="blocked"):
+        loose.plan_line("descend", LEFT, RIGHT)
+
+
+def test_the_servo_keeps_a_timed_trajectory_to_a_fraction_of_a_milliradian(kitchen_scene):
+    """Along a timed joint move from the start pose (the approach's, at the trajectories' limits), the servo
+    with the trajectory's accelerations (their inertia fed forward, the arm at each sample at its time) keeps
+    every joint within 0.5 mrad of it and ends there; the same samples without them are missed by several
+    times that."""
+    from control.servo import actuator_velocity_limits
+    from control.skills import Skills
+
+    errors = {}
+    for with_accelerations in (True, False):
+        sim = kitchen_scene(0)
+        ik = DifferentialIK(ik_model_builder(sim.scene.robot_spec, FRANKA).build(), CONTROL.ik, FRANKA,
+                            q0=sim.arm_qpos())
+        limits = JointLimits(actuator_velocity_limits(sim.model, FRANKA, PLANNING.velocity_headroom),
+                             np.array(PLANNING.max_acceleration), np.array(PLANNING.max_jerk))
+        path = JointPath(np.array([sim.arm_qpos(), READY]), "test", 0.0, 0)
+        traj = time_parameterise(path, limits, CONTROL.skills.control_dt)
+        skills = Skills(sim, ik, CONTROL.skills, FRANKA)
+        res = skills.follow_joints(traj.positions, settle=0.0,
+                                   accelerations=traj.accelerations if with_accelerations else None)
+        assert res.ok, res.detail
+        errors[with_accelerations] = max(skills.tracking.joint_moving)
+        if with_accelerations:  # and it ends at rest on the goal
+            assert np.max(np.abs(sim.arm_qpos() - READY)) < 5e-4
+    assert errors[True] < 5e-4, errors
+    assert errors[False] > 3 * errors[True], errors
+
+
 def test_time_parameterised_path_respects_every_joint_limit_at_every_sample():
     limits = JointLimits(np.array([0.7, 0.7, 0.7, 0.7, 0.96, 0.96, 0.96]), np.array(PLANNING.max_acceleration),
                          np.array(PLANNING.max_jerk))
@@ -209,8 +267,9 @@ def test_time_parameterised_path_respects_every_joint_limit_at_every_sample():
 
 @pytest.mark.slow
 def test_episode_with_planning_on_runs_its_free_space_motions_planned_and_records_them():
-    """Oracle seed 0 with `planning.enabled`: the approach's joint move and the return after the pour run along
-    planned, timed paths; the record lists them in order (the approach first), the tracking summary has the
+    """Oracle seed 0 with `planning.enabled`: the approach's joint move, its descent to the pregrasp and the
+    return after the pour run along planned, timed paths; the record lists them in order, the tracking summary
+    has the
     planned paths' joint error, and the summary prints a line per planned motion."""
     from pour.cli import format_summary
     from pour.episode import run_episode
@@ -220,7 +279,7 @@ def test_episode_with_planning_on_runs_its_free_space_motions_planned_and_record
     result = record.result
     assert result.success, result.failure_detail
     motions = [m.motion for m in result.planned_motions]
-    assert motions[0] == "approach" and "return" in motions, motions
+    assert motions[:2] == ["approach", "descend"] and "return" in motions, motions
     assert all(m.duration_s > 0 and m.path_length_rad > 0 and m.waypoints >= 2 for m in result.planned_motions)
     out = record.to_dict()
     assert [m["motion"] for m in out["planned_motions"]] == motions
