@@ -50,7 +50,8 @@ _EVALUATE = """
 import json, sys, tempfile, time
 from pathlib import Path
 from pour.evaluate import EpisodeJob, run_evaluation
-perception, first, episodes, workers, out = sys.argv[1], int(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4]), sys.argv[5]
+perception, out = sys.argv[1], sys.argv[5]
+first, episodes, workers = (int(a) for a in sys.argv[2:5])
 jobs = [EpisodeJob(seed=s, perception=perception) for s in range(first, first + episodes)]
 with tempfile.TemporaryDirectory(prefix="throughput_ab_") as tmp:
     t0 = time.perf_counter()

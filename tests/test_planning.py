@@ -152,7 +152,7 @@ def test_same_seed_gives_the_same_path_whatever_was_planned_before(blocked):
     assert not (len(other.waypoints) == len(first.waypoints) and np.array_equal(other.waypoints, first.waypoints))
 
 
-def test_start_or_goals_in_collision_are_named(blocked):
+def test_start_or_goals_in_collision_or_past_a_limit_are_named(blocked):
     _, checker = blocked
     planner = JointSpacePlanner(checker, PLANNING)
     inside = (LEFT + RIGHT) / 2
@@ -160,6 +160,15 @@ def test_start_or_goals_in_collision_are_named(blocked):
         planner.plan(inside, [RIGHT], seed=0)
     with pytest.raises(NoValidGoal, match="none of 1 goal"):
         planner.plan(LEFT, [inside], seed=0)
+    # a goal nearer a joint limit than the sampling margin (as the IK may give one) is reached; one past the
+    # limit is not
+    near = LEFT.copy()
+    near[0] = checker.limits[0, 1] - PLANNING.joint_margin / 2
+    assert near[0] > checker.upper[0]
+    assert planner.plan(LEFT, [near], seed=0).planner == "direct"
+    near[0] = checker.limits[0, 1] + 0.01
+    with pytest.raises(NoValidGoal, match="outside the joint limits"):
+        planner.plan(LEFT, [near], seed=0)
 
 
 def test_goal_configurations_reach_the_pose_clear_and_distinct(blocked):

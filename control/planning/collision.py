@@ -56,8 +56,10 @@ class Contact:
 
 
 class ArmCollisionChecker:
-    """Valid configurations: within the joint limits less `joint_margin` (rad) and every watched pair at least its
-    clearance apart (m; `clearance` for the wrist and the hand, `upper_clearance` for links 2-3).
+    """Valid configurations: within the joint limits and every watched pair at least its clearance apart (m;
+    `clearance` for the wrist and the hand, `upper_clearance` for links 2-3). `lower` and `upper` (rad) are the
+    limits less `joint_margin`, where a sampling planner draws its configurations: the IK's own configurations
+    may come closer to a limit (it keeps none from them), and a path to one of them stays valid.
 
     It works on the IK's own model (a copy of the kitchen costs ~0.3 s): its contact bits and margins are set
     for the checks inside `applied()` and given back afterwards (the IK's limits read them only when made, and
@@ -70,8 +72,9 @@ class ArmCollisionChecker:
         self.geoms = geoms
         self.clearance, self.upper_clearance = float(clearance), float(upper_clearance)
         self.nq = model.nq
-        self.lower = model.jnt_range[:, 0] + joint_margin
-        self.upper = model.jnt_range[:, 1] - joint_margin
+        self.limits = model.jnt_range.copy()  # (nq, 2) rad
+        self.lower = self.limits[:, 0] + joint_margin
+        self.upper = self.limits[:, 1] - joint_margin
         self.checks = 0  # configurations checked so far (the planner's budget counts them)
         self.upright: Upright | None = None  # a held bottle's tilt bound, checked with the clearances
         self._depth = 0
@@ -115,7 +118,7 @@ class ArmCollisionChecker:
 
     def within_limits(self, q: np.ndarray) -> bool:
         q = np.asarray(q, dtype=float)
-        return bool(np.all(q >= self.lower) and np.all(q <= self.upper))
+        return bool(np.all(q >= self.limits[:, 0]) and np.all(q <= self.limits[:, 1]))
 
     def valid(self, q: Sequence[float]) -> bool:
         """Whether arm configuration `q` (rad) is within the limits and clear of every watched obstacle."""

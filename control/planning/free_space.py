@@ -27,7 +27,7 @@ from control.planning.trajectory import JointLimits, JointTrajectory, time_param
 
 @dataclass(frozen=True)
 class PlannedMotion:
-    """What one planned free-space motion was: its name (approach, back_off, return), what found its path
+    """What one planned free-space motion was: its name (approach, descend, back_off, return), what found its path
     ("direct": the straight joint segment was clear; else the OMPL planner), the wall-clock planning time (s),
     the collision checks it cost, the path's joint-space length (rad) and waypoints, and the timed trajectory's
     duration (s, simulated)."""

@@ -19,8 +19,8 @@ class PlanningParams:
     not a time, so that a planning call ends the same way on any machine); time_limit (s of wall clock): a
     safety stop on top of it. seed: the OMPL random seed of an episode's first planning call (each later call
     of the episode adds one). goal_seeds: IK seeds tried for a goal pose (the nominal one, then random ones
-    within goal_seed_spread rad of it); goal_tolerance (m): the IK residual a goal configuration may keep; goal_max_iterations: the IK solve's
-    iteration limit for each of them.
+    within goal_seed_spread rad of it); goal_tolerance (m): the IK residual a goal configuration may keep;
+    goal_max_iterations: the IK solve's iteration limit for each of them.
     carry_max_tilt (rad): how far from upright a planned motion may tilt a held bottle.
     velocity_headroom: the trajectories' velocity limit per joint as this share of what the position actuators
     sustain against the joints' damping (`control.servo.actuator_velocity_limits`; the IK asks at most

@@ -72,9 +72,11 @@ class JointSpacePlanner:
         ou.RNG.setSeed(int(seed) + 1)  # OMPL reads a seed of 0 as "pick one"
         space = ob.RealVectorStateSpace(n)
         bounds = ob.RealVectorBounds(n)
+        ends = np.vstack([start, *goals])  # the IK's configurations may lie nearer a limit than the margin
+        low, high = np.minimum(checker.lower, ends.min(axis=0)), np.maximum(checker.upper, ends.max(axis=0))
         for j in range(n):
-            bounds.setLow(j, float(checker.lower[j]))
-            bounds.setHigh(j, float(checker.upper[j]))
+            bounds.setLow(j, float(low[j]))
+            bounds.setHigh(j, float(high[j]))
         space.setBounds(bounds)
         setup = og.SimpleSetup(space)
         setup.setStateValidityChecker(lambda s: checker.clear([s[j] for j in range(n)]))
