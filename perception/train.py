@@ -376,6 +376,8 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
                    help="freeze everything but the affordance branch")
     p.add_argument("--mask-roi-sampling", choices=MASK_ROI_SAMPLING, default=None,
                    help="how positives fill --max-mask-rois (config default)")
+    p.add_argument("--roi-aligned", action=argparse.BooleanOptionalAction, default=None,
+                   help="RoIAlign with torchvision's half-cell correction (config default: off, the original's)")
     return p.parse_args(argv)
 
 
@@ -385,14 +387,9 @@ def main(argv: Sequence[str] | None = None) -> None:
 
     if args.threads > 0:
         torch.set_num_threads(args.threads)
-    changes = {k: v for k, v in (("min_size", args.min_size), ("max_size", args.max_size),
-                                 ("max_mask_rois_per_image", args.max_mask_rois),
-                                 ("mask_roi_sampling", args.mask_roi_sampling)) if v is not None}
     if args.fresh_branch and args.init is None:
         raise SystemExit("error: --fresh-branch keeps the affordance branch fresh on --init's weights: pass --init")
-    if args.mask_variant is not None:
-        changes.update(MASK_SIZE_VARIANTS[args.mask_variant])
-    cfg: AffordanceNetConfig = get_config(args.config, **changes)
+    cfg = model_config(args)
     schedule = resolve_schedule(args)
     model = AffordanceNet(cfg)
     try:
@@ -402,6 +399,17 @@ def main(argv: Sequence[str] | None = None) -> None:
         raise SystemExit(f"error: {e}") from None
     if hist:
         print(f"done: {len(hist)} iterations, last loss {hist[-1]['loss']:.4f}; weights in {args.out / 'model.pt'}")
+
+
+def model_config(args: argparse.Namespace) -> AffordanceNetConfig:
+    """The network configuration ``--config`` names with the command line's single-field changes."""
+    changes = {k: v for k, v in (("min_size", args.min_size), ("max_size", args.max_size),
+                                 ("max_mask_rois_per_image", args.max_mask_rois),
+                                 ("mask_roi_sampling", args.mask_roi_sampling),
+                                 ("roi_aligned", args.roi_aligned)) if v is not None}
+    if args.mask_variant is not None:
+        changes.update(MASK_SIZE_VARIANTS[args.mask_variant])
+    return get_config(args.config, **changes)
 
 
 def resolve_schedule(args: argparse.Namespace) -> TrainSchedule:

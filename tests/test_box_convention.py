@@ -79,3 +79,13 @@ def test_aligned_roi_align_is_torchvisions_half_cell_correction_and_off_by_defau
         torch.testing.assert_close(out, roi_align(feats["0"], boxes, (7, 7), spatial_scale=1 / 16,
                                                   sampling_ratio=2, aligned=flag))
     assert not torch.allclose(plain, aligned)
+
+
+def test_the_training_command_line_switches_roialign_half_cell_correction_and_keeps_the_default_otherwise():
+    from perception.train import model_config, parse_args
+
+    base = ["--data", "d", "--out", "o"]
+    assert model_config(parse_args(base)).roi_aligned is False
+    assert model_config(parse_args([*base, "--roi-aligned"])).roi_aligned is True
+    assert model_config(parse_args([*base, "--no-roi-aligned"])).roi_aligned is False
+    assert model_config(parse_args([*base, "--roi-aligned", "--min-size", "320"])).min_size == 320
