@@ -39,6 +39,7 @@ from perception.affordancenet.checkpoint import CheckpointError, read_checkpoint
 from perception.affordancenet.config import MASK_SIZE_VARIANTS, AffordanceNetConfig, get_config
 from perception.affordancenet.model import LOSS_KEYS, AffordanceNet
 from perception.affordancenet.roi_heads import MASK_ROI_SAMPLING
+from perception.affordancenet.warm_start import init_weights_from
 
 
 # ---------------------------------------------------------------------------------------------- augmentation
@@ -108,53 +109,6 @@ def freeze_all_but(model: AffordanceNet, prefix: str) -> int:
     if trainable == 0:
         raise ValueError(f"no parameter of the model starts with {prefix!r}: nothing would train")
     return trainable
-
-
-def init_weights_from(model: AffordanceNet, path: Path, fresh: Sequence[str] = ()) -> list[str]:
-    """Copy a checkpoint's weights into ``model`` (same architecture, inputs widened, or neutral additions).
-
-    Returns the keys that were not copied one to one, each tagged ``(widened)`` or ``(added)``:
-      * a weight whose input-channel dimension (dim 1) grew, e.g. the affordance branch's first convolution
-        when ``mask_roi_context`` is switched on, gets the stored weights in its first channels and zeros in
-        the new ones;
-      * a parameter the checkpoint lacks is accepted only if the model initialises it to zeros and zero makes
-        it the identity, e.g. the class FiLM of ``mask_class_conditioning`` (``heads.ClassFiLM``).
-    Either way the model starts out computing exactly what the checkpoint computed. Any other mismatch raises a
-    ``CheckpointError`` naming the file and the tensors.
-
-    ``fresh``: parameter-name prefixes (e.g. :data:`AFFORDANCE_BRANCH`) left as the model initialised them, on
-    both sides: a branch of another shape can start fresh on a checkpoint's backbone and detection head. Those
-    keys come back tagged ``(fresh)``.
-    """
-    def is_fresh(key: str) -> bool:
-        return any(key.startswith(p) for p in fresh)
-
-    stored = {k: v for k, v in read_checkpoint(path)["state_dict"].items() if not is_fresh(k)}
-    kept = [k for k in model.state_dict() if is_fresh(k)]
-    own = {k: v for k, v in model.state_dict().items() if not is_fresh(k)}
-    missing = sorted(set(own) - set(stored))
-    unexpected = sorted(set(stored) - set(own))
-    added = [k for k in missing if bool((own[k] == 0).all())]
-    missing = [k for k in missing if k not in added]
-    widened, bad = [], []
-    for key, value in own.items():
-        if key not in stored:
-            continue
-        old = stored[key].to(value.dtype)
-        if old.shape == value.shape:
-            value.copy_(old)
-        elif (old.dim() == value.dim() >= 2 and old.shape[0] == value.shape[0] and old.shape[2:] == value.shape[2:]
-              and old.shape[1] < value.shape[1]):
-            value.zero_()
-            value[:, : old.shape[1]].copy_(old)
-            widened.append(key)
-        else:
-            bad.append(f"{key} {tuple(old.shape)} -> {tuple(value.shape)}")
-    if missing or unexpected or bad:
-        raise CheckpointError(path, f"weights do not fit this model (missing {missing[:3]}, unexpected "
-                                    f"{unexpected[:3]}, shapes {bad[:3]})", "pass --init a checkpoint of the same --config")
-    return ([f"{k} (widened)" for k in widened] + [f"{k} (added)" for k in added]
-            + [f"{k} (fresh)" for k in kept])
 
 
 # ---------------------------------------------------------------------------------------------- schedule
@@ -376,6 +330,9 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
                    help="freeze everything but the affordance branch")
     p.add_argument("--mask-roi-sampling", choices=MASK_ROI_SAMPLING, default=None,
                    help="how positives fill --max-mask-rois (config default)")
+    p.add_argument("--anchor-ratios", type=float, nargs="+", default=None,
+                   help="RPN anchor aspect ratios, height/width (config default 0.5 1 2); with --init the RPN's "
+                        "outputs start from the checkpoint's nearest ratio")
     p.add_argument("--roi-aligned", action=argparse.BooleanOptionalAction, default=None,
                    help="RoIAlign with torchvision's half-cell correction (config default: off, the original's)")
     return p.parse_args(argv)
@@ -406,7 +363,9 @@ def model_config(args: argparse.Namespace) -> AffordanceNetConfig:
     changes = {k: v for k, v in (("min_size", args.min_size), ("max_size", args.max_size),
                                  ("max_mask_rois_per_image", args.max_mask_rois),
                                  ("mask_roi_sampling", args.mask_roi_sampling),
-                                 ("roi_aligned", args.roi_aligned)) if v is not None}
+                                 ("roi_aligned", args.roi_aligned),
+                                 ("anchor_ratios", None if args.anchor_ratios is None else tuple(args.anchor_ratios)))
+               if v is not None}
     if args.mask_variant is not None:
         changes.update(MASK_SIZE_VARIANTS[args.mask_variant])
     return get_config(args.config, **changes)

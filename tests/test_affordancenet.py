@@ -155,6 +155,30 @@ def test_roi_context_sees_the_whole_roi_and_widened_init_starts_identical(tmp_pa
         init_weights_from(AffordanceNet(tiny_config(fc_dim=64)), path)
 
 
+def test_a_warm_start_onto_more_anchor_ratios_keeps_every_old_anchors_outputs_and_seeds_new_ones_from_the_nearest(tmp_path):
+    torch.manual_seed(0)
+    old = AffordanceNet(tiny_config(anchor_ratios=(0.5, 1.0, 2.0))).eval()
+    path = save_checkpoint(tmp_path / "old.pt", old)
+    new = AffordanceNet(tiny_config(anchor_ratios=(0.25, 0.5, 1.0, 2.0, 4.0))).eval()
+    changed = init_weights_from(new, path)
+    assert sorted(changed) == sorted(f"rpn.head.{p}.{w} (anchors remapped)" for p in ("cls_logits", "bbox_pred")
+                                     for w in ("weight", "bias"))
+    feats = torch.randn(1, old.backbone.out_channels, 6, 8)
+    with torch.no_grad():
+        (old_obj,), (old_box,) = old.rpn.head([feats])
+        (new_obj,), (new_box,) = new.rpn.head([feats])
+    n_sizes = len(old.cfg.anchor_sizes)
+    assert new_obj.shape[1] == 5 * n_sizes and new_box.shape[1] == 4 * 5 * n_sizes
+    # ratio-major anchors: the old ratios 0.5, 1, 2 are the new ratio indices 1, 2, 3; 0.25 starts as 0.5, 4 as 2
+    for new_r, old_r in ((0, 0), (1, 0), (2, 1), (3, 2), (4, 2)):
+        for s in range(n_sizes):
+            a, b = new_r * n_sizes + s, old_r * n_sizes + s
+            assert torch.equal(new_obj[:, a], old_obj[:, b])
+            assert torch.equal(new_box[:, 4 * a:4 * a + 4], old_box[:, 4 * b:4 * b + 4])
+    with pytest.raises(CheckpointError, match="anchor sizes"):
+        init_weights_from(AffordanceNet(tiny_config(anchor_sizes=(16, 32, 64, 128, 256))), path)
+
+
 def test_class_film_conditions_the_branch_and_starts_as_the_identity(tmp_path):
     torch.manual_seed(0)
     head = AffordanceHead(8, 4, 4, 1, NUM_AFFORDANCES, num_classes=11).eval()
