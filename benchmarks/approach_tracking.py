@@ -19,7 +19,6 @@ Writes JSON to benchmarks/results/approach_tracking.json or `--out`.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import sys
 from pathlib import Path
 
@@ -29,12 +28,14 @@ from tqdm import tqdm
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
 from benchmarks._common import machine, write_json  # noqa: E402
+from benchmarks.planning_ab import control_params_by_planning  # noqa: E402
+from control.observer import NullObserver  # noqa: E402
 
 MOTIONS = ("joint move", "onto the first pose", "descent", "slide to the grasp")
 PLANNED = ("joint move", "descent", "slide to the grasp")  # the planned joint move ends on the first pose
 
 
-class ApproachWatch:
+class ApproachWatch(NullObserver):
     """Wraps the skills' tool lines and joint paths while the approach phase runs (its observer hears the
     phases) and keeps each motion's kind ("tool" m / "joint" rad), simulated time and errors."""
 
@@ -81,7 +82,7 @@ class ApproachWatch:
         for name, fn in self._originals.items():
             setattr(self.skills_cls, name, fn)
 
-    # the episode observer's hooks (control.observer.EpisodeObserver)
+    # the episode observer's hooks it listens to (control.observer.EpisodeObserver)
     def on_phase(self, name) -> None:
         if name is self.phase_approach:
             self.in_approach, self.motions = True, []
@@ -89,15 +90,6 @@ class ApproachWatch:
     def on_phase_end(self, name) -> None:
         if name is self.phase_approach:
             self.in_approach = False
-
-    def on_tracking(self, position_error: float, rotation_error: float) -> None:
-        pass
-
-    def on_attempt(self, attempt) -> None:
-        pass
-
-    def on_pour_placement(self, placement) -> None:
-        pass
 
 
 def _summary(runs: list[dict], names: tuple[str, ...]) -> dict:
@@ -124,12 +116,8 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
 
     from pour.episode import run_episode
-    from pour.scene import load_control_params
-    from sim import TaskConfig
 
-    base = load_control_params(TaskConfig.load())
-    params = {on: dataclasses.replace(base, planning=dataclasses.replace(base.planning, enabled=on))
-              for on in (False, True)}
+    params = control_params_by_planning()
     runs: dict[bool, list[dict]] = {False: [], True: []}
     seeds = list(range(args.seed, args.seed + args.episodes))
     for seed in tqdm(seeds, desc="seeds"):

@@ -54,6 +54,16 @@ def _side(records: list[dict]) -> dict:
     }
 
 
+def control_params_by_planning() -> dict:
+    """The scene YAML's control parameters with `planning.enabled` False and True (the keys)."""
+    from pour.scene import load_control_params
+    from sim import TaskConfig
+
+    base = load_control_params(TaskConfig.load())
+    return {on: dataclasses.replace(base, planning=dataclasses.replace(base.planning, enabled=on))
+            for on in (False, True)}
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--objects", default="train", choices=["train", "novel", "primitives"])
@@ -64,12 +74,8 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
 
     from pour.episode import run_episode
-    from pour.scene import load_control_params
-    from sim import TaskConfig
 
-    base = load_control_params(TaskConfig.load())
-    params = {on: dataclasses.replace(base, planning=dataclasses.replace(base.planning, enabled=on))
-              for on in (False, True)}
+    params = control_params_by_planning()
     records: dict[bool, list[dict]] = {False: [], True: []}
     seeds = list(range(args.seed, args.seed + args.episodes))
     info = machine()
