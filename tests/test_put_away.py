@@ -45,6 +45,9 @@ def test_a_tool_across_the_rim_with_its_working_part_outside_is_dropped():
 def test_a_tool_on_the_counter_beside_the_bowl_is_dropped():
     v = judge_put_away(_tool([0.3, 0.5, 1.625], [0.33, 0.5, 1.62]), BOWL, UPRIGHT, UPRIGHT, VERDICT)
     assert not v.success and v.failure_reason.value == "dropped"
+    # the detail says where each part lies from the opening: 20 - 7 cm beyond the rim, 1.618 + 0.06 - 1.625 below
+    assert v.detail == ("the tool came to rest outside the container (its centre of mass 13.0 cm beyond the rim, "
+                        "5.3 cm below it; its working part 16.0 cm beyond the rim, 5.8 cm below it)")
 
 
 def test_a_knocked_over_or_pushed_container_fails_whatever_the_tool():

@@ -90,6 +90,16 @@ def over_opening(volume: InnerVolume, pose: ContainerPose, point: np.ndarray, he
     return volume.rim_z < z <= volume.rim_z + height and float(np.hypot(x, y)) <= volume.rim_radius
 
 
+def where(volume: InnerVolume, pose: ContainerPose, point: np.ndarray) -> str:
+    """Where a world point lies from the container's opening, in words: how far (cm) beyond the inner wall's
+    radius at the rim, or inside it, and how far above or below the rim."""
+    x, y, z = pose.local(point)
+    radial = float(np.hypot(x, y)) - volume.rim_radius
+    side = f"{radial * 100:.1f} cm beyond the rim" if radial > 0 else f"{-radial * 100:.1f} cm inside the rim"
+    height = z - volume.rim_z
+    return f"{side}, {abs(height) * 100:.1f} cm {'above' if height >= 0 else 'below'} it"
+
+
 def judge_put_away(tool: ToolState, volume: InnerVolume, start: ContainerPose, end: ContainerPose,
                    params: VerdictParams) -> PutAwayVerdict:
     """The verdict on a finished put-away (the controller's own failures are named before this is asked)."""
@@ -108,7 +118,9 @@ def judge_put_away(tool: ToolState, volume: InnerVolume, start: ContainerPose, e
     if shift > params.container_max_shift:
         return verdict(FailureReason.CONTAINER_KNOCKED, f"the container moved {shift * 100:.1f} cm")
     if placement == "outside":
-        return verdict(FailureReason.DROPPED, "the tool came to rest outside the container")
+        return verdict(FailureReason.DROPPED, "the tool came to rest outside the container (its centre of mass "
+                                              f"{where(volume, end, tool.com)}; its working part "
+                                              f"{where(volume, end, tool.working_centre)})")
     if tool.speed > params.rest_speed:
         return verdict(FailureReason.TIMEOUT, f"the tool still moves at {tool.speed:.2f} m/s")
     return verdict(None, "")
