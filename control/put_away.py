@@ -24,7 +24,9 @@ from control.franka import FrankaSpec
 from control.ik import DifferentialIK
 from control.motion import LinearMotion, signed_yaw
 from control.observer import EpisodeObserver, NullObserver
+from control.joint_moves import JointMoves
 from control.outcome import FailureReason, PlanInfeasible
+from control.planning import FreeSpacePlanner, PlanningError
 from control.robot import RobotInterface
 from control.skills import SkillParams, SkillResult, Skills
 from control.put_away_placing import Placing
@@ -51,7 +53,9 @@ class PutAway:
     (`TOOL_OBSTACLE`). `release_after`: the phase after which the hand opens ("place"; an earlier one drops the
     tool where the hand is, e.g. to check that the verdict sees it). `look_again()`, called once the tool is
     lifted, returns the targets of a second look at the container (None: keep the first look's); the place is
-    re-planned for them.
+    re-planned for them. `free_space`: the joint move from the start to high above the handle is planned and
+    timed by it (against every obstacle the IK model holds, the whole arm watched) instead of tried along a few
+    straight joint routes.
     """
 
     def __init__(self, robot: RobotInterface, ik: DifferentialIK, targets: PutAwayTargets,
@@ -59,13 +63,16 @@ class PutAway:
                  franka: FrankaSpec, observer: EpisodeObserver = NullObserver(),
                  before_phase: Callable[[PutAwayPhase], None] | None = None, time_limit: float = float("inf"),
                  release_after: PutAwayPhase | str = PutAwayPhase.PLACE,
-                 look_again: Callable[[], PutAwayTargets | None] | None = None):
+                 look_again: Callable[[], PutAwayTargets | None] | None = None,
+                 free_space: FreeSpacePlanner | None = None):
         self.robot, self.ik, self.params, self.franka = robot, ik, params, franka
         self.base = np.asarray(robot_base, dtype=float)
         self.placing = Placing(targets, params, self.base)
         self.observer = observer
         self.skills = Skills(robot, ik, skill_params, franka, observer)
         self.skills.deadline = time_limit
+        self.free_space = free_space
+        self.moves = JointMoves(self.skills, free_space)
         self._before_phase = before_phase or (lambda name: None)
         allowed = PUT_AWAY_PHASES[:PUT_AWAY_PHASES.index(PutAwayPhase.PLACE) + 1]
         if release_after not in [p.value for p in allowed]:
@@ -99,7 +106,14 @@ class PutAway:
                            mink.SE3.from_rotation_and_translation(grasp_rot, grasp_pos), lifted, over, release,
                            retreat, np.zeros(0), closing_sign)
         plan.approach_q = self._rehearse(plan)
-        plan.route = self._route(plan.approach_q, plan.grasp)
+        if self.free_space is None:
+            plan.route = self._route(plan.approach_q, plan.grasp)
+            return plan
+        try:
+            plan.planned_route = self.free_space.plan("approach", self.robot.arm_qpos(), [plan.approach_q])
+        except PlanningError as err:
+            raise PlanInfeasible(f"no planned joint move to above the handle ({err.detail})") from None
+        plan.route = [plan.approach_q]
         return plan
 
     def replan_place(self, plan: PutAwayPlan, targets: PutAwayTargets) -> None:
@@ -291,14 +305,19 @@ class PutAway:
         return out
 
     def _approach(self, plan: PutAwayPlan) -> SkillResult:
-        """Joint moves (checked clear before the run) to high above the handle, the IK down to above it with the
+        """Joint moves (checked clear before the run, or planned and timed) to high above the handle, the IK down to above it with the
         tool among the obstacles, then onto the handle with the tool dropped from them and the grasp's small
         margin to the counter."""
         sk = self.skills
-        for q in plan.route:
-            res = sk.move_joints(q)
+        if plan.planned_route is not None:
+            res, _ = self.moves.move("approach", plan.approach_q, timed=plan.planned_route)
             if not res.ok:
                 return res
+        else:
+            for q in plan.route:
+                res = sk.move_joints(q)
+                if not res.ok:
+                    return res
         sk.ik.set_posture(plan.approach_q)
         res = sk.move_to(plan.above_grasp)
         if not res.ok:
@@ -375,4 +394,4 @@ class PutAway:
 
     def _result(self, res: SkillResult, phase: PutAwayPhase | str, sign: float) -> PutAwayResult:
         return PutAwayResult(res.ok, res.reason, res.detail, str(phase), dict(self.phase_times),
-                             self.skills.tracking.summary(), sign)
+                             self.skills.tracking.summary(), sign, tuple(self.moves.records))

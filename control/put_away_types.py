@@ -13,6 +13,7 @@ import mink
 import numpy as np
 
 from control.outcome import FailureReason
+from control.planning import PlannedMotion, TimedPath
 from strict_config import Signed
 
 TOOL_OBSTACLE = 0  # the tool is the first of the IK model's obstacles: avoided until the hand is above it
@@ -120,6 +121,8 @@ class PutAwayPlan:
     approach_q: np.ndarray
     closing_sign: float
     route: list[np.ndarray] = field(default_factory=list)  # the joint moves' goals from the start to approach_q
+    # with a free-space planner: the planned, timed joint path from the start to approach_q (the route unused)
+    planned_route: TimedPath | None = None
 
 
 @dataclass
@@ -133,6 +136,7 @@ class PutAwayResult:
     phase_times: dict[str, float] = field(default_factory=dict)
     tracking: dict[str, float] = field(default_factory=dict)
     closing_sign: float = 1.0
+    planned_motions: tuple[PlannedMotion, ...] = ()  # the free-space motions that ran planned, in order
 
 
 def top_down_rotation(closing_xy: np.ndarray, pitch: float = 0.0) -> mink.SO3:

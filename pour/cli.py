@@ -47,6 +47,8 @@ DEFAULT_REPORT = Path("reports/eval.json")
 
 def format_summary(outcome: dict) -> str:
     """A one-screen summary of one episode's outcome record."""
+    from control.planning import PlannedMotion  # ompl and mujoco: only when a summary is printed
+
     precision = f" ({outcome['perception_precision']})" if outcome.get("perception_precision") else ""
     lines = [f"episode seed {outcome.get('seed')}  perception {outcome.get('perception')}{precision}  "
              f"target {outcome.get('target')}  objects {outcome.get('objects')}"]
@@ -88,10 +90,7 @@ def format_summary(outcome: dict) -> str:
         lines.append(f"  {PourPlacement(**outcome['pour_placement']).describe()}")
     for phase, seconds in (outcome.get("phase_times") or {}).items():
         lines.append(f"  phase {phase:<16s} {seconds:6.2f} s")
-    for m in outcome.get("planned_motions") or []:
-        lines.append(f"  planned {m['motion']:<14s} {m['planner']}, {m['waypoints']} waypoints, "
-                     f"{m['path_length_rad']:.2f} rad, {m['duration_s']:.2f} s, planned in "
-                     f"{1000 * m['planning_time_s']:.0f} ms")
+    lines += [f"  {PlannedMotion.from_dict(m).describe()}" for m in outcome.get("planned_motions") or []]
     lines.append(f"  poured {outcome.get('poured_fraction', 0):.2f}  spilled {outcome.get('spilled_fraction', 0):.2f}  "
                  f"in bottle {outcome.get('in_bottle_fraction', 0):.2f}  wall time {outcome.get('wall_time', 0):.1f} s")
     verdict = "SUCCESS" if outcome.get("success") else f"FAILED: {outcome.get('failure_reason')}"

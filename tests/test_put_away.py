@@ -141,6 +141,20 @@ def test_an_episode_whose_fingers_open_after_the_lift_ends_dropped():
     assert not record.success and record.failure_reason == "dropped" and record.placement == "outside"
 
 
+@pytest.mark.slow
+def test_a_handle_that_no_straight_joint_route_reaches_is_reached_along_a_planned_path():
+    # seed 70025: the nakiri beside the pan, every straight joint route to above its handle passes the counter's
+    # clutter closer than the IK's margin
+    unplanned = run_put_away_episode(70025, perception="oracle", config_overrides=["planning.enabled=false"])
+    assert not unplanned.success and unplanned.failure_reason == "ik_infeasible"
+    assert "no joint move to above the handle" in unplanned.failure_detail
+    assert not unplanned.to_dict().get("planned_motions")
+    planned = run_put_away_episode(70025, perception="oracle")
+    assert planned.success, planned.failure_detail
+    (motion,) = planned.to_dict()["planned_motions"]
+    assert motion["motion"] == "approach" and motion["planner"] == "RRTConnect" and motion["duration_s"] > 0
+
+
 def test_the_carried_tool_is_lifted_over_the_obstacles_its_sweep_passes_near_and_no_other():
     from control.put_away import PutAwayTargets
     from control.put_away_placing import Placing

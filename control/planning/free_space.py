@@ -49,6 +49,11 @@ class PlannedMotion:
     def from_dict(raw: dict[str, Any]) -> "PlannedMotion":
         return PlannedMotion(**raw)
 
+    def describe(self) -> str:
+        """One line for a summary: the motion, what found its path, its size, duration and planning time."""
+        return (f"planned {self.motion:<14s} {self.planner}, {self.waypoints} waypoints, {self.path_length_rad:.2f} "
+                f"rad, {self.duration_s:.2f} s, planned in {1000 * self.planning_time_s:.0f} ms")
+
 
 @dataclass(frozen=True)
 class TimedPath:

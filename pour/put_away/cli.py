@@ -18,6 +18,8 @@ DISTURBANCES = (DisturbanceKind.NONE, DisturbanceKind.CONTAINER_SHIFT, Disturban
 
 
 def format_summary(rec: dict) -> str:
+    from control.planning import PlannedMotion  # ompl and mujoco: only when a summary is printed
+
     lines = [f"put-away seed {rec['seed']}  perception {rec['perception']}  tool {rec['tool']}  "
              f"container {rec['target']}  objects {rec['objects']}",
              "  families " + ", ".join(f"{k} {v}" for k, v in rec["families"].items())]
@@ -27,6 +29,7 @@ def format_summary(rec: dict) -> str:
         lines.append(f"  {name:<22s} {value}")
     for phase, seconds in (rec.get("phase_times") or {}).items():
         lines.append(f"  phase {phase:<14s} {seconds:6.2f} s")
+    lines += [f"  {PlannedMotion.from_dict(m).describe()}" for m in rec.get("planned_motions") or []]
     for note in rec.get("look_notes") or []:
         lines.append(f"  look {note}")
     if rec.get("disturbance"):

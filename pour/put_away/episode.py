@@ -22,6 +22,7 @@ from control.ik import DifferentialIK
 from control.ik_model import ik_model_builder, move_obstacle
 from control.observer import EpisodeObserver, ObserverGroup
 from control.outcome import FailureReason
+from control.planning import FreeSpacePlanner, PlannedMotion
 from control.put_away import PutAway, PutAwayMotionParams, PutAwayPhase, PutAwayTargets
 from control.servo import actuator_velocity_limits
 from perception.geometry import (
@@ -84,10 +85,14 @@ class PutAwayRecord:
     look_notes: tuple[str, ...] = ()  # what each look after the first saw
     disturbance: dict[str, Any] | None = None  # pour.disturbance.AppliedDisturbance.to_dict(), when one was asked
     task: str = "put_away"
+    planned_motions: tuple[PlannedMotion, ...] = ()  # the free-space motions that ran planned (control.planning)
 
     def to_dict(self) -> dict[str, Any]:
         out = asdict(self)
         out["detections"] = [dict(d) for d in self.detections]
+        out.pop("planned_motions")
+        if self.planned_motions:  # absent when none ran planned (the planner off), as in the pour's records
+            out["planned_motions"] = [m.to_dict() for m in self.planned_motions]
         return out
 
 
@@ -336,10 +341,15 @@ def run_put_away_episode(seed: int, perception: str = "oracle", objects: FamilyS
     if recorder is not None:
         robot = recording.RecordedRobot(sim, recorder, franka.tool_site)
         watchers.append(robot)
+    free_space = FreeSpacePlanner(
+        ik, control.planning, control.skills.control_dt, control.skills.ik_rotation_tolerance,
+        actuator_velocity_limits(sim.model, franka, control.planning.velocity_headroom)) \
+        if control.planning.enabled else None
     controller = PutAway(robot, ik, targets, base, config.motion, control.skills, franka,
                          observer=ObserverGroup(*watchers),
                          before_phase=before_phase, time_limit=config.episode_time_limit,
-                         release_after=release_after, look_again=look_again if closed_loop else None)
+                         release_after=release_after, look_again=look_again if closed_loop else None,
+                         free_space=free_space)
     if config.grip_force > 0:
         set_grip_force(sim, config.grip_force, controller.expected_grip_widths()[0])
     result = controller.run()
@@ -360,6 +370,7 @@ def run_put_away_episode(seed: int, perception: str = "oracle", objects: FamilyS
     verdict: PutAwayVerdict = judge_put_away(tool_state, volume, start_pose, _container_pose(sim, container_name),
                                              config.verdict)
     common = dict(placement=verdict.placement, phase_times=result.phase_times, tracking=result.tracking,
+                  planned_motions=result.planned_motions,
                   detections=detections, targets=summary, container_shift_m=round(verdict.container_shift_m, 4),
                   tool_com_m=tuple(round(float(v), 4) for v in tool_state.com))
     if not result.ok:
