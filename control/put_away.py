@@ -53,9 +53,11 @@ class PutAway:
     (`TOOL_OBSTACLE`). `release_after`: the phase after which the hand opens ("place"; an earlier one drops the
     tool where the hand is, e.g. to check that the verdict sees it). `look_again()`, called once the tool is
     lifted, returns the targets of a second look at the container (None: keep the first look's); the place is
-    re-planned for them. `free_space`: the joint move from the start to high above the handle is planned and
-    timed by it (against every obstacle the IK model holds, the whole arm watched) instead of tried along a few
-    straight joint routes.
+    re-planned for them. `free_space`: when none of the few straight joint routes from the start to high above
+    the handle keeps clear, that move is planned and timed by it (against every obstacle the IK model holds,
+    the whole arm watched). The straight routes come first: the IK model holds the kitchen only up to
+    `ik.environment_box`'s top, and a planned path from the start (the hand near the upper cabinets) may swing
+    the fingers into a cabinet handle above it.
     """
 
     def __init__(self, robot: RobotInterface, ik: DifferentialIK, targets: PutAwayTargets,
@@ -106,14 +108,16 @@ class PutAway:
                            mink.SE3.from_rotation_and_translation(grasp_rot, grasp_pos), lifted, over, release,
                            retreat, np.zeros(0), closing_sign)
         plan.approach_q = self._rehearse(plan)
-        if self.free_space is None:
-            plan.route = self._route(plan.approach_q, plan.grasp)
-            return plan
         try:
-            plan.planned_route = self.free_space.plan("approach", self.robot.arm_qpos(), [plan.approach_q])
-        except PlanningError as err:
-            raise PlanInfeasible(f"no planned joint move to above the handle ({err.detail})") from None
-        plan.route = [plan.approach_q]
+            plan.route = self._route(plan.approach_q, plan.grasp)
+        except PlanInfeasible as blocked:
+            if self.free_space is None:
+                raise
+            try:
+                plan.planned_route = self.free_space.plan("approach", self.robot.arm_qpos(), [plan.approach_q])
+            except PlanningError as err:
+                raise PlanInfeasible(f"{blocked.detail}; no planned path either ({err.detail})") from None
+            plan.route = [plan.approach_q]
         return plan
 
     def replan_place(self, plan: PutAwayPlan, targets: PutAwayTargets) -> None:
