@@ -45,6 +45,9 @@ def test_a_tool_across_the_rim_with_its_working_part_outside_is_dropped():
 def test_a_tool_on_the_counter_beside_the_bowl_is_dropped():
     v = judge_put_away(_tool([0.3, 0.5, 1.625], [0.33, 0.5, 1.62]), BOWL, UPRIGHT, UPRIGHT, VERDICT)
     assert not v.success and v.failure_reason.value == "dropped"
+    # the detail says where each part lies from the opening: 20 - 7 cm beyond the rim, 1.618 + 0.06 - 1.625 below
+    assert v.detail == ("the tool came to rest outside the container (its centre of mass 13.0 cm beyond the rim, "
+                        "5.3 cm below it; its working part 16.0 cm beyond the rim, 5.8 cm below it)")
 
 
 def test_a_knocked_over_or_pushed_container_fails_whatever_the_tool():
@@ -136,6 +139,20 @@ def test_a_handle_with_no_working_part_in_view_gives_no_grasp():
 def test_an_episode_whose_fingers_open_after_the_lift_ends_dropped():
     record = run_put_away_episode(4, perception="oracle", release_after="lift")
     assert not record.success and record.failure_reason == "dropped" and record.placement == "outside"
+
+
+@pytest.mark.slow
+def test_a_handle_that_no_straight_joint_route_reaches_is_reached_along_a_planned_path():
+    # seed 70025: the nakiri beside the pan, every straight joint route to above its handle passes the counter's
+    # clutter closer than the IK's margin
+    unplanned = run_put_away_episode(70025, perception="oracle", config_overrides=["planning.enabled=false"])
+    assert not unplanned.success and unplanned.failure_reason == "ik_infeasible"
+    assert "no joint move to above the handle" in unplanned.failure_detail
+    assert not unplanned.to_dict().get("planned_motions")
+    planned = run_put_away_episode(70025, perception="oracle")
+    assert planned.success, planned.failure_detail
+    (motion,) = planned.to_dict()["planned_motions"]
+    assert motion["motion"] == "approach" and motion["planner"] == "RRTConnect" and motion["duration_s"] > 0
 
 
 def test_the_carried_tool_is_lifted_over_the_obstacles_its_sweep_passes_near_and_no_other():
