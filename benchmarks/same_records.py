@@ -5,7 +5,8 @@
 
 Checks `REV` (and `--after`, default: the working tree) out into temporary git worktrees, runs the seeded
 episodes of every mode in each (the two revisions side by side, one process each), and compares the records
-field by field, leaving out what is timing (`wall_time`, `ik_time_ms`) or identity (`identity`). Prints one line
+field by field, leaving out what is wall-clock timing (`pour.record.WALL_CLOCK_FIELDS`, at any depth) or identity
+(`identity`). Prints one line
 per differing record and field, writes benchmarks/results/same_records.json, and exits 1 when any record differs.
 """
 
@@ -19,9 +20,10 @@ import tempfile
 from pathlib import Path
 
 from benchmarks._common import write_json
+from pour.record import without_wall_clock
 
 ROOT = Path(__file__).resolve().parents[1]
-TIMING_FIELDS = {"wall_time", "ik_time_ms", "identity"}
+IDENTITY_FIELDS = {"identity"}  # the run identity names the commit, which differs by design
 
 # Runs in the checked-out tree: its own modules, not this one's.
 RUNNER = """
@@ -61,7 +63,7 @@ def _records(path: Path) -> dict[tuple[str, int], dict]:
     out = {}
     for line in path.read_text().splitlines():
         r = json.loads(line)
-        out[(r["mode"], r["seed"])] = {k: v for k, v in r.items() if k not in TIMING_FIELDS}
+        out[(r["mode"], r["seed"])] = {k: v for k, v in without_wall_clock(r).items() if k not in IDENTITY_FIELDS}
     return out
 
 

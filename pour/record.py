@@ -66,3 +66,17 @@ class EpisodeRecord:
                 "detections": [dict(d) for d in self.detections], "targets": dict(self.targets),
                 "objects": self.objects, "families": dict(self.families), "closed_loop": self.closed_loop,
                 "looks": self.looks, "unchanged_looks": self.unchanged_looks, "disturbance": self.disturbance}
+
+
+# What a record measured of the machine rather than of the episode: it differs between two runs of the same seed.
+WALL_CLOCK_FIELDS = frozenset({"wall_time", "ik_time_ms", "planning_time_s"})
+
+
+def without_wall_clock(value: Any) -> Any:
+    """A record (a JSON-ready dict, at any depth) without its wall-clock fields (`WALL_CLOCK_FIELDS`): what two
+    runs of the same episode on any machine, any number of workers, must agree on."""
+    if isinstance(value, dict):
+        return {k: without_wall_clock(v) for k, v in value.items() if k not in WALL_CLOCK_FIELDS}
+    if isinstance(value, list):
+        return [without_wall_clock(v) for v in value]
+    return value

@@ -36,6 +36,7 @@ from pour.evaluate import (
     summarise,
 )
 from pour.evaluate import jobs as jobs_module
+from pour.record import without_wall_clock
 from pour.evaluate.report import markdown_report
 
 FAKE = "tests.fake_episodes:run"
@@ -368,5 +369,6 @@ def test_learned_records_are_the_same_at_one_and_two_workers(tmp_path):
     for workers in (1, 2):
         jobs = [EpisodeJob(s, "affordancenet") for s in seeds]
         records = run_evaluation(jobs, tmp_path / f"w{workers}.jsonl", workers=workers, progress=False)
-        out[workers] = [{k: v for k, v in r.items() if "time" not in k} for r in records]
+        out[workers] = [without_wall_clock(r) for r in records]
     assert out[1] == out[2]
+    assert any(r.get("planned_motions") for r in out[1])  # the planned motions are compared too, less their timing

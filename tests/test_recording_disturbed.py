@@ -107,7 +107,8 @@ def test_nothing_a_later_look_replaced_stays_on_screen(rows):
         if CLEAR in values:
             continue
         tilt = next(pt for pt, v in rows["/log/phases"] if "phase tilt" in v["TextLog:text"][0])
-        later = min([lt for _, lt, _ in looks if lt > t] + [tilt])
+        # a later look, not the frustum's own (its stamp and the row's time may differ in the last bits)
+        later = min([lt for _, lt, _ in looks if lt > t + 1e-6] + [tilt])
         assert CLEAR in _latest(frusta, later - 1e-6)  # cleared as the hand moved on: before the next look
     obstacles = {p: e for p, e in rows.items() if p.startswith("/world/targets/obstacles/")}
     assert obstacles

@@ -168,13 +168,16 @@ def test_the_legend_tells_every_affordance_apart(entities):
 @pytest.mark.slow
 def test_perception_is_hidden_in_3d_once_its_object_moves(entities):
     seen = _times(entities["/camera/rgb"], "EncodedImage:blob")
+    phases = list(zip(_times(entities["/log/phases"], "TextLog:text"), _column(entities["/log/phases"], "TextLog:text")))
+    grasp = next(t for t, text in phases if "phase grasp" in text[0])
+    lift = next(t for t, text in phases if "phase lift" in text[0])
     # the images the perception saw: the first look's, and the look before the pour (after the lift)
-    assert seen[0] == pytest.approx(0.3) and len(seen) == 2 and seen[1] > 11.0
+    assert seen[0] == pytest.approx(0.3) and len(seen) == 2 and seen[1] >= lift
     cleared = _times(entities["/world/targets/grasp_pose"], "Clear:is_recursive")
-    assert len(cleared) == 1 and 11.0 < cleared[0] < seen[1]  # cleared when the bottle leaves, after the grasp
+    assert len(cleared) == 1 and grasp < cleared[0] < seen[1]  # cleared when the bottle leaves, after the grasp
     # the bottle's points: cleared when it leaves, logged again in the hand by the second look, cleared as it moves on
     cleared = _times(entities["/world/affordance_points/bottle"], "Clear:is_recursive")
-    assert len(cleared) == 2 and 11.0 < cleared[0] < seen[1] < cleared[1]
+    assert len(cleared) == 2 and grasp < cleared[0] < seen[1] < cleared[1]
     # the pan stays put: its pour point and points go when the tilt begins (they would cover the stream), its
     # opening stays
     tilt = [t for t, text in zip(_times(entities["/log/phases"], "TextLog:text"),
