@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from benchmarks.same_records import TIMING_FIELDS, compare
+from benchmarks.same_records import IDENTITY_FIELDS, compare
+from pour.record import WALL_CLOCK_FIELDS, without_wall_clock
 
 
 def test_compare_names_each_differing_field_and_missing_record_and_ignores_timings():
@@ -14,4 +15,10 @@ def test_compare_names_each_differing_field_and_missing_record_and_ignores_timin
                      "oracle seed 0: poured_fraction 0.95 before, 0.9 after",
                      "oracle seed 1: only before has a record"]
     assert compare(before, before) == []
-    assert {"wall_time", "ik_time_ms"} <= TIMING_FIELDS and "phase_times" not in TIMING_FIELDS
+    assert {"wall_time", "ik_time_ms", "planning_time_s"} <= WALL_CLOCK_FIELDS and "phase_times" not in WALL_CLOCK_FIELDS
+    assert IDENTITY_FIELDS == {"identity"}
+    # wall-clock fields go at any depth; simulated times stay
+    planned = {"wall_time": 3.0, "phase_times": {"tilt": 3.5},
+               "planned_motions": [{"motion": "approach", "planning_time_s": 0.2, "duration_s": 2.9}]}
+    assert without_wall_clock(planned) == {"phase_times": {"tilt": 3.5},
+                                           "planned_motions": [{"motion": "approach", "duration_s": 2.9}]}
