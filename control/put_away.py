@@ -73,8 +73,7 @@ class PutAway:
         self.observer = observer
         self.skills = Skills(robot, ik, skill_params, franka, observer)
         self.skills.deadline = time_limit
-        self.free_space = free_space
-        self.moves = JointMoves(self.skills, free_space)
+        self.moves = JointMoves(self.skills, free_space)  # its planner: the free-space planner, or None
         self._before_phase = before_phase or (lambda name: None)
         allowed = PUT_AWAY_PHASES[:PUT_AWAY_PHASES.index(PutAwayPhase.PLACE) + 1]
         if release_after not in [p.value for p in allowed]:
@@ -111,13 +110,12 @@ class PutAway:
         try:
             plan.route = self._route(plan.approach_q, plan.grasp)
         except PlanInfeasible as blocked:
-            if self.free_space is None:
+            if self.moves.planner is None:
                 raise
             try:
-                plan.planned_route = self.free_space.plan("approach", self.robot.arm_qpos(), [plan.approach_q])
+                plan.planned_route = self.moves.planner.plan("approach", self.robot.arm_qpos(), [plan.approach_q])
             except PlanningError as err:
                 raise PlanInfeasible(f"{blocked.detail}; no planned path either ({err.detail})") from None
-            plan.route = [plan.approach_q]
         return plan
 
     def replan_place(self, plan: PutAwayPlan, targets: PutAwayTargets) -> None:

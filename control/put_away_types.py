@@ -121,7 +121,8 @@ class PutAwayPlan:
     approach_q: np.ndarray
     closing_sign: float
     route: list[np.ndarray] = field(default_factory=list)  # the joint moves' goals from the start to approach_q
-    # with a free-space planner: the planned, timed joint path from the start to approach_q (the route unused)
+    # where every straight route is blocked and a free-space planner is given: the planned, timed joint path from
+    # the start to approach_q, run instead of the route (then empty)
     planned_route: TimedPath | None = None
 
 

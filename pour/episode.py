@@ -24,7 +24,6 @@ from control.config import ControlParams
 from control.ik import DifferentialIK
 from control.ik_model import ik_model_builder
 from control.phases import PHASE_SIMULATION, LiquidMode, Phase, PhaseSimulation
-from control.planning import FreeSpacePlanner
 from control.servo import actuator_velocity_limits
 from perception.geometry import (
     GeometryError,
@@ -44,7 +43,7 @@ from perception.geometry import (
 from pour.disturbance import Disturbance, DisturbanceMoment, DisturbanceRun
 from pour.perception import OraclePerception, Perception, PerceptionResult
 from pour.record import EpisodeRecord
-from pour.scene import franka_spec, load_control_params, load_geometry_params
+from pour.scene import franka_spec, free_space_planner, load_control_params, load_geometry_params
 from scenes import DEFAULT_TASK_CONFIG
 from scenes.iit_aff import OBJECT_ID
 from sim import Frame, KitchenSim, TaskConfig
@@ -286,10 +285,7 @@ class Episode:
                                           (frame, objects))
         else:  # the open loop: one attempt, no lift check, no new look
             sequencer = replace(sequencer, grasp=replace(sequencer.grasp, attempts=1, verify_lift=0.0))
-        free_space = FreeSpacePlanner(
-            ik, params.planning, params.skills.control_dt, params.skills.ik_rotation_tolerance,
-            actuator_velocity_limits(sim.model, franka, params.planning.velocity_headroom)) \
-            if params.planning.enabled else None
+        free_space = free_space_planner(sim.model, ik, franka, params)
         run = PickAndPour(robot, ik, targets, base, sequencer, params.skills, franka,
                           observer=ObserverGroup(*watchers), lookout=self.lookout, before_phase=self.before_phase,
                           free_space=free_space).run()

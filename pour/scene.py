@@ -16,8 +16,13 @@ from typing import Iterable
 
 from sim import TaskConfig  # first: it chooses the GL backend before MuJoCo loads
 
+import mujoco  # noqa: E402
+
 from control import FrankaSpec  # noqa: E402
 from control.config import ControlParams  # noqa: E402
+from control.ik import DifferentialIK  # noqa: E402
+from control.planning import FreeSpacePlanner  # noqa: E402
+from control.servo import actuator_velocity_limits  # noqa: E402
 from perception.geometry import GeometryParams  # noqa: E402
 from scenes import DEFAULT_TASK_CONFIG  # noqa: E402
 from strict_config import ConfigError, NonNegative, from_mapping, project  # noqa: E402
@@ -59,6 +64,16 @@ def load_control_params(config: TaskConfig) -> ControlParams:
         return ControlParams.from_mapping(config.control, shared)
     except ConfigError as err:
         raise config.locate(err) from None
+
+
+def free_space_planner(model: mujoco.MjModel, ik: DifferentialIK, franka: FrankaSpec,
+                       params: ControlParams) -> FreeSpacePlanner | None:
+    """The episode's joint-space planner on `ik`, its trajectories within `planning.velocity_headroom` of what
+    `model`'s position actuators sustain; None with `planning.enabled` off. Both tasks' episodes make theirs here."""
+    if not params.planning.enabled:
+        return None
+    return FreeSpacePlanner(ik, params.planning, params.skills.control_dt, params.skills.ik_rotation_tolerance,
+                            actuator_velocity_limits(model, franka, params.planning.velocity_headroom))
 
 
 def franka_spec(config: TaskConfig) -> FrankaSpec:

@@ -22,7 +22,7 @@ from control.ik import DifferentialIK
 from control.ik_model import ik_model_builder, move_obstacle
 from control.observer import EpisodeObserver, ObserverGroup
 from control.outcome import FailureReason
-from control.planning import FreeSpacePlanner, PlannedMotion
+from control.planning import PlannedMotion
 from control.put_away import PutAway, PutAwayMotionParams, PutAwayPhase, PutAwayTargets
 from control.servo import actuator_velocity_limits
 from perception.geometry import (
@@ -39,7 +39,7 @@ from perception.handle_grasp import HandleGrasp, HandleGraspParams, NoHandleGras
 from pour.disturbance import Disturbance, DisturbanceKind, DisturbanceMoment, DisturbanceRun
 from pour.episode import make_perception, perceive, warm_sim
 from pour.put_away.config import PutAwayConfig
-from pour.scene import franka_spec, load_control_params, load_geometry_params
+from pour.scene import franka_spec, free_space_planner, load_control_params, load_geometry_params
 from pour.perception import OraclePerception, Perception
 from pour.put_away.verdict import (
     ContainerPose,
@@ -341,10 +341,7 @@ def run_put_away_episode(seed: int, perception: str = "oracle", objects: FamilyS
     if recorder is not None:
         robot = recording.RecordedRobot(sim, recorder, franka.tool_site)
         watchers.append(robot)
-    free_space = FreeSpacePlanner(
-        ik, control.planning, control.skills.control_dt, control.skills.ik_rotation_tolerance,
-        actuator_velocity_limits(sim.model, franka, control.planning.velocity_headroom)) \
-        if control.planning.enabled else None
+    free_space = free_space_planner(sim.model, ik, franka, control)
     controller = PutAway(robot, ik, targets, base, config.motion, control.skills, franka,
                          observer=ObserverGroup(*watchers),
                          before_phase=before_phase, time_limit=config.episode_time_limit,
