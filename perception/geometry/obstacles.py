@@ -1,9 +1,12 @@
-"""The prisms that bound what the gripper must not hit: a cylinder for a round object, a box for a long one.
+"""The prisms that bound what the gripper must not hit: a cylinder for a round object, a box for a long one (a
+box per labelled part when the parts' boxes are the tighter bound).
 
 World frame z up, metres, radians.
 """
 
 from __future__ import annotations
+
+from typing import Sequence
 
 import numpy as np
 
@@ -49,3 +52,29 @@ def obstacle_from_points(points: np.ndarray, class_id: int, surface_z: float, pa
         bound = float(np.linalg.norm(half))
         return Obstacle(centre, bound, surface_z, top, class_id, half_extents_xy=half, yaw=yaw)
     return Obstacle(c, r, surface_z, top, class_id)
+
+
+def obstacles_by_part(parts: Sequence[np.ndarray], class_id: int, surface_z: float, params: GeometryParams,
+                      surface_margin: float = 0.0) -> list[Obstacle]:
+    """An object's obstacles from its points grouped by affordance label: one prism per part for an elongated
+    object, else the one prism of `obstacle_from_points` (an empty list when too few points).
+
+    One box around a whole tool is as wide as its widest part and as tall as its tallest along its whole length:
+    a mallet's box, 8 cm wide and 4.5 cm high from the head to the end of its 2 cm handle, covered the grasp of a
+    flask standing 8 cm beside the handle (every plan "grasp pose unreachable" by 24-28 mm). Each part's own
+    prism bounds the same points tighter: the handle thin and low, the head wide and high. A round object keeps
+    its one cylinder: only its near side is seen, and a prism per part would shrink towards the camera. Parts
+    with fewer than `MIN_POINTS` points (stray labels along a boundary, inside the other parts' prisms to a few
+    pixels) get no prism of their own; with fewer than two parts' prisms the whole object's box is kept.
+    """
+    parts = [np.asarray(p, dtype=float).reshape(-1, 3) for p in parts]
+    whole = obstacle_from_points(np.concatenate(parts) if parts else np.zeros((0, 3)), class_id, surface_z,
+                                 params, surface_margin)
+    if whole is None:
+        return []
+    if not whole.is_box:
+        return [whole]
+    pieces = [obstacle_from_points(p, class_id, surface_z, params, surface_margin)
+              for p in parts if len(p) >= MIN_POINTS]
+    pieces = [p for p in pieces if p is not None]
+    return pieces if len(pieces) >= 2 else [whole]
