@@ -88,6 +88,10 @@ workspace:
   # The source's and the target's centres must also lie inside this annulus around the robot base (xy distance).
   reach_radius: [0.36, 0.70]
   min_clearance: 0.03              # gap between object footprints (m)
+  # The put-away's tool keeps this gap (m) from the bottle's footprint: the open hand, 20 cm across its closing
+  # direction, comes down over the handle with its body up to 10 cm to each side, and the bottle is the one
+  # object taller than the hand's fingers (beside it the IK stops 9-40 mm short of the pose above the handle).
+  tool_bottle_clearance: 0.11
   max_placement_tries: 200         # per object
   layout_restarts: 30              # fresh source + target pairs before giving up
 

@@ -88,6 +88,7 @@ class WorkspaceConfig:
     y_range: Range
     reach_radius: Annotated[Range, NonNegative]
     min_clearance: NonNegativeFloat
+    tool_bottle_clearance: NonNegativeFloat
     max_placement_tries: PositiveInt
     layout_restarts: PositiveInt
 

@@ -87,6 +87,11 @@ def _footprint_world(geometry: ObjectGeometry, p: Placement) -> list[tuple[float
     return [(p.x + c * dx - s * dy, p.y + s * dx + c * dy, r) for dx, dy, r in geometry.footprint.circles]
 
 
+def _clear_of(circles: list[tuple[float, float, float]], other: list[tuple[float, float, float]], gap: float) -> bool:
+    """Whether every circle of one footprint keeps `gap` (m) from every circle of the other."""
+    return all(math.hypot(x - ox, y - oy) >= r + orad + gap for x, y, r in circles for ox, oy, orad in other)
+
+
 def _fits(cfg: TaskConfig, circles: list[tuple[float, float, float]], placed: list[list[tuple[float, float, float]]],
           centre: tuple[float, float], must_reach: bool) -> bool:
     ws = cfg.workspace
@@ -98,12 +103,7 @@ def _fits(cfg: TaskConfig, circles: list[tuple[float, float, float]], placed: li
         dist = math.hypot(centre[0] - bx, centre[1] - by)
         if not ws.reach_radius[0] <= dist <= ws.reach_radius[1]:
             return False
-    for other in placed:
-        for x, y, r in circles:
-            for ox, oy, orad in other:
-                if math.hypot(x - ox, y - oy) < r + orad + ws.min_clearance:
-                    return False
-    return True
+    return all(_clear_of(circles, other, ws.min_clearance) for other in placed)
 
 
 def shifted_placement(cfg: TaskConfig, objects: list[ObjectInstance], name: str, distance: float,
@@ -125,9 +125,11 @@ def shifted_placement(cfg: TaskConfig, objects: list[ObjectInstance], name: str,
 
 def sample_layout(cfg: TaskConfig, rng: np.random.Generator, geometries: list[ObjectGeometry],
                   roles: list[str]) -> list[Placement | None]:
-    """Non-overlapping placements inside the workspace; the source and the target also within reach.
+    """Non-overlapping placements inside the workspace; the source, the target and the tool also within reach.
 
-    The target stands at a distance from the source inside `task.bottle_target_distance`. Raises
+    The target stands at a distance from the source inside `task.bottle_target_distance`; the tool (the
+    put-away's, placed after both) keeps `workspace.tool_bottle_clearance` from the source, so that the hand can
+    come down over its handle. Raises
     `SceneConfigError` when the source or the target cannot be fitted after `workspace.max_placement_tries`
     attempts; a distractor that does not fit is left out (None), since a crowded counter simply has fewer.
     """
@@ -159,6 +161,8 @@ def _try_layout(cfg: TaskConfig, rng: np.random.Generator, geometries: list[Obje
                 x, y = float(rng.uniform(*ws.x_range)), float(rng.uniform(*ws.y_range))
             p = Placement(geometry.kind, x, y, yaw)
             circles = _footprint_world(geometry, p)
+            if role == "tool" and not _clear_of(circles, placed[0], ws.tool_bottle_clearance):
+                continue
             if _fits(cfg, circles, placed, (x, y), must_reach=role != "distractor"):
                 placed.append(circles)
                 placements.append(p)

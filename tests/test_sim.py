@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from typing import NamedTuple
 import mujoco
 import numpy as np
@@ -588,3 +589,32 @@ def test_a_non_positive_particle_pitch_is_refused_not_a_hang():
         bad = replace(cfg, liquid=replace(cfg.liquid, particle_radius=radius, spawn_gap=gap))
         with pytest.raises(SceneConfigError, match=r"liquid\.particle_radius"):
             KitchenSim(bad, target="bowl", distractor_count=0).reset(0)
+
+
+def _layout_gaps(cfg: TaskConfig, seeds: range) -> list[float]:
+    """Over seeded layouts of a bottle, a bowl, a 26 cm tool and two distractors (footprints as circles), the gap
+    (m) between the tool's footprint and the bottle's."""
+    from sim.kitchen import _footprint_world, sample_layout
+    from sim.objects import Footprint, ObjectGeometry
+
+    tool = ObjectGeometry("hammer", OBJECT_ID["hammer"], Footprint([(x, 0.0, 0.02) for x in (-0.11, 0.0, 0.11)]),
+                          0.04)
+    geometries = [ObjectGeometry("bottle", OBJECT_ID["bottle"], Footprint([(0.0, 0.0, 0.04)]), 0.2),
+                  ObjectGeometry("bowl", OBJECT_ID["bowl"], Footprint([(0.0, 0.0, 0.09)]), 0.07), tool, tool, tool]
+    roles = ["source", "target", "tool", "distractor", "distractor"]
+    gaps = []
+    for seed in seeds:
+        bottle, _, placed, *_ = sample_layout(cfg, np.random.default_rng(seed), geometries, roles)
+        gaps.append(min(math.hypot(x - bx, y - by) - r - br
+                        for x, y, r in _footprint_world(tool, placed)
+                        for bx, by, br in _footprint_world(geometries[0], bottle)))
+    return gaps
+
+
+def test_the_put_away_tool_lies_where_the_hand_can_come_down_beside_the_bottle():
+    cfg = TaskConfig.load()
+    gaps = _layout_gaps(cfg, range(60))
+    assert min(gaps) >= cfg.workspace.tool_bottle_clearance == pytest.approx(0.11)
+    # without the rule the same draws put the tool nearer than that (the test can fail)
+    loose = replace(cfg, workspace=replace(cfg.workspace, tool_bottle_clearance=cfg.workspace.min_clearance))
+    assert min(_layout_gaps(loose, range(60))) < 0.11

@@ -18,7 +18,7 @@ from perception.geometry.container import (best_container, compute_container_tar
                                            estimate_pour)
 from perception.geometry.depth_change import DepthChangeParams, RegionChange, region_change
 from perception.geometry.fitting import fit_circle_xy, radius_profile, reject_outliers, robust_gauss_newton
-from perception.geometry.obstacles import obstacle_from_points, obstacles_by_part
+from perception.geometry.obstacles import obstacle_from_points, obstacles_by_part, part_clouds
 from perception.geometry.params import GeometryParams
 from perception.geometry.points import backproject, near_axis_xy
 from perception.geometry.targets import compute_task_targets
@@ -32,7 +32,7 @@ __all__ = [
     "NoPourTarget", "Obstacle", "PerceivedObject", "PourTarget", "RegionChange", "TaskTargets", "backproject",
     "best_container", "compute_container_targets", "compute_task_targets", "container_targets", "estimate_bottle",
     "estimate_pour", "fit_circle_xy", "grasp_from_bottle", "grasp_height", "near_axis_xy", "obstacle_from_points",
-    "obstacles_by_part",
+    "obstacles_by_part", "part_clouds",
     "on_bottle", "radius_profile", "region_change", "reject_outliers", "remeasure_bottle", "robust_gauss_newton",
     "surface_around",
 ]

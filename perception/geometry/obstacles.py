@@ -6,13 +6,13 @@ World frame z up, metres, radians.
 
 from __future__ import annotations
 
-from typing import Sequence
+from typing import Callable, Sequence
 
 import numpy as np
 
 from perception.geometry.fitting import reject_outliers
 from perception.geometry.params import GeometryParams
-from perception.geometry.types import MIN_POINTS, Obstacle
+from perception.geometry.types import MIN_POINTS, Obstacle, PerceivedObject
 
 
 def obstacle_from_points(points: np.ndarray, class_id: int, surface_z: float, params: GeometryParams,
@@ -78,3 +78,10 @@ def obstacles_by_part(parts: Sequence[np.ndarray], class_id: int, surface_z: flo
               for p in parts if len(p) >= MIN_POINTS]
     pieces = [p for p in pieces if p is not None]
     return pieces if len(pieces) >= 2 else [whole]
+
+
+def part_clouds(o: PerceivedObject, mask: np.ndarray, cloud: Callable[[np.ndarray], np.ndarray]
+                ) -> list[np.ndarray]:
+    """The world points of `mask`'s pixels of object `o`, one array per affordance label found there (label 0,
+    where a mask holds unlabelled pixels, is a part too: every pixel is in one array)."""
+    return [cloud(mask & (o.affordance == label)) for label in np.unique(o.affordance[mask])]

@@ -5,13 +5,13 @@ World frame z up, metres.
 
 from __future__ import annotations
 
-from typing import Callable, Sequence
+from typing import Sequence
 
 import numpy as np
 
 from perception.geometry.bottle import estimate_bottle, grasp_from_bottle, on_bottle, surface_around
 from perception.geometry.container import best_container, container_targets
-from perception.geometry.obstacles import obstacles_by_part
+from perception.geometry.obstacles import obstacles_by_part, part_clouds
 from perception.geometry.params import GeometryParams
 from perception.geometry.points import backproject, near_axis_xy
 from perception.geometry.types import (AFF_CONTAIN, AFF_WRAP_GRASP, CLASS_BOTTLE, MIN_POINTS, GeometryError,
@@ -64,9 +64,3 @@ def compute_task_targets(objects: Sequence[PerceivedObject], depth: np.ndarray, 
         obstacles.extend(obstacles_by_part(parts, o.class_id, bottle.bottom_z, params, params.obstacle_surface_margin))
     return TaskTargets(bottle, grasp, pour, tuple(obstacles), bottle.bottom_z)
 
-
-def part_clouds(o: PerceivedObject, mask: np.ndarray, cloud: Callable[[np.ndarray], np.ndarray]
-                ) -> list[np.ndarray]:
-    """The world points of `mask`'s pixels of object `o`, one array per affordance label found there (label 0,
-    where a mask holds unlabelled pixels, is a part too: every pixel is in one array)."""
-    return [cloud(mask & (o.affordance == label)) for label in np.unique(o.affordance[mask])]

@@ -33,6 +33,8 @@ from perception.geometry import (
     backproject,
     compute_container_targets,
     obstacle_from_points,
+    obstacles_by_part,
+    part_clouds,
     surface_around,
 )
 from perception.handle_grasp import HandleGrasp, HandleGraspParams, NoHandleGrasp, handle_grasp
@@ -133,11 +135,9 @@ def put_away_targets(objects: Sequence[PerceivedObject], frame: Frame, tool_clas
     obstacles = [tool_obstacle, *container_obstacles]  # the tool first: control.put_away.TOOL_OBSTACLE
     claimed = tool.mask | container.mask
     for o in sorted((o for o in objects if o is not tool and o is not container), key=lambda o: -o.score):
-        obs = obstacle_from_points(cloud(o.mask & ~claimed), o.class_id, surface, geometry,
-                                   geometry.obstacle_surface_margin)
+        obstacles.extend(obstacles_by_part(part_clouds(o, o.mask & ~claimed, cloud), o.class_id, surface, geometry,
+                                           geometry.obstacle_surface_margin))
         claimed = claimed | o.mask
-        if obs is not None:
-            obstacles.append(obs)
     passing = tuple((float(o.centre_xy[0]), float(o.centre_xy[1]), float(o.radius), float(o.top_z))
                     for o in obstacles[1:])
     handles = tuple((float(o.centre_xy[0]), float(o.centre_xy[1]), float(o.radius)) for o in container_obstacles[1:])
