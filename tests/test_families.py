@@ -72,14 +72,16 @@ def test_every_set_has_a_family_for_every_class_and_novel_families_are_new():
 
 
 def test_a_family_set_draws_only_its_families_and_records_them():
+    """The scenes `KitchenSim.reset(seed)` builds (its draws, without the liquid's settling)."""
+    from sim.kitchen import build_scene
+
     seen: dict[str, set[str]] = {s.value: set() for s in FamilySet}
     for family_set in FamilySet:
-        sim = KitchenSim(family_set=family_set)
         # an imported object records its asset's <group>/<name>
         allowed = {(f.object_class, f.params["asset"] if f.shape == "asset" else f.name)
                    for cls in CONFIG.families for f in CONFIG.families_of(cls, family_set)}
         for seed in range(3):
-            scene = sim.reset(seed)
+            scene = build_scene(CONFIG, np.random.default_rng(seed), family_set=family_set)
             assert scene.family_set is family_set
             for obj in scene.objects:
                 assert (obj.kind, obj.family) in allowed
