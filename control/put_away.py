@@ -6,8 +6,9 @@ along the fingers' closing axis, x = y x z.
 
 Placing: the tool is carried level with its handle's axis along the robot base -> container direction, the
 handle on the robot's side, and lowered until its lowest point is `release_clearance` above the rim with its
-working part's centre over the opening's centre (its far end at least `far_end_inset` inside the far wall); the
-open hand lets it fall the rest of the way, working part first,
+working part's centre over the opening's centre, or further in until the grasp is `grasp_inset` inside the near
+rim (its far end at least `far_end_inset` inside the far wall); the open hand lets it fall the rest of the way,
+working part first,
 the handle coming to rest on or over the near rim (a tool longer than the opening need not fit inside).
 """
 

@@ -59,9 +59,13 @@ class Placing:
         """The released tool's footprint as a segment (far end, handle end) for a heading `axis`."""
         t, p = self.targets, self.params
         # the working part's centre over the opening's centre (a hammer's head sinks deepest there; released with
-        # its far end at the far wall, a block head lay across a bowl's rim), the far end no nearer the far wall
-        # than far_end_inset
-        beyond = min(t.reach - t.working_along, t.opening_radius - p.far_end_inset)
+        # its far end at the far wall, a block head lay across a bowl's rim), or further in until the grasp is
+        # grasp_inset inside the near rim (a spatula's centre of mass lies 2-3 cm behind the grasp, in its
+        # handle: released with its head centred over a small bowl, it tipped out over the near rim), the far
+        # end no nearer the far wall than far_end_inset
+        centred = t.reach - t.working_along
+        grasp_inside = t.reach - (t.opening_radius - p.grasp_inset)
+        beyond = min(max(centred, grasp_inside), t.opening_radius - p.far_end_inset)
         far_end = np.asarray(t.opening_centre[:2]) + beyond * axis
         return far_end, far_end - (t.reach + t.tail) * axis
 

@@ -65,6 +65,7 @@ class PutAwayMotionParams:
     carry_speed: float
     carry_angular_speed: float  # rad/s: the held tool turning to its release heading (its far end swings fast)
     far_end_inset: float  # the tool's far end this far inside the container's far wall at the release
+    grasp_inset: float  # the grasp this far inside the near rim at the release, where far_end_inset allows
     release_clearance: float  # of the tool's lowest point above the rim at the release
     release_pitch: float  # rad: the most the held tool's far end dips below the horizontal at the release
     floor_clearance: float  # the dipped far end stays this far above the counter's height

@@ -972,6 +972,9 @@ put_away:
     carry_speed: 0.15
     carry_angular_speed: 0.3       # rad/s; at the skills' 0.8 a knife's blade swung out of the fingers
     far_end_inset: 0.015           # the tool's far end at least this far inside the far wall at the release
+    # and, as far as far_end_inset allows, the grasp this far inside the near rim (a spatula's centre of mass lies
+    # 2-3 cm behind its grasp: with its head centred over a small bowl it tipped out over the near rim)
+    grasp_inset: 0.035
     release_clearance: 0.015       # of the tool's lowest point above the rim at the release
     # At the release the held tool's far end dips into the container by up to release_pitch (rad) below the
     # horizontal, staying inside the cone from the rim to floor_clearance above the counter at the centre (a

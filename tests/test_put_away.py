@@ -176,6 +176,32 @@ def test_the_carried_tool_is_lifted_over_the_obstacles_its_sweep_passes_near_and
     assert Placing(targets_clear, motion, base).swept_top(np.array([0.4, 0.0]), np.array([1.0, 0.0])) == -np.inf
 
 
+def test_the_release_puts_the_grasp_inside_the_near_rim_as_far_as_the_far_wall_allows():
+    """The released tool's footprint along +x over an opening of radius 7.7 cm at the origin: a spatula (head
+    centre 5.5 cm ahead of the grasp, far end 10 cm) is moved in from its head-centred place until its grasp is
+    `grasp_inset` inside the near rim; a long knife stays at the far-wall bound; a hammer whose centred place
+    already has its grasp inside keeps that place."""
+    from control.put_away import PutAwayTargets
+    from control.put_away_placing import Placing
+
+    motion = PutAwayConfig.from_task_config(TaskConfig.load()).motion
+    axis = np.array([1.0, 0.0])
+
+    def grasp_x(reach: float, working_along: float) -> float:
+        targets = PutAwayTargets(grasp_centre=np.array([0.0, -0.3, 1.63]), axis=axis, closing=np.array([0.0, 1.0]),
+                                 width=0.02, tool_bottom_z=1.618, reach=reach, tail=0.15,
+                                 opening_centre=np.array([0.0, 0.0, 1.68]), opening_radius=0.077,
+                                 passing=(), working_along=working_along)
+        far_end, _ = Placing(targets, motion, np.zeros(3)).release_segment(axis)
+        assert far_end[0] <= 0.077 - motion.far_end_inset + 1e-9  # never nearer the far wall
+        return float(far_end[0] - reach)
+
+    assert motion.grasp_inset == pytest.approx(0.035)
+    assert grasp_x(0.10, 0.055) == pytest.approx(-(0.077 - 0.035))  # head-centred it would be at -5.5 cm
+    assert grasp_x(0.20, 0.10) == pytest.approx(0.077 - 0.015 - 0.20)  # the far-wall bound wins
+    assert grasp_x(0.06, 0.03) == pytest.approx(-0.03)  # centred, the grasp 4.7 cm inside already
+
+
 @pytest.mark.parametrize("closing", [(0.0, 1.0), (0.0, -1.0), (0.6, -0.8)])
 def test_the_release_pitch_dips_the_tools_far_end_and_keeps_the_fingers_closing_axis(closing):
     from control.put_away import top_down_rotation
