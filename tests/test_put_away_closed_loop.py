@@ -52,3 +52,43 @@ def test_the_recording_holds_the_handle_the_grasp_the_placement_and_the_outcome(
     (_, outcome), = rows["/log/outcome"]
     assert outcome["TextDocument:text"][0].startswith("**SUCCESS**")
     assert f"at rest {record.placement} the pan" in outcome["TextDocument:text"][0]
+
+
+class _UnsureLater:
+    """The oracle, except that after the first look the container is not seen; asked for it as a required class,
+    an unsure "container" is offered instead: the bottle, misread (as a learned detector's best guess may be)."""
+
+    name, needs_rgb, needs_labels = "affordancenet", False, True
+
+    def __init__(self, container_class: int):
+        from pour.perception import OraclePerception
+
+        self.oracle, self.container_class, self.looks = OraclePerception(), container_class, 0
+
+    def perceive(self, frame, required_classes=()):
+        from dataclasses import replace
+
+        from scenes.iit_aff import OBJECT_ID
+
+        result = self.oracle.perceive(frame, required_classes)
+        self.looks += 1
+        if self.looks == 1:
+            return result
+        objects = [o for o in result.objects if o.class_id != self.container_class]
+        if self.container_class in required_classes:
+            bottle = next(o for o in objects if o.class_id == OBJECT_ID["bottle"])
+            objects.append(replace(bottle, class_id=self.container_class, score=0.3))
+        return replace(result, objects=tuple(objects))
+
+
+@pytest.mark.slow
+def test_the_look_before_the_transport_takes_confident_detections_only():
+    """Seed 3's pan unseen at the second look: the place stays where the first look put it (an unsure best
+    "pan", the bottle, re-planned the release onto the bottle when the look asked for the class)."""
+    from scenes.iit_aff import OBJECT_ID
+
+    detector = _UnsureLater(OBJECT_ID["pan"])
+    record = run_put_away_episode(SEED, perception="affordancenet", detector=detector)
+    assert detector.looks == 2 and record.looks == 2
+    assert "no pan" in record.look_notes[0] and "the first look's kept" in record.look_notes[0]
+    assert record.success, record.failure_detail

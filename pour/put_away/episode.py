@@ -306,7 +306,10 @@ def run_put_away_episode(seed: int, perception: str = "oracle", objects: FamilyS
         """The second look, with the tool lifted: the container's opening again; new targets when it moved
         more than `relook_min_shift` (a nearer estimate of an unmoved container is not worth a re-plan)."""
         nonlocal replanned
-        now, fresh = look((OBJECT_ID[container_kind],))
+        # confident detections only, as the pour's look before the pour: with the tool held over the counter the
+        # container may be hidden, and the best unsure one is then another object (learned, a "pan" 48 cm away
+        # re-planned the place onto the counter)
+        now, fresh = look(())
         try:
             pour, container_obstacles = compute_container_targets(
                 fresh.objects, now.depth, now.intrinsics, now.world_from_camera, OBJECT_ID[container_kind],
