@@ -171,6 +171,10 @@ geometry:
   rim_band: 0.012                  # top band of a container used for the opening fit
   rim_profile_band: 0.004          # top of the rim band whose radius profile gives the opening's axis and radius
   rim_slice: 0.002                 # height of one slice of that profile
+  # An opening fitted wider than this (m; the widest container, a pan, is 12 cm), or centred farther than this
+  # from its rim points, is a degenerate fit, not a container: a learned pan's rim band once put its axis 93 km
+  # away.
+  max_opening_radius: 0.2
   # Points farther than radius + this from the fitted bottle axis are not the bottle's (for its base and
   # shoulder, and for its neighbours' obstacles).
   bottle_axis_margin: 0.01

@@ -100,3 +100,26 @@ def test_a_container_mask_that_takes_the_bottle_keeps_its_opening(geometry_scene
                                  np.where(bottle.mask, AFF_CONTAIN, container.affordance), container.score)
         again = s.targets_with([greedy if o is container else o for o in s.objects])
         assert np.allclose(again.pour.centre, s.targets.pour.centre, atol=1e-9), s.container.family
+
+
+def _rim_points(centre_xy, radius: float, arc: float, rng) -> np.ndarray:
+    """Points of a container's top 1 cm (z 1.65-1.66) on an arc of `arc` rad of a circle, as a rim band shows."""
+    angle = rng.uniform(0.0, arc, 800)
+    r = radius + rng.normal(0.0, 0.0005, 800)
+    return np.column_stack([centre_xy[0] + r * np.cos(angle), centre_xy[1] + r * np.sin(angle),
+                            rng.uniform(1.65, 1.66, 800)])
+
+
+def test_an_opening_fitted_wider_than_any_container_is_refused_not_used():
+    """The rim band of a true 8 cm bowl gives its opening; one along an almost straight line (a learned mask's
+    strip across the counter) fits a circle metres wide, which is an error naming the fit, not a target."""
+    from perception.geometry.container import estimate_pour
+    from perception.geometry.types import GeometryError
+
+    rng = np.random.default_rng(0)
+    bowl = estimate_pour(_rim_points((0.1, 0.5), 0.08, 2 * np.pi, rng), None, OBJECT_ID["bowl"], GEOMETRY)
+    assert np.allclose(bowl.centre[:2], [0.1, 0.5], atol=0.003)
+    assert bowl.radius == pytest.approx(0.08 - GEOMETRY.wall_thickness_prior / 2, abs=0.003)
+    strip = _rim_points((0.1, 0.5 - 3.0), 3.0, 0.06, rng)  # 18 cm of a 3 m circle: nearly straight
+    with pytest.raises(GeometryError, match="opening fit degenerate"):
+        estimate_pour(strip, None, OBJECT_ID["pan"], GEOMETRY)

@@ -44,6 +44,10 @@ def estimate_pour(contain_points: np.ndarray, object_points: np.ndarray | None, 
         r_mid = float(slope * rim + intercept)
         centre_xy = axis
     radius = r_mid - params.wall_thickness_prior / 2
+    off = float(np.linalg.norm(np.asarray(centre_xy) - np.median(band[:, :2], axis=0)))
+    if not (0.0 < radius <= params.max_opening_radius and off <= params.max_opening_radius):
+        raise GeometryError(f"container opening fit degenerate: radius {radius:.3g} m, centre {off:.3g} m from its "
+                            f"rim points (each at most {params.max_opening_radius} m)")
     centre = np.array([centre_xy[0], centre_xy[1], rim])
     mouth = centre + np.array([0.0, 0.0, params.pour_mouth_clearance])
     return PourTarget(centre, radius, rim, mouth, class_id)

@@ -32,6 +32,7 @@ class GeometryParams:
     rim_band: float  # top band of a container used for the opening fit
     rim_profile_band: float  # top of the rim band whose radius profile gives the opening's axis and radius
     rim_slice: float  # height of one slice of that profile
+    max_opening_radius: float  # a fitted opening wider than this is a degenerate fit, not a container
     bottle_axis_margin: float  # points farther than radius + this from the bottle's axis are not the bottle's
     container_axis_margin: float  # a neighbour's points within outer radius + this of the container's axis are its
     extreme_percentile: Percentile  # a region's lowest / highest point: this percentile / 100 minus it (stray pixels)
