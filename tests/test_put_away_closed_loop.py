@@ -83,12 +83,25 @@ class _UnsureLater:
 
 @pytest.mark.slow
 def test_the_look_before_the_transport_takes_confident_detections_only():
-    """Seed 3's pan unseen at the second look: the place stays where the first look put it (an unsure best
-    "pan", the bottle, re-planned the release onto the bottle when the look asked for the class)."""
+    """Seed 3's pan pushed 5 cm after the first look and unseen at the second: the place stays where the first
+    look put it (an unsure best "pan", the bottle, re-planned the release onto the bottle when the look asked for
+    the class)."""
+    from scenes.iit_aff import OBJECT_ID
+
+    detector = _UnsureLater(OBJECT_ID["pan"])
+    record = run_put_away_episode(SEED, perception="affordancenet", detector=detector, disturbance=SHIFT)
+    assert detector.looks == 2 and record.looks == 2
+    assert "no pan" in record.look_notes[0] and "the first look's kept" in record.look_notes[0]
+
+
+@pytest.mark.slow
+def test_an_unmoved_container_keeps_its_place_whatever_the_second_perception_says():
+    """Undisturbed, the pan's pixels of the first look measure the same depth at the second: its place stands
+    without the fresh detections (a detector that then misreads the bottle as the pan does not move it)."""
     from scenes.iit_aff import OBJECT_ID
 
     detector = _UnsureLater(OBJECT_ID["pan"])
     record = run_put_away_episode(SEED, perception="affordancenet", detector=detector)
-    assert detector.looks == 2 and record.looks == 2
-    assert "no pan" in record.look_notes[0] and "the first look's kept" in record.look_notes[0]
+    assert record.looks == 2 and "the pan is where it was" in record.look_notes[0]
+    assert "% same depth" in record.look_notes[0]
     assert record.success, record.failure_detail

@@ -31,10 +31,12 @@ from perception.geometry import (
     Obstacle,
     PerceivedObject,
     backproject,
+    best_container,
     compute_container_targets,
     obstacle_from_points,
     obstacles_by_part,
     part_clouds,
+    region_change,
     surface_around,
 )
 from perception.handle_grasp import HandleGrasp, HandleGraspParams, NoHandleGrasp, handle_grasp
@@ -310,6 +312,15 @@ def run_put_away_episode(seed: int, perception: str = "oracle", objects: FamilyS
         # container may be hidden, and the best unsure one is then another object (learned, a "pan" 48 cm away
         # re-planned the place onto the counter)
         now, fresh = look(())
+        # the container's pixels of the first look measuring the same depth: it has not moved (the pour's look
+        # before the pour asks the same first; learned, a confident "pan" fit 10-22 cm from an unmoved one
+        # re-planned the release beside it)
+        change = region_change(best_container(seen.objects, OBJECT_ID[container_kind]).mask, frame.depth, now.depth,
+                               geometry.container_unchanged)
+        if change.unchanged(geometry.container_unchanged):
+            looks.append(f"{now.time:.2f} s before the transport: the {container_kind} is where it was "
+                         f"({change.describe()})")
+            return None
         try:
             pour, container_obstacles = compute_container_targets(
                 fresh.objects, now.depth, now.intrinsics, now.world_from_camera, OBJECT_ID[container_kind],
