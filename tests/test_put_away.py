@@ -143,13 +143,13 @@ def test_an_episode_whose_fingers_open_after_the_lift_ends_dropped():
 
 @pytest.mark.slow
 def test_a_handle_that_no_straight_joint_route_reaches_is_reached_along_a_planned_path():
-    # seed 70025: the nakiri beside the pan, every straight joint route to above its handle passes the counter's
+    # seed 73018: a bread knife into a pan, every straight joint route to above its handle passes the counter's
     # clutter closer than the IK's margin
-    unplanned = run_put_away_episode(70025, perception="oracle", config_overrides=["planning.enabled=false"])
+    unplanned = run_put_away_episode(73018, perception="oracle", config_overrides=["planning.enabled=false"])
     assert not unplanned.success and unplanned.failure_reason == "ik_infeasible"
     assert "no joint move to above the handle" in unplanned.failure_detail
     assert not unplanned.to_dict().get("planned_motions")
-    planned = run_put_away_episode(70025, perception="oracle")
+    planned = run_put_away_episode(73018, perception="oracle")
     assert planned.success, planned.failure_detail
     (motion,) = planned.to_dict()["planned_motions"]
     assert motion["motion"] == "approach" and motion["planner"] == "RRTConnect" and motion["duration_s"] > 0
