@@ -57,10 +57,8 @@ def compute_task_targets(objects: Sequence[PerceivedObject], depth: np.ndarray, 
     claimed = b.mask | c.mask
     container_reach = obstacles[0].radius + params.container_axis_margin
     for o in sorted((o for o in objects if o is not b and o is not c), key=lambda o: -o.score):
-        parts = []
-        for pts in part_clouds(o, o.mask & ~claimed, cloud):
-            parts.append(pts[~(on_bottle(pts, bottle, params) | near_axis_xy(pts, pour.centre, container_reach))])
+        parts = [pts[~(on_bottle(pts, bottle, params) | near_axis_xy(pts, pour.centre, container_reach))]
+                 for pts in part_clouds(o, o.mask & ~claimed, cloud)]
         claimed = claimed | o.mask
         obstacles.extend(obstacles_by_part(parts, o.class_id, bottle.bottom_z, params, params.obstacle_surface_margin))
     return TaskTargets(bottle, grasp, pour, tuple(obstacles), bottle.bottom_z)
-

@@ -228,10 +228,15 @@ def run_put_away_episode(seed: int, perception: str = "oracle", objects: FamilyS
 
         recorder = recording.start_episode_recording(record_path, seed, perception, sim)
 
-    def look(required: tuple[int, ...]):
-        """A scene-camera look: the frame as perceived (a disturbance's noise or offset) and what it shows."""
-        now = disturbing.perceived(sim.render(rgb=perceiver.needs_rgb or recorder is not None, depth=True,
-                                              labels=perceiver.needs_labels or recorder is not None))
+    def look(required: tuple[int, ...], depth_seen: Frame | None = None):
+        """A scene-camera look: the frame as perceived (a disturbance's noise or offset) and what it shows.
+        `depth_seen`: the camera's depth at this instant, already taken: only the other images are rendered."""
+        rgb, labels = perceiver.needs_rgb or recorder is not None, perceiver.needs_labels or recorder is not None
+        if depth_seen is None:
+            now = disturbing.perceived(sim.render(rgb=rgb, depth=True, labels=labels))
+        else:
+            images = sim.render(rgb=rgb, depth=False, labels=labels)
+            now = replace(depth_seen, rgb=images.rgb, labels=images.labels)
         result = perceive(perceiver, now, required)
         if recorder is not None:
             recorder.set_time(float(sim.data.time))
@@ -308,19 +313,20 @@ def run_put_away_episode(seed: int, perception: str = "oracle", objects: FamilyS
         """The second look, with the tool lifted: the container's opening again; new targets when it moved
         more than `relook_min_shift` (a nearer estimate of an unmoved container is not worth a re-plan)."""
         nonlocal replanned
+        # the container's pixels of the first look measuring the same depth: it has not moved, and its place
+        # stands without perceiving again (the pour's look before the pour asks the same first; learned, a
+        # confident "pan" fit 10-22 cm from an unmoved one re-planned the release beside it)
+        depth_now = disturbing.perceived(sim.render(rgb=False, depth=True, labels=False))
+        change = region_change(best_container(seen.objects, OBJECT_ID[container_kind]).mask, frame.depth,
+                               depth_now.depth, geometry.container_unchanged)
+        if change.unchanged(geometry.container_unchanged):
+            looks.append(f"{depth_now.time:.2f} s before the transport: the {container_kind} is where it was "
+                         f"({change.describe()})")
+            return None
         # confident detections only, as the pour's look before the pour: with the tool held over the counter the
         # container may be hidden, and the best unsure one is then another object (learned, a "pan" 48 cm away
         # re-planned the place onto the counter)
-        now, fresh = look(())
-        # the container's pixels of the first look measuring the same depth: it has not moved (the pour's look
-        # before the pour asks the same first; learned, a confident "pan" fit 10-22 cm from an unmoved one
-        # re-planned the release beside it)
-        change = region_change(best_container(seen.objects, OBJECT_ID[container_kind]).mask, frame.depth, now.depth,
-                               geometry.container_unchanged)
-        if change.unchanged(geometry.container_unchanged):
-            looks.append(f"{now.time:.2f} s before the transport: the {container_kind} is where it was "
-                         f"({change.describe()})")
-            return None
+        now, fresh = look((), depth_seen=depth_now)
         try:
             pour, container_obstacles = compute_container_targets(
                 fresh.objects, now.depth, now.intrinsics, now.world_from_camera, OBJECT_ID[container_kind],
